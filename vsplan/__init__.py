@@ -1,0 +1,32 @@
+"""vsplan: visual servoing with guaranteed feature visibility.
+
+The planning library, pure numpy + ProxSuite (no MuJoCo): camera model and poses
+(:mod:`vsplan.camera`, :mod:`vsplan.rotations`, :mod:`vsplan.poses`), scenario files
+(:mod:`vsplan.scenario`), constraints (:mod:`vsplan.constraints`), the QP
+(:mod:`vsplan.qp`), the straight-line planner of eq. (9)-(11) (:mod:`vsplan.straight`) and the
+corrected plan (:mod:`vsplan.planner`, :mod:`vsplan.plan`).
+"""
+
+from vsplan.camera import Camera
+from vsplan.errors import InfeasibleError, InputError, SolverError, VsplanError
+from vsplan.plan import Plan, Waypoint
+from vsplan.planner import plan
+from vsplan.poses import Pose
+from vsplan.problem import PlanningProblem
+from vsplan.scenario import Scenario, load_scenario
+
+__all__ = [
+    "Camera",
+    "InfeasibleError",
+    "InputError",
+    "Plan",
+    "PlanningProblem",
+    "Pose",
+    "Scenario",
+    "SolverError",
+    "VsplanError",
+    "Waypoint",
+    "load_scenario",
+    "plan",
+]
+__version__ = "0.1.0"

@@ -1,0 +1,63 @@
+"""The constraint interface: linear rows ``G t <= h`` in the camera position for a fixed rotation.
+
+``t`` is the camera centre in the world [m] (the translation of ``T_wc``); the rotation
+``R_wc`` is held fixed, as in the paper's eq. (12)-(16). Every constraint is an object with a
+``group`` name and one method, ``rows(R_wc)``, that returns its rows for a rotation (or a batch
+of rotations of shape (..., 3, 3)). Rows are scaled to unit norm, so ``G t - h`` is the signed
+distance [m] of ``t`` to each half-space (positive when violated).
+
+A new kind of constraint (joint limits, obstacles, ...) plugs into the planner by implementing
+this protocol.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["Constraint", "LinearRows", "normalized_rows", "stack_rows"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True, eq=False)
+class LinearRows:
+    """Rows ``G t <= h``: ``G`` of shape (..., k, 3), ``h`` of shape (..., k)."""
+
+    G: Array
+    h: Array
+
+    def residual(self, t: ArrayLike) -> Array:
+        """``G t - h`` (..., k) [m] for positions ``t`` of shape (..., 3)."""
+        return np.einsum("...kj,...j->...k", self.G, np.asarray(t, dtype=float)) - self.h
+
+
+@runtime_checkable
+class Constraint(Protocol):
+    """A set of linear rows in the camera position for a fixed camera rotation."""
+
+    group: str
+
+    def rows(self, R_wc: Array) -> LinearRows:
+        """Rows for a rotation ``R_wc`` (3, 3), or a batch (..., 3, 3)."""
+        ...
+
+
+def normalized_rows(G: Array, h: Array) -> LinearRows:
+    """Scale each row of ``G t <= h`` to unit norm (rows of zero norm are kept as they are)."""
+    n = np.linalg.norm(G, axis=-1)
+    n = np.where(n > 0.0, n, 1.0)
+    return LinearRows(G / n[..., None], h / n)
+
+
+def stack_rows(constraints: Sequence[Constraint], R_wc: Array) -> LinearRows:
+    """All rows of ``constraints`` for ``R_wc`` (3, 3) or (..., 3, 3), in order."""
+    parts = [c.rows(R_wc) for c in constraints]
+    batch = np.shape(R_wc)[:-2]
+    G = np.concatenate([np.broadcast_to(p.G, (*batch, *p.G.shape[-2:])) for p in parts], axis=-2)
+    h = np.concatenate([np.broadcast_to(p.h, (*batch, p.h.shape[-1])) for p in parts], axis=-1)
+    return LinearRows(G, h)

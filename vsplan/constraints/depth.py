@@ -1,0 +1,34 @@
+"""Depth: every point at least ``depth_min`` [m] in front of the camera.
+
+``Z = r3 . (M - t) >= d`` with ``r3`` the optical axis (third column of ``R_wc``), i.e. the row
+``r3 . t <= r3 . M - d``. It also keeps the visibility rows exact (they assume ``Z > 0``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vsplan.constraints.base import LinearRows
+
+__all__ = ["DepthConstraint"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True, eq=False)
+class DepthConstraint:
+    """Each of ``points_w`` (N, 3) [m] at depth ``>= depth_min`` [m]."""
+
+    points_w: Array
+    depth_min: float
+    group: str = "depth"
+
+    def rows(self, R_wc: Array) -> LinearRows:
+        r3 = np.asarray(R_wc)[..., :, 2]  # (..., 3), unit norm
+        n = len(self.points_w)
+        G = np.repeat(r3[..., None, :], n, axis=-2)
+        h = np.einsum("...i,ki->...k", r3, self.points_w) - self.depth_min
+        return LinearRows(G, h)

@@ -1,0 +1,64 @@
+"""Feature visibility, eq. (13)-(16): every point at least a margin inside each image border.
+
+For a point ``M`` [m] (world) and a camera at ``t`` with rotation ``R_wc``, the camera-frame
+point is ``X_c = R_wc^T (M - t)``. A border condition such as ``u >= m0`` reads
+``fx X + skew Y + (cx - m0) Z >= 0`` once multiplied by the depth ``Z > 0``, i.e.
+``alpha . X_c >= 0`` with ``alpha = [fx, skew, cx - m0]``: a linear row
+``(R_wc alpha) . t <= (R_wc alpha) . M`` in ``t``. The four borders give four ``alpha``:
+
+- ``u >= m0``:       ``[ fx,  skew, cx - m0]``
+- ``u <= W - m0``:   ``[-fx, -skew, W - m0 - cx]``
+- ``v >= n0``:       ``[ 0,   fy,   cy - n0]``
+- ``v <= H - n0``:   ``[ 0,  -fy,   H - n0 - cy]``
+
+The multiplication by ``Z`` is exact only for ``Z > 0``; :class:`DepthConstraint` keeps it so.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vsplan.camera import Camera
+from vsplan.constraints.base import LinearRows, normalized_rows
+
+__all__ = ["VisibilityConstraint"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True, eq=False)
+class VisibilityConstraint:
+    """Each of ``points_w`` (N, 3) [m] inside the image with margins ``margin_u``, ``margin_v`` [px].
+
+    Rows are ordered border-major: border b (the order of the module docstring), point k at
+    row ``b * N + k``.
+    """
+
+    camera: Camera
+    points_w: Array
+    margin_u: float
+    margin_v: float
+    group: str = "visibility"
+
+    def alphas(self) -> Array:
+        """The four border vectors ``alpha`` (4, 3) in the camera frame."""
+        c, m0, n0 = self.camera, self.margin_u, self.margin_v
+        return np.array(
+            [
+                [c.fx, c.skew, c.cx - m0],
+                [-c.fx, -c.skew, c.width - m0 - c.cx],
+                [0.0, c.fy, c.cy - n0],
+                [0.0, -c.fy, c.height - n0 - c.cy],
+            ]
+        )
+
+    def rows(self, R_wc: Array) -> LinearRows:
+        g = np.einsum("...ij,bj->...bi", R_wc, self.alphas())  # (..., 4, 3): R_wc @ alpha_b
+        n = len(self.points_w)
+        h = np.einsum("...bi,ki->...bk", g, self.points_w)  # (..., 4, N)
+        G = np.repeat(g[..., :, None, :], n, axis=-2)  # (..., 4, N, 3)
+        batch = g.shape[:-2]
+        return normalized_rows(G.reshape(*batch, 4 * n, 3), h.reshape(*batch, 4 * n))

@@ -1,0 +1,29 @@
+"""Workspace: the camera centre inside an axis-aligned box of the world, ``lower <= t <= upper``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vsplan.constraints.base import LinearRows
+
+__all__ = ["WorkspaceConstraint"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True, eq=False)
+class WorkspaceConstraint:
+    """Box ``lower <= t <= upper`` [m] (3,) for the camera centre; independent of the rotation."""
+
+    lower: Array
+    upper: Array
+    group: str = "workspace"
+
+    def rows(self, R_wc: Array) -> LinearRows:
+        G = np.vstack([np.eye(3), -np.eye(3)])
+        h = np.concatenate([np.asarray(self.upper, float), -np.asarray(self.lower, float)])
+        batch = np.shape(R_wc)[:-2]
+        return LinearRows(np.broadcast_to(G, (*batch, 6, 3)), np.broadcast_to(h, (*batch, 6)))

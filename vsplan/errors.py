@@ -1,0 +1,83 @@
+"""Typed errors of vsplan.
+
+Every error the library raises on purpose derives from :class:`VsplanError`, so a caller
+(and the command line, which prints one line and exits with code 2) can catch them all.
+
+- :class:`InputError`: a value is not what was expected (a scenario field, an argument).
+  The message names the field, the value received and what was expected.
+- :class:`InfeasibleError`: no camera position satisfies the constraints at a waypoint.
+- :class:`SolverError`: the QP solver failed on a problem that is not infeasible.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+__all__ = ["InfeasibleError", "InputError", "SolverError", "VsplanError"]
+
+
+class VsplanError(Exception):
+    """Base class of every error raised by vsplan."""
+
+
+class InputError(VsplanError, ValueError):
+    """A field has a value that is not what was expected.
+
+    Attributes:
+        field: dotted name of the field, e.g. ``"camera.fx"`` or ``"initial.look_at"``.
+        value: the value received (``None`` when the field is missing).
+        expected: what was expected, in words.
+        source: the file (or built-in scenario) the value came from, if any.
+    """
+
+    def __init__(
+        self,
+        field: str,
+        value: Any,
+        expected: str,
+        *,
+        source: str | None = None,
+        missing: bool = False,
+    ) -> None:
+        self.field = field
+        self.value = value
+        self.expected = expected
+        self.source = source
+        self.missing = missing
+        super().__init__(self._message())
+
+    def _message(self) -> str:
+        where = f"{self.source}: " if self.source else ""
+        if self.missing:
+            return f"{where}{self.field} is missing: expected {self.expected}"
+        return f"{where}{self.field} = {_short(self.value)}: expected {self.expected}"
+
+    def with_source(self, source: str) -> InputError:
+        """The same error, attributed to ``source`` (a file name) unless it already is."""
+        if self.source is not None:
+            return self
+        return InputError(self.field, self.value, self.expected, source=source, missing=self.missing)
+
+
+class InfeasibleError(VsplanError):
+    """No camera position satisfies the constraints.
+
+    Attributes:
+        waypoint: index of the waypoint on the straight path (``None`` if not about a waypoint).
+        groups: names of the constraint groups that cannot hold together, e.g.
+            ``("visibility", "workspace")``.
+    """
+
+    def __init__(self, message: str, *, waypoint: int | None, groups: tuple[str, ...]) -> None:
+        self.waypoint = waypoint
+        self.groups = groups
+        super().__init__(message)
+
+
+class SolverError(VsplanError):
+    """The QP solver did not return a verified solution of a feasible problem."""
+
+
+def _short(value: Any, limit: int = 80) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."

@@ -1,0 +1,163 @@
+"""The planner's output: waypoints on the straight and the planned path, and figures of both.
+
+A path is a sequence of waypoints at increasing progress ``sigma`` in [0, 1] (see
+:mod:`vsplan.straight`). Between two waypoints the camera centre moves on the segment joining
+them and the rotation follows the geodesic of the straight path, ``R(sigma)``; the planner keeps
+every rotation of the straight path and only moves camera centres (eq. 12). The same
+interpolation serves the dense visibility check, the figures below and the closed loop.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from vsplan.poses import Pose
+from vsplan.problem import PlanningProblem
+
+__all__ = ["Plan", "Waypoint", "dense_samples", "path_length", "plan_to_dict", "summary"]
+
+Array = NDArray[np.float64]
+
+#: Dense checks sample each segment so that image points move at most this much per sample [px].
+PX_PER_SAMPLE = 0.25
+MIN_SAMPLES_PER_SEGMENT = 4
+
+
+@dataclass(frozen=True, eq=False)
+class Waypoint:
+    """One waypoint: ``straight`` is the pose of eq. (11) at ``sigma``, ``planned`` the pose kept.
+
+    ``corrected``: the straight pose violated a constraint and ``planned`` is its projection
+    (eq. 12). ``inserted``: added between two waypoints of eq. (11) by the dense check.
+    """
+
+    index: int
+    sigma: float
+    straight: Pose
+    planned: Pose
+    corrected: bool
+    inserted: bool
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """A planned path and the figures of its computation."""
+
+    problem: PlanningProblem
+    waypoints: tuple[Waypoint, ...]
+    qp_solve_us: tuple[float, ...]
+    plan_time_ms: float
+
+    @property
+    def sigmas(self) -> Array:
+        return np.array([w.sigma for w in self.waypoints])
+
+    def positions(self, planned: bool = True) -> Array:
+        """Camera centres (M, 3) [m] of the planned (or straight) waypoints."""
+        return np.array([(w.planned if planned else w.straight).t for w in self.waypoints])
+
+    def poses(self, sigma: ArrayLike, planned: bool = True) -> tuple[Array, Array]:
+        """Camera rotations (..., 3, 3) and centres (..., 3) on the path at progress ``sigma``."""
+        return path_poses(self.problem, self.sigmas, self.positions(planned), sigma)
+
+    def pose(self, sigma: float, planned: bool = True) -> Pose:
+        R, t = self.poses(sigma, planned)
+        return Pose(R, t)
+
+
+def path_poses(
+    problem: PlanningProblem, sigmas: Array, positions: Array, sigma: ArrayLike
+) -> tuple[Array, Array]:
+    """Poses at progress ``sigma`` on the path through ``positions`` (M, 3) at ``sigmas`` (M,)."""
+    sigma = np.clip(np.asarray(sigma, dtype=float), 0.0, 1.0)
+    t = np.stack([np.interp(sigma, sigmas, positions[:, k]) for k in range(3)], axis=-1)
+    return problem.straight.rotation(sigma), t
+
+
+def dense_samples(problem: PlanningProblem, sigmas: Array, positions: Array) -> tuple[Array, Array]:
+    """Sample points strictly inside each segment: segment index (S,) and fraction ``lam`` (S,).
+
+    A segment gets enough samples that no image point moves more than ``PX_PER_SAMPLE`` between
+    two of them (at least ``MIN_SAMPLES_PER_SEGMENT``).
+    """
+    if len(sigmas) < 2:
+        return np.zeros(0, dtype=int), np.zeros(0)
+    R, t = path_poses(problem, sigmas, positions, sigmas)
+    uv, _ = problem.camera.project_batch(problem.points_w, R, t)
+    motion = np.nan_to_num(np.linalg.norm(np.diff(uv, axis=0), axis=-1).max(axis=-1), nan=1e3, posinf=1e3)
+    n = np.clip(np.ceil(motion / PX_PER_SAMPLE), MIN_SAMPLES_PER_SEGMENT, 10_000).astype(int)
+    seg = np.repeat(np.arange(len(n)), n)
+    start = np.repeat(np.cumsum(n) - n, n)
+    lam = (np.arange(len(seg)) - start + 1) / (n[seg] + 1)
+    return seg, lam
+
+
+def path_min_margin(problem: PlanningProblem, sigmas: Array, positions: Array) -> float:
+    """Least margin [px] of any point on the path: at the waypoints and densely between them."""
+    seg, lam = dense_samples(problem, sigmas, positions)
+    s = np.concatenate([sigmas, sigmas[seg] + lam * (sigmas[seg + 1] - sigmas[seg])])
+    R, t = path_poses(problem, sigmas, positions, s)
+    return float(problem.camera.margins_batch(problem.points_w, R, t).min())
+
+
+def path_length(positions: Array) -> float:
+    """Length [m] of the polyline through ``positions`` (M, 3)."""
+    return float(np.linalg.norm(np.diff(positions, axis=0), axis=1).sum())
+
+
+def summary(plan: Plan) -> dict:
+    """The figures of a plan, as printed by ``vsplan plan --json``."""
+    sig = plan.sigmas
+    straight, planned = plan.positions(planned=False), plan.positions()
+    us = np.array(plan.qp_solve_us) if plan.qp_solve_us else np.zeros(0)
+    return {
+        "waypoints": len(plan.waypoints),
+        "corrected": sum(w.corrected for w in plan.waypoints),
+        "inserted": sum(w.inserted for w in plan.waypoints),
+        "min_margin_px": {
+            "straight": path_min_margin(plan.problem, sig, straight),
+            "planned": path_min_margin(plan.problem, sig, planned),
+        },
+        "margin_px": plan.problem.settings.margin_px,
+        "planning_margin_px": plan.problem.settings.planning_margin_px,
+        "path_length_m": {"straight": path_length(straight), "planned": path_length(planned)},
+        "qp_solves": len(us),
+        "qp_solve_us": {
+            "median": float(np.median(us)) if len(us) else None,
+            "max": float(us.max()) if len(us) else None,
+        },
+        "plan_time_ms": plan.plan_time_ms,
+    }
+
+
+def plan_to_dict(plan: Plan) -> dict:
+    """The plan file written by ``vsplan plan --out``: camera, target, margins and waypoints."""
+    s = plan.problem.settings
+    out = {
+        "camera": plan.problem.camera.to_dict(),
+        "target_points_world": plan.problem.points_w.tolist(),
+        "margin_px": s.margin_px,
+        "margin_u_px": s.margin_u_px,
+        "margin_v_px": s.margin_v_px,
+        "planning_margin_px": s.planning_margin_px,
+        "depth_min_m": s.depth_min_m,
+    }
+    if s.workspace_min is not None:
+        out["workspace"] = {"min": s.workspace_min.tolist(), "max": s.workspace_max.tolist()}
+    out["step"] = plan.problem.step
+    out["waypoints"] = [
+        {
+            "index": w.index,
+            "sigma": w.sigma,
+            "straight": w.straight.to_dict(),
+            "planned": w.planned.to_dict(),
+            "corrected": w.corrected,
+            "inserted": w.inserted,
+        }
+        for w in plan.waypoints
+    ]
+    out["summary"] = summary(plan)
+    return out

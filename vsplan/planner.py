@@ -1,0 +1,198 @@
+"""The planner: the straight path of eq. (11), corrected by the visibility QP of eq. (12).
+
+1. Waypoints of eq. (11) at progress ``sigma_i`` (:mod:`vsplan.straight`).
+2. Every interior waypoint whose straight-line position violates a constraint row (with the
+   planning margin) is replaced by the exact projection of that position onto the feasible set
+   for the waypoint's rotation (eq. 12-16), solved with ProxSuite (:mod:`vsplan.qp`). The two
+   end waypoints are the given poses and are never moved.
+3. Dense check between waypoints (the rotation changes along a segment): each segment is sampled
+   (:func:`vsplan.plan.dense_samples`); where a sample violates a row by more than the
+   interpolation of that row's residuals at the two ends allows (zero between feasible
+   waypoints; the ends of the path may sit between the margin and the planning margin), the
+   straight pose at the worst sample becomes a new waypoint, projected if needed. Repeated until
+   no sample violates.
+
+A waypoint with no feasible position raises :class:`~vsplan.errors.InfeasibleError` naming the
+waypoint and the constraint groups that cannot hold together.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vsplan.constraints import Constraint, LinearRows, stack_rows
+from vsplan.errors import InfeasibleError
+from vsplan.plan import Plan, Waypoint, dense_samples, path_poses
+from vsplan.poses import Pose
+from vsplan.problem import PlanningProblem
+from vsplan.qp import KKT_TOL, ProjectionQP, closest_violation
+
+__all__ = ["plan"]
+
+Array = NDArray[np.float64]
+
+#: A waypoint violates a row when its residual exceeds this [m].
+VIOLATION_TOL = 1e-9
+#: A dense sample violates a row when it exceeds the allowed residual by the distance [m] that
+#: moves the nearest point this many pixels in the image (Z_min / f_max of the sample).
+SEGMENT_TOL_PX = 0.02
+MAX_REFINEMENT_ROUNDS = 40
+
+
+def plan(problem: PlanningProblem) -> Plan:
+    """Plan the path of ``problem`` (see the module docstring)."""
+    start = time.perf_counter()
+    straight = problem.straight
+    constraints = problem.constraints()
+    qp = ProjectionQP()
+    solve_us: list[float] = []
+
+    sig = straight.sigmas(problem.step)
+    n_steps = len(sig)
+    t_straight = straight.position(sig)
+    t_planned, corrected = _correct(problem, constraints, qp, sig, t_straight, np.arange(n_steps), solve_us)
+    inserted = np.zeros(n_steps, dtype=bool)
+
+    for _ in range(MAX_REFINEMENT_ROUNDS):
+        new_sig = _segment_violations(problem, constraints, sig, t_planned)
+        if len(new_sig) == 0:
+            break
+        t_new_straight = straight.position(new_sig)
+        labels = [f"between {_label(sig, s)}" for s in new_sig]
+        t_new, c_new = _correct(
+            problem, constraints, qp, new_sig, t_new_straight, labels, solve_us, interior=True
+        )
+        order = np.argsort(np.concatenate([sig, new_sig]), kind="stable")
+        sig = np.concatenate([sig, new_sig])[order]
+        t_straight = np.concatenate([t_straight, t_new_straight])[order]
+        t_planned = np.concatenate([t_planned, t_new])[order]
+        corrected = np.concatenate([corrected, c_new])[order]
+        inserted = np.concatenate([inserted, np.ones(len(new_sig), dtype=bool)])[order]
+    else:
+        raise InfeasibleError(
+            f"visibility between waypoints could not be ensured after {MAX_REFINEMENT_ROUNDS} "
+            "refinements; try a smaller planner.step",
+            waypoint=None,
+            groups=tuple(c.group for c in constraints),
+        )
+
+    R = straight.rotation(sig)
+    waypoints = tuple(
+        Waypoint(
+            i,
+            float(sig[i]),
+            Pose(R[i], t_straight[i]),
+            Pose(R[i], t_planned[i]),
+            bool(corrected[i]),
+            bool(inserted[i]),
+        )
+        for i in range(len(sig))
+    )
+    return Plan(problem, waypoints, tuple(solve_us), (time.perf_counter() - start) * 1e3)
+
+
+def _label(sig: Array, s: float) -> str:
+    i = int(np.searchsorted(sig, s)) - 1
+    return f"waypoints {i} and {i + 1}"
+
+
+def _correct(
+    problem: PlanningProblem,
+    constraints: tuple[Constraint, ...],
+    qp: ProjectionQP,
+    sig: Array,
+    t_hat: Array,
+    labels,
+    solve_us: list[float],
+    *,
+    interior: bool = False,
+) -> tuple[Array, Array]:
+    """Project each position that violates a row; the two path ends stay (unless ``interior``)."""
+    R = problem.straight.rotation(sig)
+    rows = stack_rows(constraints, R)
+    violation = rows.residual(t_hat).max(axis=-1, initial=-np.inf)
+    t = t_hat.copy()
+    fixed = np.zeros(len(sig), dtype=bool) if interior else np.isin(sig, (0.0, 1.0))
+    corrected = (violation > VIOLATION_TOL) & ~fixed
+    for i in np.flatnonzero(corrected):
+        rows_i = LinearRows(rows.G[i], rows.h[i])
+        try:
+            answer = qp.solve(t_hat[i], rows_i)
+        except InfeasibleError:
+            label = labels[i] if isinstance(labels[i], str) else f"waypoint {labels[i]}"
+            raise _infeasible(
+                constraints,
+                R[i],
+                label,
+                int(labels[i]) if not isinstance(labels[i], str) else None,
+                len(sig),
+                float(sig[i]),
+            ) from None
+        t[i] = answer.t
+        solve_us.append(answer.solve_us)
+    return t, corrected
+
+
+def _segment_violations(
+    problem: PlanningProblem, constraints: tuple[Constraint, ...], sig: Array, t_wp: Array
+) -> Array:
+    """Progress of the worst dense sample of every segment that violates a row (sorted)."""
+    seg, lam = dense_samples(problem, sig, t_wp)
+    if len(seg) == 0:
+        return np.zeros(0)
+    rows_wp = stack_rows(constraints, problem.straight.rotation(sig))
+    res_wp = rows_wp.residual(t_wp)  # (M, m)
+    s = sig[seg] + lam * (sig[seg + 1] - sig[seg])
+    R_s, t_s = path_poses(problem, sig, t_wp, s)
+    rows_s = stack_rows(constraints, R_s)
+    allowed = np.maximum(0.0, (1.0 - lam)[:, None] * res_wp[seg] + lam[:, None] * res_wp[seg + 1])
+    _, Z = problem.camera.project_batch(problem.points_w, R_s, t_s)
+    cam = problem.camera
+    tol = SEGMENT_TOL_PX * np.maximum(Z.min(axis=1), 0.0) / max(cam.fx, cam.fy)
+    excess = (rows_s.residual(t_s) - allowed).max(axis=1) - tol
+    bad = excess > 0.0
+    if not bad.any():
+        return np.zeros(0)
+    out = []
+    for j in np.unique(seg[bad]):
+        k = np.flatnonzero(seg == j)
+        out.append(s[k[np.argmax(excess[k])]])
+    return np.array(out)
+
+
+def _infeasible(
+    constraints: tuple[Constraint, ...],
+    R: Array,
+    label: str,
+    index: int | None,
+    count: int,
+    sigma: float,
+) -> InfeasibleError:
+    """The error for a waypoint with no feasible position, naming the groups at fault."""
+    groups = _conflicting_groups(constraints, R)
+    where = f"{label} of {count}" if index is not None else label
+    return InfeasibleError(
+        f"no feasible camera position at {where} (progress {sigma:.3f}): the "
+        f"{' and '.join(groups)} constraints cannot hold together; "
+        "widen the workspace box, lower the margins or change the poses",
+        waypoint=index,
+        groups=groups,
+    )
+
+
+def _conflicting_groups(constraints: tuple[Constraint, ...], R: Array) -> tuple[str, ...]:
+    """The smallest set of constraint groups (one, then two, ...) with no feasible position."""
+    by_group: dict[str, list[Constraint]] = {}
+    for c in constraints:
+        by_group.setdefault(c.group, []).append(c)
+    names = list(by_group)
+    for k in range(1, len(names) + 1):
+        for combo in itertools.combinations(names, k):
+            rows = stack_rows([c for g in combo for c in by_group[g]], R)
+            if closest_violation(rows) > KKT_TOL:
+                return combo
+    return tuple(names)

@@ -1,0 +1,502 @@
+"""Scenario files (TOML or JSON, chosen by the extension) and the built-in scenarios.
+
+A scenario holds everything needed to plan and run an episode. Lengths are in metres, angles
+in radians, pixels in px; poses are given in the world frame. Schema (optional keys marked)::
+
+    name = "paper"                 # optional, default: the file stem
+    description = "..."            # optional, one line
+    [camera]                       # width, height [px]; fx, fy, cx, cy, skew (optional) [px]
+    [target]                       # points (N >= 4, object frame); position; orientation (optional)
+    [initial]                      # camera pose: position; exactly one orientation form
+    [desired]                      # camera pose: position; exactly one orientation form
+    [constraints]                  # all optional, see ConstraintSettings
+    [planner]                      # step (optional): gamma of eq. (11)
+
+An orientation is exactly one of ``rotvec`` (u*theta), ``rpy`` (R = Rz(yaw) Ry(pitch)
+Rx(roll)), ``quat_wxyz`` or, for cameras, ``look_at`` (a world point on the optical axis) with an
+optional ``up`` (the world direction that appears up in the image, default +z). The target's
+orientation defaults to the identity. Unknown keys are errors that name them.
+
+Every problem with the input raises :class:`~vsplan.errors.InputError` naming the file, the
+field, the value and what was expected.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vsplan.camera import Camera
+from vsplan.errors import InputError
+from vsplan.poses import Pose
+from vsplan.rotations import exp_so3, from_quat_wxyz, from_rpy, look_at
+
+__all__ = [
+    "ConstraintSettings",
+    "Scenario",
+    "builtin_scenarios",
+    "load_scenario",
+    "scenario_from_dict",
+]
+
+Array = NDArray[np.float64]
+
+#: Default planning margin above the hard margin [px], see ConstraintSettings.
+PLANNING_MARGIN_OFFSET_PX = 2.0
+DEFAULT_MARGIN_PX = 20.0
+DEFAULT_DEPTH_MIN_M = 0.05
+DEFAULT_STEP = 0.01
+QUAT_NORM_TOL = 1e-3
+
+
+@dataclass(frozen=True, eq=False)
+class ConstraintSettings:
+    """The ``[constraints]`` table.
+
+    Attributes:
+        margin_u_px, margin_v_px: margins ``m0``, ``n0`` of eq. (13)-(16) [px] that every feature
+            keeps from the left/right and top/bottom borders (``margin_px`` sets both).
+        planning_margin_u_px, planning_margin_v_px: the inner margin the planner enforces, so that
+            the closed loop, which tracks the plan with some error, still holds the margin
+            (``planning_margin_px`` sets both; default margin + 2 px).
+        depth_min_m: least depth of every point [m].
+        workspace_min, workspace_max: optional box for the camera centre [m] (3,).
+    """
+
+    margin_u_px: float = DEFAULT_MARGIN_PX
+    margin_v_px: float = DEFAULT_MARGIN_PX
+    planning_margin_u_px: float = DEFAULT_MARGIN_PX + PLANNING_MARGIN_OFFSET_PX
+    planning_margin_v_px: float = DEFAULT_MARGIN_PX + PLANNING_MARGIN_OFFSET_PX
+    depth_min_m: float = DEFAULT_DEPTH_MIN_M
+    workspace_min: Array | None = None
+    workspace_max: Array | None = None
+
+    @property
+    def margin_px(self) -> float:
+        """The smaller of the two margins [px]."""
+        return min(self.margin_u_px, self.margin_v_px)
+
+    @property
+    def planning_margin_px(self) -> float:
+        return min(self.planning_margin_u_px, self.planning_margin_v_px)
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A parsed, validated scenario (see the module docstring)."""
+
+    name: str
+    description: str
+    camera: Camera
+    target_points: Array  # (N, 3) [m], object frame
+    T_wo: Pose  # object frame in the world
+    T_wc_initial: Pose
+    T_wc_desired: Pose
+    constraints: ConstraintSettings
+    step: float  # gamma of eq. (11)
+    source: str  # the file, or "builtin:NAME"
+
+    @property
+    def target_points_world(self) -> Array:
+        """Target points in the world (N, 3) [m]."""
+        return self.T_wo.transform(self.target_points)
+
+
+# --------------------------------------------------------------------------- field readers
+
+
+def _is_number(x: Any) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool)
+
+
+class _Table:
+    """Reads the keys of one table, naming each field ``prefix.key`` in errors."""
+
+    def __init__(self, data: Any, prefix: str) -> None:
+        if not isinstance(data, Mapping):
+            raise InputError(prefix or "scenario", data, "a table")
+        self.data, self.prefix, self.used = data, prefix, set()
+
+    def field(self, key: str) -> str:
+        return f"{self.prefix}.{key}" if self.prefix else key
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def raw(self, key: str, expected: str, default: Any = ...) -> Any:
+        self.used.add(key)
+        if key not in self.data:
+            if default is ...:
+                raise InputError(self.field(key), None, expected, missing=True)
+            return default
+        return self.data[key]
+
+    def number(
+        self,
+        key: str,
+        default: Any = ...,
+        *,
+        check: Callable[[float], bool] | None = None,
+        expected: str = "a finite number",
+    ) -> float:
+        value = self.raw(key, expected, default)
+        if value is default and default is not ...:
+            return value
+        if not _is_number(value) or not math.isfinite(value) or (check and not check(value)):
+            raise InputError(self.field(key), value, expected)
+        return float(value)
+
+    def integer(self, key: str, *, expected: str) -> int:
+        value = self.raw(key, expected)
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
+            raise InputError(self.field(key), value, expected)
+        return value
+
+    def string(self, key: str, default: str) -> str:
+        value = self.raw(key, "a string", default)
+        if not isinstance(value, str):
+            raise InputError(self.field(key), value, "a string")
+        return value
+
+    def vector(self, key: str, n: int, default: Any = ..., *, what: str = "numbers") -> Array:
+        expected = f"a list of {n} finite {what}"
+        value = self.raw(key, expected, default)
+        if value is default and default is not ...:
+            return value
+        if (
+            not isinstance(value, list | tuple)
+            or len(value) != n
+            or not all(_is_number(x) and math.isfinite(x) for x in value)
+        ):
+            raise InputError(self.field(key), value, expected)
+        return np.array(value, dtype=float)
+
+    def points(self, key: str) -> Array:
+        expected = "a list of at least 4 points [x, y, z] of finite numbers [m]"
+        value = self.raw(key, expected)
+        if not isinstance(value, list | tuple) or len(value) < 4:
+            raise InputError(self.field(key), value, expected)
+        for k, p in enumerate(value):
+            if (
+                not isinstance(p, list | tuple)
+                or len(p) != 3
+                or not all(_is_number(x) and math.isfinite(x) for x in p)
+            ):
+                raise InputError(f"{self.field(key)}[{k}]", p, "a point [x, y, z] of 3 finite numbers [m]")
+        return np.array(value, dtype=float)
+
+    def subtable(self, key: str, *, required: bool) -> _Table | None:
+        self.used.add(key)
+        if key not in self.data:
+            if required:
+                raise InputError(self.field(key), None, "a table", missing=True)
+            return None
+        return _Table(self.data[key], self.field(key))
+
+    def finish(self, known: tuple[str, ...]) -> None:
+        """Raise on the first key that was not read."""
+        for key in self.data:
+            if key not in self.used:
+                raise InputError(self.field(key), self.data[key], f"a known key (one of: {', '.join(known)})")
+
+
+_ORIENTATIONS = ("rotvec", "rpy", "quat_wxyz", "look_at")
+
+
+def _orientation(table: _Table, position: Array, *, camera: bool) -> Array:
+    forms = _ORIENTATIONS if camera else _ORIENTATIONS[:3]
+    given = [f for f in forms if table.has(f)]
+    if len(given) > 1:
+        raise InputError(
+            table.field(given[1]),
+            table.data[given[1]],
+            f"exactly one orientation form, but {' and '.join(given)} are both given",
+        )
+    if table.has("up") and given != ["look_at"]:
+        raise InputError(table.field("up"), table.data["up"], "up only together with look_at")
+    if not given:
+        if camera:
+            raise InputError(
+                table.prefix,
+                None,
+                f"an orientation: exactly one of {', '.join(forms)}",
+                missing=True,
+            )
+        return np.eye(3)
+    form = given[0]
+    if form == "rotvec":
+        return exp_so3(table.vector("rotvec", 3))
+    if form == "rpy":
+        return from_rpy(table.vector("rpy", 3))
+    if form == "quat_wxyz":
+        q = table.vector("quat_wxyz", 4)
+        if abs(np.linalg.norm(q) - 1.0) > QUAT_NORM_TOL:
+            raise InputError(
+                table.field("quat_wxyz"),
+                q.tolist(),
+                f"a unit quaternion [w, x, y, z] (norm 1 +- {QUAT_NORM_TOL}, got {np.linalg.norm(q):.6g})",
+            )
+        return from_quat_wxyz(q)
+    target = table.vector("look_at", 3)
+    up = table.vector("up", 3, np.array([0.0, 0.0, 1.0]))
+    if np.linalg.norm(target - position) < 1e-9:
+        raise InputError(table.field("look_at"), target.tolist(), "a point different from the position")
+    try:
+        return look_at(position, target, up)
+    except ValueError:
+        raise InputError(
+            table.field("up"),
+            up.tolist(),
+            "a direction not parallel to the viewing direction look_at - position",
+        ) from None
+
+
+def _pose(table: _Table, *, camera: bool) -> Pose:
+    position = table.vector("position", 3)
+    R = _orientation(table, position, camera=camera)
+    keys = (
+        "position",
+        *(_ORIENTATIONS if camera else _ORIENTATIONS[:3]),
+        *(("up",) if camera else ()),
+    )
+    table.finish(keys)
+    return Pose(R, position)
+
+
+def _camera(table: _Table) -> Camera:
+    width = table.integer("width", expected="a positive integer number of pixels")
+    height = table.integer("height", expected="a positive integer number of pixels")
+    cam = Camera(
+        width=width,
+        height=height,
+        fx=table.number("fx"),
+        fy=table.number("fy"),
+        cx=table.number("cx"),
+        cy=table.number("cy"),
+        skew=table.number("skew", 0.0),
+    )
+    table.finish(("width", "height", "fx", "fy", "cx", "cy", "skew"))
+    return cam
+
+
+def _constraints(table: _Table | None, camera: Camera) -> ConstraintSettings:
+    if table is None:
+        table = _Table({}, "constraints")
+    nonneg = {"check": lambda x: x >= 0.0, "expected": "a finite number >= 0 [px]"}
+    margin = table.number("margin_px", DEFAULT_MARGIN_PX, **nonneg)
+    m_u = table.number("margin_u_px", margin, **nonneg)
+    m_v = table.number("margin_v_px", margin, **nonneg)
+    planning = table.number("planning_margin_px", None, **nonneg) if table.has("planning_margin_px") else None
+    p_u = table.number(
+        "planning_margin_u_px",
+        m_u + PLANNING_MARGIN_OFFSET_PX if planning is None else planning,
+        **nonneg,
+    )
+    p_v = table.number(
+        "planning_margin_v_px",
+        m_v + PLANNING_MARGIN_OFFSET_PX if planning is None else planning,
+        **nonneg,
+    )
+    for key, value, size, axis in (
+        ("margin_u_px", m_u, camera.width, "width"),
+        ("margin_v_px", m_v, camera.height, "height"),
+        ("planning_margin_u_px", p_u, camera.width, "width"),
+        ("planning_margin_v_px", p_v, camera.height, "height"),
+    ):
+        if 2.0 * value >= size:
+            raise InputError(
+                table.field(key),
+                value,
+                f"a margin that leaves room: 2 x margin < image {axis} {size} px",
+            )
+    for key, value, hard in (
+        ("planning_margin_u_px", p_u, m_u),
+        ("planning_margin_v_px", p_v, m_v),
+    ):
+        if value < hard:
+            raise InputError(table.field(key), value, f"a planning margin >= the margin {hard} px")
+    depth_min = table.number(
+        "depth_min_m", DEFAULT_DEPTH_MIN_M, check=lambda x: x > 0.0, expected="a positive depth [m]"
+    )
+    lower = table.vector("workspace_min", 3, None)
+    upper = table.vector("workspace_max", 3, None)
+    if (lower is None) != (upper is None):
+        missing = "workspace_max" if upper is None else "workspace_min"
+        raise InputError(table.field(missing), None, "workspace_min and workspace_max together", missing=True)
+    if lower is not None and not np.all(lower < upper):
+        raise InputError(
+            table.field("workspace_max"),
+            upper.tolist(),
+            f"a non-empty box: every component > workspace_min {lower.tolist()}",
+        )
+    table.finish(
+        (
+            "margin_px",
+            "margin_u_px",
+            "margin_v_px",
+            "planning_margin_px",
+            "planning_margin_u_px",
+            "planning_margin_v_px",
+            "depth_min_m",
+            "workspace_min",
+            "workspace_max",
+        )
+    )
+    return ConstraintSettings(m_u, m_v, p_u, p_v, depth_min, lower, upper)
+
+
+def _check_views(s: Scenario) -> None:
+    """Initial and desired views: every point in front, inside the margin; cameras in the box."""
+    c = s.constraints
+    points = s.target_points_world
+    for name, T_wc in (("initial", s.T_wc_initial), ("desired", s.T_wc_desired)):
+        if c.workspace_min is not None and not (
+            np.all(T_wc.t >= c.workspace_min) and np.all(T_wc.t <= c.workspace_max)
+        ):
+            raise InputError(
+                f"{name}.position",
+                T_wc.t.tolist(),
+                f"a camera inside the workspace box {c.workspace_min.tolist()} .. {c.workspace_max.tolist()}",
+            )
+        uv, Z = s.camera.project(points, T_wc)
+        for k in range(len(points)):
+            if Z[k] < c.depth_min_m:
+                raise InputError(
+                    f"{name}",
+                    f"target point {k} at depth {Z[k]:.4g} m",
+                    f"every target point at depth >= depth_min_m {c.depth_min_m} m in front of the camera",
+                )
+            du = min(uv[k, 0], s.camera.width - uv[k, 0])
+            dv = min(uv[k, 1], s.camera.height - uv[k, 1])
+            if du < c.margin_u_px or dv < c.margin_v_px:
+                raise InputError(
+                    f"{name}",
+                    f"target point {k} at pixel ({uv[k, 0]:.1f}, {uv[k, 1]:.1f})",
+                    f"every target point at least {c.margin_u_px:g} px (u) and {c.margin_v_px:g} px (v) "
+                    f"inside the {s.camera.width}x{s.camera.height} image",
+                )
+
+
+def _check_points(points: Array, field: str) -> None:
+    for i in range(len(points)):
+        for j in range(i):
+            if np.linalg.norm(points[i] - points[j]) < 1e-6:
+                raise InputError(f"{field}[{i}]", points[i].tolist(), f"a point distinct from point {j}")
+
+
+TOP_LEVEL_KEYS = (
+    "name",
+    "description",
+    "camera",
+    "target",
+    "initial",
+    "desired",
+    "constraints",
+    "planner",
+)
+
+
+def scenario_from_dict(data: Any, *, name: str, source: str) -> Scenario:
+    """Parse and validate a scenario from a mapping (a parsed TOML or JSON document)."""
+    try:
+        top = _Table(data, "")
+        camera = _camera(top.subtable("camera", required=True))
+        target = top.subtable("target", required=True)
+        points = target.points("points")
+        _check_points(points, target.field("points"))
+        T_wo = _pose(_without(target, "points"), camera=False)
+        T_wc_initial = _pose(top.subtable("initial", required=True), camera=True)
+        T_wc_desired = _pose(top.subtable("desired", required=True), camera=True)
+        constraints = _constraints(top.subtable("constraints", required=False), camera)
+        planner = top.subtable("planner", required=False) or _Table({}, "planner")
+        step = planner.number("step", DEFAULT_STEP, check=lambda x: x > 0.0, expected="a positive step gamma")
+        planner.finish(("step",))
+        scenario = Scenario(
+            name=top.string("name", name),
+            description=top.string("description", ""),
+            camera=camera,
+            target_points=points,
+            T_wo=T_wo,
+            T_wc_initial=T_wc_initial,
+            T_wc_desired=T_wc_desired,
+            constraints=constraints,
+            step=step,
+            source=source,
+        )
+        top.finish(TOP_LEVEL_KEYS)
+        _check_views(scenario)
+        return scenario
+    except InputError as e:
+        raise e.with_source(source) from None
+
+
+def _without(table: _Table, key: str) -> _Table:
+    """The table with ``key`` already read (so that ``finish`` does not report it)."""
+    table.used.add(key)
+    return table
+
+
+# --------------------------------------------------------------------------- files
+
+
+def _parse_file(path: Path) -> Any:
+    suffix = path.suffix.lower()
+    if suffix not in (".toml", ".json"):
+        raise InputError("SCENARIO", str(path), "a .toml or .json file or a built-in scenario name")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as e:
+        raise InputError("SCENARIO", str(path), f"a readable file ({e.strerror or e})") from None
+    except UnicodeDecodeError:
+        raise InputError("SCENARIO", str(path), "a UTF-8 text file") from None
+    try:
+        if suffix == ".toml":
+            return tomllib.loads(text)
+        return json.loads(text)  # NaN/Infinity parse, and are refused field by field
+    except (tomllib.TOMLDecodeError, json.JSONDecodeError, ValueError) as e:
+        raise InputError("file", path.name, f"valid {suffix[1:].upper()} ({e})", source=str(path)) from None
+
+
+def builtin_scenarios() -> dict[str, str]:
+    """Built-in scenario names and their one-line descriptions."""
+    out = {}
+    for entry in sorted(resources.files("vsplan.scenarios").iterdir(), key=lambda p: p.name):
+        if entry.name.endswith(".toml"):
+            data = tomllib.loads(entry.read_text(encoding="utf-8"))
+            out[entry.name[: -len(".toml")]] = data.get("description", "")
+    return out
+
+
+def load_scenario(spec: str | Path) -> Scenario:
+    """A scenario from a file path (``.toml`` or ``.json``) or a built-in name (``"paper"``)."""
+    path = Path(spec)
+    if path.suffix.lower() in (".toml", ".json") or path.exists():
+        if not path.exists():
+            raise InputError(
+                "SCENARIO",
+                str(spec),
+                f"an existing scenario file or a built-in scenario name ({', '.join(builtin_scenarios())})",
+            )
+        return scenario_from_dict(_parse_file(path), name=path.stem, source=str(path))
+    name = str(spec)
+    resource = resources.files("vsplan.scenarios") / f"{name}.toml"
+    if not resource.is_file():
+        raise InputError(
+            "SCENARIO",
+            name,
+            f"a scenario file or a built-in scenario name ({', '.join(builtin_scenarios())})",
+        )
+    return scenario_from_dict(
+        tomllib.loads(resource.read_text(encoding="utf-8")), name=name, source=f"builtin:{name}"
+    )

@@ -1,0 +1,1 @@
+"""Built-in scenarios, one TOML file each; usable by name wherever a scenario file is."""

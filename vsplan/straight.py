@@ -1,0 +1,79 @@
+"""The unconstrained potential-field planner of eq. (9)-(11).
+
+With the parabolic potential ``V(P) = 1/2 ||P||^2`` on the paper's pose vector
+``P = [*t, u*theta]`` (the camera relative to the desired one, see :mod:`vsplan.poses`), the
+force is ``F = -P`` and eq. (10) becomes eq. (11):
+
+    P_i = P_{i-1} - gamma * P_{i-1} / ||P_{i-1}||
+
+Every step shortens ``P`` by ``gamma`` along the same direction (the last step is shortened to
+end exactly at ``P_* = 0``), so ``P_i = (1 - sigma_i) P_0`` with the progress
+``sigma_i = 1 - ||P_i|| / ||P_0||`` in [0, 1]: the camera centre moves on the straight line from
+the initial to the desired position and the rotation on the geodesic, at the same rate.
+``gamma`` is a step in the 6-vector ``P`` (metres and radians together, as in the paper), so a
+path has ``ceil(||P_0|| / gamma) + 1`` waypoints counting both ends.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from vsplan.errors import InputError
+from vsplan.poses import Pose, pose_vector
+from vsplan.rotations import exp_so3
+
+__all__ = ["StraightPath", "potential_field_steps"]
+
+Array = NDArray[np.float64]
+
+
+def potential_field_steps(P0: ArrayLike, gamma: float) -> Array:
+    """The iterates of eq. (11) from ``P0`` (6,) to 0: shape (C + 1, 6), first ``P0``, last 0."""
+    if not (np.isfinite(gamma) and gamma > 0.0):
+        raise InputError("planner.step", gamma, "a positive step gamma")
+    P = np.asarray(P0, dtype=float)
+    out = [P]
+    while (n := np.linalg.norm(P)) > 0.0:
+        P = np.zeros(6) if n <= gamma else P - gamma * P / n
+        out.append(P)
+    return np.array(out)
+
+
+@dataclass(frozen=True, eq=False)
+class StraightPath:
+    """The straight-line path from ``T_wc_initial`` to ``T_wc_desired`` as a function of progress."""
+
+    T_wc_initial: Pose
+    T_wc_desired: Pose
+
+    @property
+    def P0(self) -> Array:
+        """The paper's ``P_0 = [*t_0, (u theta)_0]`` (6,)."""
+        return pose_vector(self.T_wc_initial, self.T_wc_desired)
+
+    def sigmas(self, gamma: float) -> Array:
+        """Progress ``sigma_i`` of the waypoints of eq. (11), from 0 to exactly 1."""
+        P = potential_field_steps(self.P0, gamma)
+        n0 = np.linalg.norm(P[0])
+        if n0 == 0.0:
+            return np.zeros(1)
+        sigma = 1.0 - np.linalg.norm(P, axis=1) / n0
+        sigma[0], sigma[-1] = 0.0, 1.0
+        return sigma
+
+    def rotation(self, sigma: ArrayLike) -> Array:
+        """Camera rotations ``R_wc`` (..., 3, 3) on the geodesic at progress ``sigma`` (...)."""
+        w0 = self.P0[3:]
+        s = 1.0 - np.asarray(sigma, dtype=float)
+        return self.T_wc_desired.R @ exp_so3(s[..., None] * w0)
+
+    def position(self, sigma: ArrayLike) -> Array:
+        """Camera centres (..., 3) [m] on the straight line at progress ``sigma`` (...)."""
+        s = np.asarray(sigma, dtype=float)[..., None]
+        return (1.0 - s) * self.T_wc_initial.t + s * self.T_wc_desired.t
+
+    def pose(self, sigma: float) -> Pose:
+        return Pose(self.rotation(sigma), self.position(sigma))

@@ -1,0 +1,1 @@
+"""The ``vsplan`` command line, on top of the library (:mod:`vsplan`) and the simulator (:mod:`sim`)."""

@@ -1,0 +1,94 @@
+"""``vsplan``: plan and run visual servoing episodes from the command line.
+
+Every error about the input prints one line on stderr and exits with code 2 (no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+
+from vsplan.errors import VsplanError
+from vsplan.io import check_output_path, jsonable, write_json
+from vsplan.plan import plan_to_dict, summary
+from vsplan.planner import plan
+from vsplan.problem import PlanningProblem
+from vsplan.scenario import builtin_scenarios, load_scenario
+
+__all__ = ["main"]
+
+
+def _cmd_scenarios(args: argparse.Namespace) -> int:
+    for name, description in builtin_scenarios().items():
+        print(f"{name:<16} {description}")
+    return 0
+
+
+def _cmd_plan(args: argparse.Namespace) -> int:
+    out = check_output_path(args.out, "--out") if args.out else None
+    scenario = load_scenario(args.scenario)
+    result = plan(PlanningProblem.from_scenario(scenario))
+    figures = {"scenario": scenario.name, **summary(result)}
+    if out is not None:
+        write_json(out, {"scenario": scenario.name, **plan_to_dict(result)})
+        figures["out"] = str(out)
+    if args.json:
+        print(json.dumps(jsonable(figures)))
+    else:
+        _print_plan_summary(figures)
+    return 0
+
+
+def _print_plan_summary(f: dict) -> None:
+    m, length, us = f["min_margin_px"], f["path_length_m"], f["qp_solve_us"]
+    print(
+        f"scenario {f['scenario']}: {f['waypoints']} waypoints, {f['corrected']} corrected by the QP, "
+        f"{f['inserted']} inserted by the dense check"
+    )
+    print(
+        f"  min margin  straight {_num(m['straight'])} px   planned {_num(m['planned'])} px   "
+        f"(margin {f['margin_px']:g} px, planning margin {f['planning_margin_px']:g} px)"
+    )
+    print(f"  path length straight {length['straight']:.3f} m   planned {length['planned']:.3f} m")
+    if f["qp_solves"]:
+        print(
+            f"  {f['qp_solves']} QP solves, median {us['median']:.1f} us, max {us['max']:.1f} us; "
+            f"plan {f['plan_time_ms']:.1f} ms"
+        )
+    if "out" in f:
+        print(f"  plan written to {f['out']}")
+
+
+def _num(x: float | None) -> str:
+    return "-inf" if x is None else f"{x:.2f}"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="vsplan", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("scenarios", help="list the built-in scenarios")
+    p.set_defaults(func=_cmd_scenarios)
+    p = sub.add_parser("plan", help="plan the camera path of a scenario")
+    p.add_argument("scenario", metavar="SCENARIO", help="a built-in scenario name or a .toml/.json file")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.add_argument("--out", metavar="PLAN.json", help="write the plan (waypoints, camera, target) to a file")
+    p.set_defaults(func=_cmd_plan)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except VsplanError as e:
+        print(f"vsplan: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("vsplan: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
