@@ -13,6 +13,9 @@ Settings, and why (measured with proxsuite 0.8.0 against an exact active-set enu
   ``eps_duality_gap_abs = 1e-9``): without the gap test, warm-started solves return points
   up to 3e-5 m off with status ``SOLVED``. ``proxqp.dense.solve()`` cannot set the duality-gap
   or infeasibility tolerances, so a ``proxqp.dense.QP`` object is kept and reused.
+- No preconditioner (``compute_preconditioner=False``): the rows have unit norm already, and
+  ProxQP's Ruiz equilibration on top of that gave false ``PRIMAL_INFEASIBLE`` verdicts on small
+  feasible sets (0 in 5000 random instances without it).
 - The backend is ``PrimalLDLT`` (a 3x3 system; the primal-dual one is no faster here and was
   less accurate), ``mu_in = 1e-4`` passed at every ``init``/``update`` (half the iterations
   of the default 1e-1) and ``nb_iterative_refinement = 3``.
@@ -20,14 +23,16 @@ Settings, and why (measured with proxsuite 0.8.0 against an exact active-set enu
   (changing it after ``init()`` crashes the next ``solve()``); consecutive waypoints are close,
   so the previous solution is a good guess.
 - Every answer is checked against the KKT conditions (primal feasibility, dual sign,
-  stationarity, complementarity, all in metres as the rows have unit norm). An answer that fails
-  is solved again cold on a fresh object with more iterations; if that fails too, the problem is
-  tested for infeasibility (``primal_infeasibility_solving``: the closest primal-feasible point)
-  and :class:`~vsplan.errors.InfeasibleError` or :class:`~vsplan.errors.SolverError` is raised.
+  stationarity, complementarity, all in metres as the rows have unit norm). When an answer
+  fails, the problem is first tested for infeasibility independently of ProxQP's verdict
+  (:func:`closest_violation`) and :class:`~vsplan.errors.InfeasibleError` raised if so; a
+  feasible problem is solved again cold on a fresh object (default ``mu``, no early
+  infeasibility verdict), and :class:`~vsplan.errors.SolverError` raised if that fails too.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -63,28 +68,49 @@ class Projection:
 
 def kkt_residuals(t_hat: Array, rows: LinearRows, t: Array, z: Array) -> dict[str, float]:
     """The four KKT residuals [m] of ``t`` with multipliers ``z`` for ``min ||t - t_hat||^2``."""
-    r = rows.residual(t)
+    G = rows.G
+    r = G @ t - rows.h
+    grad = t - t_hat + G.T @ z
     return {
-        "primal": float(max(r.max(initial=0.0), 0.0)),
-        "dual": float(max(-z.min(initial=0.0), 0.0)),
-        "stationarity": float(np.linalg.norm(t - t_hat + rows.G.T @ z)),
-        "complementarity": float(np.abs(z @ r)),
+        "primal": max(float(r.max(initial=0.0)), 0.0),
+        "dual": max(-float(z.min(initial=0.0)), 0.0),
+        "stationarity": math.sqrt(float(grad @ grad)),
+        "complementarity": abs(float(z @ r)),
     }
 
 
-def _make_qp(n_in: int, *, warm: bool, max_iter: int) -> proxqp.dense.QP:
+@dataclass(frozen=True)
+class _Attempt:
+    """ProxQP settings of one attempt (see the module docstring)."""
+
+    warm: bool
+    mu_in: float | None
+    eps_primal_inf: float
+    max_iter: int
+
+
+#: The fast attempt (warm start, small mu) and the careful one (cold, default mu, no early
+#: infeasibility verdict).
+FAST = _Attempt(warm=True, mu_in=1e-4, eps_primal_inf=1e-14, max_iter=10_000)
+CAREFUL = _Attempt(warm=False, mu_in=None, eps_primal_inf=1e-20, max_iter=20_000)
+
+
+def _make_qp(n_in: int, attempt: _Attempt) -> proxqp.dense.QP:
     qp = proxqp.dense.QP(
         3, 0, n_in, False, proxqp.dense.HessianType.Dense, proxqp.dense.DenseBackend.PrimalLDLT
     )
     s = qp.settings
     s.eps_abs, s.eps_rel = 1e-9, 0.0
-    s.eps_primal_inf = s.eps_dual_inf = 1e-14
+    s.eps_primal_inf, s.eps_dual_inf = attempt.eps_primal_inf, 1e-14
     s.check_duality_gap = True
     s.eps_duality_gap_abs, s.eps_duality_gap_rel = 1e-9, 0.0
     s.nb_iterative_refinement = 3
-    s.max_iter = max_iter
+    s.max_iter = attempt.max_iter
+    # Must be set before init(): changing it afterwards crashes the next solve().
     s.initial_guess = (
-        proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT if warm else proxqp.InitialGuess.NO_INITIAL_GUESS
+        proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        if attempt.warm
+        else proxqp.InitialGuess.NO_INITIAL_GUESS
     )
     return qp
 
@@ -95,8 +121,6 @@ class ProjectionQP:
     One object serves a sequence of problems with the same number of rows (the waypoints of a
     plan); a change in the number of rows starts a new ProxQP object.
     """
-
-    MU_IN = 1e-4
 
     def __init__(self) -> None:
         self._qp: proxqp.dense.QP | None = None
@@ -113,33 +137,25 @@ class ProjectionQP:
         warm = self._qp is not None and self._qp.model.n_in == n_in
         start = time.perf_counter()
         if warm:
-            self._qp.update(g=-t_hat, C=G, u=h, mu_in=self.MU_IN)
+            self._qp.update(g=-t_hat, C=G, u=h, mu_in=FAST.mu_in)
         else:
-            self._qp = _make_qp(n_in, warm=True, max_iter=10_000)
-            self._qp.init(np.eye(3), -t_hat, None, None, G, np.full(n_in, _NO_LOWER), h, mu_in=self.MU_IN)
+            self._qp = self._init(_make_qp(n_in, FAST), t_hat, G, h, FAST)
         self._qp.solve()
-        solve_us = (time.perf_counter() - start) * 1e6
-        answer = self._verified(self._qp, t_hat, rows, solve_us, warm=warm, retried=False)
+        answer = self._verified(self._qp, t_hat, rows, start, warm=warm, retried=False)
         if answer is not None:
             return answer
-        # A wrong or failed answer: solve cold on a fresh object, with the default mu and more
-        # iterations, and drop the warm start (its state may be what went wrong).
+        # A verdict of infeasibility is checked independently (ProxQP's can be false); any other
+        # failure, or a false verdict, is solved again cold on a fresh object, dropping the warm
+        # start (its state may be what went wrong).
         self._qp = None
+        if (error := self._infeasible(rows)) is not None:
+            raise error
         start = time.perf_counter()
-        qp = _make_qp(n_in, warm=False, max_iter=200_000)
-        qp.init(np.eye(3), -t_hat, None, None, G, np.full(n_in, _NO_LOWER), h)
+        qp = self._init(_make_qp(n_in, CAREFUL), t_hat, G, h, CAREFUL)
         qp.solve()
-        solve_us = (time.perf_counter() - start) * 1e6
-        answer = self._verified(qp, t_hat, rows, solve_us, warm=False, retried=True)
+        answer = self._verified(qp, t_hat, rows, start, warm=False, retried=True)
         if answer is not None:
             return answer
-        violation = closest_violation(rows)
-        if violation > KKT_TOL:
-            raise InfeasibleError(
-                f"no position satisfies the constraints (least violation {violation:.3g} m)",
-                waypoint=None,
-                groups=(),
-            )
         raise SolverError(
             f"ProxQP returned {qp.results.info.status.name} after {qp.results.info.iter} "
             f"iterations on a feasible problem ({n_in} rows); KKT residuals "
@@ -147,49 +163,58 @@ class ProjectionQP:
         )
 
     @staticmethod
+    def _infeasible(rows: LinearRows) -> InfeasibleError | None:
+        violation = closest_violation(rows)
+        if violation <= KKT_TOL:
+            return None
+        return InfeasibleError(
+            f"no position satisfies the constraints (least violation {violation:.3g} m)",
+            waypoint=None,
+            groups=(),
+        )
+
+    @staticmethod
+    def _init(qp: proxqp.dense.QP, t_hat: Array, G: Array, h: Array, attempt: _Attempt) -> proxqp.dense.QP:
+        qp.init(
+            np.eye(3), -t_hat, None, None, G, np.full(len(h), _NO_LOWER), h,
+            compute_preconditioner=False, mu_in=attempt.mu_in,
+        )  # fmt: skip
+        return qp
+
+    @staticmethod
     def _verified(
-        qp: proxqp.dense.QP,
-        t_hat: Array,
-        rows: LinearRows,
-        solve_us: float,
-        *,
-        warm: bool,
-        retried: bool,
+        qp: proxqp.dense.QP, t_hat: Array, rows: LinearRows, start: float, *, warm: bool, retried: bool
     ) -> Projection | None:
+        """The answer if ProxQP solved and the KKT conditions hold, else ``None``."""
+        solve_us = (time.perf_counter() - start) * 1e6
         if qp.results.info.status != _SOLVED:
             return None
         t, z = qp.results.x.copy(), qp.results.z.copy()
         res = kkt_residuals(t_hat, rows, t, z)
-        if (
-            max(res["primal"], res["dual"], res["stationarity"]) > KKT_TOL
-            or res["complementarity"] > 0.1 * KKT_TOL
-        ):
+        if max(res["primal"], res["dual"], res["stationarity"]) > KKT_TOL or res[
+            "complementarity"
+        ] > KKT_TOL * max(1.0, float(np.abs(z).sum())):
             return None
         return Projection(t, z, int(qp.results.info.iter), solve_us, warm, retried)
 
 
 def closest_violation(rows: LinearRows) -> float:
-    """Least achievable ``max(G t - h)`` [m], > 0 when ``G t <= h`` has no solution.
+    """``max(G t - h)`` [m] at the point that least violates the rows; > 0 iff infeasible.
 
-    Solved as a small LP, ``min s  s.t.  G t - s <= h``, with ProxQP (a tiny regularization
-    keeps it a strictly convex QP; the bound ``s >= -1`` keeps it bounded).
+    ProxQP's ``primal_infeasibility_solving`` mode returns, for an infeasible problem, the
+    solution of the closest feasible one (the point minimizing ``||(G t - h)_+||^2``), and the
+    ordinary solution otherwise; either way a point with no violation exists iff ``G t <= h``
+    has a solution.
     """
-    G, h = np.asarray(rows.G, float), np.asarray(rows.h, float)
-    n_in = len(h)
-    C = np.vstack([np.hstack([G, -np.ones((n_in, 1))]), [[0.0, 0.0, 0.0, -1.0]]])
-    u = np.concatenate([h, [1.0]])
-    qp = proxqp.dense.QP(4, 0, n_in + 1)
-    qp.settings.eps_abs, qp.settings.eps_rel = 1e-10, 0.0
-    qp.settings.max_iter = 200_000
+    G, h = np.ascontiguousarray(rows.G, dtype=float), np.ascontiguousarray(rows.h, dtype=float)
+    qp = proxqp.dense.QP(3, 0, len(h))
+    s = qp.settings
+    s.eps_abs, s.eps_rel = 1e-9, 0.0
+    s.eps_primal_inf = 1e-12
+    s.primal_infeasibility_solving = True
+    s.max_iter = 20_000
     qp.init(
-        1e-9 * np.eye(4),
-        np.array([0.0, 0.0, 0.0, 1.0]),
-        None,
-        None,
-        C,
-        np.full(n_in + 1, _NO_LOWER),
-        u,
+        np.eye(3), np.zeros(3), None, None, G, np.full(len(h), _NO_LOWER), h, compute_preconditioner=False
     )
     qp.solve()
-    t = qp.results.x[:3]
-    return float(rows.residual(t).max())
+    return float(rows.residual(qp.results.x).max())

@@ -16,6 +16,7 @@ path has ``ceil(||P_0|| / gamma) + 1`` waypoints counting both ends.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,8 +37,8 @@ def potential_field_steps(P0: ArrayLike, gamma: float) -> Array:
         raise InputError("planner.step", gamma, "a positive step gamma")
     P = np.asarray(P0, dtype=float)
     out = [P]
-    while (n := np.linalg.norm(P)) > 0.0:
-        P = np.zeros(6) if n <= gamma else P - gamma * P / n
+    while (n := math.sqrt(float(P @ P))) > 0.0:
+        P = np.zeros(6) if n <= gamma else P - (gamma / n) * P
         out.append(P)
     return np.array(out)
 

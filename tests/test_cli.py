@@ -1,0 +1,122 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from vsplan.poses import Pose
+from vsplan.scenario import load_scenario
+from vsplan_cli.main import main
+
+
+def run(*args):
+    """The command line in a fresh interpreter, as a user runs it."""
+    return subprocess.run([sys.executable, "-m", "vsplan_cli.main", *args], capture_output=True, text=True)
+
+
+def test_scenarios_lists_builtins(capsys):
+    assert main(["scenarios"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert any(line.startswith("paper ") for line in lines)
+    assert all(len(line.split(None, 1)) == 2 for line in lines)  # a name and a description each
+
+
+def test_plan_json_prints_exactly_one_object(capsys):
+    assert main(["plan", "paper", "--json"]) == 0
+    out = capsys.readouterr().out
+    figures = json.loads(out)
+    assert out.count("\n") == 1
+    assert figures["waypoints"] > 100 and 0 < figures["corrected"] < figures["waypoints"]
+    assert figures["min_margin_px"]["straight"] < 20.0 <= figures["min_margin_px"]["planned"]
+    assert figures["path_length_m"]["planned"] > figures["path_length_m"]["straight"] > 2.0
+    assert (
+        figures["qp_solve_us"]["median"] > 0
+        and figures["qp_solve_us"]["max"] >= figures["qp_solve_us"]["median"]
+    )
+    assert figures["plan_time_ms"] > 0
+
+
+def test_plan_out_writes_the_plan_file(tmp_path, capsys):
+    out = tmp_path / "plan.json"
+    assert main(["plan", "paper", "--out", str(out)]) == 0
+    assert "plan written to" in capsys.readouterr().out
+    plan = json.loads(out.read_text())
+    assert plan["camera"] == {
+        "width": 512,
+        "height": 512,
+        "fx": 1000.0,
+        "fy": 1000.0,
+        "cx": 256.0,
+        "cy": 256.0,
+        "skew": 0.0,
+    }
+    assert len(plan["target_points_world"]) == 4
+    assert plan["margin_px"] == 20.0 and plan["planning_margin_px"] == 22.0 and plan["depth_min_m"] == 0.05
+    w = plan["waypoints"]
+    assert [x["index"] for x in w] == list(range(len(w)))
+    assert w[0]["planned"] == w[0]["straight"] and not w[0]["corrected"]
+    assert w[-1]["planned"]["position"] == pytest.approx([-2.1521, -2.0901, 0.0], abs=1e-12)
+    corrected = [x for x in w if x["corrected"]]
+    assert corrected and all(x["planned"]["position"] != x["straight"]["position"] for x in corrected)
+    assert not list(tmp_path.glob(".*tmp"))  # no temporary file left behind
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (
+            ["plan", "nope"],
+            "vsplan: error: SCENARIO = 'nope': expected a scenario file or a built-in scenario name",
+        ),
+        (
+            ["plan", "paper", "--out", "/nonexistent/dir/plan.json"],
+            "vsplan: error: --out = '/nonexistent/dir/plan.json': expected a file in an existing directory",
+        ),
+    ],
+)
+def test_errors_print_one_line_and_exit_2(args, message):
+    result = run(*args)
+    assert result.returncode == 2
+    assert result.stderr.strip().startswith(message)
+    assert result.stderr.count("\n") == 1 and "Traceback" not in result.stderr
+    assert result.stdout == ""
+
+
+def test_invalid_scenario_file_exits_2_naming_file_and_field(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text("[camera]\nwidth = 512\nheight = 512\nfx = -3.0\nfy = 1.0\ncx = 1.0\ncy = 1.0\n")
+    result = run("plan", str(path))
+    assert result.returncode == 2
+    assert (
+        result.stderr == f"vsplan: error: {path}: camera.fx = -3.0: expected a positive focal length [px]\n"
+    )
+
+
+def test_infeasible_plan_exits_2(tmp_path):
+    # The paper's scene turned so that the straight path runs along +x, with a thin box around
+    # that line: feasible at both ends, not where the detour is needed (as in test_planner).
+    s = load_scenario("paper")
+    d = s.T_wc_desired.t - s.T_wc_initial.t
+    x = d / np.linalg.norm(d)
+    y = np.cross([0.0, 0.0, 1.0], x)
+    y /= np.linalg.norm(y)
+    R = np.vstack([x, y, np.cross(x, y)])
+    turn = Pose(R, -R @ s.T_wc_initial.t)
+    data = {
+        "camera": s.camera.to_dict(),
+        "target": {"points": turn.transform(s.target_points_world).tolist(), "position": [0.0, 0.0, 0.0]},
+        "initial": (turn @ s.T_wc_initial).to_dict(),
+        "desired": (turn @ s.T_wc_desired).to_dict(),
+        "constraints": {
+            "workspace_min": [-0.01] * 3,
+            "workspace_max": [float(np.linalg.norm(d)) + 0.01, 0.01, 0.01],
+        },
+    }
+    path = tmp_path / "boxed.json"
+    path.write_text(json.dumps(data))
+    result = run("plan", str(path), "--json")
+    assert result.returncode == 2
+    assert result.stderr.startswith("vsplan: error: no feasible camera position at waypoint ")
+    assert "the visibility and workspace constraints cannot hold together" in result.stderr
+    assert result.stderr.count("\n") == 1 and result.stdout == ""

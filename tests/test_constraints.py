@@ -1,0 +1,80 @@
+import numpy as np
+import pytest
+from reference import random_rotation
+
+from vsplan.camera import Camera
+from vsplan.constraints import DepthConstraint, VisibilityConstraint, WorkspaceConstraint, stack_rows
+from vsplan.poses import Pose
+
+CAM = Camera(width=512, height=400, fx=900.0, fy=950.0, cx=250.0, cy=210.0, skew=2.0)
+M_U, M_V = 20.0, 15.0
+
+
+def _scene(rng):
+    R = random_rotation(rng)
+    points = rng.uniform(-0.3, 0.3, size=(4, 3))
+    t = points.mean(axis=0) - R[:, 2] * rng.uniform(0.5, 3.0) + rng.normal(size=3) * 0.3
+    return R, points, t
+
+
+def test_visibility_rows_hold_exactly_when_the_margins_hold():
+    rng = np.random.default_rng(0)
+    agree = 0
+    for _ in range(500):
+        R, points, t = _scene(rng)
+        c = VisibilityConstraint(CAM, points, M_U, M_V)
+        r = c.rows(R).residual(t).reshape(4, len(points))  # border-major
+        uv, Z = CAM.project(points, Pose(R, t))
+        if np.any(Z <= 0):
+            continue
+        slack = np.stack(
+            [uv[:, 0] - M_U, CAM.width - M_U - uv[:, 0], uv[:, 1] - M_V, CAM.height - M_V - uv[:, 1]]
+        )
+        # each row is satisfied iff the pixel is on the right side of its border line
+        assert np.array_equal(r <= 0, slack >= 0) or np.min(np.abs(slack)) < 1e-9
+        agree += 1
+    assert agree > 300
+
+
+def test_visibility_row_is_zero_on_the_margin_line():
+    # place a point exactly where u = M_U and check the residual of its row vanishes
+    R, t = np.eye(3), np.zeros(3)
+    xy = CAM.xy_from_uv(np.array([M_U, 100.0]))
+    point = np.array([xy[0] * 2.0, xy[1] * 2.0, 2.0])
+    rows = VisibilityConstraint(CAM, point[None], M_U, M_V).rows(R)
+    assert rows.residual(t)[0] == pytest.approx(0.0, abs=1e-15)
+    # rows have unit norm: moving the camera by d along the row normal changes the residual by d
+    np.testing.assert_allclose(np.linalg.norm(rows.G, axis=1), 1.0)
+    assert rows.residual(t + 1e-3 * rows.G[0])[0] == pytest.approx(1e-3, rel=1e-12)
+
+
+def test_depth_rows():
+    rng = np.random.default_rng(1)
+    R, points, t = _scene(rng)
+    rows = DepthConstraint(points, 0.1).rows(R)
+    _, Z = CAM.project(points, Pose(R, t))
+    np.testing.assert_allclose(rows.residual(t), 0.1 - Z, atol=1e-14)
+
+
+def test_workspace_rows():
+    rows = WorkspaceConstraint(np.array([-1.0, -2.0, 0.0]), np.array([1.0, 2.0, 3.0])).rows(np.eye(3))
+    assert rows.residual([0.0, 0.0, 1.0]).max() < 0
+    assert rows.residual([0.0, 2.5, 1.0]).max() == pytest.approx(0.5)
+    assert rows.residual([0.0, 0.0, -0.25]).max() == pytest.approx(0.25)
+
+
+def test_rows_are_batched_over_rotations():
+    rng = np.random.default_rng(2)
+    R = np.stack([random_rotation(rng) for _ in range(7)])
+    points = rng.normal(size=(5, 3))
+    cs = [
+        VisibilityConstraint(CAM, points, M_U, M_V),
+        DepthConstraint(points, 0.05),
+        WorkspaceConstraint(-np.ones(3), np.ones(3)),
+    ]
+    batch = stack_rows(cs, R)
+    assert batch.G.shape == (7, 4 * 5 + 5 + 6, 3)
+    for k in range(7):
+        single = stack_rows(cs, R[k])
+        np.testing.assert_allclose(batch.G[k], single.G, atol=1e-15)
+        np.testing.assert_allclose(batch.h[k], single.h, atol=1e-15)

@@ -1,0 +1,46 @@
+"""Project structure: the layer order, and the README's commands are the ones CI runs."""
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_library_imports_without_mujoco_or_the_simulator():
+    code = (
+        "import sys\n"
+        "class Block:\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name.split('.')[0] in ('mujoco', 'sim', 'vsplan_cli', 'cv2', 'imageio'):\n"
+        "            raise ImportError('blocked ' + name)\n"
+        "sys.meta_path.insert(0, Block())\n"
+        "import vsplan, vsplan.planner, vsplan.plan, vsplan.qp, vsplan.scenario, vsplan.io\n"
+        "vsplan.plan(vsplan.PlanningProblem.from_scenario(vsplan.load_scenario('paper')))\n"
+        "print('ok')\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "ok"
+
+
+def test_lower_layers_never_import_higher_ones():
+    for path in (ROOT / "vsplan").rglob("*.py"):
+        text = path.read_text()
+        assert not re.search(r"^\s*(from|import)\s+(sim|vsplan_cli|mujoco)\b", text, re.M), path
+    for path in (ROOT / "sim").rglob("*.py"):
+        assert not re.search(r"^\s*(from|import)\s+vsplan_cli\b", path.read_text(), re.M), path
+
+
+def test_ci_runs_the_readme_test_command():
+    readme = (ROOT / "README.md").read_text()
+    blocks = re.findall(
+        r"```bash\n(.*?)\n```", readme.split("## Quickstart", 1)[1].split("\n## ", 1)[0], re.S
+    )
+    assert len(blocks) == 2, "the Quickstart has exactly two one-line commands"
+    assert all("\n" not in b for b in blocks)
+    test_command = blocks[1]
+    assert 'pip install -e ".[test]"' in test_command and "pytest" in test_command
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert test_command in ci.splitlines()
