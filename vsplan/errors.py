@@ -7,13 +7,15 @@ Every error the library raises on purpose derives from :class:`VsplanError`, so 
   The message names the field, the value received and what was expected.
 - :class:`InfeasibleError`: no camera position satisfies the constraints at a waypoint.
 - :class:`SolverError`: the QP solver failed on a problem that is not infeasible.
+- :class:`SensingError`: features could not be measured in an image (a marker not detected,
+  pose estimation failed).
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["InfeasibleError", "InputError", "SolverError", "VsplanError"]
+__all__ = ["InfeasibleError", "InputError", "SensingError", "SolverError", "VsplanError"]
 
 
 class VsplanError(Exception):
@@ -76,6 +78,10 @@ class InfeasibleError(VsplanError):
 
 class SolverError(VsplanError):
     """The QP solver did not return a verified solution of a feasible problem."""
+
+
+class SensingError(VsplanError):
+    """Features could not be measured: a marker not detected, or pose estimation failed."""
 
 
 def _short(value: Any, limit: int = 80) -> str:

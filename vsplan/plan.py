@@ -10,6 +10,7 @@ interpolation serves the dense visibility check, the figures below and the close
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -51,13 +52,21 @@ class Plan:
     qp_solve_us: tuple[float, ...]
     plan_time_ms: float
 
-    @property
+    @cached_property
     def sigmas(self) -> Array:
+        """Progress (M,) of the waypoints."""
         return np.array([w.sigma for w in self.waypoints])
+
+    @cached_property
+    def _positions(self) -> tuple[Array, Array]:
+        return (
+            np.array([w.straight.t for w in self.waypoints]),
+            np.array([w.planned.t for w in self.waypoints]),
+        )
 
     def positions(self, planned: bool = True) -> Array:
         """Camera centres (M, 3) [m] of the planned (or straight) waypoints."""
-        return np.array([(w.planned if planned else w.straight).t for w in self.waypoints])
+        return self._positions[planned]
 
     def poses(self, sigma: ArrayLike, planned: bool = True) -> tuple[Array, Array]:
         """Camera rotations (..., 3, 3) and centres (..., 3) on the path at progress ``sigma``."""

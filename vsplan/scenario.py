@@ -11,6 +11,8 @@ in radians, pixels in px; poses are given in the world frame. Schema (optional k
     [desired]                      # camera pose: position; exactly one orientation form
     [constraints]                  # all optional, see ConstraintSettings
     [planner]                      # step (optional): gamma of eq. (11)
+    [servo]                        # optional, see ServoSettings
+    [sensor]                       # optional, see SensorSettings
 
 An orientation is exactly one of ``rotvec`` (u*theta), ``rpy`` (R = Rz(yaw) Ry(pitch)
 Rx(roll)), ``quat_wxyz`` or, for cameras, ``look_at`` (a world point on the optical axis) with an
@@ -27,7 +29,7 @@ import json
 import math
 import tomllib
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -43,6 +45,8 @@ from vsplan.rotations import exp_so3, from_quat_wxyz, from_rpy, look_at
 __all__ = [
     "ConstraintSettings",
     "Scenario",
+    "SensorSettings",
+    "ServoSettings",
     "builtin_scenarios",
     "load_scenario",
     "scenario_from_dict",
@@ -90,6 +94,49 @@ class ConstraintSettings:
         return min(self.planning_margin_u_px, self.planning_margin_v_px)
 
 
+INTERACTION_TYPES = ("current", "desired", "mean")
+
+
+@dataclass(frozen=True)
+class ServoSettings:
+    """The ``[servo]`` table: the closed loop (see :mod:`vsplan.servo`).
+
+    Attributes:
+        gain: ``lambda_`` of the control law [1/s].
+        dt: control period and simulation time step [s].
+        max_steps: step budget of an episode; ``None``: the trajectory's duration plus 15 s.
+        convergence_px: the episode has converged when, after the trajectory's end, every
+            feature is within this distance of its final desired position [px].
+        interaction: the interaction matrix: at the ``current`` features (depth from the pose
+            estimate), at the ``desired`` ones (depth from the plan), or their ``mean``.
+        max_linear_speed, max_angular_speed: saturation of the twist [m/s], [rad/s]; the
+            whole twist is scaled down, keeping its direction.
+        waypoint_period_s: time between two waypoints of eq. (11) [s]: the trajectory lasts
+            ``(||P_0|| / gamma) * waypoint_period_s`` (see :mod:`vsplan.servo.trajectory`).
+    """
+
+    gain: float = 4.0
+    dt: float = 0.01
+    max_steps: int | None = None
+    convergence_px: float = 0.2
+    interaction: str = "mean"
+    max_linear_speed: float = 0.5
+    max_angular_speed: float = 1.0
+    waypoint_period_s: float = 0.04
+
+
+@dataclass(frozen=True)
+class SensorSettings:
+    """The ``[sensor]`` table: how features are measured.
+
+    Attributes:
+        marker_radius_m: radius of the sphere drawn at each target point [m]; ``None``: 2 % of
+            the target's size (its largest distance between two points).
+    """
+
+    marker_radius_m: float | None = None
+
+
 @dataclass(frozen=True, eq=False)
 class Scenario:
     """A parsed, validated scenario (see the module docstring)."""
@@ -104,11 +151,21 @@ class Scenario:
     constraints: ConstraintSettings
     step: float  # gamma of eq. (11)
     source: str  # the file, or "builtin:NAME"
+    servo: ServoSettings = ServoSettings()
+    sensor: SensorSettings = SensorSettings()
 
     @property
     def target_points_world(self) -> Array:
         """Target points in the world (N, 3) [m]."""
         return self.T_wo.transform(self.target_points)
+
+    @property
+    def marker_radius_m(self) -> float:
+        """Radius of the marker spheres [m] (the sensor setting, or 2 % of the target size)."""
+        if self.sensor.marker_radius_m is not None:
+            return self.sensor.marker_radius_m
+        d = self.target_points[:, None, :] - self.target_points[None, :, :]
+        return 0.02 * float(np.linalg.norm(d, axis=-1).max())
 
 
 # --------------------------------------------------------------------------- field readers
@@ -356,6 +413,42 @@ def _constraints(table: _Table | None, camera: Camera) -> ConstraintSettings:
     return ConstraintSettings(m_u, m_v, p_u, p_v, depth_min, lower, upper)
 
 
+def _positive(table: _Table, key: str, default: float, unit: str) -> float:
+    return table.number(key, default, check=lambda x: x > 0.0, expected=f"a positive number [{unit}]")
+
+
+def _servo(table: _Table | None) -> ServoSettings:
+    if table is None:
+        return ServoSettings()
+    d = ServoSettings()
+    max_steps = None
+    if table.has("max_steps"):
+        max_steps = table.integer("max_steps", expected="an integer number of steps >= 1")
+    interaction = table.string("interaction", d.interaction)
+    if interaction not in INTERACTION_TYPES:
+        raise InputError(table.field("interaction"), interaction, f"one of {', '.join(INTERACTION_TYPES)}")
+    out = ServoSettings(
+        gain=_positive(table, "gain", d.gain, "1/s"),
+        dt=_positive(table, "dt", d.dt, "s"),
+        max_steps=max_steps,
+        convergence_px=_positive(table, "convergence_px", d.convergence_px, "px"),
+        interaction=interaction,
+        max_linear_speed=_positive(table, "max_linear_speed", d.max_linear_speed, "m/s"),
+        max_angular_speed=_positive(table, "max_angular_speed", d.max_angular_speed, "rad/s"),
+        waypoint_period_s=_positive(table, "waypoint_period_s", d.waypoint_period_s, "s"),
+    )
+    table.finish(tuple(f.name for f in fields(ServoSettings)))
+    return out
+
+
+def _sensor(table: _Table | None) -> SensorSettings:
+    if table is None:
+        return SensorSettings()
+    radius = _positive(table, "marker_radius_m", None, "m") if table.has("marker_radius_m") else None
+    table.finish(tuple(f.name for f in fields(SensorSettings)))
+    return SensorSettings(marker_radius_m=radius)
+
+
 def _check_views(s: Scenario) -> None:
     """Initial and desired views: every point in front, inside the margin; cameras in the box."""
     c = s.constraints
@@ -422,6 +515,8 @@ def scenario_from_dict(data: Any, *, name: str, source: str) -> Scenario:
         planner = top.subtable("planner", required=False) or _Table({}, "planner")
         step = planner.number("step", DEFAULT_STEP, check=lambda x: x > 0.0, expected="a positive step gamma")
         planner.finish(("step",))
+        servo = _servo(top.subtable("servo", required=False))
+        sensor = _sensor(top.subtable("sensor", required=False))
         scenario = Scenario(
             name=top.string("name", name),
             description=top.string("description", ""),
@@ -433,6 +528,8 @@ def scenario_from_dict(data: Any, *, name: str, source: str) -> Scenario:
             constraints=constraints,
             step=step,
             source=source,
+            servo=servo,
+            sensor=sensor,
         )
         top.finish(TOP_LEVEL_KEYS)
         _check_views(scenario)

@@ -1,0 +1,1 @@
+"""MJCF files of the simulated scenes (package data, found with importlib.resources)."""

@@ -1,0 +1,146 @@
+"""Detection of the target's markers in a rendered image, with OpenCV.
+
+Each target point carries a sphere of its own hue (:func:`sim.scene.marker_colors`). A pixel
+belongs to marker k when it is saturated (HSV saturation >= 128 of 255, value >= 48) and its
+hue is nearest to marker k's (within half the spacing of the hues, at most 40 degrees). Each connected blob (8-connectivity, at least
+``min_area_px`` pixels) is assigned the marker most of its pixels belong to. A marker is reported
+missing, never guessed, when it has no blob (out of view, hidden), more than one (partly
+occluded), shares its blob with another marker (merged), or its blob touches the image border
+(clipped). Its position is the centroid of its blob, sub-pixel, in OpenCV's pixel convention
+(the centre of pixel (row i, column j) at (j, i)).
+
+The centroid of a sphere's image is the centre of an ellipse, which is not the projection of
+the sphere's centre: with the centre at ``(X, Y, Z)`` in the camera and radius ``r``, the
+ellipse's centre is at ``(X, Y) Z / (Z^2 - r^2)`` in normalized coordinates
+(:func:`sphere_image_centre`); :func:`sphere_centre_uv` undoes it given the depth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from vsplan.camera import Camera
+
+__all__ = ["Detection", "MarkerDetector", "sphere_centre_uv", "sphere_image_centre"]
+
+Array = NDArray[np.float64]
+
+MIN_SATURATION = 128
+MIN_VALUE = 48
+
+
+@dataclass(frozen=True, eq=False)
+class Detection:
+    """Detected markers: ``uv`` (N, 2) [px] (NaN where missing), ``area_px`` (N,), and for each
+    missing marker the reason (``None`` for a found one)."""
+
+    uv: Array
+    area_px: Array
+    missing: tuple[str | None, ...]
+
+    @property
+    def found(self) -> NDArray[np.bool_]:
+        return np.array([m is None for m in self.missing])
+
+    @property
+    def all_found(self) -> bool:
+        return all(m is None for m in self.missing)
+
+
+class MarkerDetector:
+    """Detects markers of the colours ``marker_rgb`` (N, 3) uint8 in RGB images."""
+
+    def __init__(self, marker_rgb: ArrayLike, min_area_px: int = 4) -> None:
+        rgb = np.asarray(marker_rgb, dtype=np.uint8).reshape(1, -1, 3)
+        hues = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)[0, :, 0].astype(int)  # 0..179
+        self.n = len(hues)
+        spacing = 180.0 / self.n
+        lut = np.zeros(256, dtype=np.int64)  # hue -> marker index + 1, 0 = none
+        for h in range(180):
+            d = np.abs(h - hues)
+            d = np.minimum(d, 180 - d)
+            k = int(np.argmin(d))
+            if d[k] < min(0.5 * spacing, 20.0):
+                lut[h] = k + 1
+        self._lut = lut
+        self.min_area_px = min_area_px
+
+    def _marker_pixels(self, image: NDArray[np.uint8]) -> tuple[NDArray[np.uint8], Array, Array]:
+        """The mask of saturated pixels (H, W), and their coordinates (M, 2) [x, y] and labels
+        (M,) (marker index + 1, 0 for a hue that is no marker's)."""
+        r, g, b = cv2.split(image)
+        chroma = cv2.subtract(cv2.max(cv2.max(r, g), b), cv2.min(cv2.min(r, g), b))
+        value = cv2.max(cv2.max(r, g), b)
+        mask = ((chroma >= MIN_SATURATION // 2) & (value >= MIN_VALUE)).view(np.uint8)
+        xy = cv2.findNonZero(mask)
+        if xy is None:
+            return mask, np.zeros((0, 2), dtype=np.int64), np.zeros(0, dtype=np.int64)
+        xy = xy.reshape(-1, 2)
+        rgb = np.ascontiguousarray(image[xy[:, 1], xy[:, 0]]).reshape(-1, 1, 3)
+        hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV).reshape(-1, 3)
+        saturated = hsv[:, 1] >= MIN_SATURATION
+        return mask, xy, np.where(saturated, self._lut[hsv[:, 0]], 0)
+
+    def detect(self, image: NDArray[np.uint8]) -> Detection:
+        """Find every marker in ``image`` (H, W, 3) uint8 RGB."""
+        height, width = image.shape[:2]
+        mask, xy, label = self._marker_pixels(image)
+        count, cc = cv2.connectedComponents(mask, connectivity=8)
+        comp = cc[xy[:, 1], xy[:, 0]]
+        area = np.bincount(comp, minlength=count)
+        votes = np.bincount(comp * (self.n + 1) + label, minlength=count * (self.n + 1)).reshape(count, -1)[
+            :, 1:
+        ]
+        sum_x = np.bincount(comp, weights=xy[:, 0], minlength=count)
+        sum_y = np.bincount(comp, weights=xy[:, 1], minlength=count)
+        on_border = (xy[:, 0] == 0) | (xy[:, 1] == 0) | (xy[:, 0] == width - 1) | (xy[:, 1] == height - 1)
+        touches = np.bincount(comp[on_border], minlength=count) > 0
+
+        blobs: dict[int, list[int]] = {}
+        merged: dict[int, set[int]] = {}
+        for c in np.flatnonzero((area >= self.min_area_px) & (votes.sum(axis=1) > 0)):
+            k = int(np.argmax(votes[c]))
+            blobs.setdefault(k, []).append(int(c))
+            for j in np.flatnonzero(votes[c]):
+                if j != k:
+                    merged.setdefault(k, set()).add(int(j))
+                    merged.setdefault(int(j), set()).add(k)
+        uv = np.full((self.n, 2), np.nan)
+        area_px = np.zeros(self.n)
+        missing: list[str | None] = []
+        for k in range(self.n):
+            comps = blobs.get(k, [])
+            reason = None
+            if not comps:
+                reason = "not found"
+            elif k in merged:
+                reason = f"merged with point {min(merged[k])}"
+            elif len(comps) > 1:
+                reason = f"split into {len(comps)} blobs (partly occluded)"
+            elif touches[comps[0]]:
+                reason = "clipped by the image border"
+            else:
+                c = comps[0]
+                uv[k] = sum_x[c] / area[c], sum_y[c] / area[c]
+                area_px[k] = area[c]
+            missing.append(reason)
+        return Detection(uv, area_px, tuple(missing))
+
+
+def sphere_image_centre(camera: Camera, X_c: ArrayLike, radius: float) -> Array:
+    """Pixel (N, 2) of the centre of the image (an ellipse) of spheres centred at ``X_c`` (N, 3)
+    [m, camera frame] of radius ``radius`` [m]."""
+    X_c = np.asarray(X_c, dtype=float)
+    Z = X_c[:, 2:3]
+    return camera.uv_from_xy(X_c[:, :2] * Z / (Z * Z - radius * radius))
+
+
+def sphere_centre_uv(camera: Camera, uv: ArrayLike, Z: ArrayLike, radius: float) -> Array:
+    """The projection of the sphere centres (N, 2) [px] from their image centres ``uv`` and depths
+    ``Z`` (N,) [m]: the inverse of :func:`sphere_image_centre`."""
+    Z = np.asarray(Z, dtype=float)[:, None]
+    return camera.uv_from_xy(camera.xy_from_uv(uv) * (1.0 - (radius / Z) ** 2))

@@ -1,0 +1,171 @@
+"""The MuJoCo scene of a scenario, built from ``models/scene.xml`` with ``MjSpec``.
+
+Frames: MuJoCo's camera looks along its -z with y up; vsplan's (OpenCV's) looks along +z with y
+down. The two differ by ``FLIP = diag(1, -1, -1)``: ``R_w,mujoco = R_wc @ FLIP``.
+
+Intrinsics: the eye camera uses ``focalpixel = (fx, fy)``, ``sensorsize`` and ``resolution =
+(W, H)`` (``focalpixel`` needs both, and the resolution must equal the render size), and
+``principalpixel = -(cx + 0.5 - W/2, cy + 0.5 - H/2)``: MuJoCo counts the principal offset from
+the image centre with the opposite sign to OpenCV's, and its pixel centres sit at half-integer
+coordinates where OpenCV's sit at integers (``tests/test_render.py`` checks this to 0.1 px).
+The offscreen buffer (default 640x480) is set to the image size. MuJoCo cannot render a skewed
+pixel grid, so a scenario with ``skew != 0`` is refused.
+"""
+
+from __future__ import annotations
+
+import colorsys
+from dataclasses import dataclass
+from importlib import resources
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from vsplan.camera import Camera
+from vsplan.errors import InputError
+from vsplan.poses import Pose
+from vsplan.rotations import look_at, to_quat_wxyz
+from vsplan.scenario import Scenario
+
+__all__ = ["FLIP", "Scene", "build_scene", "marker_colors"]
+
+Array = NDArray[np.float64]
+
+FLIP = np.diag([1.0, -1.0, -1.0])
+EYE, OUTSIDE, RIG = "eye", "outside", "camera_rig"
+#: Geom group of the camera rig's own geometry, hidden from the eye.
+RIG_GROUP = 3
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    """A compiled scene and what the simulator needs to know about it."""
+
+    model: mujoco.MjModel
+    camera: Camera
+    points_o: Array  # (N, 3) [m] target model, object frame
+    T_wo: Pose
+    marker_radius: float  # [m]
+    marker_rgb: NDArray[np.uint8]  # (N, 3), the colour of each point's marker
+    outside_T_wc: Pose  # pose of the outside camera (OpenCV convention)
+    outside_camera: Camera  # its intrinsics, for drawing into its image
+
+    @property
+    def points_w(self) -> Array:
+        return self.T_wo.transform(self.points_o)
+
+
+def marker_colors(n: int) -> NDArray[np.uint8]:
+    """``n`` fully saturated colours of evenly spaced hues (red first), (n, 3) uint8."""
+    rgb = [colorsys.hsv_to_rgb(k / n, 1.0, 1.0) for k in range(n)]
+    return np.round(np.array(rgb) * 255.0).astype(np.uint8)
+
+
+def _mujoco_quat(R_wc: Array) -> Array:
+    return to_quat_wxyz(np.asarray(R_wc) @ FLIP)
+
+
+def build_scene(scenario: Scenario) -> Scene:
+    """The scene of ``scenario``: eye camera, target markers, backdrop and outside camera."""
+    cam = scenario.camera
+    if cam.skew != 0.0:
+        raise InputError(
+            "camera.skew",
+            cam.skew,
+            "0: the MuJoCo renderer cannot show a skewed pixel grid",
+            source=scenario.source,
+        )
+    spec = mujoco.MjSpec.from_string((resources.files("models") / "scene.xml").read_text())
+    spec.option.timestep = scenario.servo.dt
+    spec.visual.global_.offwidth = max(cam.width, 1)
+    spec.visual.global_.offheight = max(cam.height, 1)
+    spec.stat.extent = 1.0  # znear, zfar of <map> are in units of the extent: 1 mm .. 100 m
+    spec.stat.center = scenario.target_points_world.mean(axis=0)
+
+    eye = spec.camera(EYE)
+    size = np.array([cam.width, cam.height], dtype=float)
+    eye.sensor_size = size * 1e-5  # any physical size: focal and principal are given in pixels
+    eye.resolution = size
+    eye.focal_pixel = [cam.fx, cam.fy]
+    eye.principal_pixel = [-(cam.cx + 0.5 - cam.width / 2.0), -(cam.cy + 0.5 - cam.height / 2.0)]
+
+    radius = scenario.marker_radius_m
+    rgb = marker_colors(len(scenario.target_points))
+    target = spec.body("target")
+    target.pos = scenario.T_wo.t
+    target.quat = to_quat_wxyz(scenario.T_wo.R)
+    for k, (point, colour) in enumerate(zip(scenario.target_points, rgb, strict=True)):
+        spec.add_material(
+            name=f"marker{k}", rgba=[*(colour / 255.0), 1.0], emission=0.5, specular=0.0, shininess=0.0
+        )
+        target.add_geom(
+            name=f"marker{k}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[radius, 0, 0], pos=point,
+            material=f"marker{k}", contype=0, conaffinity=0,
+        )  # fmt: skip
+
+    _place_backdrop(spec, scenario)
+    outside_T_wc = _outside_view(scenario)
+    outside = spec.camera(OUTSIDE)
+    outside.pos = outside_T_wc.t
+    outside.quat = _mujoco_quat(outside_T_wc.R)
+    outside_camera = _fovy_camera(float(outside.fovy), cam.width, cam.height)
+
+    rig = spec.body(RIG)
+    rig.pos = scenario.T_wc_initial.t
+    rig.quat = _mujoco_quat(scenario.T_wc_initial.R)
+    model = spec.compile()
+    return Scene(
+        model, cam, scenario.target_points.copy(), scenario.T_wo, radius, rgb, outside_T_wc, outside_camera
+    )
+
+
+def _fovy_camera(fovy_deg: float, width: int, height: int) -> Camera:
+    """The intrinsics MuJoCo gives a ``fovy`` camera (pixel centres shifted as in the module doc)."""
+    f = 0.5 * height / np.tan(0.5 * np.radians(fovy_deg))
+    return Camera(width, height, f, f, width / 2.0 - 0.5, height / 2.0 - 0.5)
+
+
+def _place_backdrop(spec: mujoco.MjSpec, scenario: Scenario) -> None:
+    """A grey board behind the target, facing the initial and desired cameras (omitted if it
+    cannot face both)."""
+    points = scenario.target_points_world
+    centre = points.mean(axis=0)
+    views = [scenario.T_wc_initial.t - centre, scenario.T_wc_desired.t - centre]
+    normal = sum(v / np.linalg.norm(v) for v in views)
+    backdrop = spec.geom("backdrop")
+    if np.linalg.norm(normal) < 1e-6:
+        spec.delete(backdrop)
+        return
+    normal = normal / np.linalg.norm(normal)
+    extent = float(np.linalg.norm(points - centre, axis=1).max())
+    behind = float(max(0.0, -((points - centre) @ normal).min())) + 1.5 * extent + 0.05
+    if min(v @ normal for v in views) <= -behind + 0.05:
+        spec.delete(backdrop)
+        return
+    half = 3.0 * max(float(np.linalg.norm(v)) for v in views) + behind
+    backdrop.size = [half, half, 0.005]
+    backdrop.pos = centre - behind * normal
+    z = normal
+    x = np.cross([0.0, 0.0, 1.0], z) if abs(z[2]) < 0.9 else np.cross([1.0, 0.0, 0.0], z)
+    x = x / np.linalg.norm(x)
+    backdrop.quat = to_quat_wxyz(np.column_stack([x, np.cross(z, x), z]))
+
+
+def _outside_view(scenario: Scenario) -> Pose:
+    """A camera that sees the target and both ends of the camera path, from the cameras' side,
+    to one side and above."""
+    target = scenario.target_points_world.mean(axis=0)
+    c0, c1 = scenario.T_wc_initial.t, scenario.T_wc_desired.t
+    centre = (target + c0 + c1) / 3.0
+    spread = max(float(np.linalg.norm(p - centre)) for p in (target, c0, c1)) + 0.3
+    view = 0.5 * (c0 + c1) - target
+    view = view / max(float(np.linalg.norm(view)), 1e-9)
+    up = np.array([0.0, 0.0, 1.0])
+    side = np.cross(view, up)
+    side = side / np.linalg.norm(side) if np.linalg.norm(side) > 1e-6 else np.array([1.0, 0.0, 0.0])
+    direction = view + 0.8 * side + 0.6 * up
+    position = centre + 2.5 * spread * direction / np.linalg.norm(direction)
+    if abs(np.cross(centre - position, up)).max() < 1e-6:
+        up = np.array([0.0, 1.0, 0.0])
+    return Pose(look_at(position, centre, up), position)

@@ -1,0 +1,100 @@
+"""The rendered image matches the scenario's pinhole K (MuJoCo 4 intrinsics pitfalls)."""
+
+import dataclasses
+
+import mujoco
+import numpy as np
+import pytest
+
+from sim.detect import MarkerDetector, sphere_image_centre
+from sim.motion import CameraRig
+from sim.render import SceneRenderer
+from sim.scene import build_scene
+from vsplan.camera import Camera
+from vsplan.errors import InputError
+from vsplan.poses import Pose
+from vsplan.rotations import exp_so3, look_at
+from vsplan.scenario import load_scenario
+
+CAMERAS = [
+    Camera(512, 512, 1000.0, 1000.0, 256.0, 256.0),
+    Camera(640, 480, 800.0, 760.0, 300.5, 250.25),
+    Camera(320, 400, 420.0, 450.0, 170.0, 190.0),
+]
+
+
+def random_views(scenario, rng, n, radius):
+    """Poses from which every marker is at least 30 px inside the image and clear of the others,
+    at distances that give the markers the same size in pixels whatever the focal length."""
+    centre = scenario.target_points_world.mean(axis=0)
+    views = []
+    while len(views) < n:
+        direction = rng.normal(size=3)
+        direction[1] = -abs(direction[1]) - 0.5  # the side the markers face (-y)
+        direction /= np.linalg.norm(direction)
+        position = centre + direction * rng.uniform(0.8, 3.0) * scenario.camera.fx / 1000.0
+        R = look_at(position, centre + rng.normal(size=3) * 0.1) @ exp_so3(
+            [0.0, 0.0, rng.uniform(-np.pi, np.pi)]
+        )
+        T_wc = Pose(R, position)
+        margins = scenario.camera.margins(scenario.target_points_world, T_wc)
+        uv, Z = scenario.camera.project(scenario.target_points_world, T_wc)
+        gaps = np.linalg.norm(uv[:, None] - uv[None], axis=-1) + 1e9 * np.eye(len(uv))
+        clear = gaps.min() > 2.5 * scenario.camera.fx * radius / Z.min() + 4.0
+        if margins.min() > 30.0 and clear:
+            views.append(T_wc)
+    return views
+
+
+@pytest.mark.parametrize("camera", CAMERAS, ids=["paper", "640x480", "320x400"])
+def test_detected_centroids_match_the_analytic_projection(camera):
+    base = load_scenario("paper")
+    scenario = dataclasses.replace(base, camera=camera)
+    scene = build_scene(scenario)
+    data = mujoco.MjData(scene.model)
+    rig = CameraRig(scene, data)
+    detector = MarkerDetector(scene.marker_rgb)
+    errors = []
+    rng = np.random.default_rng(0)
+    with SceneRenderer(scene) as renderer:
+        for T_wc in random_views(scenario, rng, 100 if camera is CAMERAS[0] else 40, scene.marker_radius):
+            rig.place(T_wc)
+            np.testing.assert_allclose(rig.pose().as_matrix(), T_wc.as_matrix(), atol=1e-9)
+            image = renderer.eye(data)
+            assert image.shape == (camera.height, camera.width, 3)
+            detection = detector.detect(image)
+            assert detection.all_found, detection.missing
+            X_c = T_wc.inverse().transform(scene.points_w)
+            expected = sphere_image_centre(camera, X_c, scene.marker_radius)
+            errors.append(np.linalg.norm(detection.uv - expected, axis=1))
+    errors = np.concatenate(errors)
+    assert errors.mean() <= 0.1, errors.mean()
+    assert errors.max() <= 0.3, errors.max()
+
+
+def test_camera_pose_is_fresh_after_a_step():
+    scenario = load_scenario("paper")
+    scene = build_scene(scenario)
+    data = mujoco.MjData(scene.model)
+    rig = CameraRig(scene, data)
+    rig.place(scenario.T_wc_initial)
+    v = np.array([0.1, -0.05, 0.2, 0.3, -0.2, 0.1])
+    expected = scenario.T_wc_initial
+    from vsplan.poses import exp_se3
+
+    for _ in range(10):
+        rig.move(v, scenario.servo.dt)
+        expected = expected @ exp_se3(v * scenario.servo.dt)
+        np.testing.assert_allclose(rig.pose().as_matrix(), expected.as_matrix(), atol=1e-9)
+    assert data.time == pytest.approx(10 * scenario.servo.dt)
+
+
+def test_skewed_camera_is_refused():
+    scenario = dataclasses.replace(
+        load_scenario("paper"), camera=Camera(512, 512, 1000.0, 1000.0, 256.0, 256.0, skew=2.0)
+    )
+    with pytest.raises(
+        InputError,
+        match=r"camera\.skew = 2\.0: expected 0: the MuJoCo renderer cannot show a skewed pixel grid",
+    ):
+        build_scene(scenario)

@@ -1,0 +1,23 @@
+"""Visual servoing: interaction matrices, control laws and desired-feature trajectories.
+
+Conventions (ViSP's and Chaumette & Hutchinson's):
+
+- Features ``s`` are normalized image coordinates ``xy`` of the target points, stacked as
+  ``[x_1, y_1, x_2, y_2, ...]``; the error is ``e = s - s_star``.
+- The camera velocity ``v = [vx, vy, vz, wx, wy, wz]`` is the camera's twist in its own frame
+  (x right, y down, z forward) [m/s, rad/s]; the camera moves as ``T_wc <- T_wc exp(v dt)``.
+- ``ds/dt = L v`` with ``L`` the interaction matrix (2N, 6).
+"""
+
+from vsplan.servo.control import ibvs_velocity, saturate
+from vsplan.servo.interaction import interaction_matrix, point_interaction
+from vsplan.servo.trajectory import FeatureTrajectory, quintic
+
+__all__ = [
+    "FeatureTrajectory",
+    "ibvs_velocity",
+    "interaction_matrix",
+    "point_interaction",
+    "quintic",
+    "saturate",
+]

@@ -1,0 +1,35 @@
+"""Control laws (see :mod:`vsplan.servo` for the conventions)."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["ibvs_velocity", "saturate"]
+
+Array = NDArray[np.float64]
+
+
+def ibvs_velocity(
+    s: ArrayLike, s_star: ArrayLike, L: ArrayLike, lambda_: float, ds_star: ArrayLike | None = None
+) -> Array:
+    """IBVS twist ``v = -lambda_ L+ (s - s_star) + L+ ds_star/dt`` (6,).
+
+    With the feed-forward term ``L+ ds_star/dt`` the error obeys ``de/dt = -lambda_ e`` while
+    ``s_star`` moves (classic IBVS, as in ViSP, has no such term and lags a moving target).
+    ``s``, ``s_star``, ``ds_star`` are (2N,) [normalized coordinates, and per second].
+    """
+    L_pinv = np.linalg.pinv(np.asarray(L, dtype=float))
+    e = np.asarray(s, dtype=float) - np.asarray(s_star, dtype=float)
+    v = -lambda_ * (L_pinv @ e)
+    if ds_star is not None:
+        v = v + L_pinv @ np.asarray(ds_star, dtype=float)
+    return v
+
+
+def saturate(v: ArrayLike, max_linear: float, max_angular: float) -> Array:
+    """``v`` scaled down (as a whole, keeping its direction) to ``|v_lin| <= max_linear`` [m/s]
+    and ``|w| <= max_angular`` [rad/s]."""
+    v = np.asarray(v, dtype=float)
+    scale = max(np.linalg.norm(v[:3]) / max_linear, np.linalg.norm(v[3:]) / max_angular, 1.0)
+    return v / scale

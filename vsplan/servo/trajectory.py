@@ -1,0 +1,102 @@
+"""Desired features along a planned path, as functions of time: ``s_star(t)``, ``ds_star/dt``.
+
+Timing. The path is parametrized by the progress ``sigma`` in [0, 1] of eq. (11) (see
+:mod:`vsplan.straight`); eq. (11) takes ``||P_0|| / gamma`` steps of size ``gamma``. Each step
+is given ``waypoint_period_s`` on average, so the trajectory lasts
+``T = (||P_0|| / gamma) * waypoint_period_s`` and, with the control period ``dt``, each waypoint
+lasts ``waypoint_period_s / dt`` control steps on average. Progress follows the quintic time
+scaling ``sigma(t) = q(t / T)``, ``q(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5``, which starts and ends
+at rest (zero speed and acceleration), so the controller is not asked for a velocity step; the
+peak speed in ``P`` is ``1.875`` times the mean ``gamma / waypoint_period_s``.
+
+Features. ``uv_star(t)`` is the target model projected at the path's pose at ``sigma(t)``
+(camera centre interpolated between waypoints, rotation on the geodesic, see
+:mod:`vsplan.plan`), plus an offset that fades from the difference between the features
+measured in the initial image and the projection at the start, to the difference between the
+features measured in the desired image and the projection at the end. So ``uv_star(0)`` is
+what the camera sees at the start and ``uv_star(T)`` exactly the features of the desired image,
+whatever the error of the pose estimates the plan was made from ("teach by showing").
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from vsplan.camera import Camera
+from vsplan.plan import Plan
+
+__all__ = ["FeatureTrajectory", "quintic"]
+
+Array = NDArray[np.float64]
+
+_H = 1e-5  # progress step of the finite difference d uv / d sigma
+
+
+def quintic(tau: ArrayLike) -> tuple[Array, Array]:
+    """``q(tau)`` and ``dq/dtau`` of the quintic time scaling, ``tau`` clipped to [0, 1]."""
+    tau = np.clip(np.asarray(tau, dtype=float), 0.0, 1.0)
+    return tau**3 * (10.0 + tau * (-15.0 + 6.0 * tau)), 30.0 * tau**2 * (1.0 - tau) ** 2
+
+
+@dataclass(frozen=True, eq=False)
+class FeatureTrajectory:
+    """Desired features [px] along ``plan`` (its planned or its straight path) over ``duration`` [s].
+
+    ``camera`` is the controller's camera model; ``uv_start`` and ``uv_end`` (N, 2) [px] are the
+    features measured in the initial and the desired image.
+    """
+
+    plan: Plan
+    planned: bool
+    camera: Camera
+    duration: float
+    uv_start: Array
+    uv_end: Array
+
+    @classmethod
+    def from_plan(
+        cls,
+        plan: Plan,
+        *,
+        planned: bool,
+        camera: Camera,
+        waypoint_period_s: float,
+        uv_start: Array,
+        uv_end: Array,
+    ) -> FeatureTrajectory:
+        steps = float(np.linalg.norm(plan.problem.straight.P0)) / plan.problem.step
+        return cls(plan, planned, camera, steps * waypoint_period_s, np.asarray(uv_start), np.asarray(uv_end))
+
+    def progress(self, t: float) -> tuple[float, float]:
+        """``sigma(t)`` and ``d sigma / dt`` [1/s]."""
+        if self.duration <= 0.0:
+            return 1.0, 0.0
+        q, dq = quintic(t / self.duration)
+        return float(q), float(dq) / self.duration
+
+    def _projection(self, sigma: ArrayLike) -> tuple[Array, Array]:
+        R, t = self.plan.poses(sigma, self.planned)
+        return self.camera.project_batch(self.plan.problem.points_w, R, t)
+
+    def at(self, t: float) -> tuple[Array, Array, Array]:
+        """``uv_star`` (N, 2) [px], ``d uv_star / dt`` (N, 2) [px/s] and depths ``Z_star`` (N,) [m]."""
+        sigma, dsigma = self.progress(t)
+        lo, hi = max(sigma - _H, 0.0), min(sigma + _H, 1.0)
+        uv, Z = self._projection(np.array([sigma, lo, hi, 0.0, 1.0]))
+        offset_start, offset_end = self.uv_start - uv[3], self.uv_end - uv[4]
+        uv_star = uv[0] + (1.0 - sigma) * offset_start + sigma * offset_end
+        duv = ((uv[2] - uv[1]) / (hi - lo) + offset_end - offset_start) * dsigma
+        return uv_star, duv, Z[0]
+
+    def path_uv(self, samples: int = 400) -> Array:
+        """The whole desired image trajectory (samples, N, 2) [px], for drawing."""
+        sigma = np.linspace(0.0, 1.0, samples)
+        uv, _ = self._projection(sigma)
+        return (
+            uv
+            + (1.0 - sigma)[:, None, None] * (self.uv_start - uv[0])
+            + sigma[:, None, None] * (self.uv_end - uv[-1])
+        )
