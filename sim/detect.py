@@ -2,7 +2,8 @@
 
 Each target point carries a sphere of its own hue (:func:`sim.scene.marker_colors`). A pixel
 belongs to marker k when it is saturated (HSV saturation >= 128 of 255, value >= 48) and its
-hue is nearest to marker k's (within half the spacing of the hues, at most 40 degrees). Each connected blob (8-connectivity, at least
+hue is nearest to marker k's (within half the spacing of the hues, at most 40 degrees). Each
+connected blob (8-connectivity, at least
 ``min_area_px`` pixels) is assigned the marker most of its pixels belong to. A marker is reported
 missing, never guessed, when it has no blob (out of view, hidden), more than one (partly
 occluded), shares its blob with another marker (merged), or its blob touches the image border

@@ -165,7 +165,7 @@ def _outside_view(scenario: Scenario) -> Pose:
     side = np.cross(view, up)
     side = side / np.linalg.norm(side) if np.linalg.norm(side) > 1e-6 else np.array([1.0, 0.0, 0.0])
     direction = view + 0.8 * side + 0.6 * up
-    position = centre + 2.5 * spread * direction / np.linalg.norm(direction)
+    position = centre + 1.9 * spread * direction / np.linalg.norm(direction)
     if abs(np.cross(centre - position, up)).max() < 1e-6:
         up = np.array([0.0, 1.0, 0.0])
     return Pose(look_at(position, centre, up), position)

@@ -1,6 +1,7 @@
 import json
 import subprocess
 import sys
+from importlib import resources
 
 import numpy as np
 import pytest
@@ -120,3 +121,63 @@ def test_infeasible_plan_exits_2(tmp_path):
     assert result.stderr.startswith("vsplan: error: no feasible camera position at waypoint ")
     assert "the visibility and workspace constraints cannot hold together" in result.stderr
     assert result.stderr.count("\n") == 1 and result.stdout == ""
+
+
+def _short_paper(tmp_path, extra=""):
+    text = (
+        (resources.files("vsplan.scenarios") / "paper.toml").read_text()
+        + "\n[servo]\nmax_steps = 20\n"
+        + extra
+    )
+    path = tmp_path / "short.toml"
+    path.write_text(text)
+    return path
+
+
+def test_run_json_video_and_log(tmp_path):
+    video, log = tmp_path / "v.mp4", tmp_path / "l.json"
+    result = run("run", str(_short_paper(tmp_path)), "--json", "--video", str(video), "--log", str(log))
+    assert result.returncode == 0, result.stderr
+    figures = json.loads(result.stdout)
+    for key in ("scenario", "controller", "status", "converged", "steps", "dt_s", "final_feature_error_px",
+                "final_position_error_m", "final_rotation_error_rad", "min_margin_px", "path_length_m",
+                "straight_line_length_m", "wall_time_s", "ms_per_step", "video", "log"):  # fmt: skip
+        assert key in figures, key
+    assert figures["status"] == "max_steps" and figures["steps"] == 21 and figures["controller"] == "planned"
+    assert set(figures["min_margin_px"]) == {"detected", "true"}
+    assert figures["video"] == str(video) and video.stat().st_size > 1000
+    assert len(json.loads(log.read_text())["steps"]) == 21
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (
+            ["--controller", "pid"],
+            "vsplan: error: --controller = 'pid': expected one of planned, straight, ibvs",
+        ),
+        (
+            ["--video", "/nonexistent/v.mp4"],
+            "vsplan: error: --video = '/nonexistent/v.mp4': expected a file in an existing directory",
+        ),
+        (
+            ["--log", "/nonexistent/l.json"],
+            "vsplan: error: --log = '/nonexistent/l.json': expected a file in an existing directory",
+        ),
+    ],
+)
+def test_run_errors_exit_2(tmp_path, args, message):
+    result = run("run", str(_short_paper(tmp_path)), *args)
+    assert result.returncode == 2
+    assert result.stderr.startswith(message) and result.stderr.count("\n") == 1
+
+
+def test_run_refuses_a_skewed_camera(tmp_path):
+    path = _short_paper(tmp_path)
+    path.write_text(path.read_text().replace("cy = 256.0", "cy = 256.0\nskew = 1.5"))
+    result = run("run", str(path))
+    assert result.returncode == 2
+    assert (
+        result.stderr == f"vsplan: error: {path}: camera.skew = 1.5: expected 0: "
+        "the MuJoCo renderer cannot show a skewed pixel grid\n"
+    )

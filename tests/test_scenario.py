@@ -330,6 +330,44 @@ def test_workspace_errors(tmp_path, constraints, message):
     assert message in str(error_of(tmp_path, changed(["constraints"], constraints)))
 
 
+@pytest.mark.parametrize(
+    ("table", "message"),
+    [
+        ({"servo": {"gain": 0.0}}, "servo.gain = 0.0: expected a positive number [1/s]"),
+        ({"servo": {"dt": -0.01}}, "servo.dt = -0.01: expected a positive number [s]"),
+        ({"servo": {"max_steps": 0}}, "servo.max_steps = 0: expected an integer number of steps >= 1"),
+        (
+            {"servo": {"interaction": "inverse"}},
+            "servo.interaction = 'inverse': expected one of current, desired, mean",
+        ),
+        ({"servo": {"gian": 1.0}}, "servo.gian = 1.0: expected a known key (one of: gain, dt, max_steps"),
+        (
+            {"sensor": {"marker_radius_m": -1.0}},
+            "sensor.marker_radius_m = -1.0: expected a positive number [m]",
+        ),
+    ],
+)
+def test_servo_and_sensor_errors(tmp_path, table, message):
+    assert message in str(error_of(tmp_path, copy.deepcopy(BASE) | table))
+
+
+def test_servo_and_sensor_settings(tmp_path):
+    s = load_scenario(
+        write(
+            tmp_path,
+            copy.deepcopy(BASE)
+            | {
+                "servo": {"gain": 2.5, "max_steps": 10, "interaction": "current"},
+                "sensor": {"marker_radius_m": 0.01},
+            },
+        )
+    )
+    assert (s.servo.gain, s.servo.max_steps, s.servo.interaction, s.servo.dt) == (2.5, 10, "current", 0.01)
+    assert s.marker_radius_m == 0.01
+    default = load_scenario(write(tmp_path, BASE, "d.json"))
+    assert default.marker_radius_m == pytest.approx(0.02 * np.sqrt(0.5**2 + 0.5**2))
+
+
 def test_target_pose_rotates_the_points(tmp_path):
     s = load_scenario(write(tmp_path, BASE))
     np.testing.assert_allclose(

@@ -10,7 +10,7 @@ import json
 import sys
 from collections.abc import Sequence
 
-from vsplan.errors import VsplanError
+from vsplan.errors import InputError, VsplanError
 from vsplan.io import check_output_path, jsonable, write_json
 from vsplan.plan import plan_to_dict, summary
 from vsplan.planner import plan
@@ -65,6 +65,42 @@ def _num(x: float | None) -> str:
     return "-inf" if x is None else f"{x:.2f}"
 
 
+def _cmd_run(args: argparse.Namespace) -> int:
+    video = check_output_path(args.video, "--video") if args.video else None
+    log = check_output_path(args.log, "--log") if args.log else None
+    from sim.episode import CONTROLLERS, summary  # the simulator loads MuJoCo: only for `run`
+    from sim.record import record_episode
+
+    if args.controller not in CONTROLLERS:
+        raise InputError("--controller", args.controller, f"one of {', '.join(CONTROLLERS)}")
+    scenario = load_scenario(args.scenario)
+    result = record_episode(scenario, args.controller, video=video, log=log)
+    figures = summary(result) | {"video": str(video) if video else None, "log": str(log) if log else None}
+    if args.json:
+        print(json.dumps(jsonable(figures)))
+    else:
+        _print_run_summary(figures)
+    return 0
+
+
+def _print_run_summary(f: dict) -> None:
+    m = f["min_margin_px"]
+    simulated = f["steps"] * f["dt_s"]
+    print(f"scenario {f['scenario']}, controller {f['controller']}: {f['status']} after {f['steps']} steps")
+    print(f"  {simulated:.2f} s simulated, {f['wall_time_s']:.2f} s wall, {f['ms_per_step']:.2f} ms per step")
+    print(f"  {f['message']}")
+    error = f["final_feature_error_px"]
+    error = "-" if error is None else f"{error:.3f}"
+    mm, mrad = f["final_position_error_m"] * 1e3, f["final_rotation_error_rad"] * 1e3
+    print(f"  final error {error} px, {mm:.2f} mm, {mrad:.2f} mrad")
+    detected, true = _num(m["detected"]), _num(m["true"])
+    print(f"  min margin  detected {detected} px   true {true} px   (margin {f['margin_px']:g} px)")
+    print(f"  camera path {f['path_length_m']:.3f} m   straight line {f['straight_line_length_m']:.3f} m")
+    for key in ("video", "log"):
+        if f[key]:
+            print(f"  {key} written to {f[key]}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="vsplan", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -75,6 +111,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--out", metavar="PLAN.json", help="write the plan (waypoints, camera, target) to a file")
     p.set_defaults(func=_cmd_plan)
+    p = sub.add_parser("run", help="run a closed-loop episode in MuJoCo (rendered images, OpenCV detection)")
+    p.add_argument("scenario", metavar="SCENARIO", help="a built-in scenario name or a .toml/.json file")
+    p.add_argument("--controller", default="planned", help="planned (default), straight or ibvs")
+    p.add_argument("--video", metavar="OUT.mp4", help="write an MP4 video, one frame per control step")
+    p.add_argument("--log", metavar="LOG.json", help="write the summary and every step to a JSON file")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=_cmd_run)
     return parser
 
 

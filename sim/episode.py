@@ -1,0 +1,308 @@
+"""A closed-loop episode: render, detect, estimate, control, move, step; logged and timed.
+
+1. Teach by showing: the camera is put at the desired pose, the desired image rendered and its
+   markers detected (``uv_star``) and the target's pose estimated; then it is put at the initial
+   pose and the same is done there. These two placements set the episode up; from then on the
+   camera moves only by the commanded twist, integrated through MuJoCo (:mod:`sim.motion`).
+2. The plan (controllers ``planned`` and ``straight``) is made from the two pose estimates
+   (the paper's ``*T_0 = *T_o (0T_o)^-1``, expressed in the world through the target's pose),
+   and tracked as the time-varying desired features of :mod:`vsplan.servo.trajectory`, which
+   end exactly at ``uv_star``. ``ibvs`` servoes straight to ``uv_star``.
+3. Every control step: render the eye image, detect the markers (a missing marker ends the
+   episode with status ``feature_lost``), estimate the pose (depths for the interaction matrix),
+   compute ``v = -lambda_ L+ (s - s_star(t)) + L+ ds_star/dt`` (no feed-forward for ``ibvs``),
+   saturate it, move the camera by it for ``dt`` and step MuJoCo.
+
+The ground-truth projection of the target (``uv_true``) is computed for the log and the checks
+only; the controller never sees it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from sim.detect import MarkerDetector
+from sim.motion import CameraRig
+from sim.pose_estimation import estimate_pose
+from sim.render import SceneRenderer
+from sim.scene import Scene, build_scene
+from vsplan.errors import InputError, SensingError
+from vsplan.plan import Plan
+from vsplan.planner import plan as make_plan
+from vsplan.poses import Pose
+from vsplan.problem import PlanningProblem
+from vsplan.rotations import rotation_angle
+from vsplan.scenario import Scenario
+from vsplan.servo import FeatureTrajectory, ibvs_velocity, interaction_matrix, saturate
+
+__all__ = ["CONTROLLERS", "EpisodeResult", "StepRecord", "run_episode"]
+
+Array = NDArray[np.float64]
+
+CONTROLLERS = ("planned", "straight", "ibvs")
+#: Time allowed after the trajectory's end when servo.max_steps is not given [s].
+SETTLE_TIME_S = 15.0
+#: The episode has diverged when the feature error exceeds this many times its initial value
+#: plus the image diagonal, or the camera is this many times farther from the target than at the start.
+DIVERGENCE_FACTOR = 10.0
+
+
+@dataclass(frozen=True, eq=False)
+class StepRecord:
+    """One control step: time [s], true camera pose, features [px] (N, 2) and the twist (6,)."""
+
+    t: float
+    T_wc: Pose
+    uv_detected: Array  # NaN for a missing point
+    uv_true: Array
+    uv_desired: Array
+    velocity: Array
+
+
+@dataclass(frozen=True, eq=False)
+class EpisodeResult:
+    """The outcome of an episode and everything needed to check or replay it."""
+
+    scenario: Scenario
+    controller: str
+    status: str  # converged | feature_lost | max_steps | diverged
+    message: str
+    steps: tuple[StepRecord, ...]
+    uv_star: Array  # (N, 2) features detected in the desired image [px]
+    plan: Plan | None
+    trajectory_duration_s: float
+    timings_s: dict[str, float]  # totals: render, detect, control, simulate
+    wall_time_s: float
+    sensor: str = "render"
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def converged(self) -> bool:
+        return self.status == "converged"
+
+
+def _controller(name: str) -> str:
+    if name not in CONTROLLERS:
+        raise InputError("--controller", name, f"one of {', '.join(CONTROLLERS)}")
+    return name
+
+
+class _Eye:
+    """Render + detect + estimate for one scene: the measured features and the pose estimate."""
+
+    def __init__(
+        self, scene: Scene, scenario: Scenario, renderer: SceneRenderer, data: mujoco.MjData
+    ) -> None:
+        self.scene, self.scenario, self.renderer, self.data = scene, scenario, renderer, data
+        self.detector = MarkerDetector(scene.marker_rgb)
+        self.image: NDArray[np.uint8] | None = None
+
+    def look(self, timings: dict[str, float]):
+        start = time.perf_counter()
+        self.image = self.renderer.eye(self.data)
+        mid = time.perf_counter()
+        detection = self.detector.detect(self.image)
+        timings["render"] += mid - start
+        timings["detect"] += time.perf_counter() - mid
+        return detection
+
+    def teach(self, rig: CameraRig, T_wc: Pose, what: str) -> tuple[Pose, Array]:
+        """Place the camera at ``T_wc``, and return the pose estimate and features there."""
+        rig.place(T_wc)
+        detection = self.look({"render": 0.0, "detect": 0.0})
+        for k, reason in enumerate(detection.missing):
+            if reason is not None:
+                raise SensingError(f"{what} image: target point {k} {reason}")
+        return estimate_pose(
+            self.scenario.camera, self.scene.points_o, detection.uv, self.scene.marker_radius
+        )
+
+
+def run_episode(
+    scenario: Scenario,
+    controller: str = "planned",
+    *,
+    on_step: Callable[[StepRecord, NDArray[np.uint8], EpisodeContext], None] | None = None,
+) -> EpisodeResult:
+    """Run one closed-loop episode of ``scenario`` with ``controller`` (see the module docstring).
+
+    ``on_step(record, image, context)`` is called after every measured step (videos use it).
+    """
+    controller = _controller(controller)
+    wall_start = time.perf_counter()
+    scene = build_scene(scenario)
+    data = mujoco.MjData(scene.model)
+    rig = CameraRig(scene, data)
+    servo, cam = scenario.servo, scenario.camera
+    points_w = scene.points_w
+    with SceneRenderer(scene) as renderer:
+        eye = _Eye(scene, scenario, renderer, data)
+        T_co_star, uv_star = eye.teach(rig, scenario.T_wc_desired, "desired")
+        T_co_0, uv_0 = eye.teach(rig, scenario.T_wc_initial, "initial")
+        plan = trajectory = None
+        if controller != "ibvs":
+            problem = PlanningProblem.from_scenario(
+                scenario,
+                T_wc_initial=scenario.T_wo @ T_co_0.inverse(),
+                T_wc_desired=scenario.T_wo @ T_co_star.inverse(),
+            )
+            plan = make_plan(problem)
+            trajectory = FeatureTrajectory.from_plan(
+                plan, planned=controller == "planned", camera=cam,
+                waypoint_period_s=servo.waypoint_period_s, uv_start=uv_0, uv_end=uv_star,
+            )  # fmt: skip
+        duration = trajectory.duration if trajectory else 0.0
+        max_steps = servo.max_steps or math.ceil((duration + SETTLE_TIME_S) / servo.dt)
+        context = EpisodeContext(
+            scene, scenario, controller, plan, trajectory, uv_star, max_steps, lambda: renderer.outside(data)
+        )
+        Z_star_final = T_co_star.transform(scene.points_o)[:, 2]
+        distance_0 = float(np.linalg.norm(scenario.T_wc_initial.t - points_w.mean(axis=0)))
+
+        timings = {"render": 0.0, "detect": 0.0, "control": 0.0, "simulate": 0.0}
+        steps: list[StepRecord] = []
+        guess, error_0 = T_co_0, None
+        status, message = "max_steps", f"not converged after {max_steps} steps"
+        for k in range(max_steps + 1):
+            t = k * servo.dt
+            detection = eye.look(timings)
+            T_wc = rig.pose()
+            uv_true, _ = cam.project(points_w, T_wc)
+            start = time.perf_counter()
+            if trajectory is not None:
+                uv_s, duv_s, Z_s = trajectory.at(t)
+            else:
+                uv_s, duv_s, Z_s = uv_star, None, Z_star_final
+            if not detection.all_found:
+                k_lost = next(i for i, m in enumerate(detection.missing) if m is not None)
+                status, message = (
+                    "feature_lost",
+                    f"target point {k_lost} {detection.missing[k_lost]} at step {k}",
+                )
+                velocity = np.zeros(6)
+                uv = detection.uv
+            else:
+                guess, uv = estimate_pose(cam, scene.points_o, detection.uv, scene.marker_radius, guess)
+                Z = guess.transform(scene.points_o)[:, 2]
+                velocity, status, message = _control(
+                    scenario, uv, Z, uv_s, duv_s, Z_s, uv_star, t >= duration, error_0, distance_0, guess
+                )
+                if error_0 is None:
+                    error_0 = float(np.linalg.norm(uv - uv_s, axis=1).max())
+            timings["control"] += time.perf_counter() - start
+            record = StepRecord(t, T_wc, uv, uv_true, uv_s, velocity)
+            steps.append(record)
+            if on_step is not None:
+                on_step(record, eye.image, context)
+            if status != "running":
+                break
+            start = time.perf_counter()
+            rig.move(velocity, servo.dt)
+            timings["simulate"] += time.perf_counter() - start
+        else:
+            status, message = "max_steps", f"not converged after {max_steps} steps"
+    return EpisodeResult(
+        scenario, controller, status, message, tuple(steps), uv_star, plan, duration, timings,
+        time.perf_counter() - wall_start,
+    )  # fmt: skip
+
+
+@dataclass(frozen=True, eq=False)
+class EpisodeContext:
+    """What an ``on_step`` callback may need besides the step: the scene, plan and trajectory."""
+
+    scene: Scene
+    scenario: Scenario
+    controller: str
+    plan: Plan | None
+    trajectory: FeatureTrajectory | None
+    uv_star: Array
+    max_steps: int
+    render_outside: Callable[[], NDArray[np.uint8]]
+
+
+def _control(
+    scenario: Scenario,
+    uv: Array,
+    Z: Array,
+    uv_s: Array,
+    duv_s: Array | None,
+    Z_s: Array,
+    uv_star: Array,
+    finished: bool,
+    error_0: float | None,
+    distance_0: float,
+    T_co: Pose,
+) -> tuple[Array, str, str]:
+    """The twist for measured features ``uv`` [px], and the episode's status after this step."""
+    servo, cam = scenario.servo, scenario.camera
+    final_error = float(np.linalg.norm(uv - uv_star, axis=1).max())
+    if finished and final_error <= servo.convergence_px:
+        return np.zeros(6), "converged", f"feature error {final_error:.3f} px"
+    xy, xy_s = cam.xy_from_uv(uv), cam.xy_from_uv(uv_s)
+    L = interaction_matrix(servo.interaction, xy, Z, xy_s, Z_s)
+    ds = None if duv_s is None else (cam.xy_from_uv(uv_s + duv_s) - xy_s).ravel()
+    v = saturate(
+        ibvs_velocity(xy.ravel(), xy_s.ravel(), L, servo.gain, ds),
+        servo.max_linear_speed,
+        servo.max_angular_speed,
+    )
+    error = float(np.linalg.norm(uv - uv_s, axis=1).max())
+    diagonal = math.hypot(cam.width, cam.height)
+    if not np.all(np.isfinite(v)):
+        return np.zeros(6), "diverged", "the control law gave a non-finite velocity"
+    if error_0 is not None and error > DIVERGENCE_FACTOR * error_0 + diagonal:
+        return (
+            np.zeros(6),
+            "diverged",
+            f"feature error {error:.1f} px grew beyond {DIVERGENCE_FACTOR:g} x the initial",
+        )
+    if float(np.linalg.norm(T_co.t)) > DIVERGENCE_FACTOR * distance_0:
+        return np.zeros(6), "diverged", "the camera retreated beyond 10 x its initial distance"
+    return v, "running", ""
+
+
+def summary(result: EpisodeResult) -> dict:
+    """The figures of an episode, as printed by ``vsplan run --json``."""
+    s, steps = result.scenario, result.steps
+    cam = s.camera
+    last = steps[-1]
+    detected = np.array([r.uv_detected for r in steps])
+    true = np.array([r.uv_true for r in steps])
+    with np.errstate(invalid="ignore"):
+        m_det = cam.margin(detected)
+    positions = np.array([r.T_wc.t for r in steps])
+    final_error = np.linalg.norm(last.uv_detected - result.uv_star, axis=1)
+    n = len(steps)
+    busy = sum(result.timings_s.values())
+    return {
+        "scenario": s.name,
+        "controller": result.controller,
+        "sensor": result.sensor,
+        "status": result.status,
+        "message": result.message,
+        "converged": result.converged,
+        "steps": n,
+        "dt_s": s.servo.dt,
+        "final_feature_error_px": float(np.nanmax(final_error)) if np.isfinite(final_error).any() else None,
+        "final_position_error_m": float(np.linalg.norm(last.T_wc.t - s.T_wc_desired.t)),
+        "final_rotation_error_rad": rotation_angle(last.T_wc.R.T @ s.T_wc_desired.R),
+        "min_margin_px": {
+            "detected": float(np.nanmin(m_det)) if np.isfinite(m_det).any() else None,
+            "true": float(cam.margin(true).min()),
+        },
+        "margin_px": s.constraints.margin_px,
+        "path_length_m": float(np.linalg.norm(np.diff(positions, axis=0), axis=1).sum()),
+        "straight_line_length_m": float(np.linalg.norm(s.T_wc_desired.t - s.T_wc_initial.t)),
+        "trajectory_duration_s": result.trajectory_duration_s,
+        "wall_time_s": result.wall_time_s,
+        "ms_per_step": 1e3 * busy / n,
+        "ms_per_step_split": {k: 1e3 * v / n for k, v in result.timings_s.items()},
+    }

@@ -1,0 +1,41 @@
+"""The episode log written by ``vsplan run --log``: the summary, the scene, and every step.
+
+Camera poses are ``T_wc`` in the world, ``{"position", "rotvec"}`` as in plan files; features
+are pixels ``[u, v]`` (OpenCV convention), ``null`` for a point that was not detected.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sim.episode import EpisodeResult, summary
+
+__all__ = ["episode_to_dict"]
+
+
+def _pairs(uv: np.ndarray) -> list[list[float] | None]:
+    return [p.tolist() if np.all(np.isfinite(p)) else None for p in np.asarray(uv)]
+
+
+def episode_to_dict(result: EpisodeResult, *, complete: bool = True) -> dict:
+    """Summary, camera, target, margins, the final desired features and the steps."""
+    s = result.scenario
+    return {
+        **summary(result),
+        "complete": complete,
+        "camera": s.camera.to_dict(),
+        "target_points_world": s.target_points_world.tolist(),
+        "margin_px": s.constraints.margin_px,
+        "uv_star": result.uv_star.tolist(),
+        "steps": [
+            {
+                "t": r.t,
+                "camera": r.T_wc.to_dict(),
+                "uv_detected": _pairs(r.uv_detected),
+                "uv_true": r.uv_true.tolist(),
+                "uv_desired": r.uv_desired.tolist(),
+                "velocity": r.velocity.tolist(),
+            }
+            for r in result.steps
+        ],
+    }

@@ -1,0 +1,35 @@
+"""Run an episode and write its outputs (video, log), each atomically."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from sim.episode import EpisodeResult, run_episode
+from sim.log import episode_to_dict
+from sim.video import EpisodeVideo
+from vsplan.io import write_json
+from vsplan.scenario import Scenario
+
+__all__ = ["record_episode"]
+
+
+def record_episode(
+    scenario: Scenario,
+    controller: str = "planned",
+    *,
+    video: str | Path | None = None,
+    log: str | Path | None = None,
+) -> EpisodeResult:
+    """:func:`sim.episode.run_episode`, writing a video (one frame per step) and a JSON log."""
+    recorder = EpisodeVideo(video, fps=1.0 / scenario.servo.dt) if video else None
+    try:
+        result = run_episode(scenario, controller, on_step=recorder)
+    except BaseException:
+        if recorder is not None:
+            recorder.close(keep=False)
+        raise
+    if recorder is not None:
+        recorder.close()
+    if log:
+        write_json(log, episode_to_dict(result))
+    return result

@@ -1,0 +1,114 @@
+"""End-to-end closed-loop episodes: rendered, detected, servoed in MuJoCo."""
+
+import json
+
+import numpy as np
+import pytest
+
+from sim.episode import run_episode, summary
+from sim.record import record_episode
+from sim.render import SceneRenderer
+from vsplan.planner import plan
+from vsplan.problem import PlanningProblem
+from vsplan.scenario import load_scenario
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario("paper")
+
+
+@pytest.fixture(scope="module")
+def planned(scenario, tmp_path_factory):
+    log = tmp_path_factory.mktemp("run") / "log.json"
+    result = record_episode(scenario, "planned", log=log)
+    return result, json.loads(log.read_text())
+
+
+def test_planned_converges_and_keeps_every_feature_inside(planned, scenario):
+    result, _ = planned
+    s = summary(result)
+    assert s["status"] == "converged" and s["converged"]
+    assert s["final_feature_error_px"] <= 0.5
+    assert s["final_position_error_m"] < 0.01 and s["final_rotation_error_rad"] < 0.01
+    detected = np.array([r.uv_detected for r in result.steps])
+    true = np.array([r.uv_true for r in result.steps])
+    assert np.isfinite(detected).all()
+    cam = scenario.camera
+    assert cam.margin(detected).min() >= 20.0
+    assert cam.margin(true).min() >= 20.0
+    assert s["min_margin_px"]["detected"] == pytest.approx(cam.margin(detected).min())
+    # the camera really moved along a detour: longer than the straight line, but not by much
+    assert 1.0 < s["path_length_m"] / s["straight_line_length_m"] < 1.1
+    # the trajectory was tracked: features within 2 px of the desired ones all along
+    desired = np.array([r.uv_desired for r in result.steps])
+    assert np.linalg.norm(detected - desired, axis=-1).max() < 2.0
+
+
+def test_detected_features_agree_with_the_ground_truth(planned):
+    result, _ = planned
+    detected = np.array([r.uv_detected for r in result.steps])
+    true = np.array([r.uv_true for r in result.steps])
+    error = np.linalg.norm(detected - true, axis=-1)
+    assert error.mean() < 0.1 and error.max() < 0.3
+
+
+def test_log_has_summary_scene_and_steps(planned, scenario):
+    result, log = planned
+    assert log["status"] == "converged" and log["complete"] is True
+    assert log["camera"]["fx"] == 1000.0 and len(log["target_points_world"]) == 4 and log["margin_px"] == 20.0
+    assert len(log["steps"]) == len(result.steps)
+    step = log["steps"][10]
+    assert set(step) == {"t", "camera", "uv_detected", "uv_true", "uv_desired", "velocity"}
+    assert step["t"] == pytest.approx(10 * scenario.servo.dt)
+    assert len(step["camera"]["position"]) == 3 and len(step["camera"]["rotvec"]) == 3
+    assert len(step["uv_detected"]) == 4 and len(step["velocity"]) == 6
+    first = log["steps"][0]["camera"]["position"]
+    np.testing.assert_allclose(first, scenario.T_wc_initial.t, atol=1e-9)
+
+
+def test_straight_path_loses_a_feature_in_closed_loop(scenario):
+    s = summary(run_episode(scenario, "straight"))
+    assert s["min_margin_px"]["true"] < 20.0
+    assert s["min_margin_px"]["detected"] < 20.0
+    assert s["status"] == "feature_lost"
+
+
+def test_classic_ibvs_converges_on_paper(scenario):
+    s = summary(run_episode(scenario, "ibvs"))
+    assert s["status"] == "converged" and s["final_feature_error_px"] <= 0.5
+
+
+def test_features_come_from_the_image(scenario, monkeypatch):
+    """Paint over one marker in the rendered image after 50 steps: the loop must lose it."""
+    original = SceneRenderer.eye
+    count = {"n": 0}
+
+    def eye(self, data):
+        image = original(self, data).copy()
+        count["n"] += 1
+        if count["n"] > 52:  # two teaching images, then 50 steps
+            red = (image[..., 0] > 200) & (image[..., 1] < 60) & (image[..., 2] < 60)
+            image[red] = 160
+        return image
+
+    monkeypatch.setattr(SceneRenderer, "eye", eye)
+    result = run_episode(scenario, "planned")
+    assert result.status == "feature_lost"
+    assert len(result.steps) == 51
+    assert "target point 0 not found at step 50" in result.message
+
+
+def test_plan_from_estimated_poses_matches_plan_from_true_poses(planned, scenario):
+    result, _ = planned
+    estimated = result.plan
+    true = plan(PlanningProblem.from_scenario(scenario))
+    # the estimated end poses are within a few mm of the true ones
+    for a, b in ((estimated.waypoints[0], true.waypoints[0]), (estimated.waypoints[-1], true.waypoints[-1])):
+        assert np.linalg.norm(a.planned.t - b.planned.t) < 5e-3
+    sigma = np.linspace(0.0, 1.0, 501)
+    _, t_est = estimated.poses(sigma)
+    _, t_true = true.poses(sigma)
+    assert np.linalg.norm(t_est - t_true, axis=1).max() < 1e-2
+    assert abs(len(estimated.waypoints) - len(true.waypoints)) <= 2
+    assert abs(sum(w.corrected for w in estimated.waypoints) - sum(w.corrected for w in true.waypoints)) <= 5

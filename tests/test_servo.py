@@ -1,0 +1,146 @@
+import numpy as np
+import pytest
+from reference import random_rotation
+
+from vsplan.camera import Camera
+from vsplan.planner import plan
+from vsplan.poses import Pose, exp_se3
+from vsplan.problem import PlanningProblem
+from vsplan.scenario import load_scenario
+from vsplan.servo import (
+    FeatureTrajectory,
+    ibvs_velocity,
+    interaction_matrix,
+    point_interaction,
+    quintic,
+    saturate,
+)
+
+CAM = Camera(512, 512, 1000.0, 1000.0, 256.0, 256.0)
+
+
+def _features(points_w, T_wc):
+    X_c = T_wc.inverse().transform(points_w)
+    return X_c[:, :2] / X_c[:, 2:], X_c[:, 2]
+
+
+def test_interaction_matrix_matches_finite_differences():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        T_wc = Pose(random_rotation(rng), rng.normal(size=3))
+        points_w = T_wc.transform(rng.uniform(-0.5, 0.5, size=(4, 3)) + np.array([0.0, 0.0, 2.0]))
+        xy, Z = _features(points_w, T_wc)
+        v = rng.normal(size=6)
+        h = 1e-6
+        xy_plus, _ = _features(points_w, T_wc @ exp_se3(v * h))
+        xy_minus, _ = _features(points_w, T_wc @ exp_se3(-v * h))
+        np.testing.assert_allclose(
+            (xy_plus - xy_minus).ravel() / (2 * h), point_interaction(xy, Z) @ v, atol=1e-6
+        )
+
+
+def test_interaction_kinds():
+    rng = np.random.default_rng(1)
+    xy, Z, xy_s, Z_s = (
+        rng.normal(size=(4, 2)),
+        rng.uniform(1, 2, 4),
+        rng.normal(size=(4, 2)),
+        rng.uniform(1, 2, 4),
+    )
+    np.testing.assert_array_equal(interaction_matrix("current", xy, Z, xy_s, Z_s), point_interaction(xy, Z))
+    np.testing.assert_array_equal(
+        interaction_matrix("desired", xy, Z, xy_s, Z_s), point_interaction(xy_s, Z_s)
+    )
+    np.testing.assert_allclose(
+        interaction_matrix("mean", xy, Z, xy_s, Z_s),
+        0.5 * (point_interaction(xy, Z) + point_interaction(xy_s, Z_s)),
+    )
+
+
+def test_ibvs_decreases_the_error_exponentially():
+    # Small loop with the exact projection: the error should shrink as exp(-lambda t).
+    rng = np.random.default_rng(2)
+    points_w = rng.uniform(-0.3, 0.3, size=(4, 3))
+    T_star = Pose(np.eye(3), [0.0, 0.0, -2.0])
+    s_star, Z_star = _features(points_w, T_star)
+    T = T_star @ exp_se3([0.05, -0.03, 0.1, 0.05, -0.04, 0.08])
+    lambda_, dt = 2.0, 0.001
+    e0 = np.linalg.norm(_features(points_w, T)[0] - s_star)
+    for _ in range(500):  # 0.5 s
+        s, Z = _features(points_w, T)
+        L = interaction_matrix("current", s, Z, s_star, Z_star)
+        T = T @ exp_se3(ibvs_velocity(s.ravel(), s_star.ravel(), L, lambda_) * dt)
+    e1 = np.linalg.norm(_features(points_w, T)[0] - s_star)
+    assert e1 / e0 == pytest.approx(np.exp(-lambda_ * 0.5), rel=0.05)
+
+
+def test_feed_forward_tracks_a_moving_target_without_lag():
+    points_w = np.array([[0.2, 0.2, 0.0], [-0.2, 0.2, 0.0], [-0.2, -0.2, 0.0], [0.1, -0.2, 0.1]])
+    v_ref = np.array([0.1, 0.05, 0.0, 0.0, 0.0, 0.2])  # the desired camera moves with this twist
+    T_ref = Pose(np.eye(3), [0.0, 0.0, -1.5])
+    dt = 0.002
+    errors = {}
+    for feed_forward in (False, True):
+        T, T_s = T_ref, T_ref
+        for _ in range(1000):
+            s, Z = _features(points_w, T)
+            s_s, _ = _features(points_w, T_s)
+            s_next, _ = _features(points_w, T_s @ exp_se3(v_ref * dt))
+            ds = (s_next - s_s).ravel() / dt if feed_forward else None
+            v = ibvs_velocity(s.ravel(), s_s.ravel(), point_interaction(s, Z), 4.0, ds)
+            T, T_s = T @ exp_se3(v * dt), T_s @ exp_se3(v_ref * dt)
+        errors[feed_forward] = np.abs(_features(points_w, T)[0] - _features(points_w, T_s)[0]).max() * 1000.0
+    assert errors[False] > 5.0  # px: classic IBVS lags
+    assert errors[True] < 0.05
+
+
+def test_saturate_keeps_direction():
+    v = np.array([3.0, 0.0, 4.0, 0.0, 0.2, 0.0])
+    out = saturate(v, 1.0, 1.0)
+    np.testing.assert_allclose(out, v / 5.0)
+    np.testing.assert_array_equal(saturate(v * 0.01, 1.0, 1.0), v * 0.01)
+    assert np.linalg.norm(saturate([0, 0, 0, 2.0, 0, 0], 1.0, 0.5)[3:]) == pytest.approx(0.5)
+
+
+def test_quintic_timing():
+    q, dq = quintic(np.array([0.0, 0.5, 1.0]))
+    np.testing.assert_allclose(q, [0.0, 0.5, 1.0])
+    np.testing.assert_allclose(dq, [0.0, 1.875, 0.0])
+    tau = np.linspace(0, 1, 1001)
+    np.testing.assert_allclose(np.gradient(quintic(tau)[0], tau), quintic(tau)[1], atol=2e-3)
+
+
+@pytest.fixture(scope="module")
+def paper_trajectory():
+    scenario = load_scenario("paper")
+    p = plan(PlanningProblem.from_scenario(scenario))
+    uv0, _ = scenario.camera.project(scenario.target_points_world, scenario.T_wc_initial)
+    uv1, _ = scenario.camera.project(scenario.target_points_world, scenario.T_wc_desired)
+    offset = np.array([0.3, -0.2])  # features measured slightly off the model's projection
+    traj = FeatureTrajectory.from_plan(
+        p,
+        planned=True,
+        camera=scenario.camera,
+        waypoint_period_s=0.04,
+        uv_start=uv0 + offset,
+        uv_end=uv1 - offset,
+    )
+    return scenario, p, traj, uv0 + offset, uv1 - offset
+
+
+def test_trajectory_timing_and_endpoints(paper_trajectory):
+    scenario, p, traj, uv_start, uv_end = paper_trajectory
+    steps = np.linalg.norm(p.problem.straight.P0) / scenario.step
+    assert traj.duration == pytest.approx(steps * 0.04)
+    np.testing.assert_allclose(traj.at(0.0)[0], uv_start, atol=1e-9)
+    np.testing.assert_allclose(traj.at(traj.duration)[0], uv_end, atol=1e-9)
+    np.testing.assert_allclose(traj.at(traj.duration + 5.0)[0], uv_end, atol=1e-9)
+    np.testing.assert_allclose(traj.at(0.0)[1], 0.0, atol=1e-9)  # starts at rest
+
+
+def test_trajectory_derivative_matches_finite_differences(paper_trajectory):
+    _, _, traj, _, _ = paper_trajectory
+    h = 1e-4
+    for t in np.linspace(0.3, traj.duration - 0.3, 17):
+        fd = (traj.at(t + h)[0] - traj.at(t - h)[0]) / (2 * h)
+        np.testing.assert_allclose(traj.at(t)[1], fd, rtol=2e-3, atol=2e-2)

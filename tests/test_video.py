@@ -1,0 +1,42 @@
+import dataclasses
+
+import imageio.v3 as iio
+import numpy as np
+
+from sim.record import record_episode
+from sim.video import VideoWriter
+from vsplan.scenario import ServoSettings, load_scenario
+
+
+def test_episode_video_has_one_frame_per_step_and_the_expected_size(tmp_path):
+    scenario = load_scenario("paper")
+    scenario = dataclasses.replace(scenario, servo=ServoSettings(max_steps=40))
+    path = tmp_path / "episode.mp4"
+    result = record_episode(scenario, "planned", video=path)
+    assert result.status == "max_steps" and len(result.steps) == 41
+    frames = np.stack(list(iio.imiter(path)))
+    assert frames.shape == (len(result.steps), 512, 1024, 3)
+    # the left panel is the camera image: the red marker is where it was detected in the first step
+    u, v = np.round(result.steps[0].uv_detected[0]).astype(int)
+    r, g, b = frames[0, v, u].astype(int)
+    assert r > 150 and g < 90 and b < 90
+    assert not list(tmp_path.glob(".*"))  # no temporary file left
+
+
+def test_video_writer_pads_odd_sizes_and_is_atomic(tmp_path):
+    path = tmp_path / "odd.mp4"
+    writer = VideoWriter(path, fps=10)
+    assert not path.exists()
+    for k in range(5):
+        writer.append(np.full((21, 33, 3), 40 * k, dtype=np.uint8))
+    writer.close()
+    frames = np.stack(list(iio.imiter(path)))
+    assert frames.shape == (5, 22, 34, 3)
+    assert abs(int(frames[3, 10, 10, 0]) - 120) <= 3
+
+
+def test_discarded_video_leaves_no_file(tmp_path):
+    writer = VideoWriter(tmp_path / "gone.mp4", fps=10)
+    writer.append(np.zeros((16, 16, 3), dtype=np.uint8))
+    writer.close(keep=False)
+    assert list(tmp_path.iterdir()) == []
