@@ -7,9 +7,10 @@
   - camera_rig: a mocap body carrying the eye camera. Its frame is MuJoCo's camera frame
     (x right, y up, looking along -z); the episode moves it by the commanded twist.
   - The rig's own geometry is in geom group 3, which the eye does not render.
-  - There is no light: every material is emissive, so each renders as a flat colour (MuJoCo 4.0
-    scales it by emission + 0.3), and every marker as a uniformly coloured disc of the hue the
-    detector knows. Emission 0.5 keeps every channel below 1, so hues are exact.
+  - Markers are emissive and lit only by one soft directional light without shadows (the
+    headlight is off). Lighting scales a marker's colour by at most 1.3 here, and the builder
+    gives markers colours of at most 0.7 (sim/scene.py), so no channel saturates: every pixel of
+    a marker has exactly its hue, which the detector knows (shading changes only brightness).
 -->
 <mujoco model="vsplan">
   <compiler angle="radian"/>
@@ -22,11 +23,12 @@
     <rgba haze="0 0 0 0"/>
   </visual>
   <asset>
-    <material name="backdrop" rgba="0.75 0.75 0.75 1" emission="0.5" specular="0" shininess="0"/>
+    <material name="backdrop" rgba="0.62 0.62 0.62 1" emission="0.5" specular="0" shininess="0"/>
     <material name="rig" rgba="0.3 0.3 0.36 1" emission="0.5" specular="0"/>
     <material name="lens" rgba="0.05 0.05 0.05 1" emission="0.5" specular="0"/>
   </asset>
   <worldbody>
+    <light name="sun" directional="true" pos="0 0 10" dir="0.3 0.2 -1" castshadow="false" diffuse="0.3 0.3 0.3" specular="0 0 0"/>
     <body name="camera_rig" mocap="true">
       <camera name="eye" pos="0 0 0"/>
       <geom name="rig_body" type="box" size="0.04 0.03 0.03" pos="0 0 0.05" material="rig" group="3" contype="0" conaffinity="0"/>

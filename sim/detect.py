@@ -116,10 +116,10 @@ class MarkerDetector:
         for k in range(self.n):
             comps = blobs.get(k, [])
             reason = None
-            if not comps:
-                reason = "not found"
-            elif k in merged:
+            if k in merged:
                 reason = f"merged with point {min(merged[k])}"
+            elif not comps:
+                reason = "not found"
             elif len(comps) > 1:
                 reason = f"split into {len(comps)} blobs (partly occluded)"
             elif touches[comps[0]]:

@@ -19,6 +19,7 @@ class SceneRenderer:
         self._eye_option = mujoco.MjvOption()
         self._eye_option.geomgroup[RIG_GROUP] = 0  # the eye does not see its own rig
         self._outside_option = mujoco.MjvOption()
+        self._outside_option.geomgroup[RIG_GROUP] = 1  # groups 3-5 are hidden by default
         self._eye = int(scene.model.camera(EYE).id)
         self._outside = int(scene.model.camera(OUTSIDE).id)
 

@@ -34,6 +34,8 @@ Array = NDArray[np.float64]
 
 FLIP = np.diag([1.0, -1.0, -1.0])
 EYE, OUTSIDE, RIG = "eye", "outside", "camera_rig"
+#: Marker colours are scaled by this so that lighting never saturates a channel (models/scene.xml).
+MARKER_BRIGHTNESS = 0.7
 #: Geom group of the camera rig's own geometry, hidden from the eye.
 RIG_GROUP = 3
 
@@ -97,7 +99,11 @@ def build_scene(scenario: Scenario) -> Scene:
     target.quat = to_quat_wxyz(scenario.T_wo.R)
     for k, (point, colour) in enumerate(zip(scenario.target_points, rgb, strict=True)):
         spec.add_material(
-            name=f"marker{k}", rgba=[*(colour / 255.0), 1.0], emission=0.5, specular=0.0, shininess=0.0
+            name=f"marker{k}",
+            rgba=[*(MARKER_BRIGHTNESS * colour / 255.0), 1.0],
+            emission=1.0,
+            specular=0.0,
+            shininess=0.0,
         )
         target.add_geom(
             name=f"marker{k}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[radius, 0, 0], pos=point,

@@ -88,7 +88,7 @@ def test_features_come_from_the_image(scenario, monkeypatch):
         image = original(self, data).copy()
         count["n"] += 1
         if count["n"] > 52:  # two teaching images, then 50 steps
-            red = (image[..., 0] > 200) & (image[..., 1] < 60) & (image[..., 2] < 60)
+            red = (image[..., 0] > 120) & (image[..., 1] < 40) & (image[..., 2] < 40)
             image[red] = 160
         return image
 

@@ -1,0 +1,69 @@
+import numpy as np
+import pytest
+
+from sim.detect import MarkerDetector, sphere_centre_uv, sphere_image_centre
+from sim.scene import marker_colors
+from vsplan.camera import Camera
+
+RGB = marker_colors(4)
+
+
+def image_with(discs, size=(200, 300)):
+    """A grey image with filled discs ``(k, u, v, r)`` of marker k's colour (0.7 bright, as rendered)."""
+    image = np.full((*size, 3), 92, dtype=np.uint8)
+    rows, cols = np.mgrid[: size[0], : size[1]]
+    for k, u, v, r in discs:  # a pixel is inside when its centre is (OpenCV's pixel convention)
+        image[(cols - u) ** 2 + (rows - v) ** 2 <= r * r] = np.round(0.7 * RGB[k]).astype(np.uint8)
+    return image
+
+
+def test_centroids_and_identities():
+    discs = [(0, 50.3, 40.7, 8), (1, 240.0, 60.25, 9), (2, 120.5, 150.5, 10), (3, 200.2, 170.1, 8.5)]
+    d = MarkerDetector(RGB).detect(image_with(discs))
+    assert d.all_found
+    for k, u, v, _ in discs:
+        np.testing.assert_allclose(d.uv[k], [u, v], atol=0.1)
+    assert d.area_px[2] == pytest.approx(np.pi * 100, rel=0.05)
+
+
+@pytest.mark.parametrize(
+    ("discs", "k", "reason"),
+    [
+        ([(0, 50, 40, 8), (1, 100, 60, 6), (2, 120, 150, 8)], 3, "not found"),
+        (
+            [(0, 4, 40, 8), (1, 100, 60, 6), (2, 120, 150, 8), (3, 200, 170, 5)],
+            0,
+            "clipped by the image border",
+        ),
+        ([(0, 50, 40, 8), (1, 62, 40, 6), (2, 120, 150, 8), (3, 200, 170, 5)], 0, "merged with point 1"),
+        ([(0, 50, 40, 8), (1, 62, 40, 6), (2, 120, 150, 8), (3, 200, 170, 5)], 1, "merged with point 0"),
+        (
+            [(0, 50, 40, 8), (0, 90, 40, 8), (1, 100, 80, 6), (2, 120, 150, 8), (3, 200, 170, 5)],
+            0,
+            "split into 2 blobs",
+        ),
+    ],
+)
+def test_missing_markers_are_reported_not_guessed(discs, k, reason):
+    d = MarkerDetector(RGB).detect(image_with(discs))
+    assert d.missing[k] is not None and d.missing[k].startswith(reason)
+    assert np.isnan(d.uv[k]).all() and not d.found[k]
+
+
+def test_grey_and_dark_pixels_are_no_marker():
+    image = image_with([])
+    image[10:20, 10:20] = (30, 0, 0)  # too dark
+    image[30:40, 30:40] = (150, 120, 120)  # not saturated
+    d = MarkerDetector(RGB).detect(image)
+    assert d.missing == ("not found",) * 4
+
+
+def test_sphere_image_centre_round_trip():
+    cam = Camera(512, 512, 1000.0, 1000.0, 256.0, 256.0)
+    X_c = np.array([[0.3, -0.2, 0.8], [0.0, 0.0, 2.0]])
+    uv = sphere_image_centre(cam, X_c, 0.05)
+    # the ellipse centre lies outward of the projected centre, on the same ray from the principal point
+    proj = cam.uv_from_xy(X_c[:, :2] / X_c[:, 2:])
+    assert np.linalg.norm(uv[0] - [256, 256]) > np.linalg.norm(proj[0] - [256, 256])
+    np.testing.assert_allclose(uv[1], proj[1])
+    np.testing.assert_allclose(sphere_centre_uv(cam, uv, X_c[:, 2], 0.05), proj, atol=1e-12)
