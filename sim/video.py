@@ -11,8 +11,6 @@ The file is written under a temporary name in the same directory and renamed whe
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import cv2
@@ -21,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sim.episode import EpisodeContext, StepRecord
+from vsplan.io import commit, temporary_path
 
 __all__ = ["EpisodeVideo", "VideoWriter"]
 
@@ -35,9 +34,7 @@ class VideoWriter:
 
     def __init__(self, path: str | Path, fps: float) -> None:
         self.path = Path(path)
-        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.stem}.", suffix=".tmp.mp4", dir=self.path.parent)
-        os.close(fd)
-        self._tmp = Path(tmp)
+        self._tmp = temporary_path(self.path, ".tmp.mp4")  # ffmpeg picks the format from the suffix
         self._writer = imageio.get_writer(
             self._tmp,
             format="FFMPEG",
@@ -60,7 +57,7 @@ class VideoWriter:
         """Finish the file and rename it to ``path`` (or delete it if not ``keep``)."""
         self._writer.close()
         if keep:
-            os.replace(self._tmp, self.path)
+            commit(self._tmp, self.path)
         else:
             self._tmp.unlink(missing_ok=True)
 

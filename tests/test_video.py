@@ -40,3 +40,20 @@ def test_discarded_video_leaves_no_file(tmp_path):
     writer.append(np.zeros((16, 16, 3), dtype=np.uint8))
     writer.close(keep=False)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_outputs_get_normal_file_permissions(tmp_path):
+    import os
+
+    from vsplan.io import write_json
+
+    umask = os.umask(0o022)
+    try:
+        write_json(tmp_path / "a.json", {"x": 1})
+        writer = VideoWriter(tmp_path / "b.mp4", fps=5)
+        writer.append(np.zeros((16, 16, 3), dtype=np.uint8))
+        writer.close()
+    finally:
+        os.umask(umask)
+    assert (tmp_path / "a.json").stat().st_mode & 0o777 == 0o644
+    assert (tmp_path / "b.mp4").stat().st_mode & 0o777 == 0o644

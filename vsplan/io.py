@@ -18,7 +18,7 @@ import numpy as np
 
 from vsplan.errors import InputError
 
-__all__ = ["atomic_write", "check_output_path", "jsonable", "write_json"]
+__all__ = ["atomic_write", "check_output_path", "commit", "jsonable", "temporary_path", "write_json"]
 
 
 def jsonable(value: Any) -> Any:
@@ -47,18 +47,34 @@ def check_output_path(path: str | Path, option: str) -> Path:
     return path
 
 
+def temporary_path(path: str | Path, suffix: str = ".tmp") -> Path:
+    """A new, empty temporary file next to ``path`` (hidden, ending in ``suffix``)."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+    os.close(fd)
+    return Path(tmp)
+
+
+def commit(tmp: Path, path: str | Path) -> None:
+    """Give ``tmp`` the permissions of a newly created file (``mkstemp`` makes it 0600) and
+    rename it to ``path``."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
+    os.replace(tmp, path)
+
+
 def atomic_write(path: str | Path, write: Callable[[BinaryIO], None]) -> None:
     """Call ``write(f)`` on a temporary file next to ``path``, then rename it to ``path``."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    tmp = temporary_path(path)
     try:
-        with os.fdopen(fd, "wb") as f:
+        with open(tmp, "wb") as f:
             write(f)
             f.flush()
             os.fsync(f.fileno())
-        os.replace(tmp, path)
+        commit(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
 
 
