@@ -7,7 +7,8 @@
 2. The plan (controllers ``planned`` and ``straight``) is made from the two pose estimates
    (the paper's ``*T_0 = *T_o (0T_o)^-1``, expressed in the world through the target's pose),
    and tracked as the time-varying desired features of :mod:`vsplan.servo.trajectory`, which
-   end exactly at ``uv_star``. ``ibvs`` servoes straight to ``uv_star``.
+   end exactly at ``uv_star``. ``ibvs`` servoes straight to ``uv_star``; ``pbvs`` moves the
+   camera on the straight line to the desired pose from the pose estimated in each image.
 3. Every control step: render the eye image, detect the markers (a missing marker ends the
    episode with status ``feature_lost``), estimate the pose (depths for the interaction matrix),
    compute ``v = -lambda_ L+ (s - s_star(t)) + L+ ds_star/dt`` (no feed-forward for ``ibvs``),
@@ -28,25 +29,24 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from sim.detect import MarkerDetector
 from sim.motion import CameraRig
-from sim.pose_estimation import estimate_pose
 from sim.render import SceneRenderer
 from sim.scene import Scene, build_scene
-from vsplan.errors import InputError, SensingError
+from sim.sensors import Sensor, make_sensor
+from vsplan.errors import SensingError, check_choice
 from vsplan.plan import Plan
 from vsplan.planner import plan as make_plan
 from vsplan.poses import Pose
 from vsplan.problem import PlanningProblem
 from vsplan.rotations import rotation_angle
-from vsplan.scenario import Scenario
-from vsplan.servo import FeatureTrajectory, ibvs_velocity, interaction_matrix, saturate
+from vsplan.scenario import SENSOR_TYPES, Scenario
+from vsplan.servo import FeatureTrajectory, ibvs_velocity, interaction_matrix, pbvs_velocity, saturate
 
 __all__ = ["CONTROLLERS", "EpisodeResult", "StepRecord", "run_episode"]
 
 Array = NDArray[np.float64]
 
-CONTROLLERS = ("planned", "straight", "ibvs")
+CONTROLLERS = ("planned", "straight", "ibvs", "pbvs")
 #: Time allowed after the trajectory's end when servo.max_steps is not given [s].
 SETTLE_TIME_S = 15.0
 #: The episode has diverged when the feature error exceeds this many times its initial value
@@ -88,54 +88,31 @@ class EpisodeResult:
         return self.status == "converged"
 
 
-def _controller(name: str) -> str:
-    if name not in CONTROLLERS:
-        raise InputError("--controller", name, f"one of {', '.join(CONTROLLERS)}")
-    return name
-
-
-class _Eye:
-    """Render + detect + estimate for one scene: the measured features and the pose estimate."""
-
-    def __init__(
-        self, scene: Scene, scenario: Scenario, renderer: SceneRenderer, data: mujoco.MjData
-    ) -> None:
-        self.scene, self.scenario, self.renderer, self.data = scene, scenario, renderer, data
-        self.detector = MarkerDetector(scene.marker_rgb)
-        self.image: NDArray[np.uint8] | None = None
-
-    def look(self, timings: dict[str, float]):
-        start = time.perf_counter()
-        self.image = self.renderer.eye(self.data)
-        mid = time.perf_counter()
-        detection = self.detector.detect(self.image)
-        timings["render"] += mid - start
-        timings["detect"] += time.perf_counter() - mid
-        return detection
-
-    def teach(self, rig: CameraRig, T_wc: Pose, what: str) -> tuple[Pose, Array]:
-        """Place the camera at ``T_wc``, and return the pose estimate and features there."""
-        rig.place(T_wc)
-        detection = self.look({"render": 0.0, "detect": 0.0})
-        for k, reason in enumerate(detection.missing):
-            if reason is not None:
-                raise SensingError(f"{what} image: target point {k} {reason}")
-        return estimate_pose(
-            self.scenario.camera, self.scene.points_o, detection.uv, self.scene.marker_radius
-        )
+def _teach(sensor: Sensor, rig: CameraRig, T_wc: Pose, what: str) -> tuple[Pose, Array]:
+    """Place the camera at ``T_wc``; the pose estimate and the features measured there."""
+    rig.place(T_wc)
+    detection = sensor.measure({"render": 0.0, "detect": 0.0})
+    for k, reason in enumerate(detection.missing):
+        if reason is not None:
+            raise SensingError(f"{what} image: target point {k} {reason}")
+    return sensor.estimate(detection.uv, None)
 
 
 def run_episode(
     scenario: Scenario,
     controller: str = "planned",
     *,
-    on_step: Callable[[StepRecord, NDArray[np.uint8], EpisodeContext], None] | None = None,
+    sensor: str | None = None,
+    on_step: Callable[[StepRecord, NDArray[np.uint8] | None, EpisodeContext], None] | None = None,
 ) -> EpisodeResult:
     """Run one closed-loop episode of ``scenario`` with ``controller`` (see the module docstring).
 
-    ``on_step(record, image, context)`` is called after every measured step (videos use it).
+    ``sensor`` overrides the scenario's ``[sensor] type``. ``on_step(record, image, context)`` is
+    called after every measured step (videos use it); ``image`` is ``None`` for the projection
+    sensor.
     """
-    controller = _controller(controller)
+    controller = check_choice("--controller", controller, CONTROLLERS)
+    kind = check_choice("--sensor", sensor or scenario.sensor.type, SENSOR_TYPES)
     wall_start = time.perf_counter()
     scene = build_scene(scenario)
     data = mujoco.MjData(scene.model)
@@ -143,11 +120,11 @@ def run_episode(
     servo, cam = scenario.servo, scenario.camera
     points_w = scene.points_w
     with SceneRenderer(scene) as renderer:
-        eye = _Eye(scene, scenario, renderer, data)
-        T_co_star, uv_star = eye.teach(rig, scenario.T_wc_desired, "desired")
-        T_co_0, uv_0 = eye.teach(rig, scenario.T_wc_initial, "initial")
+        eye = make_sensor(kind, scene, renderer, data, rig, scenario.sensor.noise_px, scenario.sensor.seed)
+        T_co_star, uv_star = _teach(eye, rig, scenario.T_wc_desired, "desired")
+        T_co_0, uv_0 = _teach(eye, rig, scenario.T_wc_initial, "initial")
         plan = trajectory = None
-        if controller != "ibvs":
+        if controller in ("planned", "straight"):
             problem = PlanningProblem.from_scenario(
                 scenario,
                 T_wc_initial=scenario.T_wo @ T_co_0.inverse(),
@@ -161,41 +138,47 @@ def run_episode(
         duration = trajectory.duration if trajectory else 0.0
         max_steps = servo.max_steps or math.ceil((duration + SETTLE_TIME_S) / servo.dt)
         context = EpisodeContext(
-            scene, scenario, controller, plan, trajectory, uv_star, max_steps, lambda: renderer.outside(data)
-        )
-        Z_star_final = T_co_star.transform(scene.points_o)[:, 2]
-        distance_0 = float(np.linalg.norm(scenario.T_wc_initial.t - points_w.mean(axis=0)))
+            scene, scenario, controller, kind, plan, trajectory, uv_star, max_steps,
+            lambda: renderer.outside(data), lambda: renderer.eye(data),
+        )  # fmt: skip
+        Z_star = T_co_star.transform(scene.points_o)[:, 2]
+        distance_0 = float(np.linalg.norm(T_co_0.t))
 
         timings = {"render": 0.0, "detect": 0.0, "control": 0.0, "simulate": 0.0}
         steps: list[StepRecord] = []
-        guess, error_0 = T_co_0, None
+        T_co, error_0 = T_co_0, None
         status, message = "max_steps", f"not converged after {max_steps} steps"
         for k in range(max_steps + 1):
             t = k * servo.dt
-            detection = eye.look(timings)
+            detection = eye.measure(timings)
             T_wc = rig.pose()
             uv_true, _ = cam.project(points_w, T_wc)
             start = time.perf_counter()
-            if trajectory is not None:
-                uv_s, duv_s, Z_s = trajectory.at(t)
-            else:
-                uv_s, duv_s, Z_s = uv_star, None, Z_star_final
+            uv_s, duv_s, Z_s = trajectory.at(t) if trajectory is not None else (uv_star, None, Z_star)
             if not detection.all_found:
-                k_lost = next(i for i, m in enumerate(detection.missing) if m is not None)
-                status, message = (
-                    "feature_lost",
-                    f"target point {k_lost} {detection.missing[k_lost]} at step {k}",
+                lost = next(i for i, m in enumerate(detection.missing) if m is not None)
+                status, message = "feature_lost", f"target point {lost} {detection.missing[lost]} at step {k}"
+                velocity, uv = np.zeros(6), detection.uv
+            else:
+                T_co, uv = eye.estimate(detection.uv, T_co)
+                error = float(np.linalg.norm(uv - uv_s, axis=1).max())
+                error_0 = error if error_0 is None else error_0
+                status, message = _status(
+                    scenario, uv, uv_star, error, error_0, t >= duration, T_co, distance_0
                 )
                 velocity = np.zeros(6)
-                uv = detection.uv
-            else:
-                guess, uv = estimate_pose(cam, scene.points_o, detection.uv, scene.marker_radius, guess)
-                Z = guess.transform(scene.points_o)[:, 2]
-                velocity, status, message = _control(
-                    scenario, uv, Z, uv_s, duv_s, Z_s, uv_star, t >= duration, error_0, distance_0, guess
-                )
-                if error_0 is None:
-                    error_0 = float(np.linalg.norm(uv - uv_s, axis=1).max())
+                if status == "running":
+                    if controller == "pbvs":
+                        raw = pbvs_velocity(T_co_star @ T_co.inverse(), servo.gain)
+                    else:
+                        raw = _ibvs(scenario, uv, T_co.transform(scene.points_o)[:, 2], uv_s, duv_s, Z_s)
+                    velocity = saturate(raw, servo.max_linear_speed, servo.max_angular_speed)
+                    if not np.all(np.isfinite(velocity)):
+                        status, message, velocity = (
+                            "diverged",
+                            "the control law gave a non-finite velocity",
+                            np.zeros(6),
+                        )
             timings["control"] += time.perf_counter() - start
             record = StepRecord(t, T_wc, uv, uv_true, uv_s, velocity)
             steps.append(record)
@@ -210,7 +193,7 @@ def run_episode(
             status, message = "max_steps", f"not converged after {max_steps} steps"
     return EpisodeResult(
         scenario, controller, status, message, tuple(steps), uv_star, plan, duration, timings,
-        time.perf_counter() - wall_start,
+        time.perf_counter() - wall_start, kind,
     )  # fmt: skip
 
 
@@ -221,52 +204,47 @@ class EpisodeContext:
     scene: Scene
     scenario: Scenario
     controller: str
+    sensor: str
     plan: Plan | None
     trajectory: FeatureTrajectory | None
     uv_star: Array
     max_steps: int
     render_outside: Callable[[], NDArray[np.uint8]]
+    render_eye: Callable[[], NDArray[np.uint8]]
 
 
-def _control(
-    scenario: Scenario,
-    uv: Array,
-    Z: Array,
-    uv_s: Array,
-    duv_s: Array | None,
-    Z_s: Array,
-    uv_star: Array,
-    finished: bool,
-    error_0: float | None,
-    distance_0: float,
-    T_co: Pose,
-) -> tuple[Array, str, str]:
-    """The twist for measured features ``uv`` [px], and the episode's status after this step."""
+def _ibvs(scenario: Scenario, uv: Array, Z: Array, uv_s: Array, duv_s: Array | None, Z_s: Array) -> Array:
+    """IBVS twist for features ``uv`` [px] at depths ``Z`` toward ``uv_s`` moving at ``duv_s``."""
     servo, cam = scenario.servo, scenario.camera
-    final_error = float(np.linalg.norm(uv - uv_star, axis=1).max())
-    if finished and final_error <= servo.convergence_px:
-        return np.zeros(6), "converged", f"feature error {final_error:.3f} px"
     xy, xy_s = cam.xy_from_uv(uv), cam.xy_from_uv(uv_s)
     L = interaction_matrix(servo.interaction, xy, Z, xy_s, Z_s)
     ds = None if duv_s is None else (cam.xy_from_uv(uv_s + duv_s) - xy_s).ravel()
-    v = saturate(
-        ibvs_velocity(xy.ravel(), xy_s.ravel(), L, servo.gain, ds),
-        servo.max_linear_speed,
-        servo.max_angular_speed,
-    )
-    error = float(np.linalg.norm(uv - uv_s, axis=1).max())
-    diagonal = math.hypot(cam.width, cam.height)
-    if not np.all(np.isfinite(v)):
-        return np.zeros(6), "diverged", "the control law gave a non-finite velocity"
-    if error_0 is not None and error > DIVERGENCE_FACTOR * error_0 + diagonal:
-        return (
-            np.zeros(6),
-            "diverged",
-            f"feature error {error:.1f} px grew beyond {DIVERGENCE_FACTOR:g} x the initial",
-        )
+    return ibvs_velocity(xy.ravel(), xy_s.ravel(), L, servo.gain, ds)
+
+
+def _status(
+    scenario: Scenario,
+    uv: Array,
+    uv_star: Array,
+    error: float,
+    error_0: float,
+    finished: bool,
+    T_co: Pose,
+    distance_0: float,
+) -> tuple[str, str]:
+    """``running``, ``converged`` or ``diverged`` after measuring ``uv`` (tracking error ``error``)."""
+    final_error = float(np.linalg.norm(uv - uv_star, axis=1).max())
+    if finished and final_error <= scenario.servo.convergence_px:
+        return "converged", f"feature error {final_error:.3f} px"
+    diagonal = math.hypot(scenario.camera.width, scenario.camera.height)
+    if error > DIVERGENCE_FACTOR * error_0 + diagonal:
+        return "diverged", f"feature error {error:.1f} px grew beyond {DIVERGENCE_FACTOR:g} x the initial"
     if float(np.linalg.norm(T_co.t)) > DIVERGENCE_FACTOR * distance_0:
-        return np.zeros(6), "diverged", "the camera retreated beyond 10 x its initial distance"
-    return v, "running", ""
+        return (
+            "diverged",
+            f"the camera retreated beyond {DIVERGENCE_FACTOR:g} x its initial distance to the target",
+        )
+    return "running", ""
 
 
 def summary(result: EpisodeResult) -> dict:

@@ -17,13 +17,14 @@ def record_episode(
     scenario: Scenario,
     controller: str = "planned",
     *,
+    sensor: str | None = None,
     video: str | Path | None = None,
     log: str | Path | None = None,
 ) -> EpisodeResult:
     """:func:`sim.episode.run_episode`, writing a video (one frame per step) and a JSON log."""
     recorder = EpisodeVideo(video, fps=1.0 / scenario.servo.dt) if video else None
     try:
-        result = run_episode(scenario, controller, on_step=recorder)
+        result = run_episode(scenario, controller, sensor=sensor, on_step=recorder)
     except BaseException:
         if recorder is not None:
             recorder.close(keep=False)

@@ -78,7 +78,9 @@ class EpisodeVideo:
         self._trail: list[NDArray] = []
         self._steps = 0
 
-    def __call__(self, record: StepRecord, image: Image, context: EpisodeContext) -> None:
+    def __call__(self, record: StepRecord, image: Image | None, context: EpisodeContext) -> None:
+        if image is None:  # the projection sensor renders nothing: render the view for the video
+            image = context.render_eye()
         if self._desired_paths is None:
             self._desired_paths = context.trajectory.path_uv() if context.trajectory else np.zeros((0, 0, 2))
         eye = self._eye_panel(record, image, context)

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["InfeasibleError", "InputError", "SensingError", "SolverError", "VsplanError"]
+__all__ = ["InfeasibleError", "InputError", "SensingError", "SolverError", "VsplanError", "check_choice"]
 
 
 class VsplanError(Exception):
@@ -82,6 +82,13 @@ class SolverError(VsplanError):
 
 class SensingError(VsplanError):
     """Features could not be measured: a marker not detected, or pose estimation failed."""
+
+
+def check_choice(field: str, value: object, choices: tuple[str, ...]) -> str:
+    """``value`` if it is one of ``choices``, else :class:`InputError` naming ``field``."""
+    if value not in choices:
+        raise InputError(field, value, f"one of {', '.join(choices)}")
+    return value  # type: ignore[return-value]
 
 
 def _short(value: Any, limit: int = 80) -> str:

@@ -38,11 +38,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vsplan.camera import Camera
-from vsplan.errors import InputError
+from vsplan.errors import InputError, check_choice
 from vsplan.poses import Pose
 from vsplan.rotations import exp_so3, from_quat_wxyz, from_rpy, look_at
 
 __all__ = [
+    "SENSOR_TYPES",
     "ConstraintSettings",
     "Scenario",
     "SensorSettings",
@@ -125,16 +126,26 @@ class ServoSettings:
     waypoint_period_s: float = 0.04
 
 
+SENSOR_TYPES = ("render", "projection")
+
+
 @dataclass(frozen=True)
 class SensorSettings:
     """The ``[sensor]`` table: how features are measured.
 
     Attributes:
+        type: ``render`` (offscreen image, OpenCV detection) or ``projection`` (the analytic
+            projection of the target points plus noise, for large studies).
         marker_radius_m: radius of the sphere drawn at each target point [m]; ``None``: 2 % of
             the target's size (its largest distance between two points).
+        noise_px: standard deviation of Gaussian pixel noise added to every measured feature [px].
+        seed: seed of the sensor's random numbers (noise), so that episodes are reproducible.
     """
 
+    type: str = "render"
     marker_radius_m: float | None = None
+    noise_px: float = 0.0
+    seed: int = 0
 
 
 @dataclass(frozen=True, eq=False)
@@ -212,11 +223,11 @@ class _Table:
             raise InputError(self.field(key), value, expected)
         return float(value)
 
-    def integer(self, key: str, *, expected: str) -> int:
+    def integer(self, key: str, *, expected: str, minimum: int = 1) -> int:
         value = self.raw(key, expected)
         if isinstance(value, float) and value.is_integer():
             value = int(value)
-        if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
+        if not isinstance(value, int) or isinstance(value, bool) or value < minimum:
             raise InputError(self.field(key), value, expected)
         return value
 
@@ -424,9 +435,9 @@ def _servo(table: _Table | None) -> ServoSettings:
     max_steps = None
     if table.has("max_steps"):
         max_steps = table.integer("max_steps", expected="an integer number of steps >= 1")
-    interaction = table.string("interaction", d.interaction)
-    if interaction not in INTERACTION_TYPES:
-        raise InputError(table.field("interaction"), interaction, f"one of {', '.join(INTERACTION_TYPES)}")
+    interaction = check_choice(
+        table.field("interaction"), table.string("interaction", d.interaction), INTERACTION_TYPES
+    )
     out = ServoSettings(
         gain=_positive(table, "gain", d.gain, "1/s"),
         dt=_positive(table, "dt", d.dt, "s"),
@@ -445,8 +456,11 @@ def _sensor(table: _Table | None) -> SensorSettings:
     if table is None:
         return SensorSettings()
     radius = _positive(table, "marker_radius_m", None, "m") if table.has("marker_radius_m") else None
+    kind = check_choice(table.field("type"), table.string("type", "render"), SENSOR_TYPES)
+    noise = table.number("noise_px", 0.0, check=lambda x: x >= 0.0, expected="a finite number >= 0 [px]")
+    seed = table.integer("seed", expected="a non-negative integer", minimum=0) if table.has("seed") else 0
     table.finish(tuple(f.name for f in fields(SensorSettings)))
-    return SensorSettings(marker_radius_m=radius)
+    return SensorSettings(type=kind, marker_radius_m=radius, noise_px=noise, seed=seed)
 
 
 def _check_views(s: Scenario) -> None:

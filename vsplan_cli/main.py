@@ -10,12 +10,12 @@ import json
 import sys
 from collections.abc import Sequence
 
-from vsplan.errors import InputError, VsplanError
+from vsplan.errors import VsplanError, check_choice
 from vsplan.io import check_output_path, jsonable, write_json
 from vsplan.plan import plan_to_dict, summary
 from vsplan.planner import plan
 from vsplan.problem import PlanningProblem
-from vsplan.scenario import builtin_scenarios, load_scenario
+from vsplan.scenario import SENSOR_TYPES, builtin_scenarios, load_scenario
 
 __all__ = ["main"]
 
@@ -71,10 +71,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from sim.episode import CONTROLLERS, summary  # the simulator loads MuJoCo: only for `run`
     from sim.record import record_episode
 
-    if args.controller not in CONTROLLERS:
-        raise InputError("--controller", args.controller, f"one of {', '.join(CONTROLLERS)}")
+    check_choice("--controller", args.controller, CONTROLLERS)
+    if args.sensor:
+        check_choice("--sensor", args.sensor, SENSOR_TYPES)
     scenario = load_scenario(args.scenario)
-    result = record_episode(scenario, args.controller, video=video, log=log)
+    result = record_episode(scenario, args.controller, sensor=args.sensor, video=video, log=log)
     figures = summary(result) | {"video": str(video) if video else None, "log": str(log) if log else None}
     if args.json:
         print(json.dumps(jsonable(figures)))
@@ -113,7 +114,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_plan)
     p = sub.add_parser("run", help="run a closed-loop episode in MuJoCo (rendered images, OpenCV detection)")
     p.add_argument("scenario", metavar="SCENARIO", help="a built-in scenario name or a .toml/.json file")
-    p.add_argument("--controller", default="planned", help="planned (default), straight or ibvs")
+    p.add_argument("--controller", default="planned", help="planned (default), straight, ibvs or pbvs")
+    p.add_argument(
+        "--sensor", help="render (rendered image + OpenCV, the default) or projection (analytic + noise)"
+    )
     p.add_argument("--video", metavar="OUT.mp4", help="write an MP4 video, one frame per control step")
     p.add_argument("--log", metavar="LOG.json", help="write the summary and every step to a JSON file")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")

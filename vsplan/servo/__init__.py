@@ -9,7 +9,7 @@ Conventions (ViSP's and Chaumette & Hutchinson's):
 - ``ds/dt = L v`` with ``L`` the interaction matrix (2N, 6).
 """
 
-from vsplan.servo.control import ibvs_velocity, saturate
+from vsplan.servo.control import ibvs_velocity, pbvs_velocity, saturate
 from vsplan.servo.interaction import interaction_matrix, point_interaction
 from vsplan.servo.trajectory import FeatureTrajectory, quintic
 
@@ -17,6 +17,7 @@ __all__ = [
     "FeatureTrajectory",
     "ibvs_velocity",
     "interaction_matrix",
+    "pbvs_velocity",
     "point_interaction",
     "quintic",
     "saturate",

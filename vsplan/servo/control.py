@@ -5,7 +5,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["ibvs_velocity", "saturate"]
+from vsplan.poses import Pose
+
+__all__ = ["ibvs_velocity", "pbvs_velocity", "saturate"]
 
 Array = NDArray[np.float64]
 
@@ -25,6 +27,16 @@ def ibvs_velocity(
     if ds_star is not None:
         v = v + L_pinv @ np.asarray(ds_star, dtype=float)
     return v
+
+
+def pbvs_velocity(T_sc: Pose, lambda_: float) -> Array:
+    """PBVS twist (6,) from the current camera's pose ``T_sc`` in the desired camera frame.
+
+    With ``e = [t, u theta]`` of ``T_sc``: ``v = -lambda_ R^T t`` and ``w = -lambda_ u theta``
+    (camera frame). The camera centre then moves on the straight line to the desired one,
+    ``dt/dt = -lambda_ t``, and the rotation on the geodesic.
+    """
+    return np.concatenate([-lambda_ * (T_sc.R.T @ T_sc.t), -lambda_ * T_sc.rotvec])
 
 
 def saturate(v: ArrayLike, max_linear: float, max_angular: float) -> Array:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vsplan.errors import InputError
+from vsplan.errors import check_choice
 
 __all__ = ["interaction_matrix", "point_interaction"]
 
@@ -32,6 +32,5 @@ def interaction_matrix(kind: str, xy: Array, Z: Array, xy_star: Array, Z_star: A
         return point_interaction(xy, Z)
     if kind == "desired":
         return point_interaction(xy_star, Z_star)
-    if kind == "mean":
-        return 0.5 * (point_interaction(xy, Z) + point_interaction(xy_star, Z_star))
-    raise InputError("servo.interaction", kind, "one of current, desired, mean")
+    check_choice("servo.interaction", kind, ("current", "desired", "mean"))
+    return 0.5 * (point_interaction(xy, Z) + point_interaction(xy_star, Z_star))
