@@ -40,7 +40,14 @@ from vsplan.poses import Pose
 from vsplan.problem import PlanningProblem
 from vsplan.rotations import rotation_angle
 from vsplan.scenario import SENSOR_TYPES, Scenario
-from vsplan.servo import FeatureTrajectory, ibvs_velocity, interaction_matrix, pbvs_velocity, saturate
+from vsplan.servo import (
+    FeatureTrajectory,
+    ibvs_velocity,
+    interaction_matrix,
+    pbvs_velocity,
+    point_interaction,
+    saturate,
+)
 
 __all__ = ["CONTROLLERS", "EpisodeResult", "StepRecord", "run_episode"]
 
@@ -218,8 +225,10 @@ def _ibvs(scenario: Scenario, uv: Array, Z: Array, uv_s: Array, duv_s: Array | N
     servo, cam = scenario.servo, scenario.camera
     xy, xy_s = cam.xy_from_uv(uv), cam.xy_from_uv(uv_s)
     L = interaction_matrix(servo.interaction, xy, Z, xy_s, Z_s)
-    ds = None if duv_s is None else (cam.xy_from_uv(uv_s + duv_s) - xy_s).ravel()
-    return ibvs_velocity(xy.ravel(), xy_s.ravel(), L, servo.gain, ds)
+    if duv_s is None:
+        return ibvs_velocity(xy.ravel(), xy_s.ravel(), L, servo.gain)
+    ds = (cam.xy_from_uv(uv_s + duv_s) - xy_s).ravel()
+    return ibvs_velocity(xy.ravel(), xy_s.ravel(), L, servo.gain, ds, point_interaction(xy_s, Z_s))
 
 
 def _status(

@@ -2,9 +2,14 @@
 
 ``T_co`` maps the object frame to the camera frame (OpenCV axes). The marker centroids are the
 centres of the spheres' images, not the projections of the sphere centres (:mod:`sim.detect`).
-So a first pose (``SOLVEPNP_SQPNP``, or the previous frame's pose when given) gives the depths
-that move the centroids to the centres' projections, and the pose is then refined from those
-(``SOLVEPNP_ITERATIVE``, Levenberg-Marquardt from the first pose).
+So a first pose gives the depths that move the centroids to the centres' projections, and the
+pose is then refined from those (``SOLVEPNP_ITERATIVE``, Levenberg-Marquardt from the first pose).
+
+The first pose is the previous frame's when given. Otherwise it is the best, by reprojection
+error after refinement, of the solutions of ``SOLVEPNP_SQPNP``, ``SOLVEPNP_EPNP`` and both of
+``SOLVEPNP_AP3P``: a nearly planar target seen from afar has two poses that explain its image
+almost equally well, and SQPNP alone was seen to return the wrong one after a change of the
+pixels in the 13th decimal.
 """
 
 from __future__ import annotations
@@ -22,6 +27,30 @@ from vsplan.rotations import exp_so3, log_so3
 __all__ = ["estimate_pose"]
 
 Array = NDArray[np.float64]
+
+
+_GLOBAL_METHODS = (cv2.SOLVEPNP_SQPNP, cv2.SOLVEPNP_EPNP, cv2.SOLVEPNP_AP3P)
+
+
+def _best_pose(points_o: Array, uv: Array, K: Array) -> Pose:
+    """The candidate pose with the least reprojection error after Levenberg-Marquardt."""
+    best, best_error = None, np.inf
+    for method in _GLOBAL_METHODS:
+        try:
+            count, rvecs, tvecs, _ = cv2.solvePnPGeneric(points_o, uv, K, None, flags=method)
+        except cv2.error:
+            continue
+        for rvec, tvec in zip(rvecs[:count], tvecs[:count], strict=True):
+            if not (np.all(np.isfinite(rvec)) and np.all(np.isfinite(tvec))):
+                continue
+            rvec, tvec = cv2.solvePnPRefineLM(points_o, uv, K, None, rvec.copy(), tvec.copy())
+            projected, _ = cv2.projectPoints(points_o, rvec, tvec, K, None)
+            error = float(np.square(projected - uv).sum())
+            if error < best_error:
+                best, best_error = Pose(exp_so3(rvec.reshape(3)), tvec.reshape(3)), error
+    if best is None:
+        raise SensingError("solvePnP found no pose for the detected markers")
+    return best
 
 
 def estimate_pose(
@@ -44,13 +73,7 @@ def estimate_pose(
         raise SensingError(f"pose estimation needs at least 4 detected points, got {found}")
     K = camera.K
     try:
-        if guess is None:
-            ok, rvec, tvec = cv2.solvePnP(points_o, uv.reshape(-1, 1, 2), K, None, flags=cv2.SOLVEPNP_SQPNP)
-            if not ok:
-                raise SensingError("solvePnP found no pose for the detected markers")
-            first = Pose(exp_so3(rvec.reshape(3)), tvec.reshape(3))
-        else:
-            first = guess
+        first = _best_pose(points_o, uv.reshape(-1, 1, 2), K) if guess is None else guess
         Z = first.transform(points_o.reshape(-1, 3))[:, 2]
         if np.any(Z <= marker_radius):
             raise SensingError("pose estimate puts a target point behind the camera")

@@ -7,10 +7,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+import time
 from collections.abc import Sequence
+from pathlib import Path
 
-from vsplan.errors import VsplanError, check_choice
+from vsplan.errors import InputError, VsplanError, check_choice
+from vsplan.generate import write_random_scenarios
 from vsplan.io import check_output_path, jsonable, write_json
 from vsplan.plan import plan_to_dict, summary
 from vsplan.planner import plan
@@ -21,9 +25,31 @@ __all__ = ["main"]
 
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:
-    for name, description in builtin_scenarios().items():
-        print(f"{name:<16} {description}")
+    if args.random is None:
+        for name, description in builtin_scenarios().items():
+            print(f"{name:<16} {description}")
+        return 0
+    out = _output_dir(args.out or "scenarios", "--out")
+    for path in write_random_scenarios(_count(args.random, "--random"), args.seed, out):
+        print(path)
     return 0
+
+
+def _count(value: int, option: str) -> int:
+    if value < 1:
+        raise InputError(option, value, "a number of scenarios >= 1")
+    return value
+
+
+def _output_dir(path: str, option: str) -> Path:
+    """``path`` as a directory, created if its parent exists."""
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise InputError(option, path, "a directory, not a file")
+    if not out.parent.is_dir():
+        raise InputError(option, path, f"a directory in an existing directory ({out.parent} does not exist)")
+    out.mkdir(exist_ok=True)
+    return out
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
@@ -102,10 +128,81 @@ def _print_run_summary(f: dict) -> None:
             print(f"  {key} written to {f[key]}")
 
 
+def _scenario_sources(specs: Sequence[str]) -> list[str]:
+    """Built-in names and files as given; directories expanded to their scenario files."""
+    out = []
+    for spec in specs:
+        path = Path(spec)
+        if path.is_dir():
+            files = sorted(p for p in path.iterdir() if p.suffix.lower() in (".toml", ".json"))
+            if not files:
+                raise InputError("SCENARIO", spec, "a directory with .toml or .json scenario files")
+            out += [str(p) for p in files]
+        else:
+            out.append(spec)
+    return out
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from sim.bench import Progress, run_tasks, summarize, summary_markdown, tasks_for, write_outputs
+    from sim.episode import CONTROLLERS
+
+    controllers = [check_choice("--controllers", c.strip(), CONTROLLERS) for c in args.controllers.split(",")]
+    sensor = check_choice("--sensor", args.sensor, SENSOR_TYPES)
+    if args.workers is not None and args.workers < 1:
+        raise InputError("--workers", args.workers, "a number of worker processes >= 1")
+    out = _output_dir(args.out, "--out")
+    sources = _scenario_sources(args.scenarios)
+    if args.random is not None:
+        scenario_dir = _output_dir(str(out / "scenarios"), "--out")
+        sources += [
+            str(p) for p in write_random_scenarios(_count(args.random, "--random"), args.seed, scenario_dir)
+        ]
+    if not sources:
+        sources = list(builtin_scenarios())
+    names = [load_scenario(s).name for s in sources]  # every input is valid before anything runs
+    tasks = tasks_for(sources, controllers, sensor)
+    start = time.perf_counter()
+    progress = Progress(len(tasks))
+    rows = run_tasks(tasks, workers=args.workers, scheduler=args.scheduler, on_row=progress.step)
+    summary = summarize(
+        rows, scenarios=len(set(names)), wall_time_s=time.perf_counter() - start,
+        workers=None if args.scheduler else (args.workers or os.cpu_count()), scheduler=args.scheduler,
+    )  # fmt: skip
+    write_outputs(out, rows, summary)
+    figure = _bench_figure(summary, out / "summary.png")
+    if args.json:
+        print(json.dumps(jsonable(summary)))
+    else:
+        print(summary_markdown(summary), end="")
+        print(
+            f"written: {out / 'episodes.csv'}, {out / 'summary.json'}, {out / 'summary.md'}"
+            + (f", {figure}" if figure else "")
+        )
+    return 0
+
+
+def _bench_figure(summary: dict, path: Path) -> Path | None:
+    try:
+        from vsplan.figures import bench_figure
+    except ImportError:
+        return None
+    try:
+        bench_figure(summary, path)
+    except ImportError:  # matplotlib (extra "plots") not installed: no figure
+        return None
+    return path
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="vsplan", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("scenarios", help="list the built-in scenarios")
+    p = sub.add_parser("scenarios", help="list the built-in scenarios, or write random ones")
+    p.add_argument("--random", type=int, metavar="N", help="write N random scenarios instead")
+    p.add_argument(
+        "--seed", type=int, default=0, metavar="S", help="seed of the random scenarios (default 0)"
+    )
+    p.add_argument("--out", metavar="DIR", help="directory for the random scenarios (default ./scenarios)")
     p.set_defaults(func=_cmd_scenarios)
     p = sub.add_parser("plan", help="plan the camera path of a scenario")
     p.add_argument("scenario", metavar="SCENARIO", help="a built-in scenario name or a .toml/.json file")
@@ -122,6 +219,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--log", metavar="LOG.json", help="write the summary and every step to a JSON file")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=_cmd_run)
+    p = sub.add_parser("bench", help="run controllers on scenarios in parallel and summarize")
+    p.add_argument(
+        "scenarios",
+        nargs="*",
+        metavar="SCENARIO|DIR",
+        help="built-in names, files or directories (default: all built-ins)",
+    )
+    p.add_argument(
+        "--random", type=int, metavar="N", help="also N random scenarios (written to OUT/scenarios)"
+    )
+    p.add_argument(
+        "--seed", type=int, default=0, metavar="S", help="seed of the random scenarios (default 0)"
+    )
+    p.add_argument(
+        "--controllers", default="planned,straight,ibvs,pbvs", help="comma-separated (default: all four)"
+    )
+    p.add_argument("--workers", type=int, help="local worker processes (default: the core count)")
+    p.add_argument(
+        "--scheduler", metavar="ADDRESS", help="run on the Dask cluster at tcp://HOST:PORT instead"
+    )
+    p.add_argument("--sensor", default="render", help="render (default) or projection")
+    p.add_argument(
+        "--out", default="bench_results", metavar="DIR", help="output directory (default ./bench_results)"
+    )
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.set_defaults(func=_cmd_bench)
     return parser
 
 

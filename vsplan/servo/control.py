@@ -13,19 +13,29 @@ Array = NDArray[np.float64]
 
 
 def ibvs_velocity(
-    s: ArrayLike, s_star: ArrayLike, L: ArrayLike, lambda_: float, ds_star: ArrayLike | None = None
+    s: ArrayLike,
+    s_star: ArrayLike,
+    L: ArrayLike,
+    lambda_: float,
+    ds_star: ArrayLike | None = None,
+    L_star: ArrayLike | None = None,
 ) -> Array:
-    """IBVS twist ``v = -lambda_ L+ (s - s_star) + L+ ds_star/dt`` (6,).
+    """IBVS twist ``v = -lambda_ L+ (s - s_star) + L_star+ ds_star/dt`` (6,).
 
-    With the feed-forward term ``L+ ds_star/dt`` the error obeys ``de/dt = -lambda_ e`` while
-    ``s_star`` moves (classic IBVS, as in ViSP, has no such term and lags a moving target).
+    With the feed-forward term the error obeys ``de/dt = -lambda_ e`` while ``s_star`` moves
+    (classic IBVS, as in ViSP, has no such term and lags a moving target). The feed-forward term
+    uses ``L_star``, the interaction matrix at the desired features (default ``L``): the desired
+    features move as ``ds_star/dt = L_star v_star`` under the trajectory's own twist ``v_star``,
+    so ``L_star+ ds_star/dt`` is exactly ``v_star``; with another ``L`` the pseudo-inverse picks
+    the least-norm twist with nearly that image motion, which for a small or distant target
+    (nearly ambiguous translation and rotation) drifts off the planned path.
     ``s``, ``s_star``, ``ds_star`` are (2N,) [normalized coordinates, and per second].
     """
-    L_pinv = np.linalg.pinv(np.asarray(L, dtype=float))
     e = np.asarray(s, dtype=float) - np.asarray(s_star, dtype=float)
-    v = -lambda_ * (L_pinv @ e)
+    v = -lambda_ * (np.linalg.pinv(np.asarray(L, dtype=float)) @ e)
     if ds_star is not None:
-        v = v + L_pinv @ np.asarray(ds_star, dtype=float)
+        L_ff = np.asarray(L if L_star is None else L_star, dtype=float)
+        v = v + np.linalg.pinv(L_ff) @ np.asarray(ds_star, dtype=float)
     return v
 
 

@@ -1,0 +1,125 @@
+"""Seeded random scenarios that span the hard cases: large rotations, oblique views, distances.
+
+Scenario ``k`` of seed ``S`` depends only on ``(S, k)``, so the same seed gives the same files
+whatever their number. Each scenario has a category, cycling over:
+
+- ``large_rotation``: the desired camera is rolled by 1.5 to 3.1 rad relative to the initial one;
+- ``oblique``: one of the two views is 45 to 70 degrees off the target's normal;
+- ``distance``: the two views are at very different distances (ratio 1.8 to 2.8), the near one
+  close enough for the target to fill much of the image.
+
+Otherwise views are up to 40 degrees off the normal, 0.9 to 1.8 m away (for a 1000 px focal
+length; distances scale with it), rolled by up to 0.8 rad, aimed within 5 cm of the target.
+
+Every scenario is valid by construction, checked by the same loader as any file (every point in
+front of both cameras and inside the margin), and its markers are clear of each other in both
+images (a detector could not tell merged markers apart).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vsplan.errors import InputError
+from vsplan.io import atomic_write
+from vsplan.rotations import exp_so3, log_so3, look_at
+from vsplan.scenario import Scenario, scenario_from_dict, scenario_to_toml
+
+__all__ = ["CATEGORIES", "random_scenario", "write_random_scenarios"]
+
+Array = NDArray[np.float64]
+
+CATEGORIES = ("large_rotation", "oblique", "distance")
+MAX_TRIES = 10_000
+#: Extra margin the random views keep beyond the scenario margin [px].
+VIEW_MARGIN_PX = 8.0
+
+
+def _target(rng: np.random.Generator) -> Array:
+    """4 to 6 non-coplanar points, at least 0.12 m apart, in a 0.6 x 0.6 x 0.15 m box."""
+    n = int(rng.integers(4, 7))
+    while True:
+        points = np.column_stack([rng.uniform(-0.3, 0.3, (n, 2)), rng.uniform(0.0, 0.15, n)])
+        gaps = np.linalg.norm(points[:, None] - points[None], axis=-1) + np.eye(n)
+        centred = points - points.mean(axis=0)
+        if gaps.min() >= 0.12 and np.linalg.svd(centred, compute_uv=False)[-1] > 0.02:
+            return np.round(points, 4)
+
+
+def _view(rng: np.random.Generator, centre: Array, angle: float, distance: float, roll: float) -> dict:
+    """A camera ``distance`` [m] from ``centre``, ``angle`` [rad] off the target normal (-y)."""
+    azimuth = rng.uniform(-np.pi, np.pi)
+    direction = np.array([np.sin(angle) * np.cos(azimuth), -np.cos(angle), np.sin(angle) * np.sin(azimuth)])
+    position = centre + distance * direction
+    aim = centre + rng.uniform(-0.05, 0.05, 3)
+    R = look_at(position, aim) @ exp_so3([0.0, 0.0, roll])
+    return {"position": np.round(position, 4).tolist(), "rotvec": np.round(log_so3(R), 6).tolist()}
+
+
+def _draw(rng: np.random.Generator, category: str) -> dict:
+    fx = float(np.round(rng.uniform(800.0, 1200.0), 1))
+    camera = {"width": 512, "height": 512, "fx": fx, "fy": fx, "cx": 256.0, "cy": 256.0}
+    points = _target(rng)
+    centre = points.mean(axis=0) @ exp_so3([np.pi / 2, 0.0, 0.0]).T
+    scale = fx / 1000.0
+    angles = rng.uniform(0.0, np.radians(40.0), 2)
+    distances = rng.uniform(0.9, 1.8, 2) * scale
+    rolls = rng.uniform(-0.8, 0.8, 2)
+    if category == "large_rotation":
+        rolls[1] = rolls[0] + rng.choice([-1.0, 1.0]) * rng.uniform(1.5, 3.1)
+    elif category == "oblique":
+        angles[int(rng.integers(2))] = rng.uniform(np.radians(45.0), np.radians(70.0))
+    else:
+        near = rng.uniform(0.75, 1.0) * scale
+        distances = np.array([near, near * rng.uniform(1.8, 2.8)])[rng.permutation(2)]
+    return {
+        "camera": camera,
+        "target": {"points": points.tolist(), "position": [0.0, 0.0, 0.0], "rotvec": [np.pi / 2, 0.0, 0.0]},
+        "initial": _view(rng, centre, angles[0], distances[0], rolls[0]),
+        "desired": _view(rng, centre, angles[1], distances[1], rolls[1]),
+    }
+
+
+def _clear(s: Scenario) -> bool:
+    """Every point ``VIEW_MARGIN_PX`` inside the margin and markers apart, in both views."""
+    for T_wc in (s.T_wc_initial, s.T_wc_desired):
+        uv, Z = s.camera.project(s.target_points_world, T_wc)
+        if s.camera.margin(uv).min() < s.constraints.margin_px + VIEW_MARGIN_PX:
+            return False
+        radius_px = s.camera.fx * s.marker_radius_m / Z
+        gaps = np.linalg.norm(uv[:, None] - uv[None], axis=-1) + 1e9 * np.eye(len(uv))
+        if np.any(gaps < 3.0 * np.maximum(radius_px[:, None], radius_px[None]) + 4.0):
+            return False
+    return True
+
+
+def random_scenario(seed: int, index: int) -> dict:
+    """Scenario ``index`` of ``seed`` as a mapping (the contents of a scenario file)."""
+    rng = np.random.default_rng([seed, index])
+    category = CATEGORIES[index % len(CATEGORIES)]
+    name = f"random_s{seed}_{index:03d}"
+    for _ in range(MAX_TRIES):
+        data = _draw(rng, category)
+        try:
+            scenario = scenario_from_dict(data, name=name, source=name)
+        except InputError:
+            continue
+        if _clear(scenario):
+            return {"name": name, "description": f"random {category} (seed {seed}, #{index})", **data}
+    raise RuntimeError(f"no valid {category} scenario in {MAX_TRIES} draws")  # pragma: no cover
+
+
+def write_random_scenarios(n: int, seed: int, out_dir: str | Path) -> list[Path]:
+    """Write ``n`` random scenarios of ``seed`` as TOML files into ``out_dir``; their paths."""
+    out_dir = Path(out_dir)
+    paths = []
+    for index in range(n):
+        data = random_scenario(seed, index)
+        path = out_dir / f"{data['name']}.toml"
+        text = scenario_to_toml(data).encode()
+        atomic_write(path, lambda f, text=text: f.write(text))
+        paths.append(path)
+    return paths
