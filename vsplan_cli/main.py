@@ -194,6 +194,16 @@ def _bench_figure(summary: dict, path: Path) -> Path | None:
     return path
 
 
+def _cmd_figure(args: argparse.Namespace) -> int:
+    from vsplan.figures import fig7
+
+    out = check_output_path(args.out, "--out")
+    scenario = load_scenario(args.scenario)
+    fig7(plan(PlanningProblem.from_scenario(scenario)), out, title=f"{scenario.name}: {scenario.description}")
+    print(f"figure written to {out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="vsplan", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -245,6 +255,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(func=_cmd_bench)
+    p = sub.add_parser(
+        "figure", help="the paper's Fig. 7 for a scenario: camera paths and image trajectories"
+    )
+    p.add_argument("scenario", metavar="SCENARIO", help="a built-in scenario name or a .toml/.json file")
+    p.add_argument("--out", required=True, metavar="FIG.png", help="the PNG file to write")
+    p.set_defaults(func=_cmd_figure)
     return parser
 
 

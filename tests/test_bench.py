@@ -1,0 +1,136 @@
+"""Benchmarks: the hard scenarios, vsplan bench on local processes and on Dask, the generator."""
+
+import csv
+import json
+import subprocess
+import sys
+from importlib import resources
+
+import pytest
+
+from sim.bench import COLUMNS, EpisodeTask, run_task, run_tasks
+from vsplan.generate import CATEGORIES, random_scenario, write_random_scenarios
+from vsplan.scenario import builtin_scenarios, load_scenario
+
+HARD = ("paper", "rotation180", "rotate_translate", "oblique", "near_margin")
+
+
+@pytest.fixture(scope="module")
+def hard_rows():
+    tasks = [EpisodeTask(s, "planned", "render") for s in HARD]
+    tasks += [EpisodeTask("rotation180", "ibvs", "render")]
+    tasks += [EpisodeTask(s, c, "render") for s in ("paper", "oblique") for c in ("straight", "pbvs")]
+    rows = run_tasks(tasks, workers=2)
+    return {(r["source"], r["controller"]): r for r in rows}
+
+
+def test_builtin_hard_scenarios_are_listed_with_descriptions():
+    listed = builtin_scenarios()
+    assert set(HARD) <= set(listed) and all(listed[name] for name in HARD)
+
+
+@pytest.mark.parametrize("name", HARD)
+def test_planned_succeeds_on_every_hard_scenario(hard_rows, name):
+    row = hard_rows[(name, "planned")]
+    assert row["success"], row
+    assert row["min_margin_px"] >= 20.0 and row["final_feature_error_px"] <= 0.5
+
+
+def test_ibvs_fails_the_180_degree_rotation(hard_rows):
+    row = hard_rows[("rotation180", "ibvs")]
+    assert not row["success"] and row["status"] != "converged"
+    assert row["max_depth_m"] > 2.0  # it retreated from 1.2 m
+
+
+@pytest.mark.parametrize("name", ["paper", "oblique"])
+@pytest.mark.parametrize("controller", ["straight", "pbvs"])
+def test_straight_line_controllers_fail_paper_and_oblique(hard_rows, name, controller):
+    row = hard_rows[(name, controller)]
+    assert not row["success"]
+    assert row["min_margin_px"] < 20.0
+
+
+def test_a_failing_episode_is_recorded_not_raised(tmp_path):
+    path = tmp_path / "skewed.toml"  # loads (the planner handles skew) but cannot be rendered
+    paper = (resources.files("vsplan.scenarios") / "paper.toml").read_text()
+    path.write_text(paper.replace("cy = 256.0", "cy = 256.0\nskew = 1.0"))
+    row = run_task(EpisodeTask(str(path), "planned", "render"))
+    assert row["status"] == "error" and not row["success"]
+    assert "InputError" in row["error"] and "skew" in row["error"]
+    assert set(row) == set(COLUMNS)
+
+
+def test_generator_is_valid_reproducible_and_spans_the_categories(tmp_path):
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    a = write_random_scenarios(12, 5, tmp_path / "a")
+    b = write_random_scenarios(12, 5, tmp_path / "b")
+    assert [p.read_bytes() for p in a] == [p.read_bytes() for p in b]
+    assert random_scenario(5, 3) == random_scenario(5, 3) != random_scenario(6, 3)
+    seen = set()
+    for path in a:
+        s = load_scenario(path)  # valid: every point in front and inside the margin in both views
+        seen.add(s.description.split()[1])
+        for T in (s.T_wc_initial, s.T_wc_desired):
+            assert s.camera.margins(s.target_points_world, T).min() >= s.constraints.margin_px
+    assert seen == set(CATEGORIES)
+
+
+def _bench(tmp_path, name, *args):
+    out = tmp_path / name
+    result = subprocess.run(
+        [sys.executable, "-m", "vsplan_cli.main", "bench", *args, "--out", str(out), "--json"],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    return out, json.loads(result.stdout)
+
+
+def _episodes(out):
+    with open(out / "episodes.csv") as f:
+        return list(csv.DictReader(f))
+
+
+def test_bench_random_writes_three_consistent_files(tmp_path):
+    out, summary = _bench(tmp_path, "b", "--random", "8", "--seed", "1", "--workers", "2")
+    rows = _episodes(out)
+    required = {"scenario", "controller", "sensor", "success", "status", "min_margin_px"}
+    required |= {"final_feature_error_px", "path_ratio", "max_depth_m", "steps", "wall_time_s", "error"}
+    assert len(rows) == 32 and set(rows[0]) >= required
+    assert {r["sensor"] for r in rows} == {"render"} and summary["sensor"] == "render"
+    assert json.loads((out / "summary.json").read_text())["controllers"] == summary["controllers"]
+    md = (out / "summary.md").read_text()
+    assert "Sensor: render" in md
+    for name, c in summary["controllers"].items():
+        mine = [r for r in rows if r["controller"] == name]
+        assert c["episodes"] == len(mine) == 8
+        assert c["success_rate"] == pytest.approx(sum(r["success"] == "True" for r in mine) / 8)
+        margins = sorted(float(r["min_margin_px"]) for r in mine if r["min_margin_px"])
+        assert c["min_margin_px"]["worst"] == pytest.approx(margins[0])
+        assert f"| {name} | 8 | {100 * c['success_rate']:.0f} % |" in md
+    assert len(list((out / "scenarios").glob("*.toml"))) == 8
+    assert (out / "summary.png").stat().st_size > 1000
+
+
+def test_dask_cluster_gives_the_same_episodes(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    args = ["paper", "rotation180", "--controllers", "planned,ibvs"]
+    local, _ = _bench(tmp_path, "local", *args, "--workers", "2")
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        dask, summary = _bench(tmp_path, "dask", *args, "--scheduler", cluster.scheduler_address)
+    assert summary["scheduler"] == cluster.scheduler_address
+
+    def strip(rows):
+        return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]
+
+    assert strip(_episodes(local)) == strip(_episodes(dask))
+    assert len(_episodes(dask)) == 4
+
+
+def test_projection_sensor_is_stated_in_every_output(tmp_path):
+    out, summary = _bench(tmp_path, "p", "paper", "--sensor", "projection", "--controllers", "planned")
+    assert summary["sensor"] == "projection"
+    assert _episodes(out)[0]["sensor"] == "projection"
+    assert "Sensor: projection" in (out / "summary.md").read_text()
