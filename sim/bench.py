@@ -5,15 +5,22 @@ distributed cluster (``scheduler``, the optional extra ``cluster``); each is a p
 its task (scenario file, controller, sensor), so both give the same rows (but for wall times).
 A failed episode (any exception) is a row with its error; the run goes on.
 
-An episode succeeds when it converged, no feature was lost and every feature, detected and true,
-kept the margin at every step.
+Crash safety: every finished episode is appended at once to ``episodes.jsonl`` in the output
+directory (a line per episode, flushed and synced), the run's definition is kept in
+``bench.json``, and the outputs (``episodes.csv``, ``summary.json``, ``summary.md``) are written
+atomically, at the end or, marked ``"complete": false``, when the run is interrupted.
+``vsplan bench --resume DIR`` runs only the episodes that are not in the journal yet.
+
+An episode succeeds when it converged, no feature was lost and every true feature (the exact
+projection of the target) kept the margin at every step; ``min_margin_px`` is that least true
+margin, ``min_margin_detected_px`` the least margin of the measured features (noise included).
 """
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import csv
 import io
+import json
 import math
 import multiprocessing
 import os
@@ -25,13 +32,17 @@ from pathlib import Path
 
 import numpy as np
 
-from vsplan.io import atomic_write, write_json
+from vsplan.io import atomic_write, jsonable, write_json
 from vsplan.machine import describe_machine
 
-__all__ = ["COLUMNS", "EpisodeTask", "run_task", "run_tasks", "summarize", "tasks_for", "write_outputs"]
+__all__ = [
+    "COLUMNS", "BenchSpec", "EpisodeTask", "Journal", "run_benchmark", "run_task", "run_tasks", "summarize",
+    "summary_markdown", "tasks_for", "write_outputs",
+]  # fmt: skip
 
 COLUMNS = (
-    "scenario", "controller", "sensor", "success", "status", "min_margin_px", "final_feature_error_px",
+    "scenario", "controller", "sensor", "sweep", "success", "status", "min_margin_px",
+    "final_feature_error_px",
     "path_ratio", "max_depth_m", "steps", "wall_time_s", "error", "min_margin_detected_px",
     "min_margin_true_px", "final_position_error_m", "final_rotation_error_rad", "path_length_m",
     "straight_line_length_m", "source",
@@ -40,15 +51,22 @@ COLUMNS = (
 
 @dataclass(frozen=True)
 class EpisodeTask:
-    """One episode: a scenario (built-in name or file), a controller and a sensor."""
+    """One episode: a scenario (built-in name or file), a controller, a sensor, and the settings
+    a sweep overrides (``sweep`` is their label, e.g. ``"sensor.noise_px=0.5"``)."""
 
     scenario: str
     controller: str
     sensor: str
+    sweep: str = ""
+    overrides: tuple[tuple[str, object], ...] = ()
 
     @property
-    def key(self) -> tuple[str, str, str]:
-        return (self.scenario, self.controller, self.sensor)
+    def key(self) -> tuple[str, str, str, str]:
+        return (self.scenario, self.controller, self.sensor, self.sweep)
+
+
+def row_key(row: dict) -> tuple[str, str, str, str]:
+    return (row["source"], row["controller"], row["sensor"], row.get("sweep") or "")
 
 
 def run_task(task: EpisodeTask) -> dict:
@@ -62,9 +80,10 @@ def run_task(task: EpisodeTask) -> dict:
         "source": task.scenario,
         "controller": task.controller,
         "sensor": task.sensor,
+        "sweep": task.sweep,
     }
     try:
-        scenario = load_scenario(task.scenario)
+        scenario = load_scenario(task.scenario, dict(task.overrides))
         row["scenario"] = scenario.name
         result = run_episode(scenario, task.controller, sensor=task.sensor)
         s = summary(result)
@@ -77,8 +96,7 @@ def run_task(task: EpisodeTask) -> dict:
         )
         row["scenario"] = row["scenario"] or Path(task.scenario).stem
         return row
-    margins = [m for m in (s["min_margin_px"]["detected"], s["min_margin_px"]["true"]) if m is not None]
-    min_margin = min(margins) if margins else None
+    min_margin = s["min_margin_px"]["true"]
     depth = max(
         float(r.T_wc.inverse().transform(scenario.target_points_world)[:, 2].max()) for r in result.steps
     )
@@ -157,20 +175,26 @@ def run_tasks(
     return rows
 
 
+def _ignore_sigint() -> None:
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+
+
 def _run_local(tasks: Sequence[EpisodeTask], workers: int) -> Iterator[dict]:
     if workers <= 1:
         yield from map(run_task, tasks)
         return
     # spawn: each worker starts clean (no OpenGL context or MuJoCo state inherited by fork)
-    with cf.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = [pool.submit(run_task, t) for t in tasks]
-        try:
-            for f in cf.as_completed(futures):
-                yield f.result()
-        except BaseException:
-            for f in futures:
-                f.cancel()
-            raise
+    pool = multiprocessing.get_context("spawn").Pool(workers, initializer=_ignore_sigint)
+    try:
+        yield from pool.imap_unordered(run_task, tasks, chunksize=1)
+        pool.close()
+    except BaseException:
+        pool.terminate()  # interrupted: stop the running episodes now
+        raise
+    finally:
+        pool.join()
 
 
 def _run_dask(tasks: Sequence[EpisodeTask], scheduler: str) -> Iterator[dict]:
@@ -191,21 +215,22 @@ def _median(values: Iterable[float | None]) -> float | None:
     return float(np.median(v)) if v else None
 
 
-def summarize(rows: Sequence[dict], **info) -> dict:
-    """Per controller: episodes, success rate, min margin (median, worst), median path ratio, ..."""
+def _per_controller(rows: Sequence[dict], order: Sequence[str]) -> dict:
     controllers = {}
-    for name in dict.fromkeys(r["controller"] for r in rows):
+    for name in [c for c in order if any(r["controller"] == c for r in rows)]:
         mine = [r for r in rows if r["controller"] == name]
         margins = [r["min_margin_px"] for r in mine if r["min_margin_px"] is not None]
-        statuses = {}
+        statuses: dict[str, int] = {}
         for r in mine:
             statuses[r["status"]] = statuses.get(r["status"], 0) + 1
+        successes = sum(bool(r["success"]) for r in mine)
         controllers[name] = {
             "episodes": len(mine),
-            "successes": sum(bool(r["success"]) for r in mine),
-            "success_rate": sum(bool(r["success"]) for r in mine) / len(mine),
+            "successes": successes,
+            "success_rate": successes / len(mine),
             "min_margin_px": {"median": _median(margins), "worst": min(margins) if margins else None},
-            "median_path_ratio": _median(r["path_ratio"] for r in mine),
+            # path ratio of the episodes that reached the goal (a lost one stops part of the way)
+            "median_path_ratio": _median(r["path_ratio"] for r in mine if r["status"] == "converged"),
             "median_steps": _median(r["steps"] for r in mine),
             "median_final_feature_error_px": _median(
                 r["final_feature_error_px"] for r in mine if r["success"]
@@ -213,23 +238,36 @@ def summarize(rows: Sequence[dict], **info) -> dict:
             "statuses": dict(sorted(statuses.items())),
             "errors": statuses.get("error", 0),
         }
-    sensors = sorted({r["sensor"] for r in rows})
-    return {"sensor": ",".join(sensors), "episodes": len(rows), "machine": describe_machine(), **info,
-            "controllers": controllers}  # fmt: skip
+    return controllers
 
 
-def summary_markdown(summary: dict) -> str:
+def summarize(rows: Sequence[dict], order: Sequence[str], **info) -> dict:
+    """Per controller (in ``order``): episodes, success rate, min margin (median, worst), median
+    path ratio, median steps, outcomes; and the same per level of a sweep."""
+    rows = sorted_rows(rows)
+    out = {
+        "sensor": ",".join(sorted({r["sensor"] for r in rows})),
+        "episodes": len(rows),
+        "machine": describe_machine(),
+        **info,
+        "controllers": _per_controller(rows, order),
+    }
+    levels = list(dict.fromkeys(r["sweep"] or "" for r in rows))
+    if levels != [""]:
+        out["levels"] = {
+            lvl: {"controllers": _per_controller([r for r in rows if r["sweep"] == lvl], order)}
+            for lvl in levels
+        }
+    return out
+
+
+def _table(controllers: dict) -> list[str]:
     lines = [
-        f"Sensor: {summary['sensor']}. {summary['episodes']} episodes"
-        + (f" on {summary['scenarios']} scenarios" if "scenarios" in summary else "")
-        + (f", {summary['wall_time_s']:.0f} s wall" if "wall_time_s" in summary else "")
-        + f". Machine: {summary['machine']}.",
-        "",
         "| controller | episodes | success rate | median min margin [px] | worst min margin [px] "
         "| median path ratio | median steps | outcomes |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    for name, c in summary["controllers"].items():
+    for name, c in controllers.items():
         outcomes = ", ".join(f"{k} {v}" for k, v in c["statuses"].items())
         margin = c["min_margin_px"]
         cells = [
@@ -237,6 +275,28 @@ def summary_markdown(summary: dict) -> str:
             _fmt(margin["worst"], 1), _fmt(c["median_path_ratio"], 3), _fmt(c["median_steps"], 0), outcomes,
         ]  # fmt: skip
         lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def summary_markdown(summary: dict) -> str:
+    head = (
+        f"Sensor: {summary['sensor']}. {summary['episodes']} episodes"
+        + (f" on {summary['scenarios']} scenarios" if "scenarios" in summary else "")
+        + (f", {summary['wall_time_s']:.0f} s wall" if "wall_time_s" in summary else "")
+        + f". Machine: {summary['machine']}."
+    )
+    if summary.get("complete") is False:
+        head += f" INCOMPLETE: {summary['episodes']} of {summary.get('planned_episodes', '?')} episodes."
+    lines = [head, ""]
+    if "levels" in summary:
+        lines += ["Success rate per level:", "", "| level | " + " | ".join(summary["controllers"]) + " |",
+                  "|---|" + "---|" * len(summary["controllers"])]  # fmt: skip
+        for lvl, data in summary["levels"].items():
+            rates = {c: f"{100 * v['success_rate']:.0f} %" for c, v in data["controllers"].items()}
+            cells = [rates.get(c, "-") for c in summary["controllers"]]
+            lines.append(f"| {lvl} | " + " | ".join(cells) + " |")
+        lines += ["", "All levels together:", ""]
+    lines += _table(summary["controllers"])
     return "\n".join(lines) + "\n"
 
 
@@ -245,7 +305,9 @@ def _fmt(x: float | None, digits: int) -> str:
 
 
 def sorted_rows(rows: Iterable[dict]) -> list[dict]:
-    return sorted(rows, key=lambda r: (r["scenario"], r["source"], r["controller"], r["sensor"]))
+    return sorted(
+        rows, key=lambda r: (r["scenario"] or "", r["source"], r["controller"], r["sensor"], r["sweep"] or "")
+    )
 
 
 def episodes_csv(rows: Iterable[dict]) -> str:
@@ -253,7 +315,7 @@ def episodes_csv(rows: Iterable[dict]) -> str:
     writer = csv.DictWriter(buffer, fieldnames=COLUMNS, lineterminator="\n")
     writer.writeheader()
     for r in sorted_rows(rows):
-        writer.writerow({k: ("" if r[k] is None else r[k]) for k in COLUMNS})
+        writer.writerow({k: ("" if r.get(k) is None else r[k]) for k in COLUMNS})
     return buffer.getvalue()
 
 
@@ -265,5 +327,122 @@ def write_outputs(out_dir: Path, rows: Sequence[dict], summary: dict) -> None:
     atomic_write(out_dir / "summary.md", lambda f: f.write(md_text))
 
 
-def tasks_for(scenarios: Sequence[str], controllers: Sequence[str], sensor: str) -> list[EpisodeTask]:
-    return [EpisodeTask(s, c, sensor) for s in scenarios for c in controllers]
+class Journal:
+    """``episodes.jsonl``: one finished episode per line, appended, flushed and synced at once, so
+    that an interrupted or killed run keeps every episode it finished."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    def rows(self) -> list[dict]:
+        """The rows written so far (a last line cut short by a crash is ignored), once each."""
+        if not self.path.exists():
+            return []
+        rows: dict[tuple, dict] = {}
+        for line in self.path.read_text().splitlines():
+            try:
+                row = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            rows.setdefault(row_key(row), row)
+        return list(rows.values())
+
+    def append(self, row: dict) -> None:
+        with open(self.path, "a", encoding="utf-8") as f:
+            f.write(json.dumps(jsonable(row)) + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+
+
+def tasks_for(
+    scenarios: Sequence[str],
+    controllers: Sequence[str],
+    sensor: str,
+    sweep: tuple[str, Sequence] | None = None,
+) -> list[EpisodeTask]:
+    """Every controller on every scenario (at every level of ``sweep = (field, values)``)."""
+    levels = [("", ())] if sweep is None else [(f"{sweep[0]}={v}", ((sweep[0], v),)) for v in sweep[1]]
+    return [
+        EpisodeTask(s, c, sensor, label, overrides)
+        for label, overrides in levels
+        for s in scenarios
+        for c in controllers
+    ]
+
+
+@dataclass(frozen=True)
+class BenchSpec:
+    """What a benchmark runs: scenarios (built-in names or files), controllers, sensor, sweep."""
+
+    sources: tuple[str, ...]
+    controllers: tuple[str, ...]
+    sensor: str
+    sweep: tuple[str, tuple] | None = None
+
+    def tasks(self) -> list[EpisodeTask]:
+        return tasks_for(self.sources, self.controllers, self.sensor, self.sweep)
+
+    def to_dict(self) -> dict:
+        sweep = None if self.sweep is None else {"field": self.sweep[0], "values": list(self.sweep[1])}
+        return {
+            "sources": list(self.sources),
+            "controllers": list(self.controllers),
+            "sensor": self.sensor,
+            "sweep": sweep,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> BenchSpec:
+        sweep = None if d.get("sweep") is None else (d["sweep"]["field"], tuple(d["sweep"]["values"]))
+        return cls(tuple(d["sources"]), tuple(d["controllers"]), d["sensor"], sweep)
+
+
+def run_benchmark(
+    spec: BenchSpec,
+    out: Path,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress: bool = True,
+) -> dict:
+    """Run ``spec`` into ``out`` (resuming from its journal), write the outputs, return the summary.
+
+    Ctrl-C (or SIGTERM turned into ``KeyboardInterrupt``) writes the outputs of the episodes done
+    so far, marked ``"complete": false``, and re-raises.
+    """
+    write_json(out / "bench.json", spec.to_dict())
+    journal = Journal(out / "episodes.jsonl")
+    tasks = spec.tasks()
+    keys = {t.key for t in tasks}
+    rows = [r for r in journal.rows() if row_key(r) in keys]
+    done = {row_key(r) for r in rows}
+    todo = [t for t in tasks if t.key not in done]
+    bar = Progress(len(todo)) if progress and todo else None
+    start = time.perf_counter()
+
+    def on_row(row: dict) -> None:
+        journal.append(row)
+        rows.append(row)
+        if bar is not None:
+            bar.step(row)
+
+    info = {
+        "planned_episodes": len(tasks),
+        "resumed_episodes": len(done),
+        "workers": None if scheduler else (workers or os.cpu_count()),
+        "scheduler": scheduler,
+        "sweep": spec.to_dict()["sweep"],
+    }
+    try:
+        run_tasks(todo, workers=workers, scheduler=scheduler, on_row=on_row)
+    except KeyboardInterrupt:
+        _write(out, rows, spec, info | {"complete": False, "wall_time_s": time.perf_counter() - start})
+        raise
+    return _write(out, rows, spec, info | {"complete": True, "wall_time_s": time.perf_counter() - start})
+
+
+def _write(out: Path, rows: list[dict], spec: BenchSpec, info: dict) -> dict:
+    scenarios = len({r["source"] for r in rows})
+    summary = summarize(rows, spec.controllers, scenarios=scenarios, **info)
+    write_outputs(out, rows, summary)
+    return summary

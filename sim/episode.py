@@ -9,30 +9,37 @@
    and tracked as the time-varying desired features of :mod:`vsplan.servo.trajectory`, which
    end exactly at ``uv_star``. ``ibvs`` servoes straight to ``uv_star``; ``pbvs`` moves the
    camera on the straight line to the desired pose from the pose estimated in each image.
-3. Every control step: render the eye image, detect the markers (a missing marker ends the
-   episode with status ``feature_lost``), estimate the pose (depths for the interaction matrix),
-   compute ``v = -lambda_ L+ (s - s_star(t)) + L+ ds_star/dt`` (no feed-forward for ``ibvs``),
-   saturate it, move the camera by it for ``dt`` and step MuJoCo.
+3. Every control step: measure (:mod:`sim.sensors`), track (:mod:`sim.tracking`: pose estimate,
+   short losses bridged; a feature lost for longer stops the camera with status
+   ``feature_lost``), compute ``v = -lambda_ L+ (s - s_star(t)) + L_star+ ds_star/dt`` (no
+   feed-forward for ``ibvs``), saturate it, send it (:mod:`sim.actuation`), move the camera by
+   the applied twist for ``dt`` and step MuJoCo.
 
-The ground-truth projection of the target (``uv_true``) is computed for the log and the checks
-only; the controller never sees it.
+The controller works with its own camera model (the scenario's, or one off by
+``servo.calibration_error``). The ground-truth projection of the target (``uv_true``) is computed
+for the log and the checks only; the controller never sees it.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from sim.actuation import Actuator
 from sim.motion import CameraRig
+from sim.pose_estimation import estimate_pose
 from sim.render import SceneRenderer
 from sim.scene import Scene, build_scene
 from sim.sensors import Sensor, make_sensor
+from sim.tracking import FeatureTracker
+from vsplan.camera import Camera
 from vsplan.errors import SensingError, check_choice
 from vsplan.plan import Plan
 from vsplan.planner import plan as make_plan
@@ -49,7 +56,14 @@ from vsplan.servo import (
     saturate,
 )
 
-__all__ = ["CONTROLLERS", "EpisodeResult", "StepRecord", "run_episode"]
+__all__ = [
+    "CONTROLLERS",
+    "EpisodeInterrupted",
+    "EpisodeResult",
+    "StepRecord",
+    "controller_camera",
+    "run_episode",
+]
 
 Array = NDArray[np.float64]
 
@@ -63,14 +77,18 @@ DIVERGENCE_FACTOR = 10.0
 
 @dataclass(frozen=True, eq=False)
 class StepRecord:
-    """One control step: time [s], true camera pose, features [px] (N, 2) and the twist (6,)."""
+    """One control step: time [s], true camera pose, features [px] (N, 2) and the twist (6,).
+
+    ``uv_detected`` are the measured features (NaN where a point was not measured: its feature
+    was bridged, see ``bridged``); ``velocity`` is the twist applied to the camera."""
 
     t: float
     T_wc: Pose
-    uv_detected: Array  # NaN for a missing point
+    uv_detected: Array
     uv_true: Array
     uv_desired: Array
     velocity: Array
+    bridged: NDArray[np.bool_]
 
 
 @dataclass(frozen=True, eq=False)
@@ -79,7 +97,7 @@ class EpisodeResult:
 
     scenario: Scenario
     controller: str
-    status: str  # converged | feature_lost | max_steps | diverged
+    status: str  # converged | feature_lost | max_steps | diverged | interrupted
     message: str
     steps: tuple[StepRecord, ...]
     uv_star: Array  # (N, 2) features detected in the desired image [px]
@@ -95,14 +113,40 @@ class EpisodeResult:
         return self.status == "converged"
 
 
-def _teach(sensor: Sensor, rig: CameraRig, T_wc: Pose, what: str) -> tuple[Pose, Array]:
-    """Place the camera at ``T_wc``; the pose estimate and the features measured there."""
+class EpisodeInterrupted(KeyboardInterrupt):
+    """An episode stopped by Ctrl-C or SIGTERM; ``result`` holds the steps done so far."""
+
+    def __init__(self, result: EpisodeResult) -> None:
+        super().__init__(f"episode interrupted after {len(result.steps)} steps")
+        self.result = result
+
+
+def controller_camera(scenario: Scenario) -> Camera:
+    """The camera model the controller uses: the scenario's, with ``servo.calibration_error``."""
+    e = scenario.servo.calibration_error
+    c = scenario.camera
+    if e == 0.0:
+        return c
+    return replace(c, fx=c.fx * (1 + e), fy=c.fy * (1 + e), cx=c.cx * (1 + e), cy=c.cy * (1 + e))
+
+
+TEACH_ATTEMPTS = 100
+
+
+def _teach(
+    sensor: Sensor, rig: CameraRig, camera: Camera, points_o: Array, T_wc: Pose, what: str
+) -> tuple[Pose, Array]:
+    """Place the camera at ``T_wc``; the pose estimate and the features measured there (a lost
+    frame is taken again)."""
     rig.place(T_wc)
-    detection = sensor.measure({"render": 0.0, "detect": 0.0})
+    for _ in range(TEACH_ATTEMPTS):
+        detection = sensor.measure({"render": 0.0, "detect": 0.0})
+        if detection.missing != ("frame lost",) * len(detection.missing):
+            break
     for k, reason in enumerate(detection.missing):
         if reason is not None:
             raise SensingError(f"{what} image: target point {k} {reason}")
-    return sensor.estimate(detection.uv, None)
+    return estimate_pose(camera, points_o, detection.uv, sensor.marker_radius)
 
 
 def run_episode(
@@ -116,7 +160,8 @@ def run_episode(
 
     ``sensor`` overrides the scenario's ``[sensor] type``. ``on_step(record, image, context)`` is
     called after every measured step (videos use it); ``image`` is ``None`` for the projection
-    sensor.
+    sensor. Ctrl-C (or SIGTERM turned into ``KeyboardInterrupt``) raises
+    :class:`EpisodeInterrupted` with the steps done so far.
     """
     controller = check_choice("--controller", controller, CONTROLLERS)
     kind = check_choice("--sensor", sensor or scenario.sensor.type, SENSOR_TYPES)
@@ -124,12 +169,11 @@ def run_episode(
     scene = build_scene(scenario)
     data = mujoco.MjData(scene.model)
     rig = CameraRig(scene, data)
-    servo, cam = scenario.servo, scenario.camera
-    points_w = scene.points_w
+    servo, cam = scenario.servo, controller_camera(scenario)
     with SceneRenderer(scene) as renderer:
-        eye = make_sensor(kind, scene, renderer, data, rig, scenario.sensor.noise_px, scenario.sensor.seed)
-        T_co_star, uv_star = _teach(eye, rig, scenario.T_wc_desired, "desired")
-        T_co_0, uv_0 = _teach(eye, rig, scenario.T_wc_initial, "initial")
+        eye = make_sensor(kind, scenario.sensor, scene, renderer, data, rig)
+        T_co_star, uv_star = _teach(eye, rig, cam, scene.points_o, scenario.T_wc_desired, "desired")
+        T_co_0, uv_0 = _teach(eye, rig, cam, scene.points_o, scenario.T_wc_initial, "initial")
         plan = trajectory = None
         if controller in ("planned", "straight"):
             problem = PlanningProblem.from_scenario(
@@ -137,7 +181,7 @@ def run_episode(
                 T_wc_initial=scenario.T_wo @ T_co_0.inverse(),
                 T_wc_desired=scenario.T_wo @ T_co_star.inverse(),
             )
-            plan = make_plan(problem)
+            plan = make_plan(replace(problem, camera=cam))
             trajectory = FeatureTrajectory.from_plan(
                 plan, planned=controller == "planned", camera=cam,
                 waypoint_period_s=servo.waypoint_period_s, uv_start=uv_0, uv_end=uv_star,
@@ -148,60 +192,112 @@ def run_episode(
             scene, scenario, controller, kind, plan, trajectory, uv_star, max_steps,
             lambda: renderer.outside(data), lambda: renderer.eye(data),
         )  # fmt: skip
-        Z_star = T_co_star.transform(scene.points_o)[:, 2]
-        distance_0 = float(np.linalg.norm(T_co_0.t))
+        loop = _Loop(scenario, scene, cam, controller, trajectory, uv_star, T_co_star, T_co_0, eye, rig)
+        try:
+            status, message = loop.run(
+                max_steps, duration, lambda r: on_step(r, eye.image, context) if on_step else None
+            )
+        except KeyboardInterrupt:
+            status, message = "interrupted", f"interrupted after {len(loop.steps)} steps"
+            raise EpisodeInterrupted(loop.result(status, message, plan, duration, wall_start, kind)) from None
+    return loop.result(status, message, plan, duration, wall_start, kind)
 
-        timings = {"render": 0.0, "detect": 0.0, "control": 0.0, "simulate": 0.0}
-        steps: list[StepRecord] = []
-        T_co, error_0 = T_co_0, None
-        status, message = "max_steps", f"not converged after {max_steps} steps"
+
+class _Loop:
+    """The control loop's state: tracker, actuator, steps, timings."""
+
+    def __init__(
+        self, scenario, scene, cam, controller, trajectory, uv_star, T_co_star, T_co_0, eye, rig
+    ) -> None:
+        self.scenario, self.scene, self.cam, self.controller = scenario, scene, cam, controller
+        self.trajectory, self.uv_star, self.T_co_star = trajectory, uv_star, T_co_star
+        self.eye, self.rig = eye, rig
+        self.tracker = FeatureTracker(
+            cam, scene.points_o, eye.marker_radius, T_co_0, scenario.sensor.max_lost_frames
+        )
+        self.actuator = Actuator(scenario.servo)
+        self.Z_star = T_co_star.transform(scene.points_o)[:, 2]
+        self.distance_0 = float(np.linalg.norm(T_co_0.t))
+        self.timings = {"render": 0.0, "detect": 0.0, "control": 0.0, "simulate": 0.0}
+        self.steps: list[StepRecord] = []
+        self.recent: deque[Array] = deque(maxlen=scenario.servo.convergence_window)
+
+    def run(self, max_steps: int, duration: float, on_step: Callable[[StepRecord], None]) -> tuple[str, str]:
+        servo = self.scenario.servo
+        sent, error_0 = np.zeros(6), None
         for k in range(max_steps + 1):
             t = k * servo.dt
-            detection = eye.measure(timings)
-            T_wc = rig.pose()
-            uv_true, _ = cam.project(points_w, T_wc)
+            detection = self.eye.measure(self.timings)
+            T_wc = self.rig.pose()
+            uv_true, _ = self.scenario.camera.project(self.scene.points_w, T_wc)
             start = time.perf_counter()
-            uv_s, duv_s, Z_s = trajectory.at(t) if trajectory is not None else (uv_star, None, Z_star)
-            if not detection.all_found:
-                lost = next(i for i, m in enumerate(detection.missing) if m is not None)
-                status, message = "feature_lost", f"target point {lost} {detection.missing[lost]} at step {k}"
-                velocity, uv = np.zeros(6), detection.uv
+            tracked = self.tracker.update(detection, sent, servo.dt)
+            if self.trajectory is not None:
+                uv_s, duv_s, Z_s = self.trajectory.at(t)
             else:
-                T_co, uv = eye.estimate(detection.uv, T_co)
-                error = float(np.linalg.norm(uv - uv_s, axis=1).max())
+                uv_s, duv_s, Z_s = self.uv_star, None, self.Z_star
+            if tracked.lost is not None:
+                status, message, command = "feature_lost", f"{tracked.lost} at step {k}", np.zeros(6)
+            else:
+                error = float(np.linalg.norm(tracked.uv - uv_s, axis=1).max())
                 error_0 = error if error_0 is None else error_0
-                status, message = _status(
-                    scenario, uv, uv_star, error, error_0, t >= duration, T_co, distance_0
-                )
-                velocity = np.zeros(6)
-                if status == "running":
-                    if controller == "pbvs":
-                        raw = pbvs_velocity(T_co_star @ T_co.inverse(), servo.gain)
-                    else:
-                        raw = _ibvs(scenario, uv, T_co.transform(scene.points_o)[:, 2], uv_s, duv_s, Z_s)
-                    velocity = saturate(raw, servo.max_linear_speed, servo.max_angular_speed)
-                    if not np.all(np.isfinite(velocity)):
-                        status, message, velocity = (
-                            "diverged",
-                            "the control law gave a non-finite velocity",
-                            np.zeros(6),
-                        )
-            timings["control"] += time.perf_counter() - start
-            record = StepRecord(t, T_wc, uv, uv_true, uv_s, velocity)
-            steps.append(record)
-            if on_step is not None:
-                on_step(record, eye.image, context)
+                status, message = self._status(tracked.uv, error, error_0, t >= duration, tracked.T_co)
+                command = self._command(tracked, uv_s, duv_s, Z_s) if status == "running" else np.zeros(6)
+                if not np.all(np.isfinite(command)):
+                    status, message, command = (
+                        "diverged",
+                        "the control law gave a non-finite velocity",
+                        np.zeros(6),
+                    )
+            sent, applied = (
+                self.actuator.apply(command) if status == "running" else (np.zeros(6), np.zeros(6))
+            )
+            self.timings["control"] += time.perf_counter() - start
+            uv_measured = np.where(tracked.bridged[:, None], np.nan, tracked.uv)
+            record = StepRecord(t, T_wc, uv_measured, uv_true, uv_s, applied, tracked.bridged)
+            self.steps.append(record)
+            on_step(record)
             if status != "running":
-                break
+                return status, message
             start = time.perf_counter()
-            rig.move(velocity, servo.dt)
-            timings["simulate"] += time.perf_counter() - start
+            self.rig.move(applied, servo.dt)
+            self.timings["simulate"] += time.perf_counter() - start
+        return "max_steps", f"not converged after {max_steps} steps"
+
+    def _command(self, tracked, uv_s: Array, duv_s: Array | None, Z_s: Array) -> Array:
+        servo = self.scenario.servo
+        if self.controller == "pbvs":
+            raw = pbvs_velocity(self.T_co_star @ tracked.T_co.inverse(), servo.gain)
         else:
-            status, message = "max_steps", f"not converged after {max_steps} steps"
-    return EpisodeResult(
-        scenario, controller, status, message, tuple(steps), uv_star, plan, duration, timings,
-        time.perf_counter() - wall_start, kind,
-    )  # fmt: skip
+            Z = tracked.T_co.transform(self.scene.points_o)[:, 2] * (1.0 + servo.depth_error)
+            raw = _ibvs(self.scenario, self.cam, tracked.uv, Z, uv_s, duv_s, Z_s * (1.0 + servo.depth_error))
+        return saturate(raw, servo.max_linear_speed, servo.max_angular_speed)
+
+    def _status(self, uv: Array, error: float, error_0: float, finished: bool, T_co: Pose) -> tuple[str, str]:
+        """``running``, ``converged`` or ``diverged`` after measuring ``uv`` (tracking error ``error``)."""
+        servo = self.scenario.servo
+        self.recent.append(uv)
+        if finished and len(self.recent) == servo.convergence_window:
+            final_error = float(np.linalg.norm(np.mean(self.recent, axis=0) - self.uv_star, axis=1).max())
+            noise = 3.0 * self.scenario.sensor.noise_px / math.sqrt(servo.convergence_window)
+            if final_error <= math.hypot(servo.convergence_px, noise):
+                window = servo.convergence_window
+                return "converged", f"feature error {final_error:.3f} px (mean of {window} frames)"
+        diagonal = math.hypot(self.cam.width, self.cam.height)
+        if error > DIVERGENCE_FACTOR * error_0 + diagonal:
+            return "diverged", f"feature error {error:.1f} px grew beyond {DIVERGENCE_FACTOR:g} x the initial"
+        if float(np.linalg.norm(T_co.t)) > DIVERGENCE_FACTOR * self.distance_0:
+            return (
+                "diverged",
+                f"the camera retreated beyond {DIVERGENCE_FACTOR:g} x its initial distance to the target",
+            )
+        return "running", ""
+
+    def result(self, status, message, plan, duration, wall_start, kind) -> EpisodeResult:
+        return EpisodeResult(
+            self.scenario, self.controller, status, message, tuple(self.steps), self.uv_star, plan, duration,
+            self.timings, time.perf_counter() - wall_start, kind,
+        )  # fmt: skip
 
 
 @dataclass(frozen=True, eq=False)
@@ -220,9 +316,11 @@ class EpisodeContext:
     render_eye: Callable[[], NDArray[np.uint8]]
 
 
-def _ibvs(scenario: Scenario, uv: Array, Z: Array, uv_s: Array, duv_s: Array | None, Z_s: Array) -> Array:
+def _ibvs(
+    scenario: Scenario, cam: Camera, uv: Array, Z: Array, uv_s: Array, duv_s: Array | None, Z_s: Array
+) -> Array:
     """IBVS twist for features ``uv`` [px] at depths ``Z`` toward ``uv_s`` moving at ``duv_s``."""
-    servo, cam = scenario.servo, scenario.camera
+    servo = scenario.servo
     xy, xy_s = cam.xy_from_uv(uv), cam.xy_from_uv(uv_s)
     L = interaction_matrix(servo.interaction, xy, Z, xy_s, Z_s)
     if duv_s is None:
@@ -231,42 +329,19 @@ def _ibvs(scenario: Scenario, uv: Array, Z: Array, uv_s: Array, duv_s: Array | N
     return ibvs_velocity(xy.ravel(), xy_s.ravel(), L, servo.gain, ds, point_interaction(xy_s, Z_s))
 
 
-def _status(
-    scenario: Scenario,
-    uv: Array,
-    uv_star: Array,
-    error: float,
-    error_0: float,
-    finished: bool,
-    T_co: Pose,
-    distance_0: float,
-) -> tuple[str, str]:
-    """``running``, ``converged`` or ``diverged`` after measuring ``uv`` (tracking error ``error``)."""
-    final_error = float(np.linalg.norm(uv - uv_star, axis=1).max())
-    if finished and final_error <= scenario.servo.convergence_px:
-        return "converged", f"feature error {final_error:.3f} px"
-    diagonal = math.hypot(scenario.camera.width, scenario.camera.height)
-    if error > DIVERGENCE_FACTOR * error_0 + diagonal:
-        return "diverged", f"feature error {error:.1f} px grew beyond {DIVERGENCE_FACTOR:g} x the initial"
-    if float(np.linalg.norm(T_co.t)) > DIVERGENCE_FACTOR * distance_0:
-        return (
-            "diverged",
-            f"the camera retreated beyond {DIVERGENCE_FACTOR:g} x its initial distance to the target",
-        )
-    return "running", ""
-
-
 def summary(result: EpisodeResult) -> dict:
     """The figures of an episode, as printed by ``vsplan run --json``."""
     s, steps = result.scenario, result.steps
     cam = s.camera
     last = steps[-1]
     detected = np.array([r.uv_detected for r in steps])
-    true = np.array([r.uv_true for r in steps])
     with np.errstate(invalid="ignore"):
         m_det = cam.margin(detected)
     positions = np.array([r.T_wc.t for r in steps])
+    R = np.array([r.T_wc.R for r in steps])
+    m_true = cam.margins_batch(s.target_points_world, R, positions)
     final_error = np.linalg.norm(last.uv_detected - result.uv_star, axis=1)
+    bridged = np.array([r.bridged for r in steps])
     n = len(steps)
     busy = sum(result.timings_s.values())
     return {
@@ -283,8 +358,10 @@ def summary(result: EpisodeResult) -> dict:
         "final_rotation_error_rad": rotation_angle(last.T_wc.R.T @ s.T_wc_desired.R),
         "min_margin_px": {
             "detected": float(np.nanmin(m_det)) if np.isfinite(m_det).any() else None,
-            "true": float(cam.margin(true).min()),
+            "true": float(m_true.min()),
         },
+        "bridged_frames": int(bridged.any(axis=1).sum()),
+        "bridged_features": int(bridged.sum()),
         "margin_px": s.constraints.margin_px,
         "path_length_m": float(np.linalg.norm(np.diff(positions, axis=0), axis=1).sum()),
         "straight_line_length_m": float(np.linalg.norm(s.T_wc_desired.t - s.T_wc_initial.t)),

@@ -35,6 +35,7 @@ def episode_to_dict(result: EpisodeResult, *, complete: bool = True) -> dict:
                 "uv_true": r.uv_true.tolist(),
                 "uv_desired": r.uv_desired.tolist(),
                 "velocity": r.velocity.tolist(),
+                "bridged": r.bridged.tolist(),
             }
             for r in result.steps
         ],

@@ -1,14 +1,14 @@
 """Sensors: how the loop measures the features at the camera's current pose.
 
 - :class:`RenderSensor` renders the eye image offscreen and detects the markers in it with
-  OpenCV (:mod:`sim.detect`); the pose is estimated from the centroids (:mod:`sim.pose_estimation`),
-  which also undoes the spheres' image bias.
+  OpenCV (:mod:`sim.detect`). Its centroids are the centres of the spheres' images, so pose
+  estimation undoes that bias with ``marker_radius``.
 - :class:`ProjectionSensor` replaces render and detection by the analytic projection of the
   target points: for large studies. A point behind the camera or outside the image is missing.
-- :class:`NoisySensor` adds seeded Gaussian pixel noise to either.
+- :class:`FaultySensor` adds seeded faults to either: Gaussian pixel noise and lost frames.
 
-Both return a :class:`~sim.detect.Detection` from ``measure`` and ``(T_co, uv)`` from
-``estimate``, ``uv`` being the features the controller uses (the projections of the points).
+A sensor returns a :class:`~sim.detect.Detection` in pixels; pose estimation and tracking are the
+controller's side (:mod:`sim.tracking`), done with the controller's camera model.
 """
 
 from __future__ import annotations
@@ -22,23 +22,21 @@ from numpy.typing import NDArray
 
 from sim.detect import Detection, MarkerDetector
 from sim.motion import CameraRig
-from sim.pose_estimation import estimate_pose
 from sim.render import SceneRenderer
 from sim.scene import Scene
-from vsplan.poses import Pose
+from vsplan.scenario import SensorSettings
 
-__all__ = ["NoisySensor", "ProjectionSensor", "RenderSensor", "Sensor", "make_sensor"]
+__all__ = ["FaultySensor", "ProjectionSensor", "RenderSensor", "Sensor", "make_sensor"]
 
 Array = NDArray[np.float64]
 
 
 class Sensor(Protocol):
     name: str
+    marker_radius: float  # radius [m] of the markers whose image centres the sensor reports (0: points)
     image: NDArray[np.uint8] | None  # the last image, if the sensor renders one
 
     def measure(self, timings: dict[str, float]) -> Detection: ...
-
-    def estimate(self, uv: Array, guess: Pose | None) -> tuple[Pose, Array]: ...
 
 
 class RenderSensor:
@@ -47,8 +45,9 @@ class RenderSensor:
     name = "render"
 
     def __init__(self, scene: Scene, renderer: SceneRenderer, data: mujoco.MjData) -> None:
-        self.scene, self.renderer, self.data = scene, renderer, data
+        self.renderer, self.data = renderer, data
         self.detector = MarkerDetector(scene.marker_rgb)
+        self.marker_radius = scene.marker_radius
         self.image: NDArray[np.uint8] | None = None
 
     def measure(self, timings: dict[str, float]) -> Detection:
@@ -60,18 +59,16 @@ class RenderSensor:
         timings["detect"] += time.perf_counter() - mid
         return detection
 
-    def estimate(self, uv: Array, guess: Pose | None) -> tuple[Pose, Array]:
-        return estimate_pose(self.scene.camera, self.scene.points_o, uv, self.scene.marker_radius, guess)
-
 
 class ProjectionSensor:
-    """The analytic projection at the true camera pose (noise: wrap it in :class:`NoisySensor`)."""
+    """The analytic projection of the target points at the true camera pose."""
 
     name = "projection"
+    marker_radius = 0.0
+    image = None
 
     def __init__(self, scene: Scene, rig: CameraRig) -> None:
         self.scene, self.rig = scene, rig
-        self.image = None
 
     def measure(self, timings: dict[str, float]) -> Detection:
         start = time.perf_counter()
@@ -83,21 +80,18 @@ class ProjectionSensor:
             None if ok else ("behind the camera" if z <= 0.0 else "outside the image")
             for ok, z in zip(inside, Z, strict=True)
         )
-        uv = np.where(inside[:, None], uv, np.nan)
         timings["detect"] += time.perf_counter() - start
-        return Detection(uv, np.zeros(len(uv)), missing)
-
-    def estimate(self, uv: Array, guess: Pose | None) -> tuple[Pose, Array]:
-        return estimate_pose(self.scene.camera, self.scene.points_o, uv, 0.0, guess)
+        return Detection(np.where(inside[:, None], uv, np.nan), np.zeros(len(uv)), missing)
 
 
-class NoisySensor:
-    """Any sensor with Gaussian noise of ``noise_px`` [px] added to each measured feature."""
+class FaultySensor:
+    """Any sensor with Gaussian noise of ``noise_px`` [px] on every feature, and frames lost with
+    probability ``drop_rate``; one seeded random stream for both."""
 
-    def __init__(self, base: Sensor, noise_px: float, seed: int) -> None:
-        self.base, self.noise_px = base, noise_px
+    def __init__(self, base: Sensor, noise_px: float, drop_rate: float, seed: int) -> None:
+        self.base, self.noise_px, self.drop_rate = base, noise_px, drop_rate
         self.rng = np.random.default_rng(seed)
-        self.name = base.name
+        self.name, self.marker_radius = base.name, base.marker_radius
 
     @property
     def image(self) -> NDArray[np.uint8] | None:
@@ -105,23 +99,25 @@ class NoisySensor:
 
     def measure(self, timings: dict[str, float]) -> Detection:
         d = self.base.measure(timings)
-        return Detection(d.uv + self.rng.normal(scale=self.noise_px, size=d.uv.shape), d.area_px, d.missing)
-
-    def estimate(self, uv: Array, guess: Pose | None) -> tuple[Pose, Array]:
-        return self.base.estimate(uv, guess)
+        noise = self.rng.normal(scale=self.noise_px, size=d.uv.shape) if self.noise_px > 0.0 else 0.0
+        if self.drop_rate > 0.0 and self.rng.random() < self.drop_rate:
+            n = len(d.uv)
+            return Detection(np.full((n, 2), np.nan), np.zeros(n), ("frame lost",) * n)
+        return Detection(d.uv + noise, d.area_px, d.missing)
 
 
 def make_sensor(
     kind: str,
+    settings: SensorSettings,
     scene: Scene,
     renderer: SceneRenderer,
     data: mujoco.MjData,
     rig: CameraRig,
-    noise_px: float,
-    seed: int,
 ) -> Sensor:
-    """The sensor of ``kind`` (``render`` or ``projection``), with pixel noise if ``noise_px > 0``."""
+    """The sensor of ``kind`` (``render`` or ``projection``) with the faults of ``settings``."""
     base: Sensor = (
         ProjectionSensor(scene, rig) if kind == "projection" else RenderSensor(scene, renderer, data)
     )
-    return NoisySensor(base, noise_px, seed) if noise_px > 0.0 else base
+    if settings.noise_px > 0.0 or settings.drop_rate > 0.0:
+        return FaultySensor(base, settings.noise_px, settings.drop_rate, settings.seed)
+    return base

@@ -181,3 +181,28 @@ def test_run_refuses_a_skewed_camera(tmp_path):
         result.stderr == f"vsplan: error: {path}: camera.skew = 1.5: expected 0: "
         "the MuJoCo renderer cannot show a skewed pixel grid\n"
     )
+
+
+def test_figure_writes_fig7(tmp_path):
+    pytest.importorskip("matplotlib")
+    out = tmp_path / "fig7.png"
+    result = run("figure", "paper", "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    import imageio.v3 as iio
+
+    image = iio.imread(out)
+    assert image.shape[:2] == (600, 1800)
+    assert image[..., :3].std() > 10  # not blank
+
+
+def test_scenarios_random_writes_reproducible_files(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert run("scenarios", "--random", "3", "--seed", "7", "--out", str(a)).returncode == 0
+    assert run("scenarios", "--random", "3", "--seed", "7", "--out", str(b)).returncode == 0
+    files = sorted(p.name for p in a.iterdir())
+    assert files == ["random_s7_000.toml", "random_s7_001.toml", "random_s7_002.toml"]
+    assert all((a / f).read_bytes() == (b / f).read_bytes() for f in files)
+    bad = run("scenarios", "--random", "0", "--out", str(a))
+    assert bad.returncode == 2 and bad.stderr.startswith(
+        "vsplan: error: --random = 0: expected a number of scenarios >= 1"
+    )

@@ -59,7 +59,8 @@ def test_log_has_summary_scene_and_steps(planned, scenario):
     assert log["camera"]["fx"] == 1000.0 and len(log["target_points_world"]) == 4 and log["margin_px"] == 20.0
     assert len(log["steps"]) == len(result.steps)
     step = log["steps"][10]
-    assert set(step) == {"t", "camera", "uv_detected", "uv_true", "uv_desired", "velocity"}
+    assert set(step) == {"t", "camera", "uv_detected", "uv_true", "uv_desired", "velocity", "bridged"}
+    assert log["bridged_frames"] == 0 and step["bridged"] == [False] * 4
     assert step["t"] == pytest.approx(10 * scenario.servo.dt)
     assert len(step["camera"]["position"]) == 3 and len(step["camera"]["rotvec"]) == 3
     assert len(step["uv_detected"]) == 4 and len(step["velocity"]) == 6
@@ -80,7 +81,8 @@ def test_classic_ibvs_converges_on_paper(scenario):
 
 
 def test_features_come_from_the_image(scenario, monkeypatch):
-    """Paint over one marker in the rendered image after 50 steps: the loop must lose it."""
+    """Paint over one marker in the rendered image after 50 steps: the loop must lose it (after
+    bridging it for ``max_lost_frames`` frames)."""
     original = SceneRenderer.eye
     count = {"n": 0}
 
@@ -94,9 +96,14 @@ def test_features_come_from_the_image(scenario, monkeypatch):
 
     monkeypatch.setattr(SceneRenderer, "eye", eye)
     result = run_episode(scenario, "planned")
+    frames = scenario.sensor.max_lost_frames
     assert result.status == "feature_lost"
-    assert len(result.steps) == 51
-    assert "target point 0 not found at step 50" in result.message
+    assert len(result.steps) == 50 + frames + 1
+    assert f"target point 0 not found for {frames + 1} frames at step {50 + frames}" in result.message
+    bridged = np.array([r.bridged for r in result.steps])
+    assert bridged[:50].sum() == 0 and bridged[50:, 0].all() and not bridged[:, 1:].any()
+    assert np.isnan(result.steps[-1].uv_detected[0]).all()
+    assert np.all(result.steps[-1].velocity == 0.0)  # the camera is stopped
 
 
 def test_plan_from_estimated_poses_matches_plan_from_true_poses(planned, scenario):

@@ -108,23 +108,44 @@ class ServoSettings:
         dt: control period and simulation time step [s].
         max_steps: step budget of an episode; ``None``: the trajectory's duration plus 15 s.
         convergence_px: the episode has converged when, after the trajectory's end, every
-            feature is within this distance of its final desired position [px].
+            feature, averaged over the last ``convergence_window`` frames, is within this distance
+            of its final desired position [px] (with sensor noise of sigma px, within
+            ``hypot(convergence_px, 3 sigma / sqrt(convergence_window))``, the least error the
+            averaged measurement can show).
+        convergence_window: frames averaged by the convergence test.
         interaction: the interaction matrix: at the ``current`` features (depth from the pose
             estimate), at the ``desired`` ones (depth from the plan), or their ``mean``.
         max_linear_speed, max_angular_speed: saturation of the twist [m/s], [rad/s]; the
             whole twist is scaled down, keeping its direction.
         waypoint_period_s: time between two waypoints of eq. (11) [s]: the trajectory lasts
             ``(||P_0|| / gamma) * waypoint_period_s`` (see :mod:`vsplan.servo.trajectory`).
+
+    Faults (all off by default):
+        calibration_error: the controller's K has fx, fy, cx, cy off by this fraction (0.05: 5 %
+            too large); it plans, estimates poses and computes features with it.
+        depth_error: the depths in the interaction matrix are off by this fraction.
+        actuation_noise_linear, actuation_noise_angular: standard deviation of Gaussian noise
+            added to each component of the applied twist [m/s], [rad/s].
+        actuation_delay_steps: the twist applied at a step is the one computed this many steps
+            before (zero before the first).
+        seed: seed of the actuation noise.
     """
 
     gain: float = 4.0
     dt: float = 0.01
     max_steps: int | None = None
     convergence_px: float = 0.2
+    convergence_window: int = 25
     interaction: str = "mean"
     max_linear_speed: float = 0.5
     max_angular_speed: float = 1.0
     waypoint_period_s: float = 0.04
+    calibration_error: float = 0.0
+    depth_error: float = 0.0
+    actuation_noise_linear: float = 0.0
+    actuation_noise_angular: float = 0.0
+    actuation_delay_steps: int = 0
+    seed: int = 0
 
 
 SENSOR_TYPES = ("render", "projection")
@@ -140,12 +161,18 @@ class SensorSettings:
         marker_radius_m: radius of the sphere drawn at each target point [m]; ``None``: 2 % of
             the target's size (its largest distance between two points).
         noise_px: standard deviation of Gaussian pixel noise added to every measured feature [px].
-        seed: seed of the sensor's random numbers (noise), so that episodes are reproducible.
+        drop_rate: probability that a frame is lost (no measurement at that step).
+        max_lost_frames: a feature missing (or a frame lost) for more consecutive frames than this
+            stops the camera and ends the episode (``feature_lost``); a shorter loss is bridged by
+            the last pose estimate moved by the commanded twist, and counted in the log.
+        seed: seed of the sensor's random numbers (noise, drops), so that episodes are reproducible.
     """
 
     type: str = "render"
     marker_radius_m: float | None = None
     noise_px: float = 0.0
+    drop_rate: float = 0.0
+    max_lost_frames: int = 5
     seed: int = 0
 
 
@@ -429,6 +456,23 @@ def _positive(table: _Table, key: str, default: float, unit: str) -> float:
     return table.number(key, default, check=lambda x: x > 0.0, expected=f"a positive number [{unit}]")
 
 
+def _nonnegative(table: _Table, key: str, unit: str) -> float:
+    return table.number(key, 0.0, check=lambda x: x >= 0.0, expected=f"a finite number >= 0 [{unit}]")
+
+
+def _fraction(table: _Table, key: str) -> float:
+    return table.number(
+        key, 0.0, check=lambda x: -0.5 < x < 0.5, expected="a fraction in (-0.5, 0.5), e.g. 0.05"
+    )
+
+
+def _count(table: _Table, key: str, default: int) -> int:
+    if not table.has(key):
+        table.used.add(key)
+        return default
+    return table.integer(key, expected="an integer >= 0", minimum=0)
+
+
 def _servo(table: _Table | None) -> ServoSettings:
     if table is None:
         return ServoSettings()
@@ -444,10 +488,17 @@ def _servo(table: _Table | None) -> ServoSettings:
         dt=_positive(table, "dt", d.dt, "s"),
         max_steps=max_steps,
         convergence_px=_positive(table, "convergence_px", d.convergence_px, "px"),
+        convergence_window=_count(table, "convergence_window", d.convergence_window) or 1,
         interaction=interaction,
         max_linear_speed=_positive(table, "max_linear_speed", d.max_linear_speed, "m/s"),
         max_angular_speed=_positive(table, "max_angular_speed", d.max_angular_speed, "rad/s"),
         waypoint_period_s=_positive(table, "waypoint_period_s", d.waypoint_period_s, "s"),
+        calibration_error=_fraction(table, "calibration_error"),
+        depth_error=_fraction(table, "depth_error"),
+        actuation_noise_linear=_nonnegative(table, "actuation_noise_linear", "m/s"),
+        actuation_noise_angular=_nonnegative(table, "actuation_noise_angular", "rad/s"),
+        actuation_delay_steps=_count(table, "actuation_delay_steps", 0),
+        seed=_count(table, "seed", 0),
     )
     table.finish(tuple(f.name for f in fields(ServoSettings)))
     return out
@@ -458,10 +509,19 @@ def _sensor(table: _Table | None) -> SensorSettings:
         return SensorSettings()
     radius = _positive(table, "marker_radius_m", None, "m") if table.has("marker_radius_m") else None
     kind = check_choice(table.field("type"), table.string("type", "render"), SENSOR_TYPES)
-    noise = table.number("noise_px", 0.0, check=lambda x: x >= 0.0, expected="a finite number >= 0 [px]")
-    seed = table.integer("seed", expected="a non-negative integer", minimum=0) if table.has("seed") else 0
+    drop_rate = table.number(
+        "drop_rate", 0.0, check=lambda x: 0.0 <= x < 1.0, expected="a probability in [0, 1)"
+    )
+    out = SensorSettings(
+        type=kind,
+        marker_radius_m=radius,
+        noise_px=_nonnegative(table, "noise_px", "px"),
+        drop_rate=drop_rate,
+        max_lost_frames=_count(table, "max_lost_frames", SensorSettings.max_lost_frames),
+        seed=_count(table, "seed", 0),
+    )
     table.finish(tuple(f.name for f in fields(SensorSettings)))
-    return SensorSettings(type=kind, marker_radius_m=radius, noise_px=noise, seed=seed)
+    return out
 
 
 def _check_views(s: Scenario) -> None:
@@ -590,8 +650,12 @@ def builtin_scenarios() -> dict[str, str]:
     return out
 
 
-def load_scenario(spec: str | Path) -> Scenario:
-    """A scenario from a file path (``.toml`` or ``.json``) or a built-in name (``"paper"``)."""
+def load_scenario(spec: str | Path, overrides: Mapping[str, Any] | None = None) -> Scenario:
+    """A scenario from a file path (``.toml`` or ``.json``) or a built-in name (``"paper"``).
+
+    ``overrides`` maps dotted fields to values, e.g. ``{"sensor.noise_px": 0.5}``; they are set
+    in the file's contents before validation, so they are checked like the file itself.
+    """
     path = Path(spec)
     if path.suffix.lower() in (".toml", ".json") or path.exists():
         if not path.exists():
@@ -600,18 +664,35 @@ def load_scenario(spec: str | Path) -> Scenario:
                 str(spec),
                 f"an existing scenario file or a built-in scenario name ({', '.join(builtin_scenarios())})",
             )
-        return scenario_from_dict(_parse_file(path), name=path.stem, source=str(path))
-    name = str(spec)
-    resource = resources.files("vsplan.scenarios") / f"{name}.toml"
-    if not resource.is_file():
-        raise InputError(
-            "SCENARIO",
-            name,
-            f"a scenario file or a built-in scenario name ({', '.join(builtin_scenarios())})",
-        )
-    return scenario_from_dict(
-        tomllib.loads(resource.read_text(encoding="utf-8")), name=name, source=f"builtin:{name}"
-    )
+        data, name, source = _parse_file(path), path.stem, str(path)
+    else:
+        name = str(spec)
+        resource = resources.files("vsplan.scenarios") / f"{name}.toml"
+        if not resource.is_file():
+            raise InputError(
+                "SCENARIO",
+                name,
+                f"a scenario file or a built-in scenario name ({', '.join(builtin_scenarios())})",
+            )
+        data, source = tomllib.loads(resource.read_text(encoding="utf-8")), f"builtin:{name}"
+    return scenario_from_dict(_with_overrides(data, overrides or {}, source), name=name, source=source)
+
+
+def _with_overrides(data: Any, overrides: Mapping[str, Any], source: str) -> Any:
+    if not overrides:
+        return data
+    if not isinstance(data, Mapping):
+        return data  # refused with a clear message by scenario_from_dict
+    out = {k: dict(v) if isinstance(v, Mapping) else v for k, v in data.items()}
+    for field, value in overrides.items():
+        *tables, key = field.split(".")
+        if len(tables) != 1 or not key:
+            raise InputError("--sweep", field, "a field TABLE.KEY, e.g. sensor.noise_px", source=source)
+        table = out.setdefault(tables[0], {})
+        if not isinstance(table, dict):
+            raise InputError(tables[0], table, "a table", source=source)
+        table[key] = value
+    return out
 
 
 # --------------------------------------------------------------------------- writing

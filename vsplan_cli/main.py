@@ -7,9 +7,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
+import signal
 import sys
-import time
+import tomllib
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -144,42 +144,59 @@ def _scenario_sources(specs: Sequence[str]) -> list[str]:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from sim.bench import Progress, run_tasks, summarize, summary_markdown, tasks_for, write_outputs
+    from sim.bench import BenchSpec, run_benchmark, summary_markdown
     from sim.episode import CONTROLLERS
 
-    controllers = [check_choice("--controllers", c.strip(), CONTROLLERS) for c in args.controllers.split(",")]
-    sensor = check_choice("--sensor", args.sensor, SENSOR_TYPES)
     if args.workers is not None and args.workers < 1:
         raise InputError("--workers", args.workers, "a number of worker processes >= 1")
-    out = _output_dir(args.out, "--out")
-    sources = _scenario_sources(args.scenarios)
-    if args.random is not None:
-        scenario_dir = _output_dir(str(out / "scenarios"), "--out")
-        sources += [
-            str(p) for p in write_random_scenarios(_count(args.random, "--random"), args.seed, scenario_dir)
-        ]
-    if not sources:
-        sources = list(builtin_scenarios())
-    names = [load_scenario(s).name for s in sources]  # every input is valid before anything runs
-    tasks = tasks_for(sources, controllers, sensor)
-    start = time.perf_counter()
-    progress = Progress(len(tasks))
-    rows = run_tasks(tasks, workers=args.workers, scheduler=args.scheduler, on_row=progress.step)
-    summary = summarize(
-        rows, scenarios=len(set(names)), wall_time_s=time.perf_counter() - start,
-        workers=None if args.scheduler else (args.workers or os.cpu_count()), scheduler=args.scheduler,
-    )  # fmt: skip
-    write_outputs(out, rows, summary)
+    if args.resume:
+        out = Path(args.resume)
+        try:
+            spec = BenchSpec.from_dict(json.loads((out / "bench.json").read_text()))
+        except (OSError, ValueError, KeyError, TypeError):
+            raise InputError("--resume", args.resume, "a benchmark directory (with its bench.json)") from None
+    else:
+        out = _output_dir(args.out, "--out")
+        sources = _scenario_sources(args.scenarios)
+        if args.random is not None:
+            scenario_dir = _output_dir(str(out / "scenarios"), "--out")
+            count = _count(args.random, "--random")
+            sources += [str(p) for p in write_random_scenarios(count, args.seed, scenario_dir)]
+        controllers = tuple(
+            check_choice("--controllers", c.strip(), CONTROLLERS) for c in args.controllers.split(",")
+        )
+        sensor = check_choice("--sensor", args.sensor, SENSOR_TYPES)
+        sweep = _sweep(args.sweep) if args.sweep else None
+        spec = BenchSpec(tuple(sources or builtin_scenarios()), controllers, sensor, sweep)
+    for source in spec.sources:  # every input is valid (at every level) before anything runs
+        for values in spec.sweep[1] if spec.sweep else [None]:
+            load_scenario(source, None if values is None else {spec.sweep[0]: values})
+    summary = run_benchmark(spec, out, workers=args.workers, scheduler=args.scheduler)
     figure = _bench_figure(summary, out / "summary.png")
     if args.json:
         print(json.dumps(jsonable(summary)))
     else:
         print(summary_markdown(summary), end="")
-        print(
-            f"written: {out / 'episodes.csv'}, {out / 'summary.json'}, {out / 'summary.md'}"
-            + (f", {figure}" if figure else "")
-        )
+        files = [
+            out / "episodes.csv",
+            out / "summary.json",
+            out / "summary.md",
+            *([figure] if figure else []),
+        ]
+        print("written: " + ", ".join(map(str, files)))
     return 0
+
+
+def _sweep(text: str) -> tuple[str, tuple]:
+    """``sensor.noise_px=0,0.5,1`` -> ``("sensor.noise_px", (0, 0.5, 1))`` (values read as TOML)."""
+    field, _, values = text.partition("=")
+    try:
+        parsed = tuple(tomllib.loads(f"v = {v.strip()}")["v"] for v in values.split(","))
+    except tomllib.TOMLDecodeError:
+        parsed = ()
+    if not field or not values or not parsed:
+        raise InputError("--sweep", text, "FIELD=V1,V2,... e.g. sensor.noise_px=0,0.5,1,2")
+    return field.strip(), parsed
 
 
 def _bench_figure(summary: dict, path: Path) -> Path | None:
@@ -253,6 +270,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--out", default="bench_results", metavar="DIR", help="output directory (default ./bench_results)"
     )
+    p.add_argument(
+        "--sweep",
+        metavar="FIELD=V1,V2",
+        help="run every episode at each value, e.g. sensor.noise_px=0,0.5,1,2",
+    )
+    p.add_argument(
+        "--resume", metavar="DIR", help="finish the benchmark in DIR: run only the episodes not done yet"
+    )
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(func=_cmd_bench)
     p = sub.add_parser(
@@ -264,8 +289,13 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _terminate(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt  # SIGTERM: stop as for Ctrl-C, writing what is complete
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    signal.signal(signal.SIGTERM, _terminate)
     try:
         return args.func(args)
     except VsplanError as e:
