@@ -1,10 +1,15 @@
-"""Run an episode and write its outputs (video, log), each atomically."""
+"""Run an episode and write its outputs (video, log), each atomically.
+
+Interrupted (Ctrl-C, or SIGTERM turned into ``KeyboardInterrupt`` by the command line), the log
+is written with the steps done so far and ``"complete": false``, and the unfinished video is
+removed: each output is either absent or a complete file.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from sim.episode import EpisodeResult, run_episode
+from sim.episode import EpisodeInterrupted, EpisodeResult, run_episode
 from sim.log import episode_to_dict
 from sim.video import EpisodeVideo
 from vsplan.io import write_json
@@ -25,6 +30,12 @@ def record_episode(
     recorder = EpisodeVideo(video, fps=1.0 / scenario.servo.dt) if video else None
     try:
         result = run_episode(scenario, controller, sensor=sensor, on_step=recorder)
+    except EpisodeInterrupted as interrupted:
+        if recorder is not None:
+            recorder.close(keep=False)
+        if log and interrupted.result.steps:
+            write_json(log, episode_to_dict(interrupted.result, complete=False))
+        raise
     except BaseException:
         if recorder is not None:
             recorder.close(keep=False)

@@ -22,7 +22,10 @@ from numpy.typing import ArrayLike, NDArray
 from vsplan.errors import InputError
 from vsplan.poses import Pose
 
-__all__ = ["Camera"]
+__all__ = ["MAX_IMAGE_SIZE", "Camera"]
+
+#: Largest image side [px] (offscreen OpenGL buffers are limited to about this).
+MAX_IMAGE_SIZE = 8192
 
 Array = NDArray[np.float64]
 
@@ -42,8 +45,14 @@ class Camera:
     def __post_init__(self) -> None:
         for name in ("width", "height"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value <= 0:
-                raise InputError(f"camera.{name}", value, "a positive integer number of pixels")
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, int | np.integer)
+                or not 0 < value <= MAX_IMAGE_SIZE
+            ):
+                raise InputError(
+                    f"camera.{name}", value, f"a positive integer number of pixels <= {MAX_IMAGE_SIZE}"
+                )
         for name in ("fx", "fy", "cx", "cy", "skew"):
             value = getattr(self, name)
             if isinstance(value, bool) or not np.isfinite(float(value)):

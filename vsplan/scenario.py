@@ -39,8 +39,9 @@ from numpy.typing import NDArray
 
 from vsplan.camera import Camera
 from vsplan.errors import InputError, check_choice
-from vsplan.poses import Pose
+from vsplan.poses import Pose, pose_vector
 from vsplan.rotations import exp_so3, from_quat_wxyz, from_rpy, look_at
+from vsplan.straight import check_step_count
 
 __all__ = [
     "SENSOR_TYPES",
@@ -373,6 +374,7 @@ def _pose(table: _Table, *, camera: bool) -> Pose:
 def _camera(table: _Table) -> Camera:
     width = table.integer("width", expected="a positive integer number of pixels")
     height = table.integer("height", expected="a positive integer number of pixels")
+    # (Camera checks the upper bound)
     cam = Camera(
         width=width,
         height=height,
@@ -525,7 +527,9 @@ def _sensor(table: _Table | None) -> SensorSettings:
 
 
 def _check_views(s: Scenario) -> None:
-    """Initial and desired views: every point in front, inside the margin; cameras in the box."""
+    """Initial and desired views: every point in front, inside the margin; cameras in the box;
+    a path of at most ``MAX_STEPS`` steps of eq. (11)."""
+    check_step_count(float(np.linalg.norm(pose_vector(s.T_wc_initial, s.T_wc_desired))), s.step)
     c = s.constraints
     points = s.target_points_world
     for name, T_wc in (("initial", s.T_wc_initial), ("desired", s.T_wc_desired)):

@@ -31,11 +31,26 @@ __all__ = ["StraightPath", "potential_field_steps"]
 Array = NDArray[np.float64]
 
 
+#: Most steps of eq. (11) a path may have (a guard against a step far too small).
+MAX_STEPS = 100_000
+
+
+def check_step_count(length: float, gamma: float) -> None:
+    """:class:`InputError` unless a path of ``||P_0|| = length`` takes at most ``MAX_STEPS`` steps."""
+    if length / gamma > MAX_STEPS:
+        raise InputError(
+            "planner.step",
+            gamma,
+            f"a step >= {length / MAX_STEPS:.3g}: ||P_0|| = {length:.4g} in at most {MAX_STEPS} steps",
+        )
+
+
 def potential_field_steps(P0: ArrayLike, gamma: float) -> Array:
     """The iterates of eq. (11) from ``P0`` (6,) to 0: shape (C + 1, 6), first ``P0``, last 0."""
     if not (np.isfinite(gamma) and gamma > 0.0):
         raise InputError("planner.step", gamma, "a positive step gamma")
     P = np.asarray(P0, dtype=float)
+    check_step_count(float(np.linalg.norm(P)), gamma)
     out = [P]
     while (n := math.sqrt(float(P @ P))) > 0.0:
         P = np.zeros(6) if n <= gamma else P - (gamma / n) * P

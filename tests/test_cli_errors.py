@@ -1,0 +1,72 @@
+"""Every class of bad input, through the command line: one line on stderr, exit code 2."""
+
+import json
+
+import pytest
+from test_scenario import BASE, changed
+
+from vsplan_cli.main import main
+
+CASES = [
+    # files
+    ("missing", None, "SCENARIO = '{dir}/absent.toml': expected an existing scenario file"),
+    ("not json", "{nope", "{path}: file = 's.json': expected valid JSON"),
+    ("unknown key", changed(["camera", "zoom"], 2.0), "{path}: camera.zoom = 2.0: expected a known key"),
+    ("missing field", changed(["camera", "cx"], ...), "{path}: camera.cx is missing: expected a finite number"),
+    ("wrong type", changed(["camera", "fy"], [1.0]), "{path}: camera.fy = [1.0]: expected a finite number"),
+    ("wrong length", changed(["target", "position"], [0.0, 0.0]), "{path}: target.position = [0.0, 0.0]: expected a list of 3"),
+    ("nan", changed(["camera", "cy"], float("nan")), "{path}: camera.cy = nan: expected a finite number"),
+    # camera
+    ("focal", changed(["camera", "fx"], 0.0), "{path}: camera.fx = 0.0: expected a positive focal length [px]"),
+    ("size", changed(["camera", "width"], -4), "{path}: camera.width = -4: expected a positive integer number of pixels"),
+    ("principal point", changed(["camera", "cy"], 900.0), "{path}: camera.cy = 900.0: expected a principal point inside the image"),
+    ("margin", changed(["constraints"], {"margin_px": 300.0}), "{path}: constraints.margin_u_px = 300.0: expected a margin that leaves room"),
+    # poses
+    ("rotvec", changed(["desired"], {"position": [0.3, -1.2, 0.2], "rotvec": [float("inf"), 0.0, 0.0]}), "{path}: desired.rotvec = [inf, 0.0, 0.0]: expected a list of 3 finite numbers"),
+    ("quaternion", changed(["target", "rotvec"], ...) | {"target": BASE["target"] | {"quat_wxyz": [2.0, 0.0, 0.0, 0.0]}}, "expected exactly one orientation form"),
+    ("two forms", changed(["initial", "rpy"], [0.0, 0.0, 0.0]), "{path}: initial.look_at = [0.0, 0.0, 0.0]: expected exactly one orientation form"),
+    ("look_at", changed(["desired", "look_at"], [0.3, -1.2, 0.2]), "{path}: desired.look_at = [0.3, -1.2, 0.2]: expected a point different from the position"),
+    ("parallel up", changed(["desired", "up"], [-0.3, 1.2, -0.2]), "{path}: desired.up = [-0.3, 1.2, -0.2]: expected a direction not parallel"),
+    # target
+    ("few points", changed(["target", "points"], BASE["target"]["points"][:3]), "{path}: target.points = [[0.25, 0.25, 0.0]"),
+    ("duplicate", changed(["target", "points", 2], [0.25, 0.25, 0.0]), "{path}: target.points[2] = [0.25, 0.25, 0.0]: expected a point distinct from point 0"),
+    ("outside margin", changed(["desired", "look_at"], [0.35, 0.0, 0.0]), "{path}: desired = 'target point"),
+    # constraints
+    ("empty box", changed(["constraints"], {"workspace_min": [0.0] * 3, "workspace_max": [0.0, 1.0, 1.0]}), "{path}: constraints.workspace_max = [0.0, 1.0, 1.0]: expected a non-empty box"),
+    ("box excludes desired", changed(["constraints"], {"workspace_min": [-1.0, -2.0, -1.0], "workspace_max": [0.2, 1.0, 1.0]}), "{path}: desired.position = [0.3, -1.2, 0.2]: expected a camera inside the workspace box"),
+    # servo and sensor
+    ("gain", changed(["servo"], {"gain": -1.0}), "{path}: servo.gain = -1.0: expected a positive number [1/s]"),
+    ("max_steps", changed(["servo"], {"max_steps": 0}), "{path}: servo.max_steps = 0: expected an integer number of steps >= 1"),
+    ("drop rate", changed(["sensor"], {"drop_rate": 1.0}), "{path}: sensor.drop_rate = 1.0: expected a probability in [0, 1)"),
+    ("calibration", changed(["servo"], {"calibration_error": 0.9}), "{path}: servo.calibration_error = 0.9: expected a fraction in (-0.5, 0.5)"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("name", "data", "message"), CASES, ids=[c[0] for c in CASES])
+def test_bad_scenario_gives_one_line_and_exit_2(tmp_path, capsys, name, data, message):
+    path = tmp_path / ("absent.toml" if data is None else "s.json")
+    if data is not None:
+        path.write_text(data if isinstance(data, str) else json.dumps(data))
+    assert main(["plan", str(path)]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert captured.err.count("\n") == 1 and captured.err.startswith("vsplan: error: ")
+    assert message.format(path=path, dir=tmp_path) in captured.err
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["run", "paper", "--sensor", "camera"], "--sensor = 'camera': expected one of render, projection"),
+        (["bench", "paper", "--controllers", "planned,mpc", "--out", "{dir}/b"], "--controllers = 'mpc': expected one of planned, straight, ibvs, pbvs"),
+        (["bench", "paper", "--sweep", "sensor.noise_px", "--out", "{dir}/b"], "--sweep = 'sensor.noise_px': expected FIELD=V1,V2"),
+        (["bench", "paper", "--sweep", "sensor.noise_px=-1", "--out", "{dir}/b"], "builtin:paper: sensor.noise_px = -1: expected a finite number >= 0"),
+        (["bench", "--resume", "{dir}/nothing"], "--resume = '{dir}/nothing': expected a benchmark directory"),
+        (["bench", "paper", "--out", "{dir}/no/such"], "--out = '{dir}/no/such': expected a directory in an existing directory"),
+        (["plan", "paper", "--out", "{dir}/no/plan.json"], "--out = '{dir}/no/plan.json': expected a file in an existing directory"),
+    ],
+)  # fmt: skip
+def test_bad_options_give_one_line_and_exit_2(tmp_path, capsys, args, message):
+    assert main([a.format(dir=tmp_path) for a in args]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message.format(dir=tmp_path) in err, err

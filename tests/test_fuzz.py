@@ -1,0 +1,119 @@
+"""Fuzzing scenario files: the library raises only its own errors, and every valid file plans."""
+
+import copy
+import json
+import math
+
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from vsplan.errors import InputError
+from vsplan.planner import plan
+from vsplan.problem import PlanningProblem
+from vsplan.scenario import load_scenario, scenario_to_toml
+
+BASE = {
+    "camera": {"width": 512, "height": 512, "fx": 1000.0, "fy": 1000.0, "cx": 256.0, "cy": 256.0},
+    "target": {
+        "points": [[0.25, 0.25, 0.0], [-0.25, 0.25, 0.0], [-0.25, -0.25, 0.0], [-0.2, -0.2, 0.1]],
+        "position": [0.0, 0.0, 0.0],
+        "rotvec": [1.5707963267948966, 0.0, 0.0],
+    },
+    "initial": {"position": [0.0, -1.5, 0.0], "look_at": [0.0, 0.0, 0.0]},
+    "desired": {"position": [0.3, -1.2, 0.2], "look_at": [0.0, 0.0, 0.0]},
+    "constraints": {"margin_px": 20.0},
+    "planner": {"step": 0.02},
+    "servo": {"gain": 4.0},
+    "sensor": {"noise_px": 0.0},
+}
+
+scalars = st.one_of(
+    st.none(), st.booleans(), st.integers(-10**6, 10**6), st.floats(allow_nan=True, allow_infinity=True),
+    st.text(max_size=5),
+)  # fmt: skip
+values = st.recursive(
+    scalars,
+    lambda inner: st.one_of(
+        st.lists(inner, max_size=5), st.dictionaries(st.text(max_size=4), inner, max_size=3)
+    ),
+    max_leaves=8,
+)
+
+
+def _paths(node, prefix=()):
+    yield prefix
+    if isinstance(node, dict):
+        for k, v in node.items():
+            yield from _paths(v, (*prefix, k))
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            yield from _paths(v, (*prefix, i))
+
+
+@st.composite
+def mutated(draw):
+    data = copy.deepcopy(BASE)
+    for _ in range(draw(st.integers(1, 3))):
+        paths = [p for p in _paths(data) if p]
+        path = draw(st.sampled_from(paths))
+        parent = data
+        for key in path[:-1]:
+            parent = parent[key]
+        action = draw(st.sampled_from(["replace", "delete", "nudge", "add"]))
+        last = path[-1]
+        if action == "delete":
+            del parent[last]
+        elif action == "nudge" and isinstance(parent[last], float):
+            parent[last] = parent[last] * draw(st.floats(0.5, 1.5)) + draw(st.floats(-0.2, 0.2))
+        elif action == "add" and isinstance(parent, dict):
+            parent[draw(st.text(min_size=1, max_size=6))] = draw(values)
+        else:
+            parent[last] = draw(values)
+    return data
+
+
+def _write(tmp_path, data, as_toml):
+    if as_toml:
+        try:
+            text = scenario_to_toml(data)
+        except TypeError:
+            as_toml = False
+    path = tmp_path / ("s.toml" if as_toml else "s.json")
+    path.write_text(text if as_toml else json.dumps(data))
+    return path
+
+
+@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(mutated(), st.booleans())
+def test_random_files_raise_only_input_errors_and_valid_ones_plan(tmp_path, data, as_toml):
+    path = _write(tmp_path, data, as_toml)
+    try:
+        scenario = load_scenario(path)
+    except InputError as e:
+        message = str(e)
+        assert message.startswith(f"{path}: ") and "\n" not in message and "expected" in message
+        return
+    p = plan(PlanningProblem.from_scenario(scenario))  # every valid scenario plans
+    assert p.waypoints[0].sigma == 0.0 and p.waypoints[-1].sigma == 1.0
+    assert all(math.isfinite(x) for w in p.waypoints for x in w.planned.t)
+
+
+@st.composite
+def nudged(draw):
+    """Small changes of every number: mostly valid scenarios, with varied geometry."""
+    data = copy.deepcopy(BASE)
+    for path in [p for p in _paths(data) if p]:
+        parent = data
+        for key in path[:-1]:
+            parent = parent[key]
+        if isinstance(parent[path[-1]], float) and path[0] in ("target", "initial", "desired"):
+            parent[path[-1]] += draw(st.floats(-0.3, 0.3))
+    data["constraints"]["margin_px"] = draw(st.floats(0.0, 60.0))
+    data["planner"]["step"] = draw(st.floats(0.005, 0.5))
+    return data
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(nudged())
+def test_nudged_scenarios_plan_or_are_refused_clearly(tmp_path, data):
+    test_random_files_raise_only_input_errors_and_valid_ones_plan.hypothesis.inner_test(tmp_path, data, False)

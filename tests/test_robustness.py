@@ -1,0 +1,129 @@
+"""Crash safety and reproducibility: interrupted runs, identical reruns, resumed benchmarks."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from importlib import resources
+
+import numpy as np
+import pytest
+
+from sim.record import record_episode
+from vsplan.scenario import load_scenario
+
+TIMINGS = ("wall_time_s", "ms_per_step", "ms_per_step_split")
+
+
+def _without_timings(log: dict) -> dict:
+    return {k: v for k, v in log.items() if k not in TIMINGS}
+
+
+def test_same_scenario_options_and_seed_give_identical_logs(tmp_path):
+    text = (resources.files("vsplan.scenarios") / "paper.toml").read_text()
+    text += "\n[sensor]\nnoise_px = 0.5\ndrop_rate = 0.05\nseed = 3\n"
+    text += "[servo]\nmax_steps = 150\nactuation_noise_linear = 0.002\nseed = 4\n"
+    path = tmp_path / "noisy.toml"
+    path.write_text(text)
+    logs = []
+    for k in range(2):
+        record_episode(load_scenario(path), "planned", log=tmp_path / f"{k}.json")
+        logs.append(json.loads((tmp_path / f"{k}.json").read_text()))
+    assert logs[0]["bridged_frames"] > 0  # the faults were really there
+    assert _without_timings(logs[0]) == _without_timings(logs[1])
+    # a different seed gives a different episode
+    record_episode(load_scenario(path, {"sensor.seed": 9}), "planned", log=tmp_path / "other.json")
+    other = json.loads((tmp_path / "other.json").read_text())
+    assert other["steps"][50]["uv_detected"] != logs[0]["steps"][50]["uv_detected"]
+
+
+def _start(args, tmp_path):
+    env = os.environ | {"PYTHONUNBUFFERED": "1"}
+    return subprocess.Popen([sys.executable, "-m", "vsplan_cli.main", *args], cwd=tmp_path, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+
+
+def _wait_for(path, timeout=60.0):
+    start = time.monotonic()
+    while not path.exists():
+        assert time.monotonic() - start < timeout, f"{path} never appeared"
+        time.sleep(0.05)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_interrupted_episode_leaves_a_complete_partial_log_and_no_video(tmp_path, sig):
+    log, video = tmp_path / "log.json", tmp_path / "video.mp4"
+    proc = _start(["run", "paper", "--log", str(log), "--video", str(video)], tmp_path)
+    _wait_for_temp(tmp_path, ".video.")  # the video is being written: the loop runs
+    time.sleep(1.0)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert err.strip() == "vsplan: interrupted"
+    data = json.loads(log.read_text())  # parses: complete as a file
+    assert data["complete"] is False and data["status"] == "interrupted"
+    assert 0 < len(data["steps"]) < 1000
+    assert not video.exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["log.json"]  # no temporary file left
+
+
+def _wait_for_temp(directory, prefix, timeout=60.0):
+    start = time.monotonic()
+    while not any(p.name.startswith(prefix) for p in directory.iterdir()):
+        assert time.monotonic() - start < timeout
+        time.sleep(0.05)
+
+
+def test_interrupted_benchmark_resumes_without_counting_twice(tmp_path):
+    out = tmp_path / "b"
+    args = ["bench", "paper", "oblique", "rotation180", "--controllers", "planned,ibvs", "--workers", "2",
+            "--out", str(out)]  # fmt: skip
+    proc = _start(args, tmp_path)
+    journal = out / "episodes.jsonl"
+    _wait_for(journal, timeout=120)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    done = [json.loads(line) for line in journal.read_text().splitlines()]
+    assert 1 <= len(done) < 6
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["complete"] is False and summary["episodes"] == len(done)
+    assert len((out / "episodes.csv").read_text().splitlines()) == len(done) + 1
+    command = [sys.executable, "-m", "vsplan_cli.main", "bench", "--resume", str(out), "--json"]
+    resumed = subprocess.run(command, capture_output=True, text=True)
+    assert resumed.returncode == 0, resumed.stderr
+    final = json.loads(resumed.stdout)
+    assert final["complete"] is True and final["episodes"] == 6 and final["resumed_episodes"] == len(done)
+    rows = (out / "episodes.csv").read_text().splitlines()[1:]
+    keys = [tuple(r.split(",")[:3]) for r in rows]
+    assert len(keys) == len(set(keys)) == 6
+    assert len(journal.read_text().splitlines()) == 6  # each episode ran once
+
+
+def test_resume_of_a_finished_benchmark_runs_nothing(tmp_path):
+    out = tmp_path / "b"
+    base = [sys.executable, "-m", "vsplan_cli.main", "bench"]
+    args = ["paper", "--controllers", "ibvs", "--sensor", "projection", "--out", str(out), "--json"]
+    first = subprocess.run([*base, *args], capture_output=True, text=True)
+    assert first.returncode == 0, first.stderr
+    again = subprocess.run([*base, "--resume", str(out), "--json"], capture_output=True, text=True)
+    summary = json.loads(again.stdout)
+    assert summary["resumed_episodes"] == 1 and summary["episodes"] == 1
+    assert len((out / "episodes.jsonl").read_text().splitlines()) == 1
+
+
+def test_feature_lost_for_long_stops_the_camera_short_losses_are_bridged(tmp_path):
+    scenario = load_scenario(
+        "paper", {"sensor.drop_rate": 0.2, "sensor.seed": 1, "sensor.type": "projection"}
+    )
+    result = record_episode(scenario, "planned")
+    bridged = np.array([r.bridged.any() for r in result.steps])
+    assert bridged.sum() > 20  # about one frame in five was lost, and bridged
+    assert result.status == "converged"
+    strict = load_scenario("paper", {"sensor.drop_rate": 0.5, "sensor.seed": 1, "sensor.max_lost_frames": 0,
+                                      "sensor.type": "projection"})  # fmt: skip
+    lost = record_episode(strict, "planned")
+    assert lost.status == "feature_lost" and "frame lost for 1 frames" in lost.message
+    assert np.all(lost.steps[-1].velocity == 0.0)
