@@ -26,7 +26,7 @@ import math
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import mujoco
 import numpy as np
@@ -38,7 +38,7 @@ from sim.pose_estimation import estimate_pose
 from sim.render import SceneRenderer
 from sim.scene import Scene, build_scene
 from sim.sensors import Sensor, make_sensor
-from sim.tracking import FeatureTracker
+from sim.tracking import FeatureTracker, TrackedFeatures
 from vsplan.camera import Camera
 from vsplan.errors import SensingError, check_choice
 from vsplan.plan import Plan
@@ -106,7 +106,6 @@ class EpisodeResult:
     timings_s: dict[str, float]  # totals: render, detect, control, simulate
     wall_time_s: float
     sensor: str = "render"
-    extra: dict = field(default_factory=dict)
 
     @property
     def converged(self) -> bool:
@@ -207,7 +206,17 @@ class _Loop:
     """The control loop's state: tracker, actuator, steps, timings."""
 
     def __init__(
-        self, scenario, scene, cam, controller, trajectory, uv_star, T_co_star, T_co_0, eye, rig
+        self,
+        scenario: Scenario,
+        scene: Scene,
+        cam: Camera,
+        controller: str,
+        trajectory: FeatureTrajectory | None,
+        uv_star: Array,
+        T_co_star: Pose,
+        T_co_0: Pose,
+        eye: Sensor,
+        rig: CameraRig,
     ) -> None:
         self.scenario, self.scene, self.cam, self.controller = scenario, scene, cam, controller
         self.trajectory, self.uv_star, self.T_co_star = trajectory, uv_star, T_co_star
@@ -264,7 +273,7 @@ class _Loop:
             self.timings["simulate"] += time.perf_counter() - start
         return "max_steps", f"not converged after {max_steps} steps"
 
-    def _command(self, tracked, uv_s: Array, duv_s: Array | None, Z_s: Array) -> Array:
+    def _command(self, tracked: TrackedFeatures, uv_s: Array, duv_s: Array | None, Z_s: Array) -> Array:
         servo = self.scenario.servo
         if self.controller == "pbvs":
             raw = pbvs_velocity(self.T_co_star @ tracked.T_co.inverse(), servo.gain)
@@ -293,7 +302,9 @@ class _Loop:
             )
         return "running", ""
 
-    def result(self, status, message, plan, duration, wall_start, kind) -> EpisodeResult:
+    def result(
+        self, status: str, message: str, plan: Plan | None, duration: float, wall_start: float, kind: str
+    ) -> EpisodeResult:
         return EpisodeResult(
             self.scenario, self.controller, status, message, tuple(self.steps), self.uv_star, plan, duration,
             self.timings, time.perf_counter() - wall_start, kind,

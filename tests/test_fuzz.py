@@ -4,6 +4,7 @@ import copy
 import json
 import math
 
+import test_scenario
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -12,15 +13,7 @@ from vsplan.planner import plan
 from vsplan.problem import PlanningProblem
 from vsplan.scenario import load_scenario, scenario_to_toml
 
-BASE = {
-    "camera": {"width": 512, "height": 512, "fx": 1000.0, "fy": 1000.0, "cx": 256.0, "cy": 256.0},
-    "target": {
-        "points": [[0.25, 0.25, 0.0], [-0.25, 0.25, 0.0], [-0.25, -0.25, 0.0], [-0.2, -0.2, 0.1]],
-        "position": [0.0, 0.0, 0.0],
-        "rotvec": [1.5707963267948966, 0.0, 0.0],
-    },
-    "initial": {"position": [0.0, -1.5, 0.0], "look_at": [0.0, 0.0, 0.0]},
-    "desired": {"position": [0.3, -1.2, 0.2], "look_at": [0.0, 0.0, 0.0]},
+BASE = test_scenario.BASE | {
     "constraints": {"margin_px": 20.0},
     "planner": {"step": 0.02},
     "servo": {"gain": 4.0},
