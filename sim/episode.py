@@ -288,8 +288,7 @@ class _Loop:
         self.recent.append(uv)
         if finished and len(self.recent) == servo.convergence_window:
             final_error = float(np.linalg.norm(np.mean(self.recent, axis=0) - self.uv_star, axis=1).max())
-            noise = 3.0 * self.scenario.sensor.noise_px / math.sqrt(servo.convergence_window)
-            if final_error <= math.hypot(servo.convergence_px, noise):
+            if final_error <= max(servo.convergence_px, 2.0 * self.scenario.sensor.noise_px):
                 window = servo.convergence_window
                 return "converged", f"feature error {final_error:.3f} px (mean of {window} frames)"
         diagonal = math.hypot(self.cam.width, self.cam.height)

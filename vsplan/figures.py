@@ -101,8 +101,13 @@ def bench_figure(summary: dict, path: str | Path) -> None:
         a.text(x, r + 1, f"{r:.0f} %", ha="center")
     b.bar(names, ratios, color="tab:gray")
     b.axhline(1.0, color="k", linewidth=0.8)
+    finite = [r for r in ratios if np.isfinite(r)] or [1.0]
+    b.set_ylim(min(0.95, min(finite) - 0.02), max(finite) + 0.03)
+    for x, r in enumerate(ratios):
+        if np.isfinite(r):
+            b.text(x, r + 0.003, f"{r:.3f}", ha="center")
     b.set_ylabel("median camera path / straight line")
-    b.set_title("path ratio")
+    b.set_title("path ratio (episodes that converged)")
     fig.tight_layout()
     _save(fig, path)
     plt.close(fig)

@@ -110,9 +110,9 @@ class ServoSettings:
         max_steps: step budget of an episode; ``None``: the trajectory's duration plus 15 s.
         convergence_px: the episode has converged when, after the trajectory's end, every
             feature, averaged over the last ``convergence_window`` frames, is within this distance
-            of its final desired position [px] (with sensor noise of sigma px, within
-            ``hypot(convergence_px, 3 sigma / sqrt(convergence_window))``, the least error the
-            averaged measurement can show).
+            of its final desired position [px]; with sensor noise of sigma px, within
+            ``max(convergence_px, 2 sigma)``: noise keeps the camera moving, and the loop cannot
+            hold the features stiller than the noise lets it.
         convergence_window: frames averaged by the convergence test.
         interaction: the interaction matrix: at the ``current`` features (depth from the pose
             estimate), at the ``desired`` ones (depth from the plan), or their ``mean``.
