@@ -42,9 +42,8 @@ __all__ = [
 
 COLUMNS = (
     "scenario", "controller", "sensor", "sweep", "success", "status", "min_margin_px",
-    "final_feature_error_px",
-    "path_ratio", "max_depth_m", "steps", "wall_time_s", "error", "min_margin_detected_px",
-    "min_margin_true_px", "final_position_error_m", "final_rotation_error_rad", "path_length_m",
+    "final_feature_error_px", "path_ratio", "max_depth_m", "steps", "wall_time_s", "error",
+    "min_margin_detected_px", "final_position_error_m", "final_rotation_error_rad", "path_length_m",
     "straight_line_length_m", "source",
 )  # fmt: skip
 
@@ -96,7 +95,7 @@ def run_task(task: EpisodeTask) -> dict:
         )
         row["scenario"] = row["scenario"] or Path(task.scenario).stem
         return row
-    min_margin = s["min_margin_px"]["true"]
+    min_margin = s["min_margin_px"]["true"]  # success is judged on the true features
     depth = max(
         float(r.T_wc.inverse().transform(scenario.target_points_world)[:, 2].max()) for r in result.steps
     )
@@ -114,7 +113,6 @@ def run_task(task: EpisodeTask) -> dict:
         wall_time_s=s["wall_time_s"],
         error="" if s["status"] in ("converged", "max_steps") else s["message"],
         min_margin_detected_px=s["min_margin_px"]["detected"],
-        min_margin_true_px=s["min_margin_px"]["true"],
         final_position_error_m=s["final_position_error_m"],
         final_rotation_error_rad=s["final_rotation_error_rad"],
         path_length_m=s["path_length_m"],
