@@ -24,6 +24,8 @@ CASES = [
     # poses
     ("rotvec", changed(["desired"], {"position": [0.3, -1.2, 0.2], "rotvec": [float("inf"), 0.0, 0.0]}), "{path}: desired.rotvec = [inf, 0.0, 0.0]: expected a list of 3 finite numbers"),
     ("quaternion", changed(["target", "rotvec"], ...) | {"target": BASE["target"] | {"quat_wxyz": [2.0, 0.0, 0.0, 0.0]}}, "expected exactly one orientation form"),
+    ("quaternion not finite", changed(["desired"], {"position": [0.3, -1.2, 0.2], "quat_wxyz": [float("nan"), 0.0, 0.0, 1.0]}), "{path}: desired.quat_wxyz = [nan, 0.0, 0.0, 1.0]: expected a list of 4 finite numbers"),
+    ("quaternion not unit", changed(["desired"], {"position": [0.3, -1.2, 0.2], "quat_wxyz": [0.5, 0.0, 0.0, 0.5]}), "{path}: desired.quat_wxyz = [0.5, 0.0, 0.0, 0.5]: expected a unit quaternion"),
     ("two forms", changed(["initial", "rpy"], [0.0, 0.0, 0.0]), "{path}: initial.look_at = [0.0, 0.0, 0.0]: expected exactly one orientation form"),
     ("look_at", changed(["desired", "look_at"], [0.3, -1.2, 0.2]), "{path}: desired.look_at = [0.3, -1.2, 0.2]: expected a point different from the position"),
     ("parallel up", changed(["desired", "up"], [-0.3, 1.2, -0.2]), "{path}: desired.up = [-0.3, 1.2, -0.2]: expected a direction not parallel"),
