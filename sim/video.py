@@ -76,7 +76,6 @@ class EpisodeVideo:
         self.writer = VideoWriter(path, fps)
         self._desired_paths: NDArray | None = None
         self._trail: list[NDArray] = []
-        self._steps = 0
 
     def __call__(self, record: StepRecord, image: Image | None, context: EpisodeContext) -> None:
         if image is None:  # the projection sensor renders nothing: render the view for the video
@@ -86,7 +85,6 @@ class EpisodeVideo:
         eye = self._eye_panel(record, image, context)
         outside = self._outside_panel(record, context)
         self.writer.append(np.hstack([eye, outside]))
-        self._steps += 1
 
     def close(self, *, keep: bool = True) -> None:
         self.writer.close(keep=keep)
@@ -114,7 +112,8 @@ class EpisodeVideo:
                 else np.nan
             )
         worst = np.nanmax(error) if np.isfinite(error).any() else np.nan
-        text = f"step {self._steps}  t {record.t:5.2f} s  error {worst:6.2f} px  margin {margin:5.1f} px"
+        step = self.writer.frames
+        text = f"step {step}  t {record.t:5.2f} s  error {worst:6.2f} px  margin {margin:5.1f} px"
         cv2.putText(frame, text, (6, h - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.42, TEXT_COLOUR, 1, cv2.LINE_AA)
         cv2.putText(
             frame,

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from vsplan.errors import InputError
+from vsplan.errors import InputError, VsplanError
 from vsplan.io import atomic_write
 from vsplan.rotations import exp_so3, log_so3, look_at
 from vsplan.scenario import Scenario, scenario_from_dict, scenario_to_toml
@@ -109,7 +109,7 @@ def random_scenario(seed: int, index: int) -> dict:
             continue
         if _clear(scenario):
             return {"name": name, "description": f"random {category} (seed {seed}, #{index})", **data}
-    raise RuntimeError(f"no valid {category} scenario in {MAX_TRIES} draws")  # pragma: no cover
+    raise VsplanError(f"no valid {category} scenario in {MAX_TRIES} draws (seed {seed}, #{index})")
 
 
 def write_random_scenarios(n: int, seed: int, out_dir: str | Path) -> list[Path]:
