@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -57,7 +58,7 @@ class PlanningProblem:
             step=scenario.step,
         )
 
-    @property
+    @cached_property
     def straight(self) -> StraightPath:
         return StraightPath(self.T_wc_initial, self.T_wc_desired)
 

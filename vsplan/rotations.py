@@ -130,10 +130,24 @@ def from_quat_wxyz(q: ArrayLike) -> Array:
 
 
 def to_quat_wxyz(R: ArrayLike) -> Array:
-    """Unit quaternion ``[w, x, y, z]`` with ``w >= 0`` of a rotation matrix."""
-    w = log_so3(R)
-    theta = np.linalg.norm(w)
-    q = np.concatenate([[np.cos(0.5 * theta)], 0.5 * np.sinc(theta / (2.0 * np.pi)) * w])
+    """Unit quaternion ``[w, x, y, z]`` with ``w >= 0`` of a rotation matrix.
+
+    Shepperd's method: the largest of the four components is taken from the trace or a diagonal
+    entry, the others from sums of off-diagonal entries divided by it (well conditioned).
+    """
+    R = np.asarray(R, dtype=float)
+    m = np.array([np.trace(R), R[0, 0], R[1, 1], R[2, 2]])
+    k = int(np.argmax(m))
+    q = np.zeros(4)
+    if k == 0:
+        w = 0.5 * np.sqrt(1.0 + m[0])
+        q[:] = w, (R[2, 1] - R[1, 2]) / (4 * w), (R[0, 2] - R[2, 0]) / (4 * w), (R[1, 0] - R[0, 1]) / (4 * w)
+    else:
+        a, b, c = k - 1, k % 3, (k + 1) % 3  # the axis with the largest component, then the others
+        s = 0.5 * np.sqrt(1.0 + 2.0 * R[a, a] - m[0])
+        q[0] = (R[c, b] - R[b, c]) / (4 * s)
+        q[1 + a], q[1 + b], q[1 + c] = s, (R[b, a] + R[a, b]) / (4 * s), (R[c, a] + R[a, c]) / (4 * s)
+    q /= np.linalg.norm(q)
     return q if q[0] >= 0.0 else -q
 
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -65,7 +66,7 @@ class StraightPath:
     T_wc_initial: Pose
     T_wc_desired: Pose
 
-    @property
+    @cached_property
     def P0(self) -> Array:
         """The paper's ``P_0 = [*t_0, (u theta)_0]`` (6,)."""
         return pose_vector(self.T_wc_initial, self.T_wc_desired)

@@ -21,6 +21,7 @@ whatever the error of the pose estimates the plan was made from ("teach by showi
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -81,12 +82,18 @@ class FeatureTrajectory:
         R, t = self.plan.poses(sigma, self.planned)
         return self.camera.project_batch(self.plan.problem.points_w, R, t)
 
+    @cached_property
+    def _offsets(self) -> tuple[Array, Array]:
+        """Measured minus projected features at the start and at the end (N, 2) [px]."""
+        uv, _ = self._projection(np.array([0.0, 1.0]))
+        return self.uv_start - uv[0], self.uv_end - uv[1]
+
     def at(self, t: float) -> tuple[Array, Array, Array]:
         """``uv_star`` (N, 2) [px], ``d uv_star / dt`` (N, 2) [px/s] and depths ``Z_star`` (N,) [m]."""
         sigma, dsigma = self.progress(t)
         lo, hi = max(sigma - _H, 0.0), min(sigma + _H, 1.0)
-        uv, Z = self._projection(np.array([sigma, lo, hi, 0.0, 1.0]))
-        offset_start, offset_end = self.uv_start - uv[3], self.uv_end - uv[4]
+        uv, Z = self._projection(np.array([sigma, lo, hi]))
+        offset_start, offset_end = self._offsets
         uv_star = uv[0] + (1.0 - sigma) * offset_start + sigma * offset_end
         duv = ((uv[2] - uv[1]) / (hi - lo) + offset_end - offset_start) * dsigma
         return uv_star, duv, Z[0]
@@ -95,8 +102,6 @@ class FeatureTrajectory:
         """The whole desired image trajectory (samples, N, 2) [px], for drawing."""
         sigma = np.linspace(0.0, 1.0, samples)
         uv, _ = self._projection(sigma)
-        return (
-            uv
-            + (1.0 - sigma)[:, None, None] * (self.uv_start - uv[0])
-            + sigma[:, None, None] * (self.uv_end - uv[-1])
-        )
+        offset_start, offset_end = self._offsets
+        s = sigma[:, None, None]
+        return uv + (1.0 - s) * offset_start + s * offset_end
