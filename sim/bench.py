@@ -412,17 +412,18 @@ def run_benchmark(
     journal = Journal(out / "episodes.jsonl")
     tasks = spec.tasks()
     keys = {t.key for t in tasks}
-    rows = [r for r in journal.rows() if row_key(r) in keys]
-    done = {row_key(r) for r in rows}
+    done = {row_key(r) for r in journal.rows()} & keys
     todo = [t for t in tasks if t.key not in done]
     bar = Progress(len(todo)) if progress and todo else None
     start = time.perf_counter()
 
     def on_row(row: dict) -> None:
         journal.append(row)
-        rows.append(row)
         if bar is not None:
             bar.step(row)
+
+    def rows() -> list[dict]:  # the journal is the record: outputs always agree with it
+        return [r for r in journal.rows() if row_key(r) in keys]
 
     info = {
         "planned_episodes": len(tasks),
@@ -434,9 +435,9 @@ def run_benchmark(
     try:
         run_tasks(todo, workers=workers, scheduler=scheduler, on_row=on_row)
     except KeyboardInterrupt:
-        _write(out, rows, spec, info | {"complete": False, "wall_time_s": time.perf_counter() - start})
+        _write(out, rows(), spec, info | {"complete": False, "wall_time_s": time.perf_counter() - start})
         raise
-    return _write(out, rows, spec, info | {"complete": True, "wall_time_s": time.perf_counter() - start})
+    return _write(out, rows(), spec, info | {"complete": True, "wall_time_s": time.perf_counter() - start})
 
 
 def _write(out: Path, rows: list[dict], spec: BenchSpec, info: dict) -> dict:

@@ -11,6 +11,7 @@ from importlib import resources
 import numpy as np
 import pytest
 
+from sim.bench import Journal
 from sim.record import record_episode
 from vsplan.scenario import load_scenario
 
@@ -86,7 +87,7 @@ def test_interrupted_benchmark_resumes_without_counting_twice(tmp_path):
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
-    done = [json.loads(line) for line in journal.read_text().splitlines()]
+    done = Journal(journal).rows()  # a line cut short by the signal would be skipped
     assert 1 <= len(done) < 6
     summary = json.loads((out / "summary.json").read_text())
     assert summary["complete"] is False and summary["episodes"] == len(done)
