@@ -13,7 +13,7 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike
 
-from sim.scene import EYE, FLIP, RIG, Scene, _mujoco_quat
+from sim.scene import EYE, FLIP, RIG, Scene, mujoco_quat
 from vsplan.poses import Pose, exp_se3
 from vsplan.rotations import from_quat_wxyz
 
@@ -50,4 +50,4 @@ class CameraRig:
 
     def _write(self, T_wc: Pose) -> None:
         self.data.mocap_pos[self._mocap] = T_wc.t
-        self.data.mocap_quat[self._mocap] = _mujoco_quat(T_wc.R)
+        self.data.mocap_quat[self._mocap] = mujoco_quat(T_wc.R)

@@ -28,7 +28,7 @@ from vsplan.poses import Pose
 from vsplan.rotations import look_at, to_quat_wxyz
 from vsplan.scenario import Scenario
 
-__all__ = ["FLIP", "Scene", "build_scene", "marker_colors"]
+__all__ = ["FLIP", "Scene", "build_scene", "marker_colors", "mujoco_quat"]
 
 Array = NDArray[np.float64]
 
@@ -64,7 +64,8 @@ def marker_colors(n: int) -> NDArray[np.uint8]:
     return np.round(np.array(rgb) * 255.0).astype(np.uint8)
 
 
-def _mujoco_quat(R_wc: Array) -> Array:
+def mujoco_quat(R_wc: Array) -> Array:
+    """MuJoCo quaternion [w, x, y, z] of a body carrying a camera with OpenCV rotation ``R_wc``."""
     return to_quat_wxyz(np.asarray(R_wc) @ FLIP)
 
 
@@ -114,12 +115,12 @@ def build_scene(scenario: Scenario) -> Scene:
     outside_T_wc = _outside_view(scenario)
     outside = spec.camera(OUTSIDE)
     outside.pos = outside_T_wc.t
-    outside.quat = _mujoco_quat(outside_T_wc.R)
+    outside.quat = mujoco_quat(outside_T_wc.R)
     outside_camera = _fovy_camera(float(outside.fovy), cam.width, cam.height)
 
     rig = spec.body(RIG)
     rig.pos = scenario.T_wc_initial.t
-    rig.quat = _mujoco_quat(scenario.T_wc_initial.R)
+    rig.quat = mujoco_quat(scenario.T_wc_initial.R)
     model = spec.compile()
     return Scene(
         model, cam, scenario.target_points.copy(), scenario.T_wo, radius, rgb, outside_T_wc, outside_camera

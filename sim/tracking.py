@@ -63,9 +63,12 @@ class FeatureTracker:
             )
         else:
             self.T_co, uv_found = predicted, None
-        uv, _ = self.camera.project(self.points_o, self.T_co.inverse())
-        if uv_found is not None:
-            uv[found] = uv_found
+        if uv_found is not None and found.all():
+            uv = uv_found
+        else:  # a missing point's feature is the target model projected at the pose estimate
+            uv, _ = self.camera.project(self.points_o, self.T_co.inverse())
+            if uv_found is not None:
+                uv[found] = uv_found
         lost = None
         worst = int(np.argmax(self.missing_frames))
         if self.missing_frames[worst] > self.max_lost_frames:

@@ -60,10 +60,15 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     if out is not None:
         write_json(out, {"scenario": scenario.name, **plan_to_dict(result)})
         figures["out"] = str(out)
+    return _report(args, figures, _print_plan_summary)
+
+
+def _report(args: argparse.Namespace, figures: dict, print_summary) -> int:
+    """Print ``figures`` as one JSON object (``--json``) or as a human summary; exit code 0."""
     if args.json:
         print(json.dumps(jsonable(figures)))
     else:
-        _print_plan_summary(figures)
+        print_summary(figures)
     return 0
 
 
@@ -103,11 +108,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     result = record_episode(scenario, args.controller, sensor=args.sensor, video=video, log=log)
     figures = summary(result) | {"video": str(video) if video else None, "log": str(log) if log else None}
-    if args.json:
-        print(json.dumps(jsonable(figures)))
-    else:
-        _print_run_summary(figures)
-    return 0
+    return _report(args, figures, _print_run_summary)
 
 
 def _print_run_summary(f: dict) -> None:
@@ -173,10 +174,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             load_scenario(source, None if values is None else {spec.sweep[0]: values})
     summary = run_benchmark(spec, out, workers=args.workers, scheduler=args.scheduler)
     figure = _bench_figure(summary, out / "summary.png")
-    if args.json:
-        print(json.dumps(jsonable(summary)))
-    else:
-        print(summary_markdown(summary), end="")
+
+    def print_summary(f: dict) -> None:
+        print(summary_markdown(f), end="")
         files = [
             out / "episodes.csv",
             out / "summary.json",
@@ -184,7 +184,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             *([figure] if figure else []),
         ]
         print("written: " + ", ".join(map(str, files)))
-    return 0
+
+    return _report(args, summary, print_summary)
 
 
 def _sweep(text: str) -> tuple[str, tuple]:
