@@ -16,9 +16,12 @@ Settings, and why (measured with proxsuite 0.8.0 against an exact active-set enu
 - No preconditioner (``compute_preconditioner=False``): the rows have unit norm already, and
   ProxQP's Ruiz equilibration on top of that gave false ``PRIMAL_INFEASIBLE`` verdicts on small
   feasible sets (0 in 5000 random instances without it).
-- The backend is ``PrimalLDLT`` (a 3x3 system; the primal-dual one is no faster here and was
-  less accurate), ``mu_in = 1e-4`` passed at every ``init``/``update`` (half the iterations
-  of the default 1e-1) and ``nb_iterative_refinement = 3``.
+- The backend is ``PrimalLDLT`` (a 3x3 system). The primal-dual backend was faster with a small
+  ``mu_in`` but, warm-started with the default ``mu_in``, returned points 1.2e-5 m off with status
+  ``SOLVED``; PrimalLDLT with the settings here had no error above 1e-6 m in 5000 warm-started
+  instances. ``mu_in = 1e-4`` is
+  passed at every ``init``/``update`` (half the iterations of the default 1e-1) and
+  ``nb_iterative_refinement = 3``.
 - Warm start: ``initial_guess = WARM_START_WITH_PREVIOUS_RESULT`` is set *before* ``init()``
   (changing it after ``init()`` crashes the next ``solve()``); consecutive waypoints are close,
   so the previous solution is a good guess.
