@@ -7,9 +7,10 @@ removed: each output is either absent or a complete file.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
-from sim.episode import EpisodeInterrupted, EpisodeResult, run_episode
+from sim.episode import EpisodeContext, EpisodeInterrupted, EpisodeResult, StepRecord, run_episode
 from sim.log import episode_to_dict
 from sim.video import EpisodeVideo
 from vsplan.io import write_json
@@ -25,11 +26,19 @@ def record_episode(
     sensor: str | None = None,
     video: str | Path | None = None,
     log: str | Path | None = None,
+    progress: Callable[[StepRecord, object, EpisodeContext], None] | None = None,
 ) -> EpisodeResult:
-    """:func:`sim.episode.run_episode`, writing a video (one frame per step) and a JSON log."""
+    """:func:`sim.episode.run_episode`, writing a video (one frame per step) and a JSON log;
+    ``progress`` is called after every step too (e.g. :class:`sim.progress.EpisodeProgress`)."""
     recorder = EpisodeVideo(video, fps=1.0 / scenario.servo.dt) if video else None
+    observers = [f for f in (recorder, progress) if f is not None]
+
+    def on_step(record: StepRecord, image: object, context: EpisodeContext) -> None:
+        for observe in observers:
+            observe(record, image, context)
+
     try:
-        result = run_episode(scenario, controller, sensor=sensor, on_step=recorder)
+        result = run_episode(scenario, controller, sensor=sensor, on_step=on_step if observers else None)
     except EpisodeInterrupted as interrupted:
         if recorder is not None:
             recorder.close(keep=False)

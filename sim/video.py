@@ -6,20 +6,26 @@ as in the paper's Fig. 7, the detected points (circles) and a line of text (step
 feature error, least margin). Right panel, an outside view of the scene with the straight path
 (grey), the planned path (blue) and the path the camera actually took (green).
 
-The file is written under a temporary name in the same directory and renamed when complete.
+The file is written under a temporary name in the same directory and renamed when complete
+(:class:`VideoWriter`).
 """
 
 from __future__ import annotations
 
+import contextlib
+import subprocess
+import tempfile
+from fractions import Fraction
 from pathlib import Path
 
 import cv2
-import imageio.v2 as imageio
+import imageio_ffmpeg
 import numpy as np
 from numpy.typing import NDArray
 
 from sim.episode import EpisodeContext, StepRecord
-from vsplan.io import commit, temporary_path
+from vsplan.errors import OutputError
+from vsplan.io import commit, deferred_interrupts, temporary_path
 
 __all__ = ["EpisodeVideo", "VideoWriter"]
 
@@ -27,39 +33,95 @@ Image = NDArray[np.uint8]
 
 MARGIN_COLOUR = (255, 150, 0)
 TEXT_COLOUR = (20, 20, 20)
+#: x264 constant rate factor: 0 lossless .. 51 worst; 15 keeps one-pixel lines crisp.
+CRF = 15
 
 
 class VideoWriter:
-    """Frames (H, W, 3) uint8 RGB to an MP4 file, atomically (``close`` renames it into place)."""
+    """Frames (H, W, 3) uint8 RGB to an H.264 MP4 file, atomically (``close`` renames it into place).
+
+    Frames are piped to the ffmpeg that imageio's plugin ships (``imageio_ffmpeg``). ffmpeg runs
+    in its own session, so a Ctrl-C on the terminal reaches only vsplan, and its messages go to a
+    temporary file: a failed encode is an :class:`~vsplan.errors.OutputError` carrying ffmpeg's
+    last message, and a discarded video (``close(keep=False)``, e.g. on an interrupt, possibly in
+    the middle of a frame) kills ffmpeg at once and prints nothing.
+    """
 
     def __init__(self, path: str | Path, fps: float) -> None:
         self.path = Path(path)
-        self._tmp = temporary_path(self.path, ".tmp.mp4")  # ffmpeg picks the format from the suffix
-        self._writer = imageio.get_writer(
-            self._tmp,
-            format="FFMPEG",
-            fps=fps,
-            codec="libx264",
-            quality=7,
-            macro_block_size=1,
-            ffmpeg_log_level="error",
-        )
+        self.fps = fps
+        self._tmp: Path | None = None  # created with the first frame
+        self._log = tempfile.TemporaryFile()  # noqa: SIM115  (closed by close())
+        self._process: subprocess.Popen | None = None
+        self._size: tuple[int, int] | None = None
+        self._closed = False
         self.frames = 0
+
+    def _start(self, width: int, height: int) -> None:
+        """Create the temporary file and start ffmpeg; an interrupt waits until both are known."""
+        with deferred_interrupts():
+            self._tmp = temporary_path(self.path, ".tmp.mp4")  # ffmpeg picks the format by suffix
+            self._size, self._process = (width, height), self._popen(width, height)
+
+    def _popen(self, width: int, height: int) -> subprocess.Popen:
+        command = [
+            imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-v", "error",
+            "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{width}x{height}",
+            "-r", str(Fraction(self.fps).limit_denominator()), "-i", "-", "-an",
+            "-vcodec", "libx264", "-pix_fmt", "yuv420p", "-crf", str(CRF), str(self._tmp),
+        ]  # fmt: skip
+        try:
+            return subprocess.Popen(
+                command, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=self._log,
+                start_new_session=True,
+            )  # fmt: skip
+        except OSError as e:
+            raise OutputError(str(self.path), f"ffmpeg could not start ({e.strerror or e})") from None
 
     def append(self, frame: Image) -> None:
         h, w = frame.shape[:2]
         if h % 2 or w % 2:  # yuv420p needs even sizes
             frame = np.pad(frame, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")
-        self._writer.append_data(frame)
+        size = (frame.shape[1], frame.shape[0])
+        if self._process is None:
+            self._start(*size)
+        elif size != self._size:
+            raise ValueError(f"video frame of {size[0]}x{size[1]} px after frames of {self._size}")
+        try:
+            self._process.stdin.write(np.ascontiguousarray(frame, dtype=np.uint8).tobytes())
+        except BrokenPipeError:
+            self._fail("ffmpeg stopped")
         self.frames += 1
 
     def close(self, *, keep: bool = True) -> None:
-        """Finish the file and rename it to ``path`` (or delete it if not ``keep``)."""
-        self._writer.close()
-        if keep:
-            commit(self._tmp, self.path)
-        else:
-            self._tmp.unlink(missing_ok=True)
+        """Finish the file and rename it to ``path`` (or discard it if not ``keep``); once."""
+        if self._closed:
+            return
+        self._closed = True
+        process, self._process = self._process, None
+        with deferred_interrupts():
+            try:
+                if not keep:
+                    if process is not None:
+                        process.kill()
+                        process.wait()
+                    return
+                if process is None:
+                    raise OutputError(str(self.path), "no frame was written")
+                with contextlib.suppress(BrokenPipeError):
+                    process.stdin.close()
+                if process.wait() != 0:
+                    self._fail(f"ffmpeg exited with code {process.returncode}")
+                commit(self._tmp, self.path)
+            finally:
+                if self._tmp is not None:
+                    self._tmp.unlink(missing_ok=True)
+                self._log.close()
+
+    def _fail(self, what: str) -> None:
+        self._log.seek(0)
+        lines = self._log.read().decode(errors="replace").strip().splitlines()
+        raise OutputError(str(self.path), f"{what}: {lines[-1] if lines else 'no message'}")
 
 
 def _draw_path(image: Image, uv: NDArray, colour: tuple[int, int, int], thickness: int = 1) -> None:

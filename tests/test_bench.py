@@ -134,3 +134,65 @@ def test_projection_sensor_is_stated_in_every_output(tmp_path):
     assert summary["sensor"] == "projection"
     assert _episodes(out)[0]["sensor"] == "projection"
     assert "Sensor: projection" in (out / "summary.md").read_text()
+
+
+def _cli(*args, code=""):
+    """``vsplan ARGS`` in a fresh interpreter, after ``code`` (e.g. to hide a package)."""
+    script = f"import sys\n{code}\nfrom vsplan_cli.main import main\nsys.exit(main(sys.argv[1:]))"
+    return subprocess.run([sys.executable, "-c", script, *args], capture_output=True, text=True)
+
+
+def test_bench_without_matplotlib_writes_the_rest_and_notes_the_figure(tmp_path):
+    out = tmp_path / "b"
+    args = [
+        "bench",
+        "paper",
+        "--controllers",
+        "ibvs",
+        "--sensor",
+        "projection",
+        "--workers",
+        "1",
+        "--out",
+        str(out),
+    ]
+    result = _cli(*args, code="sys.modules['matplotlib'] = None  # as if not installed")
+    assert result.returncode == 0, result.stderr
+    note = 'vsplan: summary.png skipped: matplotlib is not installed: pip install -e ".[plots]"'
+    assert note in result.stderr.splitlines() and "Traceback" not in result.stderr
+    assert sorted(p.name for p in out.iterdir()) == [
+        "bench.json", "episodes.csv", "episodes.jsonl", "summary.json", "summary.md",
+    ]  # fmt: skip
+    assert "summary.png" not in result.stdout and "episodes.csv" in result.stdout
+
+
+def test_unreachable_scheduler_is_one_line_after_the_timeout(tmp_path):
+    pytest.importorskip("distributed")
+    args = [
+        "bench",
+        "paper",
+        "--scheduler",
+        "tcp://127.0.0.1:1",
+        "--scheduler-timeout",
+        "1",
+        "--out",
+        str(tmp_path),
+    ]
+    result = _cli(*args)
+    assert result.returncode == 2
+    assert result.stderr.splitlines() == [
+        "vsplan: connecting to the Dask scheduler at tcp://127.0.0.1:1",
+        "vsplan: error: --scheduler = 'tcp://127.0.0.1:1': expected the address of a running Dask scheduler "
+        "(no answer within 1 s)",
+    ]
+
+
+def test_bench_exits_1_when_an_episode_raised_an_error(tmp_path):
+    path = tmp_path / "skewed.toml"
+    paper = (resources.files("vsplan.scenarios") / "paper.toml").read_text()
+    path.write_text(paper.replace("cy = 256.0", "cy = 256.0\nskew = 1.0"))
+    args = [str(path), "paper", "--controllers", "ibvs", "--sensor", "projection", "--workers", "1", "--json"]
+    result = _cli("bench", *args, "--out", str(tmp_path / "b"))
+    assert result.returncode == 1, result.stderr
+    summary = json.loads(result.stdout)
+    assert summary["controllers"]["ibvs"]["errors"] == 1 and summary["controllers"]["ibvs"]["successes"] == 1

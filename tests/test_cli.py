@@ -1,4 +1,5 @@
 import json
+import re
 import subprocess
 import sys
 from importlib import resources
@@ -137,7 +138,7 @@ def _short_paper(tmp_path, extra=""):
 def test_run_json_video_and_log(tmp_path):
     video, log = tmp_path / "v.mp4", tmp_path / "l.json"
     result = run("run", str(_short_paper(tmp_path)), "--json", "--video", str(video), "--log", str(log))
-    assert result.returncode == 0, result.stderr
+    assert result.returncode == 1, result.stderr  # ran, but did not converge in 20 steps
     figures = json.loads(result.stdout)
     for key in ("scenario", "controller", "status", "converged", "steps", "dt_s", "final_feature_error_px",
                 "final_position_error_m", "final_rotation_error_rad", "min_margin_px", "path_length_m",
@@ -170,6 +171,43 @@ def test_run_errors_exit_2(tmp_path, args, message):
     result = run("run", str(_short_paper(tmp_path)), *args)
     assert result.returncode == 2
     assert result.stderr.startswith(message) and result.stderr.count("\n") == 1
+
+
+@pytest.mark.parametrize(
+    ("controller", "status", "code"), [("ibvs", "converged", 0), ("straight", "feature_lost", 1)]
+)
+def test_run_exit_code_says_whether_the_episode_converged(controller, status, code):
+    result = run("run", "paper", "--controller", controller, "--sensor", "projection", "--json")
+    assert result.returncode == code, result.stderr
+    assert json.loads(result.stdout)["status"] == status and result.stderr == ""
+
+
+def test_version_names_vsplan_and_its_dependencies():
+    from importlib import metadata
+
+    result = run("--version")
+    assert result.returncode == 0
+    line = result.stdout.strip()
+    assert "\n" not in line and line.startswith(f"vsplan {metadata.version('vsplan')} (")
+    assert (
+        f"mujoco {metadata.version('mujoco')}" in line
+        and f"proxsuite {metadata.version('proxsuite')}" in line
+    )
+
+
+def test_help_is_plain_text():
+    result = run("--help")
+    assert result.returncode == 0 and "``" not in result.stdout
+    assert "exit codes: 0 done" in result.stdout
+
+
+def test_run_summary_prints_large_angles_in_radians_and_degrees(tmp_path):
+    result = run("run", str(_short_paper(tmp_path)), "--sensor", "projection")
+    assert result.returncode == 1
+    # after 20 steps the camera is still over 1 rad (and 2 m) from the desired pose
+    line = next(x for x in result.stdout.splitlines() if x.startswith("  final error"))
+    rad, deg = re.search(r" m, (\d+\.\d+) rad \((\d+\.\d) deg\)$", line).groups()
+    assert float(rad) > 1.0 and float(deg) == pytest.approx(np.degrees(float(rad)), abs=0.06)
 
 
 def test_run_refuses_a_skewed_camera(tmp_path):

@@ -66,9 +66,31 @@ def test_bad_scenario_gives_one_line_and_exit_2(tmp_path, capsys, name, data, me
         (["bench", "--resume", "{dir}/nothing"], "--resume = '{dir}/nothing': expected a benchmark directory"),
         (["bench", "paper", "--out", "{dir}/no/such"], "--out = '{dir}/no/such': expected a directory in an existing directory"),
         (["plan", "paper", "--out", "{dir}/no/plan.json"], "--out = '{dir}/no/plan.json': expected a file in an existing directory"),
+        # unwritable outputs are refused before any work starts
+        (["plan", "paper", "--out", "/proc/plan.json"], "--out = '/proc/plan.json': expected a file in a writable directory (/proc: "),
+        (["figure", "paper", "--out", "/proc/fig.png"], "--out = '/proc/fig.png': expected a file in a writable directory (/proc: "),
+        (["bench", "paper", "--out", "/proc/d"], "--out = '/proc/d': expected a directory that can be created ("),
+        (["run", "paper", "--video", "/proc/v.mp4"], "--video = '/proc/v.mp4': expected a file in a writable directory (/proc: "),
+        (["run", "paper", "--log", "/sys/log.json"], "--log = '/sys/log.json': expected a file in a writable directory (/sys: "),
+        (["scenarios", "--random", "2", "--out", "/proc/s"], "--out = '/proc/s': expected a directory that can be created ("),
     ],
 )  # fmt: skip
 def test_bad_options_give_one_line_and_exit_2(tmp_path, capsys, args, message):
     assert main([a.format(dir=tmp_path) for a in args]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and message.format(dir=tmp_path) in err, err
+
+
+def test_a_write_that_fails_after_the_work_is_one_line_and_leaves_nothing(tmp_path, capsys, monkeypatch):
+    import errno
+    import os
+
+    def full(fd):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr("vsplan.io.os.fsync", full)
+    out = tmp_path / "plan.json"
+    assert main(["plan", "paper", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"vsplan: error: could not write {out}: No space left on device\n"
+    assert list(tmp_path.iterdir()) == []  # neither the file nor its temporary

@@ -2,8 +2,9 @@
 
 import copy
 import json
-import math
 
+import numpy as np
+import pytest
 import test_scenario
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -76,6 +77,23 @@ def _write(tmp_path, data, as_toml):
     return path
 
 
+def _check_margins(p):
+    """Every planned waypoint moved by the QP keeps the planning margin; the path, sampled
+    densely and independently of the planner's own check, keeps the margin."""
+    problem, cam = p.problem, p.problem.camera
+    s = problem.settings
+    for w in p.waypoints:
+        m = cam.margins(problem.points_w, w.planned)
+        if w.corrected:
+            assert m.min() >= s.planning_margin_px - 1e-3, (w.index, m)
+    sigma = np.linspace(0.0, 1.0, 4001)
+    R, t = p.poses(sigma)
+    uv, Z = cam.project_batch(problem.points_w, R, t)
+    assert Z.min() >= s.depth_min_m - 1e-9
+    assert cam.margin(uv).min() >= s.margin_px - 0.05
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")  # an overflow is a bug, not noise
 @settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(mutated(), st.booleans())
 def test_random_files_raise_only_input_errors_and_valid_ones_plan(tmp_path, data, as_toml):
@@ -88,7 +106,7 @@ def test_random_files_raise_only_input_errors_and_valid_ones_plan(tmp_path, data
         return
     p = plan(PlanningProblem.from_scenario(scenario))  # every valid scenario plans
     assert p.waypoints[0].sigma == 0.0 and p.waypoints[-1].sigma == 1.0
-    assert all(math.isfinite(x) for w in p.waypoints for x in w.planned.t)
+    _check_margins(p)
 
 
 @st.composite
@@ -106,6 +124,7 @@ def nudged(draw):
     return data
 
 
+@pytest.mark.filterwarnings("error::RuntimeWarning")
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(nudged())
 def test_nudged_scenarios_plan_or_are_refused_clearly(tmp_path, data):

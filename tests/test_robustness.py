@@ -2,6 +2,9 @@
 
 import json
 import os
+import pty
+import re
+import select
 import signal
 import subprocess
 import sys
@@ -40,10 +43,10 @@ def test_same_scenario_options_and_seed_give_identical_logs(tmp_path):
     assert other["steps"][50]["uv_detected"] != logs[0]["steps"][50]["uv_detected"]
 
 
-def _start(args, tmp_path):
+def _start(args, tmp_path, stderr=subprocess.PIPE):
     env = os.environ | {"PYTHONUNBUFFERED": "1"}
     return subprocess.Popen([sys.executable, "-m", "vsplan_cli.main", *args], cwd=tmp_path, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+                            stdout=subprocess.PIPE, stderr=stderr, text=True)  # fmt: skip
 
 
 def _wait_for(path, timeout=60.0):
@@ -53,28 +56,95 @@ def _wait_for(path, timeout=60.0):
         time.sleep(0.05)
 
 
+class Terminal:
+    """A pseudo-terminal as the stderr of a process: what a user sees, progress line included."""
+
+    def __init__(self):
+        self.master, self.slave = pty.openpty()
+        self.text = ""
+
+    def read(self, until=None, timeout=60.0):
+        """Read until the regular expression ``until`` matches (or, without one, until EOF)."""
+        deadline = time.monotonic() + timeout
+        while until is None or not re.search(until, self.text):
+            assert time.monotonic() < deadline, f"no {until!r} on the terminal: {self.text[-300:]!r}"
+            ready, _, _ = select.select([self.master], [], [], 0.1)
+            if ready:
+                try:
+                    chunk = os.read(self.master, 65536)
+                except OSError:  # EIO: the process closed the terminal
+                    chunk = b""
+                if not chunk:
+                    assert until is None, f"EOF before {until!r}: {self.text[-300:]!r}"
+                    return self.text
+                self.text += chunk.decode(errors="replace")
+        return self.text
+
+    def lines(self):
+        """The lines as the terminal shows them over time: every rewrite of a line is one entry."""
+        text = self.text.replace("\x1b[K", "")
+        return [line for line in re.split(r"[\r\n]+", text) if line.strip()]
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_interrupted_episode_leaves_a_complete_partial_log_and_no_video(tmp_path, sig):
     log, video = tmp_path / "log.json", tmp_path / "video.mp4"
-    proc = _start(["run", "paper", "--log", str(log), "--video", str(video)], tmp_path)
-    _wait_for_temp(tmp_path, ".video.")  # the video is being written: the loop runs
-    time.sleep(1.0)
+    terminal = Terminal()
+    proc = _start(["run", "paper", "--log", str(log), "--video", str(video)], tmp_path, terminal.slave)
+    os.close(terminal.slave)
+    # the progress line shows the loop's steps: wait until it has run 30 of them
+    terminal.read(until=r"step ([3-9]\d|\d{3,})/")
     proc.send_signal(sig)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err
-    assert err.strip() == "vsplan: interrupted"
+    proc.wait(timeout=60)
+    terminal.read()
+    assert proc.returncode == 130, terminal.text
+    lines = terminal.lines()
+    assert lines[-1] == "vsplan: interrupted"  # the progress line was cleared first
+    assert all(re.fullmatch(r"paper planned: step \d+/\d+ .*", line) for line in lines[:-1]), lines
     data = json.loads(log.read_text())  # parses: complete as a file
     assert data["complete"] is False and data["status"] == "interrupted"
-    assert 0 < len(data["steps"]) < 1000
+    shown = max(int(n) for n in re.findall(r"step (\d+)/", terminal.text))
+    assert shown < len(data["steps"]) < 1000
     assert not video.exists()
     assert [p.name for p in tmp_path.iterdir()] == ["log.json"]  # no temporary file left
 
 
-def _wait_for_temp(directory, prefix, timeout=60.0):
-    start = time.monotonic()
-    while not any(p.name.startswith(prefix) for p in directory.iterdir()):
-        assert time.monotonic() - start < timeout
-        time.sleep(0.05)
+@pytest.mark.parametrize("delay_s", [0.3, 0.8, 1.4, 2.2])
+def test_an_interrupt_at_any_moment_prints_one_line_and_leaves_no_partial_file(tmp_path, delay_s):
+    """Interrupts while the libraries load, the scene is built, the views are taught or the loop
+    runs: always one line and code 130; the log is absent or a complete file of the steps done."""
+    log, video = tmp_path / "log.json", tmp_path / "video.mp4"
+    proc = _start(["run", "paper", "--log", str(log), "--video", str(video)], tmp_path)
+    time.sleep(delay_s)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert err == "vsplan: interrupted\n" and out == ""
+    if log.exists():
+        data = json.loads(log.read_text())
+        assert data["complete"] is False and data["status"] == "interrupted" and len(data["steps"]) >= 1
+    assert not video.exists()
+    assert [p.name for p in tmp_path.iterdir()] in ([], ["log.json"])
+
+
+def test_progress_line_only_on_a_terminal_and_never_with_json(tmp_path):
+    text = (resources.files("vsplan.scenarios") / "paper.toml").read_text() + "\n[servo]\nmax_steps = 30\n"
+    path = tmp_path / "short.toml"
+    path.write_text(text)
+    piped = subprocess.run([sys.executable, "-m", "vsplan_cli.main", "run", str(path)], capture_output=True,
+                           text=True)  # fmt: skip
+    assert piped.returncode == 1 and piped.stderr == ""  # max_steps: ran, did not converge
+    for args, shown in (([], True), (["--json"], False)):
+        terminal = Terminal()
+        proc = _start(["run", str(path), *args], tmp_path, terminal.slave)
+        os.close(terminal.slave)
+        out, _ = proc.communicate(timeout=60)
+        terminal.read()
+        assert proc.returncode == 1
+        assert bool(re.search(r"paper planned: step \d+/30 ", terminal.text)) is shown, terminal.text
+        assert terminal.text.endswith("\r\x1b[K") is shown  # cleared before the summary
+        if not shown:
+            assert terminal.text == "" and json.loads(out)["status"] == "max_steps"
 
 
 def test_interrupted_benchmark_resumes_without_counting_twice(tmp_path):

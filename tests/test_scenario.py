@@ -176,8 +176,12 @@ def test_invalid_json(tmp_path):
 @pytest.mark.parametrize(
     ("keys", "value", "message"),
     [
-        (["camera", "focal"], 3.0, "camera.focal = 3.0: expected a known key (one of: width, height, fx"),
-        (["servo_gain"], 1.0, "servo_gain = 1.0: expected a known key (one of: name, description, camera"),
+        (["camera", "focal"], 3.0, "camera.focal = 3.0: expected a known key: one of width, height, fx"),
+        (
+            ["servo_gain"],
+            1.0,
+            "servo_gain = 1.0: expected a known table or key (did you mean servo?): one of name, description, camera",
+        ),
         (["camera", "fx"], ..., "camera.fx is missing: expected a finite number"),
         (["desired"], ..., "desired is missing: expected a table"),
         (["camera", "fx"], "1000", "camera.fx = '1000': expected a finite number"),
@@ -195,7 +199,7 @@ def test_invalid_json(tmp_path):
         (
             ["target", "points", 2],
             [0.1, 0.2],
-            "target.points[2] = [0.1, 0.2]: expected a point [x, y, z] of 3 finite numbers",
+            "target.points[2] = [0.1, 0.2]: expected a point [x, y, z] of 3 numbers [m], each finite",
         ),
         (["camera", "fx"], float("nan"), "camera.fx = nan: expected a finite number"),
         (
@@ -341,7 +345,10 @@ def test_workspace_errors(tmp_path, constraints, message):
             {"servo": {"interaction": "inverse"}},
             "servo.interaction = 'inverse': expected one of current, desired, mean",
         ),
-        ({"servo": {"gian": 1.0}}, "servo.gian = 1.0: expected a known key (one of: gain, dt, max_steps"),
+        (
+            {"servo": {"gian": 1.0}},
+            "servo.gian = 1.0: expected a known key (did you mean gain?): one of gain, dt, max_steps",
+        ),
         (
             {"sensor": {"marker_radius_m": -1.0}},
             "sensor.marker_radius_m = -1.0: expected a positive number [m]",
@@ -374,3 +381,40 @@ def test_target_pose_rotates_the_points(tmp_path):
     np.testing.assert_allclose(
         s.target_points_world, s.target_points @ exp_so3([np.pi / 2, 0, 0]).T, atol=1e-15
     )
+
+
+@pytest.mark.parametrize(
+    ("table", "key", "suggestion"),
+    [("camera", "fx", "fx"), ("target", "position", "position"), ("initial", "look_at", "look_at"),
+     ("constraints", "margin_px", "margin_px"), ("planner", "step", "step"), ("servo", "gain", "gain"),
+     ("sensor", "noise_px", "noise_px")],
+)  # fmt: skip
+def test_a_misspelled_key_is_named_with_the_closest_known_one_in_every_table(
+    tmp_path, table, key, suggestion
+):
+    data = copy.deepcopy(BASE) | {"servo": {"gain": 2.0}, "sensor": {"noise_px": 0.1}}
+    data["constraints"], data["planner"] = {"margin_px": 20.0}, {"step": 0.01}
+    misspelled = key[:-1] + key[-1] * 2  # fx -> fxx: the required key is then missing too
+    data[table][misspelled] = data[table].pop(key)
+    e = error_of(tmp_path, data)
+    assert e.field == f"{table}.{misspelled}"
+    assert f"expected a known key (did you mean {suggestion}?): one of " in str(e)
+
+
+def test_a_misspelled_table_is_named_with_the_closest_known_one(tmp_path):
+    for wrong, right in (("sevro", "servo"), ("snesor", "sensor"), ("contraints", "constraints")):
+        e = error_of(tmp_path, BASE | {wrong: {"gain": 1.0}})
+        assert f"{wrong} = {{'gain': 1.0}}: expected a known table or key (did you mean {right}?)" in str(e)
+        assert "servo, sensor" in str(e)  # every table is listed
+
+
+@pytest.mark.parametrize(
+    ("keys", "value", "message"),
+    [
+        (["target", "points", 0, 0], 1e200, "target.points[0] = [1e+200, 0.25, 0.0]: expected a point [x, y, z] of 3 numbers [m], each finite, of magnitude <= 1e6"),
+        (["initial", "position", 1], -2e6, "initial.position = [0.0, -2000000.0, 0.0]: expected a list of 3 numbers, each finite, of magnitude <= 1e6"),
+        (["camera", "fx"], 1e300, "camera.fx = 1e+300: expected a finite number (finite, of magnitude <= 1e6)"),
+    ],
+)  # fmt: skip
+def test_huge_numbers_are_refused_before_they_overflow(tmp_path, keys, value, message):
+    assert message in str(error_of(tmp_path, changed(keys, value)))

@@ -29,4 +29,4 @@ __all__ = [
     "load_scenario",
     "plan",
 ]
-__version__ = "0.1.0"
+__version__ = "0.2.0"

@@ -9,13 +9,24 @@ Every error the library raises on purpose derives from :class:`VsplanError`, so 
 - :class:`SolverError`: the QP solver failed on a problem that is not infeasible.
 - :class:`SensingError`: features could not be measured in an image (a marker not detected,
   pose estimation failed).
+- :class:`OutputError`: an output file could not be written (disk full, permissions).
+- :class:`DependencyError`: an installed package is not a version vsplan works with.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["InfeasibleError", "InputError", "SensingError", "SolverError", "VsplanError", "check_choice"]
+__all__ = [
+    "DependencyError",
+    "InfeasibleError",
+    "InputError",
+    "OutputError",
+    "SensingError",
+    "SolverError",
+    "VsplanError",
+    "check_choice",
+]
 
 
 class VsplanError(Exception):
@@ -82,6 +93,18 @@ class SolverError(VsplanError):
 
 class SensingError(VsplanError):
     """Features could not be measured: a marker not detected, or pose estimation failed."""
+
+
+class OutputError(VsplanError):
+    """An output file could not be written; ``path`` is the file, the message says why."""
+
+    def __init__(self, path: str, reason: str) -> None:
+        self.path = path
+        super().__init__(f"could not write {path}: {reason}")
+
+
+class DependencyError(VsplanError):
+    """An installed package is not a version vsplan works with; the message says which is needed."""
 
 
 def check_choice(field: str, value: object, choices: tuple[str, ...]) -> str:

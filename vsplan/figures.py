@@ -12,18 +12,25 @@ from pathlib import Path
 
 import numpy as np
 
-from vsplan.errors import InputError
+from vsplan.errors import DependencyError
 from vsplan.io import atomic_write
 from vsplan.plan import Plan
 
-__all__ = ["bench_figure", "fig7"]
+__all__ = ["bench_figure", "fig7", "require_matplotlib"]
+
+
+def require_matplotlib() -> None:
+    """Raise :class:`DependencyError` unless matplotlib (the extra ``plots``) can be imported."""
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        raise DependencyError('matplotlib is not installed: pip install -e ".[plots]"') from None
 
 
 def _pyplot():
-    try:
-        import matplotlib
-    except ImportError:
-        raise InputError("figure", "matplotlib", 'the plots extra: pip install -e ".[plots]"') from None
+    require_matplotlib()
+    import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 

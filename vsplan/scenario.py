@@ -25,6 +25,7 @@ field, the value and what was expected.
 
 from __future__ import annotations
 
+import difflib
 import json
 import math
 import tomllib
@@ -45,6 +46,7 @@ from vsplan.straight import check_step_count
 
 __all__ = [
     "SENSOR_TYPES",
+    "TABLE_KEYS",
     "ConstraintSettings",
     "Scenario",
     "SensorSettings",
@@ -208,6 +210,29 @@ class Scenario:
         return 0.02 * float(np.linalg.norm(d, axis=-1).max())
 
 
+# --------------------------------------------------------------------------- the keys of every table
+
+_ORIENTATIONS = ("rotvec", "rpy", "quat_wxyz", "look_at")
+#: The keys each table may hold (an unknown key is an error naming the closest known one).
+TABLE_KEYS: dict[str, tuple[str, ...]] = {
+    "camera": ("width", "height", "fx", "fy", "cx", "cy", "skew"),
+    "target": ("points", "position", *_ORIENTATIONS[:3]),
+    "initial": ("position", *_ORIENTATIONS, "up"),
+    "desired": ("position", *_ORIENTATIONS, "up"),
+    "constraints": (
+        "margin_px", "margin_u_px", "margin_v_px", "planning_margin_px", "planning_margin_u_px",
+        "planning_margin_v_px", "depth_min_m", "workspace_min", "workspace_max",
+    ),
+    "planner": ("step",),
+    "servo": tuple(f.name for f in fields(ServoSettings)),
+    "sensor": tuple(f.name for f in fields(SensorSettings)),
+}  # fmt: skip
+TOP_LEVEL_KEYS = ("name", "description", *TABLE_KEYS)
+CONSTRAINT_KEYS, PLANNER_KEYS = TABLE_KEYS["constraints"], TABLE_KEYS["planner"]
+#: Largest magnitude of any number of a scenario (lengths [m], angles [rad], pixels, gains): far
+#: beyond any real setup, and small enough that no product or square of two overflows.
+MAX_MAGNITUDE = 1e6
+
 # --------------------------------------------------------------------------- field readers
 
 
@@ -215,22 +240,41 @@ def _is_number(x: Any) -> bool:
     return isinstance(x, int | float) and not isinstance(x, bool)
 
 
-class _Table:
-    """Reads the keys of one table, naming each field ``prefix.key`` in errors."""
+def _is_bounded(x: Any) -> bool:
+    """A number, finite and of magnitude at most ``MAX_MAGNITUDE``."""
+    return _is_number(x) and math.isfinite(x) and abs(x) <= MAX_MAGNITUDE
 
-    def __init__(self, data: Any, prefix: str) -> None:
+
+_BOUNDED = "finite, of magnitude <= 1e6"
+
+
+class _Table:
+    """Reads the keys of one table, naming each field ``prefix.key`` in errors.
+
+    Every key must be one of ``known``: an unknown one (a misspelling) is reported at once,
+    before any missing key, with the closest known key suggested."""
+
+    def __init__(self, data: Any, prefix: str, known: tuple[str, ...]) -> None:
         if not isinstance(data, Mapping):
             raise InputError(prefix or "scenario", data, "a table")
-        self.data, self.prefix, self.used = data, prefix, set()
+        self.data, self.prefix = data, prefix
+        for key in data:
+            if key not in known:
+                close = difflib.get_close_matches(str(key), known, n=1, cutoff=0.6)
+                hint = f" (did you mean {close[0]}?)" if close else ""
+                what = "table or key" if not prefix else "key"
+                raise InputError(
+                    self.field(key), data[key], f"a known {what}{hint}: one of {', '.join(known)}"
+                )
 
     def field(self, key: str) -> str:
-        return f"{self.prefix}.{key}" if self.prefix else key
+        name = key if str(key).isidentifier() else repr(key)  # a key with spaces or newlines quoted
+        return f"{self.prefix}.{name}" if self.prefix else name
 
     def has(self, key: str) -> bool:
         return key in self.data
 
     def raw(self, key: str, expected: str, default: Any = ...) -> Any:
-        self.used.add(key)
         if key not in self.data:
             if default is ...:
                 raise InputError(self.field(key), None, expected, missing=True)
@@ -250,6 +294,8 @@ class _Table:
             return value
         if not _is_number(value) or not math.isfinite(value) or (check and not check(value)):
             raise InputError(self.field(key), value, expected)
+        if not _is_bounded(value):
+            raise InputError(self.field(key), value, f"{expected} ({_BOUNDED})")
         return float(value)
 
     def integer(self, key: str, *, expected: str, minimum: int = 1) -> int:
@@ -277,6 +323,8 @@ class _Table:
             or not all(_is_number(x) and math.isfinite(x) for x in value)
         ):
             raise InputError(self.field(key), value, expected)
+        if not all(_is_bounded(x) for x in value):
+            raise InputError(self.field(key), value, f"a list of {n} {what}, each {_BOUNDED}")
         return np.array(value, dtype=float)
 
     def points(self, key: str) -> Array:
@@ -285,30 +333,18 @@ class _Table:
         if not isinstance(value, list | tuple) or len(value) < 4:
             raise InputError(self.field(key), value, expected)
         for k, p in enumerate(value):
-            if (
-                not isinstance(p, list | tuple)
-                or len(p) != 3
-                or not all(_is_number(x) and math.isfinite(x) for x in p)
-            ):
-                raise InputError(f"{self.field(key)}[{k}]", p, "a point [x, y, z] of 3 finite numbers [m]")
+            if not isinstance(p, list | tuple) or len(p) != 3 or not all(_is_bounded(x) for x in p):
+                raise InputError(
+                    f"{self.field(key)}[{k}]", p, f"a point [x, y, z] of 3 numbers [m], each {_BOUNDED}"
+                )
         return np.array(value, dtype=float)
 
     def subtable(self, key: str, *, required: bool) -> _Table | None:
-        self.used.add(key)
         if key not in self.data:
             if required:
                 raise InputError(self.field(key), None, "a table", missing=True)
             return None
-        return _Table(self.data[key], self.field(key))
-
-    def finish(self, known: tuple[str, ...]) -> None:
-        """Raise on the first key that was not read."""
-        for key in self.data:
-            if key not in self.used:
-                raise InputError(self.field(key), self.data[key], f"a known key (one of: {', '.join(known)})")
-
-
-_ORIENTATIONS = ("rotvec", "rpy", "quat_wxyz", "look_at")
+        return _Table(self.data[key], self.field(key), TABLE_KEYS[key])
 
 
 def _orientation(table: _Table, position: Array, *, camera: bool) -> Array:
@@ -361,14 +397,7 @@ def _orientation(table: _Table, position: Array, *, camera: bool) -> Array:
 
 def _pose(table: _Table, *, camera: bool) -> Pose:
     position = table.vector("position", 3)
-    R = _orientation(table, position, camera=camera)
-    keys = (
-        "position",
-        *(_ORIENTATIONS if camera else _ORIENTATIONS[:3]),
-        *(("up",) if camera else ()),
-    )
-    table.finish(keys)
-    return Pose(R, position)
+    return Pose(_orientation(table, position, camera=camera), position)
 
 
 def _camera(table: _Table) -> Camera:
@@ -384,13 +413,12 @@ def _camera(table: _Table) -> Camera:
         cy=table.number("cy"),
         skew=table.number("skew", 0.0),
     )
-    table.finish(("width", "height", "fx", "fy", "cx", "cy", "skew"))
     return cam
 
 
 def _constraints(table: _Table | None, camera: Camera) -> ConstraintSettings:
     if table is None:
-        table = _Table({}, "constraints")
+        table = _Table({}, "constraints", CONSTRAINT_KEYS)
     nonneg = {"check": lambda x: x >= 0.0, "expected": "a finite number >= 0 [px]"}
     margin = table.number("margin_px", DEFAULT_MARGIN_PX, **nonneg)
     m_u = table.number("margin_u_px", margin, **nonneg)
@@ -438,19 +466,6 @@ def _constraints(table: _Table | None, camera: Camera) -> ConstraintSettings:
             upper.tolist(),
             f"a non-empty box: every component > workspace_min {lower.tolist()}",
         )
-    table.finish(
-        (
-            "margin_px",
-            "margin_u_px",
-            "margin_v_px",
-            "planning_margin_px",
-            "planning_margin_u_px",
-            "planning_margin_v_px",
-            "depth_min_m",
-            "workspace_min",
-            "workspace_max",
-        )
-    )
     return ConstraintSettings(m_u, m_v, p_u, p_v, depth_min, lower, upper)
 
 
@@ -470,7 +485,6 @@ def _fraction(table: _Table, key: str) -> float:
 
 def _count(table: _Table, key: str, default: int) -> int:
     if not table.has(key):
-        table.used.add(key)
         return default
     return table.integer(key, expected="an integer >= 0", minimum=0)
 
@@ -502,7 +516,6 @@ def _servo(table: _Table | None) -> ServoSettings:
         actuation_delay_steps=_count(table, "actuation_delay_steps", 0),
         seed=_count(table, "seed", 0),
     )
-    table.finish(tuple(f.name for f in fields(ServoSettings)))
     return out
 
 
@@ -522,7 +535,6 @@ def _sensor(table: _Table | None) -> SensorSettings:
         max_lost_frames=_count(table, "max_lost_frames", SensorSettings.max_lost_frames),
         seed=_count(table, "seed", 0),
     )
-    table.finish(tuple(f.name for f in fields(SensorSettings)))
     return out
 
 
@@ -567,33 +579,20 @@ def _check_points(points: Array, field: str) -> None:
                 raise InputError(f"{field}[{i}]", points[i].tolist(), f"a point distinct from point {j}")
 
 
-TOP_LEVEL_KEYS = (
-    "name",
-    "description",
-    "camera",
-    "target",
-    "initial",
-    "desired",
-    "constraints",
-    "planner",
-)
-
-
 def scenario_from_dict(data: Any, *, name: str, source: str) -> Scenario:
     """Parse and validate a scenario from a mapping (a parsed TOML or JSON document)."""
     try:
-        top = _Table(data, "")
+        top = _Table(data, "", TOP_LEVEL_KEYS)
         camera = _camera(top.subtable("camera", required=True))
         target = top.subtable("target", required=True)
         points = target.points("points")
         _check_points(points, target.field("points"))
-        T_wo = _pose(_without(target, "points"), camera=False)
+        T_wo = _pose(target, camera=False)
         T_wc_initial = _pose(top.subtable("initial", required=True), camera=True)
         T_wc_desired = _pose(top.subtable("desired", required=True), camera=True)
         constraints = _constraints(top.subtable("constraints", required=False), camera)
-        planner = top.subtable("planner", required=False) or _Table({}, "planner")
+        planner = top.subtable("planner", required=False) or _Table({}, "planner", PLANNER_KEYS)
         step = planner.number("step", DEFAULT_STEP, check=lambda x: x > 0.0, expected="a positive step gamma")
-        planner.finish(("step",))
         servo = _servo(top.subtable("servo", required=False))
         sensor = _sensor(top.subtable("sensor", required=False))
         scenario = Scenario(
@@ -610,17 +609,10 @@ def scenario_from_dict(data: Any, *, name: str, source: str) -> Scenario:
             servo=servo,
             sensor=sensor,
         )
-        top.finish(TOP_LEVEL_KEYS)
         _check_views(scenario)
         return scenario
     except InputError as e:
         raise e.with_source(source) from None
-
-
-def _without(table: _Table, key: str) -> _Table:
-    """The table with ``key`` already read (so that ``finish`` does not report it)."""
-    table.used.add(key)
-    return table
 
 
 # --------------------------------------------------------------------------- files

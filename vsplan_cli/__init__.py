@@ -1,1 +1,11 @@
-"""The ``vsplan`` command line, on top of the library (:mod:`vsplan`) and the simulator (:mod:`sim`)."""
+"""The ``vsplan`` command line, on top of the library (:mod:`vsplan`) and the simulator (:mod:`sim`).
+
+Exit codes (documented in :mod:`vsplan_cli.main` and the README).
+"""
+
+EXIT_OK = 0
+EXIT_ERROR = 1  # run: not converged; bench: an episode raised an error
+EXIT_INPUT = 2  # bad input: one line on stderr, no traceback
+EXIT_INTERRUPTED = 130  # Ctrl-C or SIGTERM
+#: How long ``bench --scheduler`` waits for the Dask scheduler to answer [s].
+SCHEDULER_TIMEOUT_S = 10.0

@@ -1,0 +1,19 @@
+"""Benchmarks: every controller on every scenario as closed-loop episodes, in parallel.
+
+One job per module: :mod:`~sim.bench.tasks` (what runs, and one episode as a row),
+:mod:`~sim.bench.runners` (local processes, Dask), :mod:`~sim.bench.journal` (the record of
+finished episodes), :mod:`~sim.bench.stats` (per-controller statistics),
+:mod:`~sim.bench.reports` (CSV, JSON, Markdown) and :mod:`~sim.bench.run` (a whole run, resumable).
+"""
+
+from sim.bench.journal import Journal
+from sim.bench.reports import episodes_csv, summary_markdown, write_outputs
+from sim.bench.run import run_benchmark
+from sim.bench.runners import run_tasks
+from sim.bench.stats import summarize
+from sim.bench.tasks import COLUMNS, BenchSpec, EpisodeTask, row_key, run_task, tasks_for
+
+__all__ = [
+    "COLUMNS", "BenchSpec", "EpisodeTask", "Journal", "episodes_csv", "row_key", "run_benchmark", "run_task",
+    "run_tasks", "summarize", "summary_markdown", "tasks_for", "write_outputs",
+]  # fmt: skip

@@ -1,0 +1,42 @@
+"""The benchmark journal ``episodes.jsonl``: one finished episode per line, appended at once.
+
+Every line is flushed and synced when its episode finishes, so an interrupted or killed run
+keeps every episode it finished, and ``vsplan bench --resume`` runs only the others.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+from sim.bench.tasks import row_key
+from vsplan.io import jsonable
+
+__all__ = ["Journal"]
+
+
+class Journal:
+    """``episodes.jsonl`` in a benchmark directory (see the module docstring)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    def rows(self) -> list[dict]:
+        """The rows written so far (a last line cut short by a crash is ignored), once each."""
+        if not self.path.exists():
+            return []
+        rows: dict[tuple, dict] = {}
+        for line in self.path.read_text().splitlines():
+            try:
+                row = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            rows.setdefault(row_key(row), row)
+        return list(rows.values())
+
+    def append(self, row: dict) -> None:
+        with open(self.path, "a", encoding="utf-8") as f:
+            f.write(json.dumps(jsonable(row)) + "\n")
+            f.flush()
+            os.fsync(f.fileno())

@@ -1,0 +1,142 @@
+"""What a benchmark runs: episode tasks, the run's definition, and one episode turned into a row.
+
+An episode is a pure function of its task (scenario file, controller, sensor, sweep overrides):
+local processes and a Dask cluster give the same rows but for wall times. A failed episode (any
+exception) is a row with status ``error`` and its message; the run goes on.
+
+An episode succeeds when it converged, no feature was lost and every true feature (the exact
+projection of the target) kept the margin at every step; ``min_margin_px`` is that least true
+margin, ``min_margin_detected_px`` the least margin of the measured features (noise included).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+__all__ = ["COLUMNS", "BenchSpec", "EpisodeTask", "row_key", "run_task", "tasks_for"]
+
+COLUMNS = (
+    "scenario", "controller", "sensor", "sweep", "success", "status", "min_margin_px",
+    "final_feature_error_px", "path_ratio", "max_depth_m", "steps", "wall_time_s", "error",
+    "min_margin_detected_px", "final_position_error_m", "final_rotation_error_rad", "path_length_m",
+    "straight_line_length_m", "source",
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class EpisodeTask:
+    """One episode: a scenario (built-in name or file), a controller, a sensor, and the settings
+    a sweep overrides (``sweep`` is their label, e.g. ``"sensor.noise_px=0.5"``)."""
+
+    scenario: str
+    controller: str
+    sensor: str
+    sweep: str = ""
+    overrides: tuple[tuple[str, object], ...] = ()
+
+    @property
+    def key(self) -> tuple[str, str, str, str]:
+        return (self.scenario, self.controller, self.sensor, self.sweep)
+
+
+def row_key(row: dict) -> tuple[str, str, str, str]:
+    return (row["source"], row["controller"], row["sensor"], row.get("sweep") or "")
+
+
+def run_task(task: EpisodeTask) -> dict:
+    """Run one episode and return its row; an exception becomes the row's ``error``."""
+    import sim  # noqa: F401  (MUJOCO_GL before MuJoCo loads, in a fresh worker)
+    from sim.episode import run_episode, summary
+    from vsplan.scenario import load_scenario
+
+    start = time.perf_counter()
+    row = {c: None for c in COLUMNS} | {
+        "source": task.scenario,
+        "controller": task.controller,
+        "sensor": task.sensor,
+        "sweep": task.sweep,
+    }
+    try:
+        scenario = load_scenario(task.scenario, dict(task.overrides))
+        row["scenario"] = scenario.name
+        result = run_episode(scenario, task.controller, sensor=task.sensor)
+        s = summary(result)
+    except Exception as e:  # recorded, never raised: one failure does not stop a benchmark
+        row.update(
+            success=False,
+            status="error",
+            error=f"{type(e).__name__}: {e}",
+            wall_time_s=time.perf_counter() - start,
+        )
+        row["scenario"] = row["scenario"] or Path(task.scenario).stem
+        return row
+    min_margin = s["min_margin_px"]["true"]  # success is judged on the true features
+    depth = max(
+        float(r.T_wc.inverse().transform(scenario.target_points_world)[:, 2].max()) for r in result.steps
+    )
+    straight = s["straight_line_length_m"]
+    row.update(
+        success=bool(
+            s["converged"] and min_margin is not None and min_margin >= scenario.constraints.margin_px
+        ),
+        status=s["status"],
+        min_margin_px=min_margin,
+        final_feature_error_px=s["final_feature_error_px"],
+        path_ratio=s["path_length_m"] / straight if straight > 1e-3 else None,
+        max_depth_m=depth,
+        steps=s["steps"],
+        wall_time_s=s["wall_time_s"],
+        error="" if s["status"] in ("converged", "max_steps") else s["message"],
+        min_margin_detected_px=s["min_margin_px"]["detected"],
+        final_position_error_m=s["final_position_error_m"],
+        final_rotation_error_rad=s["final_rotation_error_rad"],
+        path_length_m=s["path_length_m"],
+        straight_line_length_m=straight,
+    )
+    return row
+
+
+def tasks_for(
+    scenarios: Sequence[str],
+    controllers: Sequence[str],
+    sensor: str,
+    sweep: tuple[str, Sequence] | None = None,
+) -> list[EpisodeTask]:
+    """Every controller on every scenario (at every level of ``sweep = (field, values)``)."""
+    levels = [("", ())] if sweep is None else [(f"{sweep[0]}={v}", ((sweep[0], v),)) for v in sweep[1]]
+    return [
+        EpisodeTask(s, c, sensor, label, overrides)
+        for label, overrides in levels
+        for s in scenarios
+        for c in controllers
+    ]
+
+
+@dataclass(frozen=True)
+class BenchSpec:
+    """What a benchmark runs: scenarios (built-in names or files), controllers, sensor, sweep."""
+
+    sources: tuple[str, ...]
+    controllers: tuple[str, ...]
+    sensor: str
+    sweep: tuple[str, tuple] | None = None
+
+    def tasks(self) -> list[EpisodeTask]:
+        return tasks_for(self.sources, self.controllers, self.sensor, self.sweep)
+
+    def to_dict(self) -> dict:
+        sweep = None if self.sweep is None else {"field": self.sweep[0], "values": list(self.sweep[1])}
+        return {
+            "sources": list(self.sources),
+            "controllers": list(self.controllers),
+            "sensor": self.sensor,
+            "sweep": sweep,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> BenchSpec:
+        sweep = None if d.get("sweep") is None else (d["sweep"]["field"], tuple(d["sweep"]["values"]))
+        return cls(tuple(d["sources"]), tuple(d["controllers"]), d["sensor"], sweep)

@@ -1,0 +1,263 @@
+"""The commands of ``vsplan`` (the parser and the exit codes are in :mod:`vsplan_cli.main`).
+
+Every output path is checked before any work starts (its directory exists and a file can be
+created there), so that an episode or a benchmark never runs only to lose its results.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tomllib
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from vsplan.errors import DependencyError, InputError, check_choice
+from vsplan.generate import write_random_scenarios
+from vsplan.io import check_output_dir, check_output_path, jsonable, write_json
+from vsplan.plan import plan_to_dict, summary
+from vsplan.planner import plan
+from vsplan.problem import PlanningProblem
+from vsplan.scenario import SENSOR_TYPES, builtin_scenarios, load_scenario
+from vsplan_cli import EXIT_ERROR, EXIT_OK
+
+__all__ = ["run"]
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the command ``args.command``; its exit code."""
+    return COMMANDS[args.command](args)
+
+
+def _cmd_scenarios(args: argparse.Namespace) -> int:
+    if args.random is None:
+        for name, description in builtin_scenarios().items():
+            print(f"{name:<16} {description}")
+        return EXIT_OK
+    count = _count(args.random, "--random")
+    out = check_output_dir(args.out or "scenarios", "--out")
+    for path in write_random_scenarios(count, args.seed, out):
+        print(path)
+    return EXIT_OK
+
+
+def _count(value: int, option: str) -> int:
+    if value < 1:
+        raise InputError(option, value, "a number of scenarios >= 1")
+    return value
+
+
+def _cmd_plan(args: argparse.Namespace) -> int:
+    out = check_output_path(args.out, "--out") if args.out else None
+    scenario = load_scenario(args.scenario)
+    result = plan(PlanningProblem.from_scenario(scenario))
+    figures = {"scenario": scenario.name, **summary(result)}
+    if out is not None:
+        write_json(out, {"scenario": scenario.name, **plan_to_dict(result)})
+        figures["out"] = str(out)
+    _report(args, figures, _print_plan_summary)
+    return EXIT_OK
+
+
+def _report(args: argparse.Namespace, figures: dict, print_summary: Callable[[dict], None]) -> None:
+    """Print ``figures`` as one JSON object (``--json``) or as a human summary."""
+    if args.json:
+        print(json.dumps(jsonable(figures)))
+    else:
+        print_summary(figures)
+
+
+def _print_plan_summary(f: dict) -> None:
+    m, length, us = f["min_margin_px"], f["path_length_m"], f["qp_solve_us"]
+    print(
+        f"scenario {f['scenario']}: {f['waypoints']} waypoints, {f['corrected']} corrected by the QP, "
+        f"{f['inserted']} inserted by the dense check"
+    )
+    print(
+        f"  min margin  straight {_px(m['straight'])}   planned {_px(m['planned'])}   "
+        f"(margin {f['margin_px']:g} px, planning margin {f['planning_margin_px']:g} px)"
+    )
+    print(f"  path length straight {length['straight']:.3f} m   planned {length['planned']:.3f} m")
+    if f["qp_solves"]:
+        print(
+            f"  {f['qp_solves']} QP solves, median {us['median']:.1f} us, max {us['max']:.1f} us; "
+            f"plan {f['plan_time_ms']:.1f} ms"
+        )
+    if "out" in f:
+        print(f"  plan written to {f['out']}")
+
+
+def _px(x: float | None) -> str:
+    return "-" if x is None else ("-inf px" if x == float("-inf") else f"{x:.2f} px")
+
+
+def _length(m: float | None) -> str:
+    """``1.80 mm`` below 10 cm, else ``0.412 m``."""
+    if m is None:
+        return "-"
+    return f"{m * 1e3:.2f} mm" if m < 0.1 else f"{m:.3f} m"
+
+
+def _angle(rad: float | None) -> str:
+    """``0.62 mrad`` below 0.1 rad, else ``2.001 rad (114.6 deg)``."""
+    if rad is None:
+        return "-"
+    return f"{rad * 1e3:.2f} mrad" if rad < 0.1 else f"{rad:.3f} rad ({rad * 57.29577951308232:.1f} deg)"
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    video = check_output_path(args.video, "--video") if args.video else None
+    log = check_output_path(args.log, "--log") if args.log else None
+    from sim.episode import CONTROLLERS, summary  # the simulator loads MuJoCo: only for `run`
+    from sim.progress import EpisodeProgress
+    from sim.record import record_episode
+
+    check_choice("--controller", args.controller, CONTROLLERS)
+    if args.sensor:
+        check_choice("--sensor", args.sensor, SENSOR_TYPES)
+    scenario = load_scenario(args.scenario)
+    progress = EpisodeProgress() if sys.stderr.isatty() and not args.json else None
+    try:
+        result = record_episode(
+            scenario, args.controller, sensor=args.sensor, video=video, log=log, progress=progress
+        )
+    finally:
+        if progress is not None:
+            progress.clear()
+    figures = summary(result) | {"video": str(video) if video else None, "log": str(log) if log else None}
+    _report(args, figures, _print_run_summary)
+    return EXIT_OK if result.converged else EXIT_ERROR
+
+
+def _print_run_summary(f: dict) -> None:
+    m = f["min_margin_px"]
+    simulated = f["steps"] * f["dt_s"]
+    print(f"scenario {f['scenario']}, controller {f['controller']}: {f['status']} after {f['steps']} steps")
+    print(f"  {simulated:.2f} s simulated, {f['wall_time_s']:.2f} s wall, {f['ms_per_step']:.2f} ms per step")
+    print(f"  {f['message']}")
+    error = f["final_feature_error_px"]
+    error = "-" if error is None else f"{error:.3f} px"
+    print(
+        f"  final error {error}, {_length(f['final_position_error_m'])}, "
+        f"{_angle(f['final_rotation_error_rad'])}"
+    )
+    detected, true = _px(m["detected"]), _px(m["true"])
+    print(f"  min margin  detected {detected}   true {true}   (margin {f['margin_px']:g} px)")
+    path, straight = f["path_length_m"], f["straight_line_length_m"]
+    print(f"  camera path {_length(path)}   straight line {_length(straight)}")
+    for key in ("video", "log"):
+        if f[key]:
+            print(f"  {key} written to {f[key]}")
+
+
+def _scenario_sources(specs: Sequence[str]) -> list[str]:
+    """Built-in names and files as given; directories expanded to their scenario files."""
+    out = []
+    for spec in specs:
+        path = Path(spec)
+        if path.is_dir():
+            files = sorted(p for p in path.iterdir() if p.suffix.lower() in (".toml", ".json"))
+            if not files:
+                raise InputError("SCENARIO", spec, "a directory with .toml or .json scenario files")
+            out += [str(p) for p in files]
+        else:
+            out.append(spec)
+    return out
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from sim.bench import BenchSpec, run_benchmark, summary_markdown
+    from sim.episode import CONTROLLERS
+
+    if args.workers is not None and args.workers < 1:
+        raise InputError("--workers", args.workers, "a number of worker processes >= 1")
+    if args.resume:
+        out = Path(args.resume)
+        try:
+            spec = BenchSpec.from_dict(json.loads((out / "bench.json").read_text()))
+        except (OSError, ValueError, KeyError, TypeError):
+            raise InputError("--resume", args.resume, "a benchmark directory (with its bench.json)") from None
+        check_output_dir(out, "--resume")
+    else:
+        controllers = tuple(
+            check_choice("--controllers", c.strip(), CONTROLLERS) for c in args.controllers.split(",")
+        )
+        sensor = check_choice("--sensor", args.sensor, SENSOR_TYPES)
+        sweep = _sweep(args.sweep) if args.sweep else None
+        sources = _scenario_sources(args.scenarios)
+        count = _count(args.random, "--random") if args.random is not None else 0
+        out = check_output_dir(args.out, "--out")
+        if count:
+            scenario_dir = check_output_dir(out / "scenarios", "--out")
+            sources += [str(p) for p in write_random_scenarios(count, args.seed, scenario_dir)]
+        spec = BenchSpec(tuple(sources or builtin_scenarios()), controllers, sensor, sweep)
+    for source in spec.sources:  # every input is valid (at every level) before anything runs
+        for values in spec.sweep[1] if spec.sweep else [None]:
+            load_scenario(source, None if values is None else {spec.sweep[0]: values})
+    if not args.scheduler_timeout > 0.0:
+        raise InputError("--scheduler-timeout", args.scheduler_timeout, "a positive time [s]")
+    if args.scheduler:
+        print(f"vsplan: connecting to the Dask scheduler at {args.scheduler}", file=sys.stderr)
+    summary = run_benchmark(
+        spec, out, workers=args.workers, scheduler=args.scheduler, scheduler_timeout_s=args.scheduler_timeout
+    )
+    figure = _bench_figure(summary, out / "summary.png")
+
+    def print_summary(f: dict) -> None:
+        print(summary_markdown(f), end="")
+        files = [
+            out / "episodes.csv",
+            out / "summary.json",
+            out / "summary.md",
+            *([figure] if figure else []),
+        ]
+        print("written: " + ", ".join(map(str, files)))
+
+    _report(args, summary, print_summary)
+    errors = sum(c["errors"] for c in summary["controllers"].values())
+    return EXIT_ERROR if errors else EXIT_OK
+
+
+def _sweep(text: str) -> tuple[str, tuple]:
+    """``sensor.noise_px=0,0.5,1`` -> ``("sensor.noise_px", (0, 0.5, 1))`` (values read as TOML)."""
+    field, _, values = text.partition("=")
+    try:
+        parsed = tuple(tomllib.loads(f"v = {v.strip()}")["v"] for v in values.split(","))
+    except tomllib.TOMLDecodeError:
+        parsed = ()
+    if not field or not values or not parsed:
+        raise InputError("--sweep", text, "FIELD=V1,V2,... e.g. sensor.noise_px=0,0.5,1,2")
+    return field.strip(), parsed
+
+
+def _bench_figure(summary: dict, path: Path) -> Path | None:
+    """``summary.png``, or ``None`` with a one-line note when matplotlib is not installed."""
+    from vsplan.figures import bench_figure
+
+    try:
+        bench_figure(summary, path)
+    except DependencyError as e:
+        print(f"vsplan: {path.name} skipped: {e}", file=sys.stderr)
+        return None
+    return path
+
+
+def _cmd_figure(args: argparse.Namespace) -> int:
+    from vsplan.figures import fig7, require_matplotlib
+
+    out = check_output_path(args.out, "--out")
+    require_matplotlib()
+    scenario = load_scenario(args.scenario)
+    fig7(plan(PlanningProblem.from_scenario(scenario)), out, title=f"{scenario.name}: {scenario.description}")
+    print(f"figure written to {out}")
+    return EXIT_OK
+
+
+COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
+    "scenarios": _cmd_scenarios,
+    "plan": _cmd_plan,
+    "run": _cmd_run,
+    "bench": _cmd_bench,
+    "figure": _cmd_figure,
+}
