@@ -6,6 +6,10 @@
 
   - camera_rig: a mocap body carrying the eye camera. Its frame is MuJoCo's camera frame
     (x right, y up, looking along -z); the episode moves it by the commanded twist.
+  - The model has no degrees of freedom (nq = nv = 0): the rig is kinematic, a mocap body set
+    to the integrated pose each control period. mj_step integrates nothing and applies no
+    gravity (there is nothing to act on); it advances data.time, the episode's one clock, by
+    the timestep (= the control period) and updates the camera's pose.
   - The rig's own geometry is in geom group 3, which the eye does not render.
   - Markers are emissive and lit only by one soft directional light without shadows (the
     headlight is off). Lighting scales a marker's colour by at most 1.3 here, and the builder
@@ -14,7 +18,7 @@
 -->
 <mujoco model="vsplan">
   <compiler angle="radian"/>
-  <option timestep="0.01" gravity="0 0 0" integrator="Euler"/>
+  <option timestep="0.01"/>
   <visual>
     <global offwidth="512" offheight="512"/>
     <quality offsamples="0" shadowsize="0"/>

@@ -11,7 +11,6 @@ import argparse
 
 import numpy as np
 
-import sim  # noqa: F401  (MUJOCO_GL defaults to egl)
 from sim.episode import run_episode
 from vsplan.machine import describe_machine
 from vsplan.scenario import load_scenario

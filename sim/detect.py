@@ -10,6 +10,11 @@ occluded), shares its blob with another marker (merged), or its blob touches the
 (clipped). Its position is the centroid of its blob, sub-pixel, in OpenCV's pixel convention
 (the centre of pixel (row i, column j) at (j, i)).
 
+The border rule, shared with the projection sensor (:func:`border_loss`): a marker is clipped when
+its image reaches the centre of a pixel of the first or last row or column, and not found when
+it covers no pixel centre of the image. For the detector this is what the pixels show; for the
+projection sensor it is computed from the exact image of the sphere (:func:`sphere_image_bounds`).
+
 The centroid of a sphere's image is the centre of an ellipse, which is not the projection of
 the sphere's centre: with the centre at ``(X, Y, Z)`` in the camera and radius ``r``, the
 ellipse's centre is at ``(X, Y) Z / (Z^2 - r^2)`` in normalized coordinates
@@ -26,7 +31,14 @@ from numpy.typing import ArrayLike, NDArray
 
 from vsplan.camera import Camera
 
-__all__ = ["Detection", "MarkerDetector", "sphere_centre_uv", "sphere_image_centre"]
+__all__ = [
+    "Detection",
+    "MarkerDetector",
+    "border_loss",
+    "sphere_centre_uv",
+    "sphere_image_bounds",
+    "sphere_image_centre",
+]
 
 Array = NDArray[np.float64]
 
@@ -145,3 +157,43 @@ def sphere_centre_uv(camera: Camera, uv: ArrayLike, Z: ArrayLike, radius: float)
     ``Z`` (N,) [m]: the inverse of :func:`sphere_image_centre`."""
     Z = np.asarray(Z, dtype=float)[:, None]
     return camera.uv_from_xy(camera.xy_from_uv(uv) * (1.0 - (radius / Z) ** 2))
+
+
+def sphere_image_bounds(camera: Camera, X_c: ArrayLike, radius: float) -> Array:
+    """Bounding box ``[u_min, u_max, v_min, v_max]`` (N, 4) [px] of the images of spheres centred at
+    ``X_c`` (N, 3) [m, camera frame] of radius ``radius`` [m]; NaN where a sphere is not wholly in
+    front of the camera (``Z <= radius``).
+
+    The planes through the camera centre tangent to a sphere with centre ``C`` have normals ``n``
+    with ``(n . C)^2 = r^2 |n|^2``, so the image lines ``l`` tangent to its image (an ellipse)
+    satisfy ``l^T D l = 0`` with the dual conic ``D = K (C C^T - r^2 I) K^T``. A vertical tangent
+    ``u = u0`` is ``l = [1, 0, -u0]``: ``D00 - 2 u0 D02 + u0^2 D22 = 0``; likewise for ``v``.
+    """
+    X_c = np.asarray(X_c, dtype=float).reshape(-1, 3)
+    K = camera.K
+    D = K @ (X_c[:, :, None] * X_c[:, None, :] - radius**2 * np.eye(3)) @ K.T  # (N, 3, 3)
+    out = np.full((len(X_c), 4), np.nan)
+    ok = X_c[:, 2] > radius
+    d22 = D[ok, 2, 2]
+    for axis in (0, 1):
+        b, c = D[ok, axis, 2], D[ok, axis, axis]
+        root = np.sqrt(np.maximum(b * b - c * d22, 0.0))
+        out[ok, 2 * axis] = (b - root) / d22
+        out[ok, 2 * axis + 1] = (b + root) / d22
+    return out
+
+
+def border_loss(bounds: ArrayLike, width: int, height: int) -> list[str | None]:
+    """Why each marker with image ``bounds`` (N, 4) (see :func:`sphere_image_bounds`) is lost by the
+    border rule of the module docstring, or ``None`` for a marker wholly inside the image."""
+    out: list[str | None] = []
+    for u0, u1, v0, v1 in np.asarray(bounds, dtype=float):
+        if np.isnan(u0):
+            out.append("behind the camera")
+        elif u1 < 0.0 or v1 < 0.0 or u0 > width - 1 or v0 > height - 1:
+            out.append("not found")
+        elif u0 <= 0.0 or v0 <= 0.0 or u1 >= width - 1 or v1 >= height - 1:
+            out.append("clipped by the image border")
+        else:
+            out.append(None)
+    return out

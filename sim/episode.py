@@ -62,6 +62,7 @@ __all__ = [
     "EpisodeResult",
     "StepRecord",
     "controller_camera",
+    "convergence_threshold_px",
     "run_episode",
 ]
 
@@ -97,7 +98,7 @@ class EpisodeResult:
 
     scenario: Scenario
     controller: str
-    status: str  # converged | feature_lost | max_steps | diverged | interrupted
+    status: str  # converged | feature_lost | sensing_failed | max_steps | diverged | interrupted
     message: str
     steps: tuple[StepRecord, ...]
     uv_star: Array  # (N, 2) features detected in the desired image [px]
@@ -129,23 +130,51 @@ def controller_camera(scenario: Scenario) -> Camera:
     return replace(c, fx=c.fx * (1 + e), fy=c.fy * (1 + e), cx=c.cx * (1 + e), cy=c.cy * (1 + e))
 
 
+#: Lost frames tolerated while teaching, per frame to average.
 TEACH_ATTEMPTS = 100
+#: Convergence test: the feature error averaged over n frames may exceed ``convergence_px`` by
+#: this many standard deviations of that mean, ``sigma / sqrt(n)`` per coordinate.
+CONVERGENCE_Z = 3.0
+
+
+def convergence_threshold_px(scenario: Scenario) -> float:
+    """The largest feature error [px], averaged over ``convergence_window`` frames, that counts as
+    converged: ``convergence_px + CONVERGENCE_Z * noise_px / sqrt(convergence_window)``.
+
+    Without noise this is ``convergence_px``. With Gaussian pixel noise of ``sigma`` the mean of
+    ``n`` frames still scatters by ``sigma / sqrt(n)`` per coordinate around where the features
+    really are, so a camera at the goal passes the test (a 3-sigma excursion of one point of N
+    fails it, about 1 % per point and frame, and the next frame is tested again), while a camera
+    whose features are off by more than that scatter does not.
+    """
+    servo, sigma = scenario.servo, scenario.sensor.noise_px
+    return servo.convergence_px + CONVERGENCE_Z * sigma / math.sqrt(servo.convergence_window)
 
 
 def _teach(
-    sensor: Sensor, rig: CameraRig, camera: Camera, points_o: Array, T_wc: Pose, what: str
+    sensor: Sensor, rig: CameraRig, camera: Camera, points_o: Array, T_wc: Pose, what: str, frames: int
 ) -> tuple[Pose, Array]:
-    """Place the camera at ``T_wc``; the pose estimate and the features measured there (a lost
-    frame is taken again)."""
+    """Place the camera at ``T_wc``; the pose estimate and the features there, the mean of
+    ``frames`` frames (lost frames are taken again). :class:`SensingError` when a marker is not
+    measured or no pose explains the features."""
     rig.place(T_wc)
-    for _ in range(TEACH_ATTEMPTS):
+    uv = []
+    for _ in range(frames * TEACH_ATTEMPTS):
         detection = sensor.measure({"render": 0.0, "detect": 0.0})
-        if detection.missing != ("frame lost",) * len(detection.missing):
+        if detection.missing == ("frame lost",) * len(detection.missing):
+            continue
+        for k, reason in enumerate(detection.missing):
+            if reason is not None:
+                raise SensingError(f"{what} image: target point {k} {reason}")
+        uv.append(detection.uv)
+        if len(uv) == frames:
             break
-    for k, reason in enumerate(detection.missing):
-        if reason is not None:
-            raise SensingError(f"{what} image: target point {k} {reason}")
-    return estimate_pose(camera, points_o, detection.uv, sensor.marker_radius)
+    else:
+        raise SensingError(f"{what} image: {frames * TEACH_ATTEMPTS} frames lost while teaching")
+    try:
+        return estimate_pose(camera, points_o, np.mean(uv, axis=0), sensor.marker_radius)
+    except SensingError as e:
+        raise SensingError(f"{what} image: {e}") from None
 
 
 def run_episode(
@@ -171,8 +200,19 @@ def run_episode(
     servo, cam = scenario.servo, controller_camera(scenario)
     with SceneRenderer(scene) as renderer:
         eye = make_sensor(kind, scenario.sensor, scene, renderer, data, rig)
-        T_co_star, uv_star = _teach(eye, rig, cam, scene.points_o, scenario.T_wc_desired, "desired")
-        T_co_0, uv_0 = _teach(eye, rig, cam, scene.points_o, scenario.T_wc_initial, "initial")
+        frames = scenario.sensor.teaching_frames
+        try:
+            T_co_star, uv_star = _teach(
+                eye, rig, cam, scene.points_o, scenario.T_wc_desired, "desired", frames
+            )
+            T_co_0, uv_0 = _teach(eye, rig, cam, scene.points_o, scenario.T_wc_initial, "initial", frames)
+        except SensingError as e:  # nothing to servo to: an episode of zero steps, with its log
+            uv_nan = np.full((len(scene.points_o), 2), np.nan)
+            timings = {"render": 0.0, "detect": 0.0, "control": 0.0, "simulate": 0.0}
+            wall = time.perf_counter() - wall_start
+            return EpisodeResult(
+                scenario, controller, "sensing_failed", str(e), (), uv_nan, None, 0.0, timings, wall, kind
+            )
         plan = trajectory = None
         if controller in ("planned", "straight"):
             problem = PlanningProblem.from_scenario(
@@ -230,12 +270,13 @@ class _Loop:
         self.timings = {"render": 0.0, "detect": 0.0, "control": 0.0, "simulate": 0.0}
         self.steps: list[StepRecord] = []
         self.recent: deque[Array] = deque(maxlen=scenario.servo.convergence_window)
+        self.converged_px = convergence_threshold_px(scenario)
 
     def run(self, max_steps: int, duration: float, on_step: Callable[[StepRecord], None]) -> tuple[str, str]:
         servo = self.scenario.servo
         sent, error_0 = np.zeros(6), None
         for k in range(max_steps + 1):
-            t = k * servo.dt
+            t = self.rig.time  # MuJoCo's clock: k dt
             detection = self.eye.measure(self.timings)
             T_wc = self.rig.pose()
             uv_true, _ = self.scenario.camera.project(self.scene.points_w, T_wc)
@@ -246,7 +287,7 @@ class _Loop:
             else:
                 uv_s, duv_s, Z_s = self.uv_star, None, self.Z_star
             if tracked.lost is not None:
-                status, message, command = "feature_lost", f"{tracked.lost} at step {k}", np.zeros(6)
+                status, message, command = tracked.status, f"{tracked.lost} at step {k}", np.zeros(6)
             else:
                 error = float(np.linalg.norm(tracked.uv - uv_s, axis=1).max())
                 error_0 = error if error_0 is None else error_0
@@ -288,7 +329,7 @@ class _Loop:
         self.recent.append(uv)
         if finished and len(self.recent) == servo.convergence_window:
             final_error = float(np.linalg.norm(np.mean(self.recent, axis=0) - self.uv_star, axis=1).max())
-            if final_error <= max(servo.convergence_px, 2.0 * self.scenario.sensor.noise_px):
+            if final_error <= self.converged_px:
                 window = servo.convergence_window
                 return "converged", f"feature error {final_error:.3f} px (mean of {window} frames)"
         diagonal = math.hypot(self.cam.width, self.cam.height)
@@ -339,20 +380,27 @@ def _ibvs(
     return ibvs_velocity(xy.ravel(), xy_s.ravel(), L, servo.gain, ds, point_interaction(xy_s, Z_s))
 
 
+def _least(values: Array) -> float | None:
+    """The least value but NaN (not measured), ``-inf`` included (behind the camera); ``None``
+    when there is none (no step, nothing measured)."""
+    measured = values[~np.isnan(values)]
+    return float(measured.min()) if measured.size else None
+
+
 def summary(result: EpisodeResult) -> dict:
-    """The figures of an episode, as printed by ``vsplan run --json``."""
+    """The figures of an episode, as printed by ``vsplan run --json`` (``None`` where an episode
+    of zero steps, one whose teaching failed, has no value)."""
     s, steps = result.scenario, result.steps
-    cam = s.camera
-    last = steps[-1]
-    detected = np.array([r.uv_detected for r in steps])
+    cam, n, N = s.camera, len(steps), len(s.target_points)
+    detected = np.array([r.uv_detected for r in steps]).reshape(n, N, 2)
     with np.errstate(invalid="ignore"):
         m_det = cam.margin(detected)
-    positions = np.array([r.T_wc.t for r in steps])
-    R = np.array([r.T_wc.R for r in steps])
+    positions = np.array([r.T_wc.t for r in steps]).reshape(n, 3)
+    R = np.array([r.T_wc.R for r in steps]).reshape(n, 3, 3)
     m_true = cam.margins_batch(s.target_points_world, R, positions)
-    final_error = np.linalg.norm(last.uv_detected - result.uv_star, axis=1)
-    bridged = np.array([r.bridged for r in steps])
-    n = len(steps)
+    last = steps[-1] if steps else None
+    final_error = np.linalg.norm(last.uv_detected - result.uv_star, axis=1) if last else np.full(N, np.nan)
+    bridged = np.array([r.bridged for r in steps]).reshape(n, N)
     busy = sum(result.timings_s.values())
     return {
         "scenario": s.name,
@@ -363,13 +411,11 @@ def summary(result: EpisodeResult) -> dict:
         "converged": result.converged,
         "steps": n,
         "dt_s": s.servo.dt,
+        "convergence_threshold_px": convergence_threshold_px(s),
         "final_feature_error_px": float(np.nanmax(final_error)) if np.isfinite(final_error).any() else None,
-        "final_position_error_m": float(np.linalg.norm(last.T_wc.t - s.T_wc_desired.t)),
-        "final_rotation_error_rad": rotation_angle(last.T_wc.R.T @ s.T_wc_desired.R),
-        "min_margin_px": {
-            "detected": float(np.nanmin(m_det)) if np.isfinite(m_det).any() else None,
-            "true": float(m_true.min()),
-        },
+        "final_position_error_m": float(np.linalg.norm(last.T_wc.t - s.T_wc_desired.t)) if last else None,
+        "final_rotation_error_rad": rotation_angle(last.T_wc.R.T @ s.T_wc_desired.R) if last else None,
+        "min_margin_px": {"detected": _least(m_det), "true": _least(m_true)},
         "bridged_frames": int(bridged.any(axis=1).sum()),
         "bridged_features": int(bridged.sum()),
         "margin_px": s.constraints.margin_px,
@@ -377,6 +423,6 @@ def summary(result: EpisodeResult) -> dict:
         "straight_line_length_m": float(np.linalg.norm(s.T_wc_desired.t - s.T_wc_initial.t)),
         "trajectory_duration_s": result.trajectory_duration_s,
         "wall_time_s": result.wall_time_s,
-        "ms_per_step": 1e3 * busy / n,
-        "ms_per_step_split": {k: 1e3 * v / n for k, v in result.timings_s.items()},
+        "ms_per_step": 1e3 * busy / n if n else None,
+        "ms_per_step_split": {k: 1e3 * v / n if n else None for k, v in result.timings_s.items()},
     }

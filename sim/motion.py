@@ -1,10 +1,12 @@
 """The camera rig: its pose in MuJoCo and its motion under a commanded twist.
 
-The rig is a mocap body. A twist ``v`` (camera frame, OpenCV axes, see :mod:`vsplan.servo`)
+The rig is kinematic: a mocap body of a model without degrees of freedom (nq = nv = 0), so no
+dynamics are simulated. A twist ``v`` (camera frame, OpenCV axes, see :mod:`vsplan.servo`)
 held for ``dt`` moves it by the exact exponential map, ``T_wc <- T_wc exp(v dt)``, written to
-the mocap pose; then MuJoCo steps once (the model's time step is ``dt``). The camera pose is read
-back from MuJoCo (``cam_xpos``, ``cam_xmat``, computed by ``mj_step``/``mj_forward``;
-``mj_kinematics`` alone leaves them stale).
+the mocap pose; then MuJoCo steps once (the model's time step is ``dt``), which advances
+``data.time`` (:attr:`CameraRig.time`, the episode's clock) and updates the kinematics. The
+camera pose is read back from MuJoCo (``cam_xpos``, ``cam_xmat``, computed by
+``mj_step``/``mj_forward``; ``mj_kinematics`` alone leaves them stale).
 """
 
 from __future__ import annotations
@@ -27,6 +29,11 @@ class CameraRig:
         self.model, self.data = scene.model, data
         self._mocap = int(scene.model.body(RIG).mocapid[0])
         self._cam = int(scene.model.camera(EYE).id)
+
+    @property
+    def time(self) -> float:
+        """MuJoCo's clock ``data.time`` [s]: 0 after placing, ``dt`` more after every move."""
+        return float(self.data.time)
 
     def pose(self) -> Pose:
         """The eye camera's pose ``T_wc`` as MuJoCo computed it (OpenCV axes)."""

@@ -1,40 +1,105 @@
-"""Offscreen rendering of the eye camera (and of an outside view, for videos) with OpenGL."""
+"""Offscreen rendering of the eye camera (and of an outside view, for videos) with OpenGL.
+
+The OpenGL context is chosen here, when the first renderer is made, from ``MUJOCO_GL``:
+``egl`` (headless, the default when ``MUJOCO_GL`` is unset), ``osmesa`` (Mesa's pure software
+fallback) or ``glfw`` (a hidden window, needs a display). Nothing changes the environment: MuJoCo
+picks its own default context class when it is imported, and vsplan does not use it.
+
+Images are RGB (H, W, 3) uint8, rows top to bottom (OpenGL reads them bottom to top).
+"""
 
 from __future__ import annotations
 
+import importlib
+import os
+
+import cv2
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
 from sim.scene import EYE, OUTSIDE, RIG_GROUP, Scene
+from vsplan.errors import DependencyError, InputError
 
-__all__ = ["SceneRenderer"]
+__all__ = ["SceneRenderer", "gl_backend"]
+
+#: MUJOCO_GL values and the MuJoCo module of each context class.
+GL_BACKENDS = {"egl": "mujoco.egl", "osmesa": "mujoco.osmesa", "glfw": "mujoco.glfw"}
+DEFAULT_GL = "egl"
+
+
+def gl_backend() -> str:
+    """The OpenGL backend ``MUJOCO_GL`` names (``egl`` when unset), or :class:`InputError`."""
+    name = os.environ.get("MUJOCO_GL", "").strip().lower() or DEFAULT_GL
+    if name not in GL_BACKENDS:
+        raise InputError("MUJOCO_GL", name, f"one of {', '.join(GL_BACKENDS)} (or unset: {DEFAULT_GL})")
+    return name
+
+
+def _gl_context(width: int, height: int):
+    name = gl_backend()
+    try:
+        return importlib.import_module(GL_BACKENDS[name]).GLContext(width, height)
+    except Exception as e:  # a missing system library shows up here, as ImportError or OSError
+        raise DependencyError(
+            f"no OpenGL context through {name} (MUJOCO_GL={name}): {type(e).__name__}: {e}; "
+            "see the README for the system libraries headless rendering needs"
+        ) from None
 
 
 class SceneRenderer:
-    """Renders RGB images (H, W, 3) uint8, rows top to bottom; close it (or use ``with``)."""
+    """Renders the eye camera and the outside camera of ``scene``; close it (or use ``with``)."""
 
     def __init__(self, scene: Scene) -> None:
-        self._renderer = mujoco.Renderer(scene.model, scene.camera.height, scene.camera.width)
+        model = scene.model
+        self._model = model
+        self._width, self._height = scene.camera.width, scene.camera.height
+        self._gl = _gl_context(self._width, self._height)
+        self._gl.make_current()
+        self._context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._context)
+        self._scene = mujoco.MjvScene(model, maxgeom=max(100, 2 * model.ngeom))
+        self._rect = mujoco.MjrRect(0, 0, self._width, self._height)
         self._eye_option = mujoco.MjvOption()
         self._eye_option.geomgroup[RIG_GROUP] = 0  # the eye does not see its own rig
         self._outside_option = mujoco.MjvOption()
         self._outside_option.geomgroup[RIG_GROUP] = 1  # groups 3-5 are hidden by default
-        self._eye = int(scene.model.camera(EYE).id)
-        self._outside = int(scene.model.camera(OUTSIDE).id)
+        self._eye = self._fixed_camera(int(model.camera(EYE).id))
+        self._outside = self._fixed_camera(int(model.camera(OUTSIDE).id))
+        self._upside_down = np.empty((self._height, self._width, 3), dtype=np.uint8)
+
+    @staticmethod
+    def _fixed_camera(camera_id: int) -> mujoco.MjvCamera:
+        camera = mujoco.MjvCamera()
+        camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        camera.fixedcamid = camera_id
+        return camera
 
     def eye(self, data: mujoco.MjData) -> NDArray[np.uint8]:
         """The image of the eye camera."""
-        self._renderer.update_scene(data, camera=self._eye, scene_option=self._eye_option)
-        return self._renderer.render()
+        return self._render(data, self._eye, self._eye_option)
 
     def outside(self, data: mujoco.MjData) -> NDArray[np.uint8]:
         """The image of the outside camera (the rig is visible)."""
-        self._renderer.update_scene(data, camera=self._outside, scene_option=self._outside_option)
-        return self._renderer.render()
+        return self._render(data, self._outside, self._outside_option)
+
+    def _render(self, data: mujoco.MjData, camera: mujoco.MjvCamera, option: mujoco.MjvOption) -> NDArray:
+        if self._context is None:
+            raise RuntimeError("the renderer is closed")
+        self._gl.make_current()
+        mujoco.mjv_updateScene(
+            self._model, data, option, None, camera, mujoco.mjtCatBit.mjCAT_ALL.value, self._scene
+        )
+        mujoco.mjr_render(self._rect, self._scene, self._context)
+        mujoco.mjr_readPixels(self._upside_down, None, self._rect, self._context)
+        return cv2.flip(self._upside_down, 0)  # a new array: the caller may keep it
 
     def close(self) -> None:
-        self._renderer.close()
+        if self._context is not None:
+            self._gl.make_current()
+            self._context.free()
+            self._context = None
+            self._gl.free()
 
     def __enter__(self) -> SceneRenderer:
         return self

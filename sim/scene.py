@@ -23,14 +23,27 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vsplan.camera import Camera
-from vsplan.errors import InputError
+from vsplan.errors import DependencyError, InputError
 from vsplan.poses import Pose
 from vsplan.rotations import look_at, to_quat_wxyz
 from vsplan.scenario import Scenario
 
-__all__ = ["FLIP", "Scene", "build_scene", "marker_colors", "mujoco_quat"]
+__all__ = [
+    "FLIP",
+    "MUJOCO_MIN_VERSION",
+    "Scene",
+    "build_scene",
+    "marker_colors",
+    "mujoco_quat",
+    "require_mujoco",
+]
 
 Array = NDArray[np.float64]
+
+#: The oldest MuJoCo whose rendered images match K with the principal point set as below: with
+#: 3.3.0 to 3.5.0 every feature of the render test is 19 px off (tests/test_render.py passes
+#: from 3.6.0 on; measured for 3.3.0, 3.3.7, 3.5.0, 3.6.0, 3.7.0, 3.8.0, 3.12.0, 3.17.0, 4.0.x).
+MUJOCO_MIN_VERSION = (3, 6, 0)
 
 FLIP = np.diag([1.0, -1.0, -1.0])
 EYE, OUTSIDE, RIG = "eye", "outside", "camera_rig"
@@ -69,8 +82,25 @@ def mujoco_quat(R_wc: Array) -> Array:
     return to_quat_wxyz(np.asarray(R_wc) @ FLIP)
 
 
+def require_mujoco(version: str | None = None) -> None:
+    """Raise :class:`DependencyError` unless MuJoCo (``version``, default the installed one) is at
+    least :data:`MUJOCO_MIN_VERSION`."""
+    version = version or mujoco.__version__
+    try:
+        numbers = tuple(int(x) for x in version.split(".")[:3])
+    except ValueError:
+        numbers = (0,)
+    if numbers < MUJOCO_MIN_VERSION:
+        need = ".".join(map(str, MUJOCO_MIN_VERSION))
+        raise DependencyError(
+            f"mujoco {version} is installed, vsplan needs mujoco >= {need} (older versions place the "
+            f"principal point differently, and rendered features are off): pip install 'mujoco>={need}'"
+        )
+
+
 def build_scene(scenario: Scenario) -> Scene:
     """The scene of ``scenario``: eye camera, target markers, backdrop and outside camera."""
+    require_mujoco()
     cam = scenario.camera
     if cam.skew != 0.0:
         raise InputError(

@@ -4,7 +4,10 @@
   OpenCV (:mod:`sim.detect`). Its centroids are the centres of the spheres' images, so pose
   estimation undoes that bias with ``marker_radius``.
 - :class:`ProjectionSensor` replaces render and detection by the analytic projection of the
-  target points: for large studies. A point behind the camera or outside the image is missing.
+  target points at the true pose, a perfect detector: for large studies. It loses a marker by
+  the detector's border rule (:func:`sim.detect.border_loss`), from the exact image of its
+  sphere: clipped when that image reaches the border pixels, not found outside the image. It
+  does not model markers hiding each other (the detector reports them merged).
 - :class:`FaultySensor` adds seeded faults to either: Gaussian pixel noise and lost frames.
 
 A sensor returns a :class:`~sim.detect.Detection` in pixels; pose estimation and tracking are the
@@ -20,7 +23,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from sim.detect import Detection, MarkerDetector
+from sim.detect import Detection, MarkerDetector, border_loss, sphere_image_bounds
 from sim.motion import CameraRig
 from sim.render import SceneRenderer
 from sim.scene import Scene
@@ -72,16 +75,16 @@ class ProjectionSensor:
 
     def measure(self, timings: dict[str, float]) -> Detection:
         start = time.perf_counter()
-        cam = self.scene.camera
-        uv, Z = cam.project(self.scene.points_w, self.rig.pose())
-        with np.errstate(invalid="ignore"):
-            inside = (Z > 0.0) & (cam.margin(uv) >= 0.0)
+        cam, T_wc = self.scene.camera, self.rig.pose()
+        X_c = T_wc.inverse().transform(self.scene.points_w)
         missing = tuple(
-            None if ok else ("behind the camera" if z <= 0.0 else "outside the image")
-            for ok, z in zip(inside, Z, strict=True)
+            border_loss(sphere_image_bounds(cam, X_c, self.scene.marker_radius), cam.width, cam.height)
         )
+        found = np.array([m is None for m in missing])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uv = cam.uv_from_xy(X_c[:, :2] / X_c[:, 2:])
         timings["detect"] += time.perf_counter() - start
-        return Detection(np.where(inside[:, None], uv, np.nan), np.zeros(len(uv)), missing)
+        return Detection(np.where(found[:, None], uv, np.nan), np.zeros(len(uv)), missing)
 
 
 class FaultySensor:

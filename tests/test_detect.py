@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from sim.detect import MarkerDetector, sphere_centre_uv, sphere_image_centre
+from sim.detect import MarkerDetector, border_loss, sphere_centre_uv, sphere_image_bounds, sphere_image_centre
 from sim.scene import marker_colors
 from vsplan.camera import Camera
 
@@ -67,3 +67,34 @@ def test_sphere_image_centre_round_trip():
     assert np.linalg.norm(uv[0] - [256, 256]) > np.linalg.norm(proj[0] - [256, 256])
     np.testing.assert_allclose(uv[1], proj[1])
     np.testing.assert_allclose(sphere_centre_uv(cam, uv, X_c[:, 2], 0.05), proj, atol=1e-12)
+
+
+def test_sphere_image_bounds_match_the_projected_silhouette():
+    """The analytic box against the extremes of many projected points of the sphere's surface."""
+    cam = Camera(640, 480, 800.0, 760.0, 300.5, 250.25)
+    rng = np.random.default_rng(3)
+    centres = np.column_stack([rng.uniform(-0.4, 0.4, (5, 2)), rng.uniform(0.3, 2.0, 5)])
+    radius = 0.05
+    bounds = sphere_image_bounds(cam, centres, radius)
+    directions = rng.normal(size=(400_000, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    for c, (u0, u1, v0, v1) in zip(centres, bounds, strict=True):
+        surface = c + radius * directions
+        uv = cam.uv_from_xy(surface[:, :2] / surface[:, 2:])
+        extremes = [uv[:, 0].min(), uv[:, 0].max(), uv[:, 1].min(), uv[:, 1].max()]
+        np.testing.assert_allclose([u0, u1, v0, v1], extremes, atol=0.02)
+    # the centre of the box is the centre of the ellipse
+    np.testing.assert_allclose(
+        bounds.reshape(-1, 2, 2).mean(axis=2), sphere_image_centre(cam, centres, radius), atol=1e-9
+    )
+    assert np.isnan(sphere_image_bounds(cam, [[0.0, 0.0, 0.04]], radius)).all()  # the camera is inside
+
+
+def test_border_rule():
+    W, H = 100, 80
+    boxes = [[10, 20, 10, 20], [-0.2, 5, 10, 20], [90, 99.0, 10, 20], [10, 20, 79.5, 85], [-9, -0.5, 10, 20],
+             [np.nan] * 4]  # fmt: skip
+    assert border_loss(boxes, W, H) == [
+        None, "clipped by the image border", "clipped by the image border", "not found", "not found",
+        "behind the camera",
+    ]  # fmt: skip

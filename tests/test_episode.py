@@ -8,6 +8,7 @@ import pytest
 from sim.episode import run_episode, summary
 from sim.record import record_episode
 from sim.render import SceneRenderer
+from vsplan.errors import SensingError
 from vsplan.planner import plan
 from vsplan.problem import PlanningProblem
 from vsplan.scenario import load_scenario
@@ -89,7 +90,7 @@ def test_features_come_from_the_image(scenario, monkeypatch):
     def eye(self, data):
         image = original(self, data).copy()
         count["n"] += 1
-        if count["n"] > 52:  # two teaching images, then 50 steps
+        if count["n"] > 2 * scenario.sensor.teaching_frames + 50:  # the teaching images, then 50 steps
             red = (image[..., 0] > 120) & (image[..., 1] < 40) & (image[..., 2] < 40)
             image[red] = 160
         return image
@@ -119,3 +120,53 @@ def test_plan_from_estimated_poses_matches_plan_from_true_poses(planned, scenari
     assert np.linalg.norm(t_est - t_true, axis=1).max() < 1e-2
     assert abs(len(estimated.waypoints) - len(true.waypoints)) <= 2
     assert abs(sum(w.corrected for w in estimated.waypoints) - sum(w.corrected for w in true.waypoints)) <= 5
+
+
+def test_pose_estimation_failure_is_bridged_then_ends_the_episode_with_sensing_failed(monkeypatch, tmp_path):
+    import sim.tracking
+
+    original, calls = sim.tracking.estimate_pose, {"n": 0}
+
+    def flaky(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] in (20, 21) or calls["n"] > 60:  # two short failures, then for good
+            raise SensingError("solvePnP found no pose for the detected markers")
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(sim.tracking, "estimate_pose", flaky)
+    scenario = load_scenario("paper", {"sensor.type": "projection"})
+    log = tmp_path / "log.json"
+    result = record_episode(scenario, "planned", log=log)
+    frames = scenario.sensor.max_lost_frames
+    assert result.status == "sensing_failed"
+    assert len(result.steps) == 60 + frames + 1  # the loop's first frame is call 1
+    bridged = np.array([r.bridged.all() for r in result.steps])
+    assert list(np.flatnonzero(bridged[:60])) == [19, 20]  # the short failures were bridged
+    assert bridged[60:].all() and np.all(result.steps[-1].velocity == 0.0)
+    assert f"pose estimation failed for {frames + 1} frames (solvePnP found no pose" in result.message
+    data = json.loads(log.read_text())
+    assert data["status"] == "sensing_failed" and len(data["steps"]) == len(result.steps)
+
+
+def test_a_failed_teaching_ends_the_episode_with_zero_steps_and_a_log(monkeypatch, tmp_path):
+    import sim.episode
+
+    def no_pose(*args, **kwargs):
+        raise SensingError("pose estimate puts a target point behind the camera")
+
+    monkeypatch.setattr(sim.episode, "estimate_pose", no_pose)
+    log = tmp_path / "log.json"
+    result = record_episode(load_scenario("paper", {"sensor.type": "projection"}), "planned", log=log)
+    assert result.status == "sensing_failed" and result.steps == ()
+    assert result.message == "desired image: pose estimate puts a target point behind the camera"
+    s = summary(result)
+    assert s["steps"] == 0 and s["final_position_error_m"] is None and s["min_margin_px"]["true"] is None
+    data = json.loads(log.read_text())
+    assert data["status"] == "sensing_failed" and data["steps"] == [] and data["complete"] is True
+
+
+def test_the_clock_is_mujocos_and_advances_by_dt(planned, scenario):
+    result, _ = planned
+    t = np.array([r.t for r in result.steps])
+    assert t[0] == 0.0
+    np.testing.assert_allclose(np.diff(t), scenario.servo.dt, rtol=1e-9)

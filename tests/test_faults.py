@@ -5,7 +5,7 @@ import pytest
 
 from sim.actuation import Actuator
 from sim.detect import Detection
-from sim.episode import controller_camera, run_episode, summary
+from sim.episode import controller_camera, convergence_threshold_px, run_episode, summary
 from sim.sensors import FaultySensor
 from vsplan.scenario import ServoSettings, load_scenario
 
@@ -56,20 +56,55 @@ def test_calibration_error_scales_the_controllers_intrinsics():
     "override",
     [
         {"servo.calibration_error": 0.05},
-        {"servo.depth_error": 0.1},
+        {"servo.calibration_error": -0.05},
         {"servo.actuation_delay_steps": 1},
         {"sensor.noise_px": 0.5},
+        # a 10 % depth error biases the tracking by about 2.7 px toward the border on paper, more
+        # than the default 2 px of planning margin: the margin must be planned for it (issue 10)
+        {"servo.depth_error": 0.1, "constraints.planning_margin_px": 25.0},
+        {"servo.depth_error": -0.1},
     ],
+    ids=["calibration+5%", "calibration-5%", "delay", "noise", "depth+10%", "depth-10%"],
 )
-def test_planned_paper_under_one_fault(override):
+def test_planned_paper_under_one_fault_keeps_the_margin(override):
     base = summary(run_episode(load_scenario("paper", {"sensor.type": "projection"}), "planned"))
     faulty = summary(
         run_episode(load_scenario("paper", {"sensor.type": "projection", **override}), "planned")
     )
     assert faulty["status"] == "converged"
-    assert faulty["min_margin_px"]["true"] > 18.0
+    assert faulty["min_margin_px"]["true"] >= 20.0  # the promise, under the fault
     # the fault changed the episode
     assert (faulty["steps"], round(faulty["path_length_m"], 6)) != (
         base["steps"],
         round(base["path_length_m"], 6),
     )
+
+
+def test_convergence_threshold_is_three_sigmas_of_the_window_mean():
+    s = load_scenario("paper", {"sensor.noise_px": 2.0})
+    n = s.servo.convergence_window
+    assert convergence_threshold_px(s) == pytest.approx(s.servo.convergence_px + 3.0 * 2.0 / np.sqrt(n))
+    assert convergence_threshold_px(load_scenario("paper")) == s.servo.convergence_px
+    # Monte Carlo of the test itself: 4 features, noise 2 px, windows of n frames
+    rng = np.random.default_rng(0)
+    threshold = convergence_threshold_px(s)
+    for offset, expected in ((0.0, (0.97, 1.0)), (1.0, (0.2, 0.7)), (2.0, (0.0, 0.001))):
+        means = (offset + rng.normal(scale=2.0, size=(20000, n, 4, 2))).mean(axis=1)
+        means[..., 1] -= offset  # off by `offset` px along u only
+        passed = np.mean(np.linalg.norm(means, axis=-1).max(axis=-1) <= threshold)
+        assert expected[0] <= passed <= expected[1], (offset, passed)
+
+
+def test_under_noise_the_episode_ends_where_the_statistics_say():
+    sigma = 2.0
+    s = load_scenario("paper", {"sensor.type": "projection", "sensor.noise_px": sigma, "sensor.seed": 1})
+    result = run_episode(s, "planned")
+    assert result.status == "converged"
+    n, m = s.servo.convergence_window, s.sensor.teaching_frames
+    # true final features vs the true desired image: the threshold, plus 3 sigma (2-D) of the
+    # noise left in the window's mean and in the taught desired image
+    bound = convergence_threshold_px(s) + 3.0 * np.sqrt(2.0) * sigma * (1 / np.sqrt(n) + 1 / np.sqrt(m))
+    uv_goal, _ = s.camera.project(s.target_points_world, s.T_wc_desired)
+    true_error = np.linalg.norm(np.mean([r.uv_true for r in result.steps[-n:]], axis=0) - uv_goal, axis=1)
+    assert true_error.max() <= bound
+    assert bound < 2.0 * sigma + 1.0  # tighter than the old max(convergence_px, 2 sigma) test allowed

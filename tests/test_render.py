@@ -6,10 +6,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from sim.detect import MarkerDetector, sphere_image_centre
+from sim.detect import MarkerDetector, sphere_image_bounds, sphere_image_centre
 from sim.motion import CameraRig
 from sim.render import SceneRenderer
 from sim.scene import build_scene
+from sim.sensors import ProjectionSensor, RenderSensor
 from vsplan.camera import Camera
 from vsplan.errors import InputError
 from vsplan.poses import Pose
@@ -98,3 +99,41 @@ def test_skewed_camera_is_refused():
         match=r"camera\.skew = 2\.0: expected 0: the MuJoCo renderer cannot show a skewed pixel grid",
     ):
         build_scene(scenario)
+
+
+def test_both_sensors_lose_a_marker_at_the_same_place_by_the_border_rule():
+    """Pan the camera so that the leftmost marker crosses the left border in 0.2 px steps: the
+    rendered image (detector) and the analytic projection report it clipped, then not found, at
+    the same steps (within one)."""
+    scenario = load_scenario("paper")
+    scene = build_scene(scenario)
+    data = mujoco.MjData(scene.model)
+    rig = CameraRig(scene, data)
+    T0 = scenario.T_wc_initial
+    k = int(np.argmin(scenario.camera.project(scene.points_w, T0)[0][:, 0]))
+
+    def left_edge(angle):  # u_min of marker k's image with the camera panned by `angle` about its y
+        T = Pose(T0.R @ exp_so3([0.0, angle, 0.0]), T0.t)
+        X_c = T.inverse().transform(scene.points_w)
+        return sphere_image_bounds(scenario.camera, X_c, scene.marker_radius)[k, 0], T
+
+    # the pan that puts the marker's left edge 3 px inside, by bisection
+    lo, hi = 0.0, 0.5
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if left_edge(mid)[0] > 3.0 else (lo, mid)
+    step = 0.2 / scenario.camera.fx
+    with SceneRenderer(scene) as renderer:
+        render, projection = RenderSensor(scene, renderer, data), ProjectionSensor(scene, rig)
+        reasons = {"render": [], "projection": []}
+        for i in range(150):  # 30 px: from 3 px inside until the whole marker is out
+            rig.place(left_edge(lo + i * step)[1])
+            for name, sensor in (("render", render), ("projection", projection)):
+                reasons[name].append(sensor.measure({"render": 0.0, "detect": 0.0}).missing[k])
+    first = {
+        name: {why: r.index(why) for why in ("clipped by the image border", "not found")}
+        for name, r in reasons.items()
+    }
+    assert first["render"]["clipped by the image border"] > 5  # found at first
+    for why in ("clipped by the image border", "not found"):
+        assert abs(first["render"][why] - first["projection"][why]) <= 1, first

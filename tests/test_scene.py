@@ -63,3 +63,21 @@ def test_marker_colours_are_distinct_hues():
         [255, 0, 255],
     ]
     assert len({tuple(c) for c in marker_colors(12)}) == 12
+
+
+def test_an_old_mujoco_is_refused_with_the_version_needed(monkeypatch, capsys):
+    from sim.scene import MUJOCO_MIN_VERSION, require_mujoco
+    from vsplan.errors import DependencyError
+    from vsplan_cli.main import main
+
+    assert MUJOCO_MIN_VERSION == (3, 6, 0)
+    require_mujoco("3.6.0")
+    require_mujoco("4.0.1")
+    with pytest.raises(DependencyError, match=r"mujoco 3\.5\.0 is installed, vsplan needs mujoco >= 3\.6\.0"):
+        require_mujoco("3.5.0")
+    monkeypatch.setattr(mujoco, "__version__", "3.3.0")
+    with pytest.raises(DependencyError):
+        build_scene(load_scenario("paper"))
+    assert main(["run", "paper"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("vsplan: error: mujoco 3.3.0 is installed") and err.count("\n") == 1

@@ -39,22 +39,31 @@ def test_interaction_matrix_matches_finite_differences():
         )
 
 
-def test_interaction_kinds():
+def _jacobian_fd(points_w, T_wc, h=1e-6):
+    """d xy / d v (2N, 6) by central differences of the projection, one twist axis at a time."""
+    columns = []
+    for axis in np.eye(6):
+        plus, _ = _features(points_w, T_wc @ exp_se3(axis * h))
+        minus, _ = _features(points_w, T_wc @ exp_se3(-axis * h))
+        columns.append((plus - minus).ravel() / (2 * h))
+    return np.column_stack(columns)
+
+
+def test_interaction_kinds_match_finite_differences_at_their_poses():
+    """``current`` is the Jacobian of the projection at the current pose, ``desired`` at the
+    desired pose, ``mean`` their average: each against finite differences of the projection."""
     rng = np.random.default_rng(1)
-    xy, Z, xy_s, Z_s = (
-        rng.normal(size=(4, 2)),
-        rng.uniform(1, 2, 4),
-        rng.normal(size=(4, 2)),
-        rng.uniform(1, 2, 4),
-    )
-    np.testing.assert_array_equal(interaction_matrix("current", xy, Z, xy_s, Z_s), point_interaction(xy, Z))
-    np.testing.assert_array_equal(
-        interaction_matrix("desired", xy, Z, xy_s, Z_s), point_interaction(xy_s, Z_s)
-    )
-    np.testing.assert_allclose(
-        interaction_matrix("mean", xy, Z, xy_s, Z_s),
-        0.5 * (point_interaction(xy, Z) + point_interaction(xy_s, Z_s)),
-    )
+    points_w = rng.uniform(-0.3, 0.3, size=(5, 3))
+    T_now = Pose(random_rotation(rng), [0.0, 0.0, 0.0])
+    T_now = Pose(T_now.R, points_w.mean(axis=0) - 1.5 * T_now.R[:, 2])  # 1.5 m in front
+    T_star = T_now @ exp_se3([0.1, -0.05, 0.2, 0.1, 0.05, -0.3])
+    xy, Z = _features(points_w, T_now)
+    xy_s, Z_s = _features(points_w, T_star)
+    J_now, J_star = _jacobian_fd(points_w, T_now), _jacobian_fd(points_w, T_star)
+    assert np.abs(J_now - J_star).max() > 0.05  # the two poses really differ
+    kinds = {"current": J_now, "desired": J_star, "mean": 0.5 * (J_now + J_star)}
+    for kind, J in kinds.items():
+        np.testing.assert_allclose(interaction_matrix(kind, xy, Z, xy_s, Z_s), J, atol=1e-6, err_msg=kind)
 
 
 def test_ibvs_decreases_the_error_exponentially():

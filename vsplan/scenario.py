@@ -113,8 +113,8 @@ class ServoSettings:
         convergence_px: the episode has converged when, after the trajectory's end, every
             feature, averaged over the last ``convergence_window`` frames, is within this distance
             of its final desired position [px]; with sensor noise of sigma px, within
-            ``max(convergence_px, 2 sigma)``: noise keeps the camera moving, and the loop cannot
-            hold the features stiller than the noise lets it.
+            ``convergence_px + 3 sigma / sqrt(convergence_window)``, 3 standard deviations of that
+            mean (see :func:`sim.episode.convergence_threshold_px`).
         convergence_window: frames averaged by the convergence test.
         interaction: the interaction matrix: at the ``current`` features (depth from the pose
             estimate), at the ``desired`` ones (depth from the plan), or their ``mean``.
@@ -165,9 +165,12 @@ class SensorSettings:
             the target's size (its largest distance between two points).
         noise_px: standard deviation of Gaussian pixel noise added to every measured feature [px].
         drop_rate: probability that a frame is lost (no measurement at that step).
-        max_lost_frames: a feature missing (or a frame lost) for more consecutive frames than this
-            stops the camera and ends the episode (``feature_lost``); a shorter loss is bridged by
-            the last pose estimate moved by the commanded twist, and counted in the log.
+        max_lost_frames: a feature missing (or a frame lost, or a frame in which pose estimation
+            failed) for more consecutive frames than this stops the camera and ends the episode
+            (``feature_lost``, ``sensing_failed``); a shorter loss is bridged by the last pose
+            estimate moved by the commanded twist, and counted in the log.
+        teaching_frames: frames averaged at each taught view (desired and initial), so that the
+            desired features ``uv_star`` carry ``noise_px / sqrt(teaching_frames)`` of noise.
         seed: seed of the sensor's random numbers (noise, drops), so that episodes are reproducible.
     """
 
@@ -176,6 +179,7 @@ class SensorSettings:
     noise_px: float = 0.0
     drop_rate: float = 0.0
     max_lost_frames: int = 5
+    teaching_frames: int = 25
     seed: int = 0
 
 
@@ -533,6 +537,9 @@ def _sensor(table: _Table | None) -> SensorSettings:
         noise_px=_nonnegative(table, "noise_px", "px"),
         drop_rate=drop_rate,
         max_lost_frames=_count(table, "max_lost_frames", SensorSettings.max_lost_frames),
+        teaching_frames=table.integer("teaching_frames", expected="an integer number of frames >= 1")
+        if table.has("teaching_frames")
+        else SensorSettings.teaching_frames,
         seed=_count(table, "seed", 0),
     )
     return out

@@ -134,7 +134,8 @@ def _print_run_summary(f: dict) -> None:
     m = f["min_margin_px"]
     simulated = f["steps"] * f["dt_s"]
     print(f"scenario {f['scenario']}, controller {f['controller']}: {f['status']} after {f['steps']} steps")
-    print(f"  {simulated:.2f} s simulated, {f['wall_time_s']:.2f} s wall, {f['ms_per_step']:.2f} ms per step")
+    per_step = "" if f["ms_per_step"] is None else f", {f['ms_per_step']:.2f} ms per step"
+    print(f"  {simulated:.2f} s simulated, {f['wall_time_s']:.2f} s wall{per_step}")
     print(f"  {f['message']}")
     error = f["final_feature_error_px"]
     error = "-" if error is None else f"{error:.3f} px"

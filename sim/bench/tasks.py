@@ -48,7 +48,6 @@ def row_key(row: dict) -> tuple[str, str, str, str]:
 
 def run_task(task: EpisodeTask) -> dict:
     """Run one episode and return its row; an exception becomes the row's ``error``."""
-    import sim  # noqa: F401  (MUJOCO_GL before MuJoCo loads, in a fresh worker)
     from sim.episode import run_episode, summary
     from vsplan.scenario import load_scenario
 
