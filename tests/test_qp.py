@@ -121,3 +121,40 @@ def test_warm_start_sequence_reports_timings():
     assert not first.warm and second.warm
     assert first.solve_us > 0 and second.solve_us > 0
     np.testing.assert_allclose(second.t, exact_projection(rows.G, rows.h, t_hat + 1e-3), atol=1e-6)
+
+
+def test_infeasible_families_are_refused_as_the_exact_enumeration_says():
+    """Two families of infeasible instances: a workspace box beyond the target along the view
+    (every point behind the camera: infeasible by construction), and a small box off to the side
+    (decided by the exact enumeration). ProxSuite must refuse exactly those."""
+    rng = np.random.default_rng(99)
+    qp = ProjectionQP()
+    refused = 0
+    for k in range(400):
+        R = random_rotation(rng)
+        points = rng.uniform(-0.3, 0.3, size=(int(rng.integers(4, 7)), 3))
+        margin, depth_min = float(rng.uniform(0.0, 60.0)), float(rng.uniform(0.01, 0.3))
+        half = rng.uniform(0.01, 0.3, size=3)
+        if k % 2 == 0:  # beyond the target: depths <= 0.3 sqrt(3) + |half| - d < 0
+            d = 0.6 + np.linalg.norm(half) + depth_min + rng.uniform(0.0, 1.0)
+            centre, certain = points.mean(axis=0) + d * R[:, 2], True
+        else:  # to the side of the view cone at 1-3 m
+            side = R[:, 0] * rng.choice([-1.0, 1.0]) * rng.uniform(1.0, 3.0)
+            centre, certain = points.mean(axis=0) - R[:, 2] * rng.uniform(1.0, 3.0) + side, False
+        cs = [
+            VisibilityConstraint(CAM, points, margin, margin),
+            DepthConstraint(points, depth_min),
+            WorkspaceConstraint(centre - half, centre + half),
+        ]
+        rows = stack_rows(cs, R)
+        t_hat = centre + rng.normal(size=3)
+        exact = exact_projection(rows.G, rows.h, t_hat)
+        assert (exact is None) or not certain
+        if exact is None:
+            assert closest_violation(rows) > KKT_TOL
+            with pytest.raises(InfeasibleError):
+                qp.solve(t_hat, rows)
+            refused += 1
+        else:
+            np.testing.assert_allclose(qp.solve(t_hat, rows).t, exact, atol=1e-6)
+    assert refused >= 250

@@ -28,7 +28,8 @@ Settings, and why (measured with proxsuite 0.8.0 against an exact active-set enu
 - Every answer is checked against the KKT conditions (primal feasibility, dual sign,
   stationarity, complementarity, all in metres as the rows have unit norm). When an answer
   fails, the problem is first tested for infeasibility independently of ProxQP's verdict
-  (:func:`closest_violation`) and :class:`~vsplan.errors.InfeasibleError` raised if so; a
+  (:func:`closest_violation`) and :class:`~vsplan.errors.InfeasibleError` raised if so (the
+  fast attempt is capped at 1000 iterations so that this test comes soon); a
   feasible problem is solved again cold on a fresh object (default ``mu``, no early
   infeasibility verdict), and :class:`~vsplan.errors.SolverError` raised if that fails too.
 """
@@ -93,8 +94,11 @@ class _Attempt:
 
 
 #: The fast attempt (warm start, small mu) and the careful one (cold, default mu, no early
-#: infeasibility verdict).
-FAST = _Attempt(warm=True, mu_in=1e-4, eps_primal_inf=1e-14, max_iter=10_000)
+#: infeasibility verdict). The fast one stops after 1000 iterations: feasible instances need 18
+#: at the 99th percentile and 574 at most (1500 random instances), while on an infeasible one
+#: ProxQP may iterate for tens of seconds (41 s with 10000) before a verdict; the independent
+#: infeasibility test then decides in under 1 ms.
+FAST = _Attempt(warm=True, mu_in=1e-4, eps_primal_inf=1e-14, max_iter=1_000)
 CAREFUL = _Attempt(warm=False, mu_in=None, eps_primal_inf=1e-20, max_iter=20_000)
 
 
@@ -204,20 +208,24 @@ class ProjectionQP:
 def closest_violation(rows: LinearRows) -> float:
     """``max(G t - h)`` [m] at the point that least violates the rows; > 0 iff infeasible.
 
-    ProxQP's ``primal_infeasibility_solving`` mode returns, for an infeasible problem, the
-    solution of the closest feasible one (the point minimizing ``||(G t - h)_+||^2``), and the
-    ordinary solution otherwise; either way a point with no violation exists iff ``G t <= h``
-    has a solution.
+    The point minimizes ``||(G t - h)_+||^2``, found as the always feasible QP
+    ``min ||w||^2  s.t.  G t - h <= w`` in ``(t, w)``; a point with no violation exists iff
+    ``G t <= h`` has a solution. (ProxQP's own ``primal_infeasibility_solving`` mode was seen to
+    run for minutes on infeasible instances of ``tests/test_qp.py``; this QP takes under 1 ms.)
     """
     G, h = np.ascontiguousarray(rows.G, dtype=float), np.ascontiguousarray(rows.h, dtype=float)
-    qp = proxqp.dense.QP(3, 0, len(h))
+    m = len(h)
+    H = np.zeros((3 + m, 3 + m))
+    H[3:, 3:] = np.eye(m)
+    qp = proxqp.dense.QP(3 + m, 0, m)
     s = qp.settings
-    s.eps_abs, s.eps_rel = 1e-9, 0.0
-    s.eps_primal_inf = 1e-12
-    s.primal_infeasibility_solving = True
-    s.max_iter = 20_000
+    s.eps_abs, s.eps_rel = 1e-10, 0.0
+    s.max_iter = 10_000
     qp.init(
-        np.eye(3), np.zeros(3), None, None, G, np.full(len(h), _NO_LOWER), h, compute_preconditioner=False
-    )
+        H, np.zeros(3 + m), None, None, np.hstack([G, -np.eye(m)]), np.full(m, _NO_LOWER), h,
+        compute_preconditioner=False,
+    )  # fmt: skip
     qp.solve()
-    return float(rows.residual(qp.results.x).max())
+    if qp.results.info.status != _SOLVED:
+        raise SolverError(f"ProxQP returned {qp.results.info.status.name} on the least-violation problem")
+    return float(rows.residual(qp.results.x[:3]).max())
