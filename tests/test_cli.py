@@ -24,19 +24,50 @@ def test_scenarios_lists_builtins(capsys):
     assert all(len(line.split(None, 1)) == 2 for line in lines)  # a name and a description each
 
 
-def test_plan_json_prints_exactly_one_object(capsys):
-    assert main(["plan", "paper", "--json"]) == 0
-    out = capsys.readouterr().out
-    figures = json.loads(out)
-    assert out.count("\n") == 1
-    assert figures["waypoints"] > 100 and 0 < figures["corrected"] < figures["waypoints"]
-    assert figures["min_margin_px"]["straight"] < 20.0 <= figures["min_margin_px"]["planned"]
-    assert figures["path_length_m"]["planned"] > figures["path_length_m"]["straight"] > 2.0
-    assert (
-        figures["qp_solve_us"]["median"] > 0
-        and figures["qp_solve_us"]["max"] >= figures["qp_solve_us"]["median"]
-    )
-    assert figures["plan_time_ms"] > 0
+def _waypoint_margins(plan_file, which):
+    """Least margin [px] of the target at each waypoint of a plan file, projected here with K."""
+    c = plan_file["camera"]
+    K = np.array([[c["fx"], c["skew"], c["cx"]], [0.0, c["fy"], c["cy"]], [0.0, 0.0, 1.0]])
+    out = []
+    for w in plan_file["waypoints"]:
+        R, t = _pose_of(w[which])
+        X = (np.array(plan_file["target_points_world"]) - t) @ R  # R^T (M - t), row-wise
+        uv = (K @ X.T).T
+        uv = uv[:, :2] / uv[:, 2:]
+        out.append(np.min([uv[:, 0], c["width"] - uv[:, 0], uv[:, 1], c["height"] - uv[:, 1]]))
+    return np.array(out)
+
+
+def _pose_of(d):
+    """R (Rodrigues, written out here) and t of a plan file's ``{"position", "rotvec"}``."""
+    w = np.array(d["rotvec"], dtype=float)
+    theta = np.linalg.norm(w)
+    Kx = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]]) / max(theta, 1e-300)
+    R = np.eye(3) + np.sin(theta) * Kx + (1 - np.cos(theta)) * Kx @ Kx
+    return R, np.array(d["position"], dtype=float)
+
+
+def test_plan_json_prints_exactly_one_object_that_agrees_with_the_plan_file(tmp_path, capsys):
+    out = tmp_path / "plan.json"
+    assert main(["plan", "paper", "--json", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    figures = json.loads(text)
+    assert text.count("\n") == 1
+    plan_file = json.loads(out.read_text())
+    w = plan_file["waypoints"]
+    assert figures["waypoints"] == len(w) and figures["inserted"] == sum(x["inserted"] for x in w)
+    assert figures["corrected"] == figures["qp_solves"] == sum(x["corrected"] for x in w) > 100
+    planned, straight = _waypoint_margins(plan_file, "planned"), _waypoint_margins(plan_file, "straight")
+    m = figures["min_margin_px"]
+    # the figures are densely sampled: never above the least margin at the waypoints
+    assert 20.0 <= m["planned"] <= planned.min() + 1e-9
+    assert planned[[x["corrected"] for x in w]].min() >= 22.0 - 1e-6  # the planning margin
+    assert m["straight"] <= straight.min() + 1e-9 and straight.min() < 20.0
+    assert m["straight"] == pytest.approx(straight.min(), abs=1.0)  # the waypoints are 1 step apart
+    for which in ("straight", "planned"):
+        positions = np.array([x[which]["position"] for x in w])
+        length = np.linalg.norm(np.diff(positions, axis=0), axis=1).sum()
+        assert figures["path_length_m"][which] == pytest.approx(length, rel=1e-12)
 
 
 def test_plan_out_writes_the_plan_file(tmp_path, capsys):
@@ -231,6 +262,41 @@ def test_figure_writes_fig7(tmp_path):
     image = iio.imread(out)
     assert image.shape[:2] == (600, 1800)
     assert image[..., :3].std() > 10  # not blank
+
+
+def test_fig7_shows_the_paths_of_the_plan():
+    """The data drawn, against the plan: (b) the straight path takes a point out of the margin,
+    (c) the planned path keeps every point inside it, "+" at the desired image, (a) the camera
+    paths from the initial to the desired centre."""
+    pytest.importorskip("matplotlib")
+    from vsplan.figures import fig7_figure
+    from vsplan.planner import plan as make_plan
+    from vsplan.problem import PlanningProblem
+
+    scenario = load_scenario("paper")
+    p = make_plan(PlanningProblem.from_scenario(scenario))
+    fig = fig7_figure(p)
+    ax3d, straight, planned = fig.axes
+    cam, m = scenario.camera, scenario.constraints.margin_px
+    K = cam.K
+    goal = (K @ (scenario.T_wc_desired.inverse().transform(scenario.target_points_world)).T).T
+    goal = goal[:, :2] / goal[:, 2:]
+    for ax, inside in ((straight, False), (planned, True)):
+        curves = [line.get_xydata() for line in ax.get_lines() if len(line.get_xydata()) > 1]
+        pluses = np.array([line.get_xydata()[0] for line in ax.get_lines() if line.get_marker() == "+"])
+        assert len(curves) == 4 and len(pluses) == 4
+        np.testing.assert_allclose(pluses, goal, atol=1e-9)
+        least = min(np.nanmin([c[:, 0], cam.width - c[:, 0], c[:, 1], cam.height - c[:, 1]]) for c in curves)
+        assert bool(least >= m) == inside, least
+        for c in curves:  # every curve starts in the initial image and ends at its "+"
+            assert np.min(np.linalg.norm(pluses - c[-1], axis=1)) < 1e-6
+        assert ax.get_aspect() == 1.0
+    paths = [line for line in ax3d.get_lines() if line.get_label() in ("straight", "planned")]
+    for line in paths:
+        xyz = np.array(line.get_data_3d()).T
+        np.testing.assert_allclose(xyz[0], scenario.T_wc_initial.t, atol=1e-9)
+        np.testing.assert_allclose(xyz[-1], scenario.T_wc_desired.t, atol=1e-9)
+    assert len(paths) == 2
 
 
 def test_scenarios_random_writes_reproducible_files(tmp_path):

@@ -170,3 +170,25 @@ def test_the_clock_is_mujocos_and_advances_by_dt(planned, scenario):
     t = np.array([r.t for r in result.steps])
     assert t[0] == 0.0
     np.testing.assert_allclose(np.diff(t), scenario.servo.dt, rtol=1e-9)
+
+
+def _true_margins(path):
+    """Status and the least true margin [px] at every step of ``planned`` on a scenario file."""
+    result = run_episode(load_scenario(path), "planned", sensor="render")
+    cam = result.scenario.camera
+    return result.status, np.array([cam.margin(r.uv_true).min() for r in result.steps])
+
+
+def test_planned_keeps_the_true_margin_at_every_step_on_random_scenarios(tmp_path):
+    """Six random scenarios (two of each hard category), rendered and detected: every step's
+    true features stay 20 px inside, and every episode converges."""
+    import multiprocessing
+
+    from vsplan.generate import write_random_scenarios
+
+    paths = write_random_scenarios(6, 1, tmp_path)
+    with multiprocessing.get_context("spawn").Pool(2) as pool:
+        outcomes = pool.map(_true_margins, [str(p) for p in paths])
+    for path, (status, margins) in zip(paths, outcomes, strict=True):
+        assert status == "converged", path.name
+        assert len(margins) > 100 and margins.min() >= 20.0, (path.name, margins.min())

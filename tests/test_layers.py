@@ -44,3 +44,15 @@ def test_ci_runs_the_readme_test_command():
     assert 'pip install -e ".[test]"' in test_command and "pytest" in test_command
     ci = (ROOT / ".ci" / "run").read_text()
     assert test_command in ci.splitlines()
+
+
+def test_readme_documents_every_scenario_key():
+    from vsplan.scenario import TABLE_KEYS, TOP_LEVEL_KEYS
+
+    readme = (ROOT / "README.md").read_text()
+    blocks = "\n".join(re.findall(r"```toml\n(.*?)```", readme, re.S))
+    for table in TABLE_KEYS:
+        assert f"[{table}]" in blocks, table
+    top = set(TOP_LEVEL_KEYS) - set(TABLE_KEYS)  # name, description
+    for key in top | {k for keys in TABLE_KEYS.values() for k in keys}:
+        assert re.search(rf"(^|[\s#]){key}\b", blocks, re.M), f"{key} is not in the README's scenario tables"

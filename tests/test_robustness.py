@@ -109,7 +109,7 @@ def test_interrupted_episode_leaves_a_complete_partial_log_and_no_video(tmp_path
     assert [p.name for p in tmp_path.iterdir()] == ["log.json"]  # no temporary file left
 
 
-@pytest.mark.parametrize("delay_s", [0.3, 0.8, 1.4, 2.2])
+@pytest.mark.parametrize("delay_s", [0.15, 0.3, 0.6, 1.0, 1.6, 2.4])
 def test_an_interrupt_at_any_moment_prints_one_line_and_leaves_no_partial_file(tmp_path, delay_s):
     """Interrupts while the libraries load, the scene is built, the views are taught or the loop
     runs: always one line and code 130; the log is absent or a complete file of the steps done."""

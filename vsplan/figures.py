@@ -16,7 +16,7 @@ from vsplan.errors import DependencyError
 from vsplan.io import atomic_write
 from vsplan.plan import Plan
 
-__all__ = ["bench_figure", "fig7", "require_matplotlib"]
+__all__ = ["bench_figure", "fig7", "fig7_figure", "require_matplotlib"]
 
 
 def require_matplotlib() -> None:
@@ -46,6 +46,16 @@ def _save(fig, path: str | Path) -> None:
 
 def fig7(plan: Plan, path: str | Path, *, title: str = "") -> None:
     """Fig. 7 of the paper for ``plan``, written as a PNG to ``path``."""
+    plt = _pyplot()
+    fig = fig7_figure(plan, title=title)
+    _save(fig, path)
+    plt.close(fig)
+
+
+def fig7_figure(plan: Plan, *, title: str = ""):
+    """The matplotlib figure of :func:`fig7`: axes (a) camera paths in 3D, (b) and (c) the image
+    trajectories of the straight and the planned path (one line per point, "+" at the desired
+    image, the image border and the margin box)."""
     plt = _pyplot()
     problem = plan.problem
     cam, s = problem.camera, problem.settings
@@ -89,8 +99,7 @@ def fig7(plan: Plan, path: str | Path, *, title: str = "") -> None:
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    _save(fig, path)
-    plt.close(fig)
+    return fig
 
 
 def bench_figure(summary: dict, path: str | Path) -> None:

@@ -13,7 +13,7 @@ import tomllib
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from vsplan.errors import DependencyError, InputError, check_choice
+from vsplan.errors import DependencyError, InputError, VsplanError, check_choice
 from vsplan.generate import write_random_scenarios
 from vsplan.io import check_output_dir, check_output_path, jsonable, write_json
 from vsplan.plan import plan_to_dict, summary
@@ -28,6 +28,19 @@ __all__ = ["run"]
 def run(args: argparse.Namespace) -> int:
     """Run the command ``args.command``; its exit code."""
     return COMMANDS[args.command](args)
+
+
+def load(command: str) -> VsplanError | None:
+    """Import what ``command`` needs (the simulator, MuJoCo and OpenCV for ``run`` and
+    ``bench``), so that the caller can do it with interrupts held; the error of a library that
+    cannot load, to be reported once interrupts are handled again."""
+    if command in ("run", "bench"):
+        try:
+            import sim.bench
+            import sim.record  # noqa: F401
+        except VsplanError as e:
+            return e
+    return None
 
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:

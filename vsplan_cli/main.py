@@ -11,18 +11,18 @@ Exit codes (the same for every command):
 - 130: interrupted (Ctrl-C or SIGTERM): one line, ``vsplan: interrupted``; what was complete is
   written (see ``vsplan run --help``).
 
-This module imports only the standard library, so that an interrupt at any moment, even while
-the numerical libraries load, ends with that one line; the commands live in
-:mod:`vsplan_cli.commands`.
+This module imports only the standard library, and the numerical libraries are loaded with
+SIGINT and SIGTERM held, so that an interrupt at any moment ends with that one line; the
+commands live in :mod:`vsplan_cli.commands`.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import signal
 import sys
-from collections.abc import Sequence
-from importlib import metadata
+from collections.abc import Iterator, Sequence
 
 from vsplan_cli import EXIT_INPUT, EXIT_INTERRUPTED, SCHEDULER_TIMEOUT_S
 
@@ -31,6 +31,7 @@ __all__ = ["build_parser", "main"]
 
 def _version() -> str:
     """``vsplan 0.2.0 (mujoco 4.0.1, proxsuite 0.8.0, ...)``: the versions a bug report needs."""
+    from importlib import metadata  # 30 ms: only for --version
 
     def of(package: str) -> str:
         try:
@@ -134,15 +135,33 @@ def _terminate(signum: int, frame: object) -> None:
     raise KeyboardInterrupt  # SIGTERM: stop as for Ctrl-C, writing what is complete
 
 
+@contextlib.contextmanager
+def _signals_blocked() -> Iterator[None]:
+    """Block SIGINT and SIGTERM while the numerical libraries load: a C extension interrupted
+    in its initialization fails as an ``ImportError`` (pybind11: "initialization failed"), not
+    as an interrupt. The signal stays pending and is handled at the end of the block. Threads
+    that the libraries start meanwhile (OpenBLAS) inherit the mask, so signals reach the main
+    thread."""
+    held = {signal.SIGINT, signal.SIGTERM}
+    signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, held)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, _terminate)
     try:
         args = build_parser().parse_args(argv)
-        from vsplan.errors import VsplanError  # the numerical libraries load from here on
-
-        try:
+        with _signals_blocked():
+            from vsplan.errors import VsplanError
             from vsplan_cli import commands
 
+            loaded = commands.load(args.command)
+        try:
+            if loaded is not None:
+                raise loaded
             return commands.run(args)
         except VsplanError as e:
             print(f"vsplan: error: {e}", file=sys.stderr)
