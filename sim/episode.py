@@ -130,6 +130,8 @@ def controller_camera(scenario: Scenario) -> Camera:
     return replace(c, fx=c.fx * (1 + e), fy=c.fy * (1 + e), cx=c.cx * (1 + e), cy=c.cy * (1 + e))
 
 
+#: The parts of a control step that are timed (``EpisodeResult.timings_s``).
+TIMED = ("render", "detect", "control", "simulate")
 #: Lost frames tolerated while teaching, per frame to average.
 TEACH_ATTEMPTS = 100
 #: Convergence test: the feature error averaged over n frames may exceed ``convergence_px`` by
@@ -160,7 +162,7 @@ def _teach(
     rig.place(T_wc)
     uv = []
     for _ in range(frames * TEACH_ATTEMPTS):
-        detection = sensor.measure({"render": 0.0, "detect": 0.0})
+        detection = sensor.measure(dict.fromkeys(TIMED, 0.0))  # teaching is not timed
         if detection.missing == ("frame lost",) * len(detection.missing):
             continue
         for k, reason in enumerate(detection.missing):
@@ -207,11 +209,10 @@ def run_episode(
             )
             T_co_0, uv_0 = _teach(eye, rig, cam, scene.points_o, scenario.T_wc_initial, "initial", frames)
         except SensingError as e:  # nothing to servo to: an episode of zero steps, with its log
-            uv_nan = np.full((len(scene.points_o), 2), np.nan)
-            timings = {"render": 0.0, "detect": 0.0, "control": 0.0, "simulate": 0.0}
+            uv_nan, untimed = np.full((len(scene.points_o), 2), np.nan), dict.fromkeys(TIMED, 0.0)
             wall = time.perf_counter() - wall_start
             return EpisodeResult(
-                scenario, controller, "sensing_failed", str(e), (), uv_nan, None, 0.0, timings, wall, kind
+                scenario, controller, "sensing_failed", str(e), (), uv_nan, None, 0.0, untimed, wall, kind
             )
         plan = trajectory = None
         if controller in ("planned", "straight"):
@@ -267,7 +268,7 @@ class _Loop:
         self.actuator = Actuator(scenario.servo)
         self.Z_star = T_co_star.transform(scene.points_o)[:, 2]
         self.distance_0 = float(np.linalg.norm(T_co_0.t))
-        self.timings = {"render": 0.0, "detect": 0.0, "control": 0.0, "simulate": 0.0}
+        self.timings = dict.fromkeys(TIMED, 0.0)
         self.steps: list[StepRecord] = []
         self.recent: deque[Array] = deque(maxlen=scenario.servo.convergence_window)
         self.converged_px = convergence_threshold_px(scenario)

@@ -43,10 +43,18 @@ def test_same_scenario_options_and_seed_give_identical_logs(tmp_path):
     assert other["steps"][50]["uv_detected"] != logs[0]["steps"][50]["uv_detected"]
 
 
+#: Runs ``python -m vsplan_cli.main ARGS`` with SIGINT and SIGTERM at their defaults: a shell
+#: without job control starts background jobs with SIGINT ignored, and a process keeps that.
+_WITH_DEFAULT_SIGNALS = (
+    "import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); "
+    "signal.signal(signal.SIGTERM, signal.SIG_DFL); os.execv(sys.executable, sys.argv[1:])"
+)
+
+
 def _start(args, tmp_path, stderr=subprocess.PIPE):
     env = os.environ | {"PYTHONUNBUFFERED": "1"}
-    return subprocess.Popen([sys.executable, "-m", "vsplan_cli.main", *args], cwd=tmp_path, env=env,
-                            stdout=subprocess.PIPE, stderr=stderr, text=True)  # fmt: skip
+    command = [sys.executable, "-c", _WITH_DEFAULT_SIGNALS, sys.executable, "-m", "vsplan_cli.main", *args]
+    return subprocess.Popen(command, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=stderr, text=True)
 
 
 def _wait_for(path, timeout=60.0):
