@@ -20,18 +20,19 @@ __all__ = ["bench_figure", "fig7", "fig7_figure", "require_matplotlib"]
 
 
 def require_matplotlib() -> None:
-    """Raise :class:`DependencyError` unless matplotlib (the extra ``plots``) can be imported."""
+    """Load matplotlib's pyplot with the headless Agg backend, or raise :class:`DependencyError`
+    when matplotlib (the extra ``plots``) is not installed."""
     try:
-        import matplotlib  # noqa: F401
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot
     except ImportError:
         raise DependencyError('matplotlib is not installed: pip install -e ".[plots]"') from None
 
 
 def _pyplot():
     require_matplotlib()
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     return plt

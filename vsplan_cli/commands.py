@@ -32,14 +32,21 @@ def run(args: argparse.Namespace) -> int:
 
 def load(command: str) -> VsplanError | None:
     """Import what ``command`` needs (the simulator, MuJoCo and OpenCV for ``run`` and
-    ``bench``), so that the caller can do it with interrupts held; the error of a library that
-    cannot load, to be reported once interrupts are handled again."""
-    if command in ("run", "bench"):
-        try:
+    ``bench``; matplotlib, when installed, for ``bench`` and ``figure``), so that the caller can
+    do it with interrupts held; the error of a library that cannot load, to be reported once
+    interrupts are handled again."""
+    try:
+        if command in ("run", "bench"):
             import sim.bench
             import sim.record  # noqa: F401
-        except VsplanError as e:
-            return e
+        if command in ("bench", "figure"):
+            from vsplan.figures import require_matplotlib
+
+            require_matplotlib()
+    except DependencyError as e:
+        return None if command == "bench" and "matplotlib" in str(e) else e  # bench goes on without it
+    except VsplanError as e:
+        return e
     return None
 
 
