@@ -196,3 +196,17 @@ def test_bench_exits_1_when_an_episode_raised_an_error(tmp_path):
     assert result.returncode == 1, result.stderr
     summary = json.loads(result.stdout)
     assert summary["controllers"]["ibvs"]["errors"] == 1 and summary["controllers"]["ibvs"]["successes"] == 1
+
+
+def test_an_episode_whose_teaching_failed_is_an_outcome_not_an_error(monkeypatch):
+    import sim.episode
+    from vsplan.errors import SensingError
+
+    def no_pose(*args, **kwargs):
+        raise SensingError("pose estimate puts a target point behind the camera")
+
+    monkeypatch.setattr(sim.episode, "estimate_pose", no_pose)
+    row = run_task(EpisodeTask("paper", "planned", "projection"))
+    assert row["status"] == "sensing_failed" and row["success"] is False and row["steps"] == 0
+    assert row["error"] == "desired image: pose estimate puts a target point behind the camera"
+    assert row["max_depth_m"] is None and row["min_margin_px"] is None

@@ -74,7 +74,8 @@ def run_task(task: EpisodeTask) -> dict:
         return row
     min_margin = s["min_margin_px"]["true"]  # success is judged on the true features
     depth = max(
-        float(r.T_wc.inverse().transform(scenario.target_points_world)[:, 2].max()) for r in result.steps
+        (float(r.T_wc.inverse().transform(scenario.target_points_world)[:, 2].max()) for r in result.steps),
+        default=None,  # an episode whose teaching failed has no step
     )
     straight = s["straight_line_length_m"]
     row.update(
