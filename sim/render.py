@@ -6,6 +6,12 @@ fallback) or ``glfw`` (a hidden window, needs a display). Nothing changes the en
 picks its own default context class when it is imported, and vsplan does not use it.
 
 Images are RGB (H, W, 3) uint8, rows top to bottom (OpenGL reads them bottom to top).
+
+Interrupts: the GL contexts are driven through PyOpenGL's ctypes bindings, and ctypes turns an
+exception raised while it converts arguments, a ``KeyboardInterrupt`` included, into
+``ctypes.ArgumentError`` (seen once in five CI runs, as a traceback instead of ``vsplan:
+interrupted``). So every call into the context (create, make current, free) runs with
+interrupts deferred, and a frame makes its context current only when another one was.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ from numpy.typing import NDArray
 
 from sim.scene import EYE, OUTSIDE, RIG_GROUP, Scene
 from vsplan.errors import DependencyError, InputError
+from vsplan.io import deferred_interrupts
 
 __all__ = ["SceneRenderer", "gl_backend"]
 
@@ -48,15 +55,21 @@ def _gl_context(width: int, height: int):
 
 
 class SceneRenderer:
-    """Renders the eye camera and the outside camera of ``scene``; close it (or use ``with``)."""
+    """Renders the eye camera and the outside camera of ``scene``; close it (or use ``with``).
+
+    Renderers are used from the thread that made them."""
+
+    #: The GL context current in this process (rendering happens in one thread).
+    _current_gl: object | None = None
 
     def __init__(self, scene: Scene) -> None:
         model = scene.model
         self._model = model
         self._width, self._height = scene.camera.width, scene.camera.height
-        self._gl = _gl_context(self._width, self._height)
-        self._gl.make_current()
-        self._context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
+        with deferred_interrupts():
+            self._gl = _gl_context(self._width, self._height)
+            self._make_current()
+            self._context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._context)
         self._scene = mujoco.MjvScene(model, maxgeom=max(100, 2 * model.ngeom))
         self._rect = mujoco.MjrRect(0, 0, self._width, self._height)
@@ -67,6 +80,12 @@ class SceneRenderer:
         self._eye = self._fixed_camera(int(model.camera(EYE).id))
         self._outside = self._fixed_camera(int(model.camera(OUTSIDE).id))
         self._upside_down = np.empty((self._height, self._width, 3), dtype=np.uint8)
+
+    def _make_current(self) -> None:
+        if SceneRenderer._current_gl is not self._gl:
+            with deferred_interrupts():
+                self._gl.make_current()
+                SceneRenderer._current_gl = self._gl
 
     @staticmethod
     def _fixed_camera(camera_id: int) -> mujoco.MjvCamera:
@@ -86,7 +105,7 @@ class SceneRenderer:
     def _render(self, data: mujoco.MjData, camera: mujoco.MjvCamera, option: mujoco.MjvOption) -> NDArray:
         if self._context is None:
             raise RuntimeError("the renderer is closed")
-        self._gl.make_current()
+        self._make_current()
         mujoco.mjv_updateScene(
             self._model, data, option, None, camera, mujoco.mjtCatBit.mjCAT_ALL.value, self._scene
         )
@@ -95,11 +114,14 @@ class SceneRenderer:
         return cv2.flip(self._upside_down, 0)  # a new array: the caller may keep it
 
     def close(self) -> None:
-        if self._context is not None:
-            self._gl.make_current()
+        if self._context is None:
+            return
+        with deferred_interrupts():
+            self._make_current()
             self._context.free()
             self._context = None
             self._gl.free()
+            SceneRenderer._current_gl = None
 
     def __enter__(self) -> SceneRenderer:
         return self
