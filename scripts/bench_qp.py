@@ -1,10 +1,12 @@
 """Benchmark of the visibility QP and the whole plan of a scenario.
 
 Prints the median and maximum time per QP solve on the instances the planner solves for the
-scenario (default ``paper``): warm (one ProjectionQP object along the path, as the planner
-does) and cold (a new object per solve); the time of the whole plan; and, when the optional
-independent solver quadprog is installed (``pip install -e ".[bench]"``), its time on the same
-instances and its largest disagreement with ProxSuite.
+scenario (default ``paper``), on the full rows (5 N) of each waypoint: ProxSuite warm (one
+ProjectionQP object along the path) and cold (a new object per solve); on the binding rows (5):
+ProxSuite warm, and the planner's batch solver (all waypoints at once by active-set enumeration
+with a KKT check, ``vsplan.qp.project_batch``), time per waypoint; the time of the whole plan;
+and, when the optional independent solver quadprog is installed (``pip install -e ".[bench]"``),
+its time on the full rows and its largest disagreement with ProxSuite.
 
     python scripts/bench_qp.py [SCENARIO] [--repeat N]
 """
@@ -17,15 +19,19 @@ import time
 import numpy as np
 
 from vsplan import PlanningProblem, load_scenario, plan
-from vsplan.constraints import stack_rows
+from vsplan.constraints import LinearRows, stack_rows
 from vsplan.machine import describe_machine
-from vsplan.qp import ProjectionQP
+from vsplan.qp import ProjectionQP, project_batch
 
 
-def _instances(problem: PlanningProblem):
+def _instances(problem: PlanningProblem, *, binding: bool = False):
     p = plan(problem)
     constraints = problem.constraints()
-    return [(w.straight.t, stack_rows(constraints, w.straight.R)) for w in p.waypoints if w.corrected]
+    return [
+        (w.straight.t, stack_rows(constraints, w.straight.R, binding=binding))
+        for w in p.waypoints
+        if w.corrected
+    ]
 
 
 def _stats(us: list[float]) -> str:
@@ -56,6 +62,25 @@ def main() -> None:
         solutions = [ProjectionQP().solve(t, r).t for t, r in instances]
     print(f"ProxSuite warm: {_stats(warm)}")
     print(f"ProxSuite cold: {_stats(cold)}  (object creation included)")
+
+    binding = _instances(problem, binding=True)
+    t_hat = np.array([t for t, _ in binding])
+    rows = LinearRows(np.array([r.G for _, r in binding]), np.array([r.h for _, r in binding]))
+    warm_b, batch_us = [], []
+    for _ in range(args.repeat):
+        qp = ProjectionQP()
+        warm_b += [qp.solve(t, r).solve_us for t, r in binding][1:]
+        start = time.perf_counter()
+        t_batch, verified = project_batch(t_hat, rows)
+        batch_us.append((time.perf_counter() - start) * 1e6 / len(binding))
+    worst = float(np.abs(t_batch - np.array(solutions)).max())
+    print(f"binding rows ({len(binding[0][1].h)} each):")
+    print(f"  ProxSuite warm: {_stats(warm_b)}")
+    print(
+        f"  batch exact:    median {np.median(batch_us):7.1f} us   max {np.max(batch_us):7.1f} us / waypoint "
+        f"({len(binding)} at once, {int(verified.sum())} verified)"
+    )
+    print(f"                  largest difference to ProxSuite {worst:.2e} m")
 
     try:
         import quadprog

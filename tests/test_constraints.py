@@ -78,3 +78,21 @@ def test_rows_are_batched_over_rotations():
         single = stack_rows(cs, R[k])
         np.testing.assert_allclose(batch.G[k], single.G, atol=1e-15)
         np.testing.assert_allclose(batch.h[k], single.h, atol=1e-15)
+
+
+def test_binding_rows_have_the_same_feasible_set_in_five_rows():
+    """For a fixed rotation the rows of one border share a normal: the tightest point's row is
+    the border's, whatever the number of points. Against the full rows, at random positions."""
+    rng = np.random.default_rng(4)
+    for n in (4, 9, 256):
+        R = np.stack([random_rotation(rng) for _ in range(6)])
+        points = rng.uniform(-0.3, 0.3, size=(n, 3))
+        cs = [VisibilityConstraint(CAM, points, M_U, M_V), DepthConstraint(points, 0.05)]
+        full, binding = stack_rows(cs, R), stack_rows(cs, R, binding=True)
+        assert full.G.shape == (6, 5 * n, 3) and binding.G.shape == (6, 5, 3)
+        for _ in range(50):
+            t = points.mean(axis=0) - 2.0 * R[:, :, 2] + rng.normal(size=(6, 3))
+            r = full.residual(t)
+            borders = r[:, : 4 * n].reshape(6, 4, n).max(axis=-1)
+            per_border = np.concatenate([borders, r[:, 4 * n :].max(axis=-1)[:, None]], axis=1)
+            np.testing.assert_allclose(binding.residual(t), per_border, atol=1e-12)

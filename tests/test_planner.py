@@ -64,7 +64,7 @@ def test_corrected_waypoints_are_exact_projections(paper):
         rows = stack_rows(constraints, w.straight.R)
         if w.corrected:
             exact = exact_projection(rows.G, rows.h, w.straight.t)
-            np.testing.assert_allclose(w.planned.t, exact, atol=1e-6)
+            np.testing.assert_allclose(w.planned.t, exact, atol=1e-9)  # exact, not to a tolerance
             checked += 1
         else:
             np.testing.assert_array_equal(w.planned.t, w.straight.t)

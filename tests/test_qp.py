@@ -11,6 +11,7 @@ from vsplan.constraints import (
     VisibilityConstraint,
     WorkspaceConstraint,
     stack_rows,
+    tightest,
 )
 from vsplan.errors import InfeasibleError
 from vsplan.qp import KKT_TOL, ProjectionQP, closest_violation, kkt_residuals
@@ -158,3 +159,40 @@ def test_infeasible_families_are_refused_as_the_exact_enumeration_says():
         else:
             np.testing.assert_allclose(qp.solve(t_hat, rows).t, exact, atol=1e-6)
     assert refused >= 250
+
+
+def test_batch_projection_is_exact_and_refuses_to_guess_on_infeasible_instances():
+    """``project_batch`` on the binding rows of 800 random instances at once, against the exact
+    enumeration on the full rows; infeasible ones are left unverified (ProxSuite's to decide)."""
+    from vsplan.qp import project_batch
+
+    rng = np.random.default_rng(12345)
+    instances = [random_instance(rng) for _ in range(800)]
+    exact = [exact_projection(rows.G, rows.h, t_hat) for t_hat, rows in instances]
+    by_size: dict[int, list[int]] = {}
+    for i, (_, rows) in enumerate(instances):
+        by_size.setdefault(len(rows.h), []).append(i)
+    checked = 0
+    for idx in by_size.values():  # the binding rows of instances with and without a box
+        rows = [_binding(instances[i]) for i in idx]
+        t, verified = project_batch(
+            np.array([instances[i][0] for i in idx]),
+            LinearRows(np.array([r.G for r in rows]), np.array([r.h for r in rows])),
+        )
+        for j, i in enumerate(idx):
+            assert verified[j] == (exact[i] is not None)
+            if verified[j]:
+                np.testing.assert_allclose(t[j], exact[i], atol=1e-12)
+                checked += 1
+    assert checked >= 750
+
+
+def _binding(instance):
+    """The instance's binding rows: per group of rows sharing a normal, the tightest."""
+    _, rows = instance
+    k = len(rows.h)
+    n = (k - 6) // 5 if k % 5 == 1 else k // 5  # with a box: 5 n + 6 rows
+    vis = tightest(LinearRows(rows.G[: 4 * n], rows.h[: 4 * n]), 4)
+    depth = tightest(LinearRows(rows.G[4 * n : 5 * n], rows.h[4 * n : 5 * n]), 1)
+    G = np.vstack([vis.G, depth.G, rows.G[5 * n :]])
+    return LinearRows(G, np.concatenate([vis.h, depth.h, rows.h[5 * n :]]))

@@ -64,3 +64,20 @@ def test_identical_poses_give_one_waypoint_and_bad_gamma_is_refused():
     np.testing.assert_array_equal(StraightPath(T, T).sigmas(0.01), [0.0])
     with pytest.raises(InputError, match=r"planner\.step"):
         _path().sigmas(0.0)
+
+
+def test_closed_form_sigmas_are_the_eq11_iterates():
+    rng = np.random.default_rng(7)
+    for k in range(300):
+        path = _path(k)
+        n0 = np.linalg.norm(path.P0)
+        gamma = n0 / rng.integers(1, 400) if k % 3 == 0 else rng.uniform(0.002, 0.5)  # exact divisors too
+        P = potential_field_steps(path.P0, gamma)
+        sig = path.sigmas(gamma)
+        iterated = 1.0 - np.linalg.norm(P, axis=1) / n0
+        if len(P) == len(sig) + 1:  # ||P_0|| a multiple of gamma: the loop's rounding adds a step
+            assert 1.0 - iterated[-2] < 1e-12, (k, gamma)  # to within 1e-12 of the end
+            iterated = np.delete(iterated, -2)
+        assert len(sig) == len(iterated), (k, gamma)
+        np.testing.assert_allclose(sig, iterated, atol=1e-12)
+        assert sig[0] == 0.0 and sig[-1] == 1.0

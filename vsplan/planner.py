@@ -3,8 +3,11 @@
 1. Waypoints of eq. (11) at progress ``sigma_i`` (:mod:`vsplan.straight`).
 2. Every interior waypoint whose straight-line position violates a constraint row (with the
    planning margin) is replaced by the exact projection of that position onto the feasible set
-   for the waypoint's rotation (eq. 12-16), solved with ProxSuite (:mod:`vsplan.qp`). The two
-   end waypoints are the given poses and are never moved.
+   for the waypoint's rotation (eq. 12-16), on the binding rows (5, plus 6 for a workspace box,
+   whatever the number of points): all at once by active-set enumeration, verified by the KKT
+   conditions (:func:`vsplan.qp.project_batch`), and with ProxSuite (:class:`vsplan.qp.
+   ProjectionQP`) where that fails or the waypoint is infeasible. The two end waypoints are the
+   given poses and are never moved.
 3. Dense check between waypoints (the rotation changes along a segment): each segment is sampled
    (:func:`vsplan.plan.dense_samples`); where a sample violates a row by more than the
    interpolation of that row's residuals at the two ends allows (zero between feasible
@@ -29,7 +32,7 @@ from vsplan.errors import InfeasibleError
 from vsplan.plan import Plan, Waypoint, dense_samples, path_poses
 from vsplan.poses import Pose
 from vsplan.problem import PlanningProblem
-from vsplan.qp import KKT_TOL, ProjectionQP, closest_violation
+from vsplan.qp import KKT_TOL, ProjectionQP, closest_violation, project_batch
 
 __all__ = ["plan"]
 
@@ -81,6 +84,8 @@ def plan(problem: PlanningProblem) -> Plan:
         )
 
     R = straight.rotation(sig)
+    for a in (R, t_straight, t_planned):
+        a.setflags(write=False)  # the poses below share them
     waypoints = tuple(
         Waypoint(
             i,
@@ -113,12 +118,20 @@ def _correct(
 ) -> tuple[Array, Array]:
     """Project each position that violates a row; the two path ends stay (unless ``interior``)."""
     R = problem.straight.rotation(sig)
-    rows = stack_rows(constraints, R)
+    rows = stack_rows(constraints, R, binding=True)  # the same feasible set in 5 (+6) rows
     violation = rows.residual(t_hat).max(axis=-1, initial=-np.inf)
     t = t_hat.copy()
     fixed = np.zeros(len(sig), dtype=bool) if interior else np.isin(sig, (0.0, 1.0))
     corrected = (violation > VIOLATION_TOL) & ~fixed
-    for i in np.flatnonzero(corrected):
+    todo = np.flatnonzero(corrected)
+    if len(todo) == 0:
+        return t, corrected
+    start = time.perf_counter()
+    t_batch, verified = project_batch(t_hat[todo], LinearRows(rows.G[todo], rows.h[todo]))
+    share_us = (time.perf_counter() - start) * 1e6 / len(todo)
+    t[todo[verified]] = t_batch[verified]
+    solve_us += [share_us] * int(verified.sum())
+    for i in todo[~verified]:  # infeasible, or numerically delicate: ProxSuite decides
         rows_i = LinearRows(rows.G[i], rows.h[i])
         try:
             answer = qp.solve(t_hat[i], rows_i)
@@ -192,7 +205,7 @@ def _conflicting_groups(constraints: tuple[Constraint, ...], R: Array) -> tuple[
     names = list(by_group)
     for k in range(1, len(names) + 1):
         for combo in itertools.combinations(names, k):
-            rows = stack_rows([c for g in combo for c in by_group[g]], R)
+            rows = stack_rows([c for g in combo for c in by_group[g]], R, binding=True)
             if closest_violation(rows) > KKT_TOL:
                 return combo
     return tuple(names)

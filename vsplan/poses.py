@@ -36,6 +36,10 @@ Array = NDArray[np.float64]
 
 
 def _frozen(a: ArrayLike, shape: tuple[int, ...]) -> Array:
+    """``a`` as a read-only float array of ``shape``: as it is when it already is one (a view of a
+    read-only array cannot change), else a copy."""
+    if isinstance(a, np.ndarray) and a.dtype == np.float64 and a.shape == shape and not a.flags.writeable:
+        return a
     out = np.array(a, dtype=float)
     if out.shape != shape:
         raise ValueError(f"expected shape {shape}, got {out.shape}")

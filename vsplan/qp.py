@@ -36,9 +36,11 @@ Settings, and why (measured with proxsuite 0.8.0 against an exact active-set enu
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -47,7 +49,7 @@ from proxsuite import proxqp
 from vsplan.constraints.base import LinearRows
 from vsplan.errors import InfeasibleError, SolverError
 
-__all__ = ["KKT_TOL", "Projection", "ProjectionQP", "kkt_residuals"]
+__all__ = ["KKT_TOL", "Projection", "ProjectionQP", "closest_violation", "kkt_residuals", "project_batch"]
 
 Array = NDArray[np.float64]
 
@@ -229,3 +231,75 @@ def closest_violation(rows: LinearRows) -> float:
     if qp.results.info.status != _SOLVED:
         raise SolverError(f"ProxQP returned {qp.results.info.status.name} on the least-violation problem")
     return float(rows.residual(qp.results.x[:3]).max())
+
+
+@cache
+def _subsets(k: int) -> tuple[Array, ...]:
+    """Index arrays of every set of 1, 2 and 3 of ``k`` rows, one array (C, size) per size."""
+    return tuple(
+        np.array(list(itertools.combinations(range(k), size)), dtype=int).reshape(-1, size)
+        for size in (1, 2, 3)
+        if size <= k
+    )
+
+
+def _on_subsets(G: Array, h: Array, t_hat: Array, S: Array) -> tuple[Array, Array, NDArray[np.bool_]]:
+    """For every set ``S`` (C, s) of s = 1, 2 or 3 unit rows: the projection of ``t_hat`` (M, 3)
+    onto the affine hull of the rows (M, C, 3), its multipliers (M, C, s), and whether the rows
+    are independent (M, C); closed forms (normal equations with the Gram matrix, or Cramer)."""
+    A, b = G[:, S], h[:, S]  # (M, C, s, 3), (M, C, s)
+    r = np.einsum("mcsj,mj->mcs", A, t_hat) - b  # residual of t_hat on each row
+    if S.shape[1] == 1:
+        lam = r
+        return t_hat[:, None] - lam * A[:, :, 0], lam, np.ones(lam.shape[:2], dtype=bool)
+    if S.shape[1] == 2:
+        g = np.einsum("mcj,mcj->mc", A[:, :, 0], A[:, :, 1])
+        det = 1.0 - g * g
+        ok = det > 1e-12
+        det = np.where(ok, det, 1.0)
+        lam = np.stack([r[..., 0] - g * r[..., 1], r[..., 1] - g * r[..., 0]], axis=-1) / det[..., None]
+        return t_hat[:, None] - np.einsum("mcs,mcsj->mcj", lam, A), lam, ok
+    a1, a2, a3 = A[:, :, 0], A[:, :, 1], A[:, :, 2]
+    c = np.stack([np.cross(a2, a3), np.cross(a3, a1), np.cross(a1, a2)], axis=-2)  # rows of det A^-T
+    det = np.einsum("mcj,mcj->mc", a1, c[:, :, 0])
+    ok = np.abs(det) > 1e-9
+    det = np.where(ok, det, 1.0)
+    x = np.einsum("mcs,mcsj->mcj", b, c) / det[..., None]  # the point where the 3 planes meet
+    lam = np.einsum("mcsj,mcj->mcs", c, t_hat[:, None] - x) / det[..., None]
+    return x, lam, ok
+
+
+def project_batch(t_hat: ArrayLike, rows: LinearRows, tol: float = 1e-10) -> tuple[Array, NDArray[np.bool_]]:
+    """Exact projections of many positions ``t_hat`` (M, 3) [m] onto their unit rows (M, k, 3),
+    and which of them are verified (M,).
+
+    In 3 variables the projection lies on a face spanned by at most 3 linearly independent
+    active rows, so it is the projection of ``t_hat`` onto the affine hull of one set of 1, 2 or
+    3 rows (or ``t_hat`` itself): the nearest feasible point among those candidates, all computed
+    at once in closed form. The answer is then verified by the KKT conditions with its set's
+    multipliers (feasibility to ``tol``, multipliers >= 0 to ``KKT_TOL``; stationarity and
+    complementarity hold by construction); a waypoint that is infeasible, or whose answer fails
+    the check, is left unverified, for :class:`ProjectionQP` (ProxSuite) to solve or to prove
+    infeasible. ``rows`` should be the binding rows (5, plus 6 for a box), as the number of
+    candidates grows as ``k^3``.
+    """
+    t_hat = np.asarray(t_hat, dtype=float)
+    G, h = np.asarray(rows.G, dtype=float), np.asarray(rows.h, dtype=float)
+    M, k = h.shape
+    m = np.arange(M)
+    best, best_z = t_hat.copy(), np.zeros((M, k))
+    feasible = (np.einsum("mkj,mj->mk", G, t_hat) - h).max(axis=1, initial=-np.inf) <= tol
+    best_d = np.where(feasible, 0.0, np.inf)  # t_hat itself, when feasible
+    for S in _subsets(k):
+        cand, lam, ok = _on_subsets(G, h, t_hat, S)
+        good = ok & ((cand @ np.swapaxes(G, 1, 2)) - h[:, None, :] <= tol).all(axis=-1)
+        d = np.where(good, np.linalg.norm(cand - t_hat[:, None, :], axis=-1), np.inf)
+        c = np.argmin(d, axis=1)
+        better = d[m, c] < best_d
+        if better.any():
+            best[better], best_d[better] = cand[m, c][better], d[m, c][better]
+            z = np.zeros((M, k))
+            np.put_along_axis(z, S[c], lam[m, c], axis=1)
+            best_z[better] = z[better]
+    verified = np.isfinite(best_d) & (best_z.min(axis=1, initial=0.0) >= -KKT_TOL)
+    return best, verified

@@ -72,14 +72,19 @@ class StraightPath:
         return pose_vector(self.T_wc_initial, self.T_wc_desired)
 
     def sigmas(self, gamma: float) -> Array:
-        """Progress ``sigma_i`` of the waypoints of eq. (11), from 0 to exactly 1."""
-        P = potential_field_steps(self.P0, gamma)
-        n0 = np.linalg.norm(P[0])
+        """Progress ``sigma_i`` of the waypoints of eq. (11), from 0 to exactly 1.
+
+        Eq. (11) shortens ``P`` by ``gamma`` each step, so ``sigma_i = i gamma / ||P_0||`` for
+        ``i < C = ceil(||P_0|| / gamma)`` and ``sigma_C = 1``: the iterates of
+        :func:`potential_field_steps` in closed form (``tests/test_straight.py`` compares them)."""
+        if not (np.isfinite(gamma) and gamma > 0.0):
+            raise InputError("planner.step", gamma, "a positive step gamma")
+        n0 = float(np.linalg.norm(self.P0))
+        check_step_count(n0, gamma)
         if n0 == 0.0:
             return np.zeros(1)
-        sigma = 1.0 - np.linalg.norm(P, axis=1) / n0
-        sigma[0], sigma[-1] = 0.0, 1.0
-        return sigma
+        steps = max(math.ceil(n0 / gamma - 1e-12), 1)
+        return np.append(np.arange(steps) * (gamma / n0), 1.0)
 
     def rotation(self, sigma: ArrayLike) -> Array:
         """Camera rotations ``R_wc`` (..., 3, 3) on the geodesic at progress ``sigma`` (...)."""

@@ -7,7 +7,10 @@ of rotations of shape (..., 3, 3)). Rows are scaled to unit norm, so ``G t - h``
 distance [m] of ``t`` to each half-space (positive when violated).
 
 A new kind of constraint (joint limits, obstacles, ...) plugs into the planner by implementing
-this protocol.
+this protocol. A constraint may also offer ``binding_rows(R_wc)``: the subset of its rows that
+can bind, with the same feasible set (for a fixed rotation all visibility rows of one border
+share one normal, so only the tightest point per border matters, and of the depth rows only
+the nearest point's); the QP then has 5 rows instead of 5 N, whatever the number of points.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["Constraint", "LinearRows", "normalized_rows", "stack_rows"]
+__all__ = ["Constraint", "LinearRows", "normalized_rows", "stack_rows", "tightest"]
 
 Array = NDArray[np.float64]
 
@@ -54,10 +57,22 @@ def normalized_rows(G: Array, h: Array) -> LinearRows:
     return LinearRows(G / n[..., None], h / n)
 
 
-def stack_rows(constraints: Sequence[Constraint], R_wc: Array) -> LinearRows:
-    """All rows of ``constraints`` for ``R_wc`` (3, 3) or (..., 3, 3), in order."""
-    parts = [c.rows(R_wc) for c in constraints]
+def stack_rows(constraints: Sequence[Constraint], R_wc: Array, *, binding: bool = False) -> LinearRows:
+    """All rows of ``constraints`` for ``R_wc`` (3, 3) or (..., 3, 3), in order; with ``binding``,
+    only those that can bind (``binding_rows`` where a constraint has it): the same feasible set."""
+    parts = [getattr(c, "binding_rows", c.rows)(R_wc) if binding else c.rows(R_wc) for c in constraints]
     batch = np.shape(R_wc)[:-2]
     G = np.concatenate([np.broadcast_to(p.G, (*batch, *p.G.shape[-2:])) for p in parts], axis=-2)
     h = np.concatenate([np.broadcast_to(p.h, (*batch, p.h.shape[-1])) for p in parts], axis=-1)
     return LinearRows(G, h)
+
+
+def tightest(rows: LinearRows, groups: int) -> LinearRows:
+    """Of rows that come in ``groups`` consecutive blocks sharing one normal each (shape
+    (..., groups * n, 3)), the tightest row of each block (least ``h``): (..., groups, 3)."""
+    G, h = rows.G, rows.h
+    batch = h.shape[:-1]
+    h = h.reshape(*batch, groups, -1)
+    k = np.argmin(h, axis=-1)
+    G = np.take_along_axis(G.reshape(*batch, groups, -1, 3), k[..., None, None], axis=-2)[..., 0, :]
+    return LinearRows(G, np.take_along_axis(h, k[..., None], axis=-1)[..., 0])

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from vsplan.constraints.base import LinearRows
+from vsplan.constraints.base import LinearRows, tightest
 
 __all__ = ["DepthConstraint"]
 
@@ -32,3 +32,7 @@ class DepthConstraint:
         G = np.repeat(r3[..., None, :], n, axis=-2)
         h = np.einsum("...i,ki->...k", r3, self.points_w) - self.depth_min
         return LinearRows(G, h)
+
+    def binding_rows(self, R_wc: Array) -> LinearRows:
+        """The one row that can bind (..., 1, 3): that of the nearest point."""
+        return tightest(self.rows(R_wc), 1)

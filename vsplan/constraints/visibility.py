@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vsplan.camera import Camera
-from vsplan.constraints.base import LinearRows, normalized_rows
+from vsplan.constraints.base import LinearRows
 
 __all__ = ["VisibilityConstraint"]
 
@@ -55,10 +55,21 @@ class VisibilityConstraint:
             ]
         )
 
+    def _normals(self, R_wc: Array) -> tuple[Array, Array]:
+        """The unit normals ``R_wc alpha_b / |alpha_b|`` (..., 4, 3) and the offsets of every point
+        (..., 4, N): border b's row of point k is ``normal_b . t <= offset_bk``."""
+        g = np.einsum("...ij,bj->...bi", R_wc, self.alphas())
+        g = g / np.linalg.norm(g, axis=-1, keepdims=True)
+        return g, g @ self.points_w.T
+
     def rows(self, R_wc: Array) -> LinearRows:
-        g = np.einsum("...ij,bj->...bi", R_wc, self.alphas())  # (..., 4, 3): R_wc @ alpha_b
-        n = len(self.points_w)
-        h = np.einsum("...bi,ki->...bk", g, self.points_w)  # (..., 4, N)
-        G = np.repeat(g[..., :, None, :], n, axis=-2)  # (..., 4, N, 3)
-        batch = g.shape[:-2]
-        return normalized_rows(G.reshape(*batch, 4 * n, 3), h.reshape(*batch, 4 * n))
+        g, h = self._normals(R_wc)
+        batch, n = g.shape[:-2], len(self.points_w)
+        G = np.broadcast_to(g[..., :, None, :], (*batch, 4, n, 3)).reshape(*batch, 4 * n, 3)
+        return LinearRows(G, h.reshape(*batch, 4 * n))
+
+    def binding_rows(self, R_wc: Array) -> LinearRows:
+        """The rows that can bind (..., 4, 3): per border, that of the point nearest to it (all
+        rows of one border share the normal ``R_wc alpha_b``, so the least offset binds)."""
+        g, h = self._normals(R_wc)
+        return LinearRows(g, h.min(axis=-1))
