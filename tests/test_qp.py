@@ -11,7 +11,6 @@ from vsplan.constraints import (
     VisibilityConstraint,
     WorkspaceConstraint,
     stack_rows,
-    tightest,
 )
 from vsplan.errors import InfeasibleError
 from vsplan.qp import KKT_TOL, ProjectionQP, closest_violation, kkt_residuals
@@ -188,11 +187,11 @@ def test_batch_projection_is_exact_and_refuses_to_guess_on_infeasible_instances(
 
 
 def _binding(instance):
-    """The instance's binding rows: per group of rows sharing a normal, the tightest."""
+    """The instance's binding rows, picked here from its full rows: of each block of rows that
+    share a normal (4 borders, depth), the one of least offset; the box rows as they are."""
     _, rows = instance
     k = len(rows.h)
     n = (k - 6) // 5 if k % 5 == 1 else k // 5  # with a box: 5 n + 6 rows
-    vis = tightest(LinearRows(rows.G[: 4 * n], rows.h[: 4 * n]), 4)
-    depth = tightest(LinearRows(rows.G[4 * n : 5 * n], rows.h[4 * n : 5 * n]), 1)
-    G = np.vstack([vis.G, depth.G, rows.G[5 * n :]])
-    return LinearRows(G, np.concatenate([vis.h, depth.h, rows.h[5 * n :]]))
+    picked = [b * n + int(np.argmin(rows.h[b * n : (b + 1) * n])) for b in range(5)]
+    keep = picked + list(range(5 * n, k))
+    return LinearRows(rows.G[keep], rows.h[keep])

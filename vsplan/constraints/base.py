@@ -22,7 +22,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["Constraint", "LinearRows", "normalized_rows", "stack_rows", "tightest"]
+__all__ = ["Constraint", "LinearRows", "normalized_rows", "stack_rows"]
 
 Array = NDArray[np.float64]
 
@@ -65,14 +65,3 @@ def stack_rows(constraints: Sequence[Constraint], R_wc: Array, *, binding: bool 
     G = np.concatenate([np.broadcast_to(p.G, (*batch, *p.G.shape[-2:])) for p in parts], axis=-2)
     h = np.concatenate([np.broadcast_to(p.h, (*batch, p.h.shape[-1])) for p in parts], axis=-1)
     return LinearRows(G, h)
-
-
-def tightest(rows: LinearRows, groups: int) -> LinearRows:
-    """Of rows that come in ``groups`` consecutive blocks sharing one normal each (shape
-    (..., groups * n, 3)), the tightest row of each block (least ``h``): (..., groups, 3)."""
-    G, h = rows.G, rows.h
-    batch = h.shape[:-1]
-    h = h.reshape(*batch, groups, -1)
-    k = np.argmin(h, axis=-1)
-    G = np.take_along_axis(G.reshape(*batch, groups, -1, 3), k[..., None, None], axis=-2)[..., 0, :]
-    return LinearRows(G, np.take_along_axis(h, k[..., None], axis=-1)[..., 0])

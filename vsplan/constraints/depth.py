@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from vsplan.constraints.base import LinearRows, tightest
+from vsplan.constraints.base import LinearRows
 
 __all__ = ["DepthConstraint"]
 
@@ -35,4 +35,6 @@ class DepthConstraint:
 
     def binding_rows(self, R_wc: Array) -> LinearRows:
         """The one row that can bind (..., 1, 3): that of the nearest point."""
-        return tightest(self.rows(R_wc), 1)
+        r3 = np.asarray(R_wc)[..., :, 2]
+        h = (r3 @ self.points_w.T).min(axis=-1) - self.depth_min
+        return LinearRows(r3[..., None, :], h[..., None])
