@@ -10,6 +10,7 @@ import subprocess
 import sys
 import time
 from importlib import resources
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -117,12 +118,30 @@ def test_interrupted_episode_leaves_a_complete_partial_log_and_no_video(tmp_path
     assert [p.name for p in tmp_path.iterdir()] == ["log.json"]  # no temporary file left
 
 
-@pytest.mark.parametrize("delay_s", [0.15, 0.3, 0.6, 1.0, 1.6, 2.4])
+def _wait_until_vsplan_holds_interrupts(proc, timeout=60.0):
+    """Wait until ``vsplan`` runs its own first lines: it blocks SIGINT while the libraries load
+    (``SigBlk`` in ``/proc/PID/status``). Before that, Python itself starts (the site module and
+    the ``.pth`` files of site-packages, 0.05 to 0.3 s): an interrupt there is Python's, a traceback
+    that no program can prevent, so the moments below count from vsplan's start."""
+    sigint = 1 << (signal.SIGINT - 1)
+    deadline = time.monotonic() + timeout
+    while True:
+        assert proc.poll() is None, "vsplan ended before it loaded its libraries"
+        assert time.monotonic() < deadline, "vsplan never held SIGINT while loading"
+        status = Path(f"/proc/{proc.pid}/status").read_text()
+        blocked = int(re.search(r"^SigBlk:\s*([0-9a-f]+)$", status, re.M).group(1), 16)
+        if blocked & sigint:
+            return
+        time.sleep(0.001)
+
+
+@pytest.mark.parametrize("delay_s", [0.0, 0.15, 0.6, 1.0, 1.6, 2.4])
 def test_an_interrupt_at_any_moment_prints_one_line_and_leaves_no_partial_file(tmp_path, delay_s):
     """Interrupts while the libraries load, the scene is built, the views are taught or the loop
     runs: always one line and code 130; the log is absent or a complete file of the steps done."""
     log, video = tmp_path / "log.json", tmp_path / "video.mp4"
     proc = _start(["run", "paper", "--log", str(log), "--video", str(video)], tmp_path)
+    _wait_until_vsplan_holds_interrupts(proc)
     time.sleep(delay_s)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
