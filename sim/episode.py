@@ -55,6 +55,7 @@ from vsplan.servo import (
     point_interaction,
     saturate,
 )
+from vsplan.uncertainty import TrackingModel, plan_with_uncertainty
 
 __all__ = [
     "CONTROLLERS",
@@ -221,7 +222,12 @@ def run_episode(
                 T_wc_initial=scenario.T_wo @ T_co_0.inverse(),
                 T_wc_desired=scenario.T_wo @ T_co_star.inverse(),
             )
-            plan = make_plan(replace(problem, camera=cam))
+            problem = replace(problem, camera=cam)
+            if controller == "planned":  # with the margins the stated uncertainties call for
+                model = TrackingModel.from_scenario(scenario)
+                plan = plan_with_uncertainty(problem, model, uv_start=uv_0, uv_end=uv_star)
+            else:  # the straight path is not corrected: no margins to keep
+                plan = make_plan(problem)
             trajectory = FeatureTrajectory.from_plan(
                 plan, planned=controller == "planned", camera=cam,
                 waypoint_period_s=servo.waypoint_period_s, uv_start=uv_0, uv_end=uv_star,

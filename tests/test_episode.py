@@ -9,9 +9,8 @@ from sim.episode import run_episode, summary
 from sim.record import record_episode
 from sim.render import SceneRenderer
 from vsplan.errors import SensingError
-from vsplan.planner import plan
-from vsplan.problem import PlanningProblem
 from vsplan.scenario import load_scenario
+from vsplan.uncertainty import plan_scenario
 
 
 @pytest.fixture(scope="module")
@@ -110,7 +109,7 @@ def test_features_come_from_the_image(scenario, monkeypatch):
 def test_plan_from_estimated_poses_matches_plan_from_true_poses(planned, scenario):
     result, _ = planned
     estimated = result.plan
-    true = plan(PlanningProblem.from_scenario(scenario))
+    true = plan_scenario(scenario)  # the same margins for the uncertainties, from the projections
     # the estimated end poses are within a few mm of the true ones
     for a, b in ((estimated.waypoints[0], true.waypoints[0]), (estimated.waypoints[-1], true.waypoints[-1])):
         assert np.linalg.norm(a.planned.t - b.planned.t) < 5e-3

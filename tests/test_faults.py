@@ -59,9 +59,9 @@ def test_calibration_error_scales_the_controllers_intrinsics():
         {"servo.calibration_error": -0.05},
         {"servo.actuation_delay_steps": 1},
         {"sensor.noise_px": 0.5},
-        # a 10 % depth error biases the tracking by about 2.7 px toward the border on paper, more
-        # than the default 2 px of planning margin: the margin must be planned for it (issue 10)
-        {"servo.depth_error": 0.1, "constraints.planning_margin_px": 25.0},
+        # a 10 % depth error biases the tracking by about 2.7 px toward the border on paper: the
+        # margins derived from the default uncertainties (vsplan.uncertainty) keep it
+        {"servo.depth_error": 0.1},
         {"servo.depth_error": -0.1},
     ],
     ids=["calibration+5%", "calibration-5%", "delay", "noise", "depth+10%", "depth-10%"],

@@ -239,6 +239,16 @@ def test_nan_in_toml(tmp_path):
             {"depth_min_m": 0.0},
             "constraints.depth_min_m = 0.0: expected a positive depth [m]",
         ),
+        (
+            ["constraints"],
+            {"calibration_uncertainty": 5.0},
+            "constraints.calibration_uncertainty = 5.0: expected a fraction in [0, 0.5), e.g. 0.05",
+        ),
+        (
+            ["constraints"],
+            {"depth_uncertainty": -0.1},
+            "constraints.depth_uncertainty = -0.1: expected a fraction in [0, 0.5), e.g. 0.05",
+        ),
         (["planner"], {"step": -0.1}, "planner.step = -0.1: expected a positive step gamma"),
     ],
 )

@@ -132,6 +132,7 @@ def summary(plan: Plan) -> dict:
         },
         "margin_px": plan.problem.settings.margin_px,
         "planning_margin_px": plan.problem.settings.planning_margin_px,
+        "uncertainty_margin_px": _largest_extra(plan),
         "path_length_m": {"straight": path_length(straight), "planned": path_length(planned)},
         "qp_solves": len(us),
         "qp_solve_us": {
@@ -140,6 +141,15 @@ def summary(plan: Plan) -> dict:
         },
         "plan_time_ms": plan.plan_time_ms,
     }
+
+
+def _largest_extra(plan: Plan) -> dict | None:
+    """The largest margins [px] added along the path for the stated uncertainties, or ``None``."""
+    profile = plan.problem.margin_profile
+    if profile is None:
+        return None
+    u, v = profile.largest
+    return {"u": float(u), "v": float(v)}
 
 
 def plan_to_dict(plan: Plan) -> dict:
@@ -152,6 +162,7 @@ def plan_to_dict(plan: Plan) -> dict:
         "margin_u_px": s.margin_u_px,
         "margin_v_px": s.margin_v_px,
         "planning_margin_px": s.planning_margin_px,
+        "uncertainty_margin_px": _largest_extra(plan),
         "depth_min_m": s.depth_min_m,
     }
     if s.workspace_min is not None:

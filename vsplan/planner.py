@@ -15,6 +15,9 @@
    straight pose at the worst sample becomes a new waypoint, projected if needed. Repeated until
    no sample violates.
 
+The planning margin may vary along the path (``problem.margin_profile``, see
+:mod:`vsplan.uncertainty`): the constraints of a waypoint or sample are those at its progress.
+
 A waypoint with no feasible position raises :class:`~vsplan.errors.InfeasibleError` naming the
 waypoint and the constraint groups that cannot hold together.
 """
@@ -50,25 +53,22 @@ def plan(problem: PlanningProblem) -> Plan:
     """Plan the path of ``problem`` (see the module docstring)."""
     start = time.perf_counter()
     straight = problem.straight
-    constraints = problem.constraints()
     qp = ProjectionQP()
     solve_us: list[float] = []
 
     sig = straight.sigmas(problem.step)
     n_steps = len(sig)
     t_straight = straight.position(sig)
-    t_planned, corrected = _correct(problem, constraints, qp, sig, t_straight, np.arange(n_steps), solve_us)
+    t_planned, corrected = _correct(problem, qp, sig, t_straight, np.arange(n_steps), solve_us)
     inserted = np.zeros(n_steps, dtype=bool)
 
     for _ in range(MAX_REFINEMENT_ROUNDS):
-        new_sig = _segment_violations(problem, constraints, sig, t_planned)
+        new_sig = _segment_violations(problem, sig, t_planned)
         if len(new_sig) == 0:
             break
         t_new_straight = straight.position(new_sig)
         labels = [f"between {_label(sig, s)}" for s in new_sig]
-        t_new, c_new = _correct(
-            problem, constraints, qp, new_sig, t_new_straight, labels, solve_us, interior=True
-        )
+        t_new, c_new = _correct(problem, qp, new_sig, t_new_straight, labels, solve_us, interior=True)
         order = np.argsort(np.concatenate([sig, new_sig]), kind="stable")
         sig = np.concatenate([sig, new_sig])[order]
         t_straight = np.concatenate([t_straight, t_new_straight])[order]
@@ -80,7 +80,7 @@ def plan(problem: PlanningProblem) -> Plan:
             f"visibility between waypoints could not be ensured after {MAX_REFINEMENT_ROUNDS} "
             "refinements; try a smaller planner.step",
             waypoint=None,
-            groups=tuple(c.group for c in constraints),
+            groups=tuple(c.group for c in problem.constraints()),
         )
 
     R = straight.rotation(sig)
@@ -107,7 +107,6 @@ def _label(sig: Array, s: float) -> str:
 
 def _correct(
     problem: PlanningProblem,
-    constraints: tuple[Constraint, ...],
     qp: ProjectionQP,
     sig: Array,
     t_hat: Array,
@@ -118,7 +117,7 @@ def _correct(
 ) -> tuple[Array, Array]:
     """Project each position that violates a row; the two path ends stay (unless ``interior``)."""
     R = problem.straight.rotation(sig)
-    rows = stack_rows(constraints, R, binding=True)  # the same feasible set in 5 (+6) rows
+    rows = stack_rows(problem.constraints(sig), R, binding=True)  # the same feasible set in 5 (+6) rows
     violation = rows.residual(t_hat).max(axis=-1, initial=-np.inf)
     t = t_hat.copy()
     fixed = np.zeros(len(sig), dtype=bool) if interior else np.isin(sig, (0.0, 1.0))
@@ -138,7 +137,7 @@ def _correct(
         except InfeasibleError:
             label = labels[i] if isinstance(labels[i], str) else f"waypoint {labels[i]}"
             raise _infeasible(
-                constraints,
+                problem.constraints(sig[i]),
                 R[i],
                 label,
                 int(labels[i]) if not isinstance(labels[i], str) else None,
@@ -150,18 +149,16 @@ def _correct(
     return t, corrected
 
 
-def _segment_violations(
-    problem: PlanningProblem, constraints: tuple[Constraint, ...], sig: Array, t_wp: Array
-) -> Array:
+def _segment_violations(problem: PlanningProblem, sig: Array, t_wp: Array) -> Array:
     """Progress of the worst dense sample of every segment that violates a row (sorted)."""
     seg, lam = dense_samples(problem, sig, t_wp)
     if len(seg) == 0:
         return np.zeros(0)
-    rows_wp = stack_rows(constraints, problem.straight.rotation(sig))
+    rows_wp = stack_rows(problem.constraints(sig), problem.straight.rotation(sig))
     res_wp = rows_wp.residual(t_wp)  # (M, m)
     s = sig[seg] + lam * (sig[seg + 1] - sig[seg])
     R_s, t_s = path_poses(problem, sig, t_wp, s)
-    rows_s = stack_rows(constraints, R_s)
+    rows_s = stack_rows(problem.constraints(s), R_s)
     allowed = np.maximum(0.0, (1.0 - lam)[:, None] * res_wp[seg] + lam[:, None] * res_wp[seg + 1])
     _, Z = problem.camera.project_batch(problem.points_w, R_s, t_s)
     cam = problem.camera

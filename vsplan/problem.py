@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from vsplan.camera import Camera
 from vsplan.constraints import (
@@ -19,9 +19,29 @@ from vsplan.poses import Pose
 from vsplan.scenario import ConstraintSettings, Scenario
 from vsplan.straight import StraightPath
 
-__all__ = ["PlanningProblem"]
+__all__ = ["MarginProfile", "PlanningProblem"]
 
 Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True, eq=False)
+class MarginProfile:
+    """Extra margins [px] along a path, added to the planning margins: ``extra`` (K, 2) for the
+    u borders (left, right) and the v borders (top, bottom) at progress ``sigma`` (K,),
+    increasing; linear in between, constant beyond the ends (see :mod:`vsplan.uncertainty`)."""
+
+    sigma: Array
+    extra: Array
+
+    def at(self, sigma: ArrayLike) -> Array:
+        """The extra margins (..., 2) [px] at progress ``sigma`` (...)."""
+        s = np.asarray(sigma, dtype=float)
+        return np.stack([np.interp(s, self.sigma, self.extra[:, k]) for k in range(2)], axis=-1)
+
+    @property
+    def largest(self) -> Array:
+        """The largest extra margin (2,) [px] of the u and the v borders."""
+        return self.extra.max(axis=0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -29,7 +49,8 @@ class PlanningProblem:
     """Everything the planner needs, in the world frame.
 
     ``extra_constraints`` plug further constraints (any :class:`~vsplan.constraints.Constraint`)
-    into the QP next to visibility, depth and workspace.
+    into the QP next to visibility, depth and workspace. ``margin_profile`` adds margins that
+    vary along the path to the planning margins (:mod:`vsplan.uncertainty` derives them).
     """
 
     camera: Camera
@@ -39,6 +60,7 @@ class PlanningProblem:
     settings: ConstraintSettings
     step: float  # gamma of eq. (11)
     extra_constraints: tuple[Constraint, ...] = field(default=())
+    margin_profile: MarginProfile | None = None
 
     @classmethod
     def from_scenario(
@@ -62,12 +84,18 @@ class PlanningProblem:
     def straight(self) -> StraightPath:
         return StraightPath(self.T_wc_initial, self.T_wc_desired)
 
-    def constraints(self, *, planning: bool = True) -> tuple[Constraint, ...]:
-        """All constraints, with the planning margin (default) or the hard margin."""
+    def constraints(self, sigma: ArrayLike | None = None, *, planning: bool = True) -> tuple[Constraint, ...]:
+        """All constraints, with the planning margin (default) or the hard margin.
+
+        With ``sigma`` (...), the constraints at those progresses of the path: the planning
+        margins plus ``margin_profile`` there, to be given rotations of batch shape (...)."""
         s = self.settings
         m_u, m_v = (
             (s.planning_margin_u_px, s.planning_margin_v_px) if planning else (s.margin_u_px, s.margin_v_px)
         )
+        if planning and sigma is not None and self.margin_profile is not None:
+            extra = self.margin_profile.at(sigma)
+            m_u, m_v = m_u + extra[..., 0], m_v + extra[..., 1]
         out: list[Constraint] = [
             VisibilityConstraint(self.camera, self.points_w, m_u, m_v),
             DepthConstraint(self.points_w, s.depth_min_m),

@@ -64,6 +64,9 @@ PLANNING_MARGIN_OFFSET_PX = 2.0
 DEFAULT_MARGIN_PX = 20.0
 DEFAULT_DEPTH_MIN_M = 0.05
 DEFAULT_STEP = 0.01
+#: Default relative uncertainties of the controller's calibration and depths, see ConstraintSettings.
+DEFAULT_CALIBRATION_UNCERTAINTY = 0.05
+DEFAULT_DEPTH_UNCERTAINTY = 0.10
 QUAT_NORM_TOL = 1e-3
 
 
@@ -76,7 +79,15 @@ class ConstraintSettings:
             keeps from the left/right and top/bottom borders (``margin_px`` sets both).
         planning_margin_u_px, planning_margin_v_px: the inner margin the planner enforces, so that
             the closed loop, which tracks the plan with some error, still holds the margin
-            (``planning_margin_px`` sets both; default margin + 2 px).
+            (``planning_margin_px`` sets both; default margin + 2 px, to which the planner adds,
+            along the path, the tracking error that the uncertainties below can cause: see
+            :mod:`vsplan.uncertainty`).
+        planning_margin_given: the scenario sets a planning margin: the planner then keeps
+            exactly that one and adds nothing for the uncertainties.
+        calibration_uncertainty: how far the controller's fx, fy, cx, cy may be from the real
+            camera's, relative (0.05: 5 %), each on its own.
+        depth_uncertainty: how far the depths the controller uses may be from the real ones,
+            relative, each point on its own.
         depth_min_m: least depth of every point [m].
         workspace_min, workspace_max: optional box for the camera centre [m] (3,).
     """
@@ -88,6 +99,9 @@ class ConstraintSettings:
     depth_min_m: float = DEFAULT_DEPTH_MIN_M
     workspace_min: Array | None = None
     workspace_max: Array | None = None
+    planning_margin_given: bool = False
+    calibration_uncertainty: float = DEFAULT_CALIBRATION_UNCERTAINTY
+    depth_uncertainty: float = DEFAULT_DEPTH_UNCERTAINTY
 
     @property
     def margin_px(self) -> float:
@@ -225,7 +239,8 @@ TABLE_KEYS: dict[str, tuple[str, ...]] = {
     "desired": ("position", *_ORIENTATIONS, "up"),
     "constraints": (
         "margin_px", "margin_u_px", "margin_v_px", "planning_margin_px", "planning_margin_u_px",
-        "planning_margin_v_px", "depth_min_m", "workspace_min", "workspace_max",
+        "planning_margin_v_px", "calibration_uncertainty", "depth_uncertainty", "depth_min_m",
+        "workspace_min", "workspace_max",
     ),
     "planner": ("step",),
     "servo": tuple(f.name for f in fields(ServoSettings)),
@@ -470,7 +485,11 @@ def _constraints(table: _Table | None, camera: Camera) -> ConstraintSettings:
             upper.tolist(),
             f"a non-empty box: every component > workspace_min {lower.tolist()}",
         )
-    return ConstraintSettings(m_u, m_v, p_u, p_v, depth_min, lower, upper)
+    given = any(table.has(k) for k in ("planning_margin_px", "planning_margin_u_px", "planning_margin_v_px"))
+    uncertainty = {"check": lambda x: 0.0 <= x < 0.5, "expected": "a fraction in [0, 0.5), e.g. 0.05"}
+    calibration = table.number("calibration_uncertainty", DEFAULT_CALIBRATION_UNCERTAINTY, **uncertainty)
+    depth = table.number("depth_uncertainty", DEFAULT_DEPTH_UNCERTAINTY, **uncertainty)
+    return ConstraintSettings(m_u, m_v, p_u, p_v, depth_min, lower, upper, given, calibration, depth)
 
 
 def _positive(table: _Table, key: str, default: float, unit: str) -> float:

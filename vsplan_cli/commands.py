@@ -17,9 +17,8 @@ from vsplan.errors import DependencyError, InputError, VsplanError, check_choice
 from vsplan.generate import write_random_scenarios
 from vsplan.io import check_output_dir, check_output_path, jsonable, write_json
 from vsplan.plan import plan_to_dict, summary
-from vsplan.planner import plan
-from vsplan.problem import PlanningProblem
 from vsplan.scenario import SENSOR_TYPES, builtin_scenarios, load_scenario
+from vsplan.uncertainty import plan_scenario
 from vsplan_cli import EXIT_ERROR, EXIT_OK
 
 __all__ = ["run"]
@@ -71,7 +70,7 @@ def _count(value: int, option: str) -> int:
 def _cmd_plan(args: argparse.Namespace) -> int:
     out = check_output_path(args.out, "--out") if args.out else None
     scenario = load_scenario(args.scenario)
-    result = plan(PlanningProblem.from_scenario(scenario))
+    result = plan_scenario(scenario)
     figures = {"scenario": scenario.name, **summary(result)}
     if out is not None:
         write_json(out, {"scenario": scenario.name, **plan_to_dict(result)})
@@ -270,7 +269,7 @@ def _cmd_figure(args: argparse.Namespace) -> int:
     out = check_output_path(args.out, "--out")
     require_matplotlib()
     scenario = load_scenario(args.scenario)
-    fig7(plan(PlanningProblem.from_scenario(scenario)), out, title=f"{scenario.name}: {scenario.description}")
+    fig7(plan_scenario(scenario), out, title=f"{scenario.name}: {scenario.description}")
     print(f"figure written to {out}")
     return EXIT_OK
 

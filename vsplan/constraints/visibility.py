@@ -33,32 +33,35 @@ Array = NDArray[np.float64]
 class VisibilityConstraint:
     """Each of ``points_w`` (N, 3) [m] inside the image with margins ``margin_u``, ``margin_v`` [px].
 
-    Rows are ordered border-major: border b (the order of the module docstring), point k at
-    row ``b * N + k``.
+    The margins are numbers, or arrays of the batch shape of the rotations given to ``rows``
+    (one margin per rotation: margins that vary along a path, see
+    :meth:`vsplan.problem.PlanningProblem.constraints`). Rows are ordered border-major: border b
+    (the order of the module docstring), point k at row ``b * N + k``.
     """
 
     camera: Camera
     points_w: Array
-    margin_u: float
-    margin_v: float
+    margin_u: float | Array
+    margin_v: float | Array
     group: str = "visibility"
 
     def alphas(self) -> Array:
-        """The four border vectors ``alpha`` (4, 3) in the camera frame."""
-        c, m0, n0 = self.camera, self.margin_u, self.margin_v
-        return np.array(
-            [
-                [c.fx, c.skew, c.cx - m0],
-                [-c.fx, -c.skew, c.width - m0 - c.cx],
-                [0.0, c.fy, c.cy - n0],
-                [0.0, -c.fy, c.height - n0 - c.cy],
-            ]
+        """The four border vectors ``alpha`` (..., 4, 3) in the camera frame (... the margins' shape)."""
+        c = self.camera
+        m0, n0 = np.broadcast_arrays(np.asarray(self.margin_u, float), np.asarray(self.margin_v, float))
+        one, zero = np.ones_like(m0), np.zeros_like(m0)
+        borders = (
+            (c.fx * one, c.skew * one, c.cx - m0),
+            (-c.fx * one, -c.skew * one, c.width - m0 - c.cx),
+            (zero, c.fy * one, c.cy - n0),
+            (zero, -c.fy * one, c.height - n0 - c.cy),
         )
+        return np.stack([np.stack(b, axis=-1) for b in borders], axis=-2)
 
     def _normals(self, R_wc: Array) -> tuple[Array, Array]:
         """The unit normals ``R_wc alpha_b / |alpha_b|`` (..., 4, 3) and the offsets of every point
         (..., 4, N): border b's row of point k is ``normal_b . t <= offset_bk``."""
-        g = np.einsum("...ij,bj->...bi", R_wc, self.alphas())
+        g = self.alphas() @ np.swapaxes(R_wc, -1, -2)
         g = g / np.linalg.norm(g, axis=-1, keepdims=True)
         return g, g @ self.points_w.T
 

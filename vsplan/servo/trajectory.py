@@ -90,13 +90,33 @@ class FeatureTrajectory:
 
     def at(self, t: float) -> tuple[Array, Array, Array]:
         """``uv_star`` (N, 2) [px], ``d uv_star / dt`` (N, 2) [px/s] and depths ``Z_star`` (N,) [m]."""
-        sigma, dsigma = self.progress(t)
-        lo, hi = max(sigma - _H, 0.0), min(sigma + _H, 1.0)
-        uv, Z = self._projection(np.array([sigma, lo, hi]))
+        uv_star, duv, Z = self.sample(np.array([t]))
+        return uv_star[0], duv[0], Z[0]
+
+    def sample(self, t: ArrayLike) -> tuple[Array, Array, Array]:
+        """:meth:`at` at times ``t`` (S,) [s]: ``uv_star`` (S, N, 2), ``d uv_star / dt`` (S, N, 2),
+        ``Z_star`` (S, N)."""
+        t = np.asarray(t, dtype=float)
+        if self.duration > 0.0:
+            q, dq = quintic(t / self.duration)
+            sigma, dsigma = q, dq / self.duration
+        else:
+            sigma, dsigma = np.ones_like(t), np.zeros_like(t)
+        lo, hi = np.maximum(sigma - _H, 0.0), np.minimum(sigma + _H, 1.0)
+        uv, Z = self._projection(np.concatenate([sigma, lo, hi]))
+        uv0, uv_lo, uv_hi = np.split(uv, 3)
         offset_start, offset_end = self._offsets
-        uv_star = uv[0] + (1.0 - sigma) * offset_start + sigma * offset_end
-        duv = ((uv[2] - uv[1]) / (hi - lo) + offset_end - offset_start) * dsigma
-        return uv_star, duv, Z[0]
+        s = sigma[:, None, None]
+        uv_star = uv0 + (1.0 - s) * offset_start + s * offset_end
+        slope = (uv_hi - uv_lo) / (hi - lo)[:, None, None]
+        duv = (slope + offset_end - offset_start) * dsigma[:, None, None]
+        return uv_star, duv, Z[: len(t)]
+
+    def offset(self, sigma: ArrayLike) -> Array:
+        """The offset (..., N, 2) [px] of ``uv_star`` from the path's projection at ``sigma`` (...)."""
+        s = np.asarray(sigma, dtype=float)[..., None, None]
+        offset_start, offset_end = self._offsets
+        return (1.0 - s) * offset_start + s * offset_end
 
     def path_uv(self, samples: int = 400) -> Array:
         """The whole desired image trajectory (samples, N, 2) [px], for drawing."""

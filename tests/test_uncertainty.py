@@ -1,0 +1,198 @@
+"""Margins from stated uncertainty (vsplan.uncertainty): the bound, the planner, the closed loop."""
+
+import itertools
+from dataclasses import replace
+from importlib import resources
+
+import numpy as np
+import pytest
+from reference import random_rotation
+
+from sim.episode import controller_camera, run_episode, summary
+from vsplan.camera import Camera
+from vsplan.plan import dense_samples, path_poses
+from vsplan.planner import plan
+from vsplan.poses import Pose, exp_se3
+from vsplan.problem import MarginProfile, PlanningProblem
+from vsplan.scenario import load_scenario
+from vsplan.servo import FeatureTrajectory, point_interaction
+from vsplan.uncertainty import (
+    SETTLED_PX,
+    TrackingModel,
+    _image_velocity,
+    margin_profile,
+    plan_scenario,
+    plan_with_uncertainty,
+    tracking_bound,
+    worst_velocity_error,
+)
+
+CAM = Camera(640, 480, 600.0, 560.0, 330.0, 235.0, 1.5)
+
+
+def _uv(camera, points_w, T_wc):
+    uv, _ = camera.project(points_w, T_wc)
+    return uv
+
+
+def test_image_velocity_matches_finite_differences_of_the_projection():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        T_wc = Pose(random_rotation(rng), rng.normal(size=3))
+        points_w = T_wc.transform(rng.uniform(-0.5, 0.5, size=(5, 3)) + np.array([0.0, 0.0, 2.5]))
+        uv, Z = CAM.project(points_w, T_wc)
+        v, h = rng.normal(size=6), 1e-6
+        fd = (_uv(CAM, points_w, T_wc @ exp_se3(v * h)) - _uv(CAM, points_w, T_wc @ exp_se3(-v * h))) / (
+            2 * h
+        )
+        np.testing.assert_allclose(_image_velocity(CAM, uv[None], Z[None], v[None])[0], fd, atol=1e-4)
+
+
+def test_the_worst_case_covers_sampled_cameras_and_depths():
+    """Real cameras with fx, fy, cx, cy each off by up to 5 % and depths each off by up to the
+    depth bound, drawn at random and at the corners: |f| never exceeds the worst case, which
+    one of them nearly reaches."""
+    rng = np.random.default_rng(1)
+    d_c, d_z = 0.05, TrackingModel(4.0, 0.01, 0.04, 0.05, 0.1).depth_error_bound
+    for _ in range(10):
+        T_wc = Pose(random_rotation(rng), rng.normal(size=3))
+        points_w = T_wc.transform(rng.uniform(-0.4, 0.4, size=(4, 3)) + np.array([0.0, 0.0, 2.0]))
+        uv, Z = CAM.project(points_w, T_wc)
+        duv = rng.normal(scale=30.0, size=(4, 2))  # desired feature speeds [px/s]
+        xy = CAM.xy_from_uv(uv)
+        v_ff = np.linalg.pinv(point_interaction(xy, Z)) @ (CAM.xy_from_uv(uv + duv) - xy).ravel()
+        bound = worst_velocity_error(CAM, uv[None], Z[None], duv[None], v_ff[None], d_c, d_z)[0]
+        corners, reached = np.array(list(itertools.product((-1.0, 1.0), repeat=8))), 0.0
+        for e in np.concatenate([corners, rng.uniform(-1.0, 1.0, size=(500, 8))]):
+            real = replace(
+                CAM,
+                **{
+                    k: getattr(CAM, k) * (1 + d_c * x)
+                    for k, x in zip(("fx", "fy", "cx", "cy"), e[:4], strict=True)
+                },
+            )
+            Z_real = Z / (1.0 + d_z * e[4:])  # 1 / Z_real = (1 + error) / Z
+            f = np.abs(_image_velocity(real, uv[None], Z_real[None], v_ff[None])[0] - duv)
+            assert np.all(f <= bound * (1 + 1e-6) + 1e-9), (f / bound).max()
+            reached = max(reached, (f / bound).max())
+        assert reached > 0.999  # a corner attains it
+
+
+def _paper_problem(**overrides):
+    return PlanningProblem.from_scenario(load_scenario("paper", overrides))
+
+
+def test_sample_equals_at():
+    p = plan(_paper_problem())
+    uv, _ = p.problem.camera.project_batch(p.problem.points_w, *p.poses(np.array([0.0, 1.0])))
+    traj = FeatureTrajectory.from_plan(
+        p,
+        planned=True,
+        camera=p.problem.camera,
+        waypoint_period_s=0.04,
+        uv_start=uv[0] + 3.0,
+        uv_end=uv[1] - 2.0,
+    )
+    t = np.array([0.0, 0.7, 3.3, traj.duration / 2, traj.duration])
+    uv_s, duv_s, Z_s = traj.sample(t)
+    for k, tk in enumerate(t):
+        a, b, c = traj.at(float(tk))
+        np.testing.assert_allclose(uv_s[k], a, atol=1e-9)
+        np.testing.assert_allclose(duv_s[k], b, atol=1e-6)
+        np.testing.assert_allclose(Z_s[k], c, atol=1e-12)
+    np.testing.assert_allclose(uv_s[0], uv[0] + 3.0, atol=1e-9)  # the offsets: measured at the ends
+    np.testing.assert_allclose(uv_s[-1], uv[1] - 2.0, atol=1e-9)
+
+
+def test_no_uncertainty_and_no_offset_give_no_margin():
+    p = plan(_paper_problem())
+    uv, _ = p.problem.camera.project_batch(p.problem.points_w, *p.poses(np.array([0.0, 1.0])))
+    traj = FeatureTrajectory.from_plan(
+        p, planned=True, camera=p.problem.camera, waypoint_period_s=0.04, uv_start=uv[0], uv_end=uv[1]
+    )
+    prof = margin_profile(traj, TrackingModel(4.0, 0.01, 0.04, 0.0, 0.0))
+    assert prof.largest.max() < 1e-3  # the feed-forward twist moves the features exactly
+    with_noise = margin_profile(
+        traj, TrackingModel(4.0, 0.01, 0.04, 0.0, 0.0, noise_px=1.0, teaching_frames=25)
+    )
+    np.testing.assert_allclose(with_noise.extra, prof.extra + 3.0 * (0.2 + np.sqrt(0.02)), atol=1e-12)
+    uncertain = margin_profile(traj, TrackingModel(4.0, 0.01, 0.04, 0.05, 0.1))
+    assert uncertain.largest.min() > 1.0  # features move fast on paper: px of tracking error
+    assert np.all(uncertain.extra[0] == 0.0)  # at rest at the start; at the end, decayed
+    assert np.all(uncertain.extra[-1] < 0.1 * uncertain.largest)
+
+
+def test_the_planner_keeps_a_margin_profile_at_waypoints_and_between_them():
+    base = _paper_problem()
+    sigma = np.linspace(0.0, 1.0, 101)
+    extra = np.stack([12.0 * np.sin(np.pi * sigma) ** 2, 6.0 * np.sin(np.pi * sigma)], axis=1)
+    problem = replace(base, margin_profile=MarginProfile(sigma, extra))
+    p = plan(problem)
+    s, cam = problem.settings, problem.camera
+    seg, lam = dense_samples(problem, p.sigmas, p.positions())
+    where = np.concatenate([p.sigmas[1:-1], p.sigmas[seg] + lam * (p.sigmas[seg + 1] - p.sigmas[seg])])
+    inside = (where > 0.05) & (where < 0.95)  # the ends may sit between margin and planning margin
+    R, t = path_poses(problem, p.sigmas, p.positions(), where[inside])
+    uv, _ = cam.project_batch(problem.points_w, R, t)
+    need = problem.margin_profile.at(where[inside])
+    u_margin = np.minimum(uv[..., 0], cam.width - uv[..., 0]).min(axis=1)
+    v_margin = np.minimum(uv[..., 1], cam.height - uv[..., 1]).min(axis=1)
+    tol = 0.05  # the dense check's allowance, 0.02 px, and the interpolation between samples
+    assert np.all(u_margin >= s.planning_margin_u_px + need[:, 0] - tol)
+    assert np.all(v_margin >= s.planning_margin_v_px + need[:, 1] - tol)
+    plain = plan(base)  # and the profile really moved the path
+    assert (
+        np.abs(p.positions()[len(p.positions()) // 2] - plain.positions()[len(plain.positions()) // 2]).max()
+        > 0.01
+    )
+
+
+def test_plan_with_uncertainty_keeps_the_margins_derived_from_itself():
+    scenario = load_scenario("paper")
+    model = TrackingModel.from_scenario(scenario)
+    p = plan_with_uncertainty(PlanningProblem.from_scenario(scenario), model)
+    uv, _ = p.problem.camera.project_batch(p.problem.points_w, *p.poses(np.array([0.0, 1.0])))
+    traj = FeatureTrajectory.from_plan(
+        p, planned=True, camera=p.problem.camera, waypoint_period_s=model.waypoint_period_s,
+        uv_start=uv[0], uv_end=uv[1],
+    )  # fmt: skip
+    derived = margin_profile(traj, model)
+    assert np.all(derived.extra <= p.problem.margin_profile.at(derived.sigma) + SETTLED_PX)
+    assert p.problem.margin_profile.largest.max() > 3.0
+
+
+def test_a_planning_margin_given_is_kept_as_given(tmp_path):
+    text = (resources.files("vsplan.scenarios") / "paper.toml").read_text()
+    path = tmp_path / "fixed.toml"
+    path.write_text(text.replace("margin_px = 20.0\n", "margin_px = 20.0\nplanning_margin_px = 24.0\n"))
+    scenario = load_scenario(path)
+    assert TrackingModel.from_scenario(scenario) is None
+    assert plan_scenario(scenario).problem.margin_profile is None
+    assert plan_scenario(load_scenario("paper")).problem.margin_profile is not None
+
+
+@pytest.mark.parametrize("calibration, depth", [(0.05, 0.1), (-0.05, -0.1), (0.05, -0.1), (-0.03, 0.07)])
+def test_the_bound_covers_the_closed_loop_tracking_error(calibration, depth):
+    """Episodes with the controller's camera and depths off (within the stated 5 % and 10 %):
+    at every step the real image is within the bound of s_star(t), plus 1 px of the loop's
+    discretization (what the default 2 px of planning margin is for)."""
+    for name in ("paper", "oblique"):
+        scenario = load_scenario(
+            name,
+            {"servo.calibration_error": calibration, "servo.depth_error": depth, "sensor.type": "projection"},
+        )
+        result = run_episode(scenario, "planned")
+        assert result.status == "converged"
+        traj = FeatureTrajectory.from_plan(
+            result.plan, planned=True, camera=controller_camera(scenario),
+            waypoint_period_s=scenario.servo.waypoint_period_s,
+            uv_start=result.steps[0].uv_desired, uv_end=result.uv_star,
+        )  # fmt: skip
+        tb = tracking_bound(traj, TrackingModel.from_scenario(scenario))
+        steps = [st for st in result.steps if st.t <= traj.duration]
+        k = np.minimum(
+            np.round(np.array([st.t for st in steps]) / scenario.servo.dt).astype(int), len(tb.t) - 1
+        )
+        error = np.abs(np.array([st.uv_true - st.uv_desired for st in steps]))
+        assert np.all(error <= tb.bound[k] + 1.0), float((error - tb.bound[k]).max())
+        assert summary(result)["min_margin_px"]["true"] >= 20.0

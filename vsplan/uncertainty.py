@@ -1,0 +1,249 @@
+"""Planning margins from stated uncertainty: how far the closed loop's real image can stray.
+
+The controller (:mod:`vsplan.servo`) tracks the desired features ``s_star(t)`` [px] with
+``v = -lambda_ L+ (s - s_star) + L_star+ ds_star/dt``, computed with its own camera model
+(``fx, fy, cx, cy``) and its own depths ``Z``. When these are off, the feed-forward twist
+``v_ff = L_star+ ds_star/dt`` moves the real features at ``J v_ff`` instead of ``ds_star/dt``
+(``J``: the real camera's interaction matrix in pixels, at ``s_star``), and the tracking error
+``e = s - s_star`` [px] obeys, to first order,
+
+    de/dt = -lambda_ e + f,      f = J v_ff - ds_star/dt,
+
+so each coordinate of each point is bounded by ``b`` with ``db/dt = -lambda_ b + |f|``,
+``b(0) = 0`` (the exact bound of that linear system; :func:`tracking_bound` integrates it at the
+control period). Over the box of stated uncertainties (``[constraints]
+calibration_uncertainty`` on each of ``fx, fy, cx, cy`` on its own, ``depth_uncertainty`` on
+each point's depth on its own), ``|f|`` is taken at the 16 vertices of the calibration box
+(``f`` is nearly linear in it); for a given camera a point's ``f`` is affine in the relative
+error of its ``1/Z`` (depths enter ``J`` through the translation only), so its largest value over
+the depth errors is exact: ``|f| + d |f_translation|``. The depths come
+from pose estimates made with the same camera model, and a focal length off by ``d`` scales the
+estimated distance by up to ``d``, so the depth error bound is ``(1 + d_Z)(1 + d_c) - 1``; depths
+too small by that fraction also slow the feedback to ``lambda_ (1 - d)``, the rate used for ``b``.
+
+Two more terms, known when planning: pixel noise of ``sigma`` px (``[sensor] noise_px``) leaves
+``3 sigma / sqrt(F)`` in the taught images (means of ``F = teaching_frames`` frames) and passes
+``3 sigma sqrt(lambda_ dt / 2)`` into the camera's motion; and ``s_star(t)`` is the projection
+the planner constrains plus an offset that fades from the initial to the desired image
+(:mod:`vsplan.servo.trajectory`), which moves it by ``|offset(sigma)|``.
+
+The extra planning margin at progress ``sigma``, for the u borders and for the v borders, is
+the largest over the points of ``b + |offset|``, plus the noise term
+(:func:`margin_profile`). It depends on the plan (the features' speed along it), so
+:func:`plan_with_uncertainty` plans, derives the margins, and plans again with them until the
+plan keeps the margins derived from itself. ``tests/test_uncertainty.py`` checks the bound
+against closed-loop episodes with sampled perturbed cameras.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vsplan.camera import Camera
+from vsplan.plan import Plan
+from vsplan.planner import plan
+from vsplan.problem import MarginProfile, PlanningProblem
+from vsplan.scenario import Scenario
+from vsplan.servo import FeatureTrajectory, point_interaction
+from vsplan.servo.trajectory import quintic
+
+__all__ = [
+    "TrackingBound",
+    "TrackingModel",
+    "margin_profile",
+    "plan_scenario",
+    "plan_with_uncertainty",
+    "tracking_bound",
+    "worst_velocity_error",
+]
+
+Array = NDArray[np.float64]
+
+#: The calibration parameters, each uncertain on its own.
+_CALIBRATION = ("fx", "fy", "cx", "cy")
+#: Noise terms: this many standard deviations.
+NOISE_Z = 3.0
+#: Most plans of :func:`plan_with_uncertainty`; the margins only grow, and they settle in 2-3.
+MAX_ROUNDS = 6
+#: A plan keeps the margins derived from itself when none exceeds those it was planned with by more [px].
+SETTLED_PX = 0.05
+
+
+@dataclass(frozen=True)
+class TrackingModel:
+    """What the bound needs to know of the closed loop: the controller's gain ``lambda_``
+    [1/s], its period ``dt`` [s], the trajectory's timing, and the stated uncertainties."""
+
+    gain: float
+    dt: float
+    waypoint_period_s: float
+    calibration_uncertainty: float
+    depth_uncertainty: float
+    noise_px: float = 0.0
+    teaching_frames: int = 1
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario) -> TrackingModel | None:
+        """The scenario's model; ``None`` when it sets a planning margin itself (kept as given)."""
+        c, servo, sensor = scenario.constraints, scenario.servo, scenario.sensor
+        if c.planning_margin_given:
+            return None
+        return cls(
+            servo.gain,
+            servo.dt,
+            servo.waypoint_period_s,
+            c.calibration_uncertainty,
+            c.depth_uncertainty,
+            sensor.noise_px,
+            sensor.teaching_frames,
+        )
+
+    @property
+    def depth_error_bound(self) -> float:
+        """The largest relative error of the controller's depths: its own uncertainty and that
+        of the pose estimates the depths come from, which a focal length off by ``d`` scales by
+        up to ``d`` (PnP trades focal length for distance): ``(1 + d_Z) (1 + d_c) - 1``."""
+        return (1.0 + self.depth_uncertainty) * (1.0 + self.calibration_uncertainty) - 1.0
+
+    @property
+    def noise_margin_px(self) -> float:
+        """The pixel noise's share of the margin [px]."""
+        taught = 1.0 / math.sqrt(self.teaching_frames)
+        loop = math.sqrt(self.gain * self.dt / 2.0)
+        return NOISE_Z * self.noise_px * (taught + loop)
+
+
+@dataclass(frozen=True, eq=False)
+class TrackingBound:
+    """The bound on the tracking error along a trajectory, at the control period.
+
+    ``t`` (S,) [s], ``sigma`` (S,) progress, ``bound`` (S, N, 2) [px] on ``|e|`` per point and
+    coordinate (u, v), ``offset`` (S, N, 2) [px] of ``s_star`` from the planned projection.
+    """
+
+    t: Array
+    sigma: Array
+    bound: Array
+    offset: Array
+
+
+def _image_velocity(camera: Camera, uv: Array, Z: Array, v: Array) -> Array:
+    """Pixel velocities (S, N, 2) [px/s] of features ``uv`` (S, N, 2) at depths ``Z`` (S, N) seen
+    by ``camera`` when it moves with twists ``v`` (S, 6) (camera frame, [m/s, rad/s])."""
+    xy = camera.xy_from_uv(uv)
+    x, y, iz = xy[..., 0], xy[..., 1], 1.0 / Z
+    vx, vy, vz, wx, wy, wz = (v[:, k, None] for k in range(6))
+    dx = -vx * iz + x * vz * iz + x * y * wx - (1.0 + x * x) * wy + y * wz
+    dy = -vy * iz + y * vz * iz + (1.0 + y * y) * wx - x * y * wy - x * wz
+    return np.stack([camera.fx * dx + camera.skew * dy, camera.fy * dy], axis=-1)
+
+
+def worst_velocity_error(
+    camera: Camera, uv: Array, Z: Array, duv: Array, v_ff: Array, d_c: float, d_z: float
+) -> Array:
+    """``|f| = |J v_ff - duv|`` (S, N, 2) [px/s], the largest over real cameras whose ``fx, fy,
+    cx, cy`` are each within ``d_c`` (relative) of ``camera`` and real depths whose inverse is
+    each within ``d_z`` of ``1 / Z`` (see the module docstring); ``uv``, ``duv`` (S, N, 2), ``Z``
+    (S, N), ``v_ff`` (S, 6)."""
+    v_lin = np.concatenate([v_ff[:, :3], np.zeros_like(v_ff[:, 3:])], axis=1)
+    f = np.zeros_like(duv)
+    for signs in itertools.product((-1.0, 1.0), repeat=4) if d_c > 0.0 else [(0.0,) * 4]:
+        real = replace(
+            camera,
+            **{k: getattr(camera, k) * (1.0 + s * d_c) for k, s in zip(_CALIBRATION, signs, strict=True)},
+        )
+        a = _image_velocity(real, uv, Z, v_ff) - duv  # f at the controller's depths
+        b = _image_velocity(real, uv, Z, v_lin)  # and its change per relative error of 1/Z
+        f = np.maximum(f, np.abs(a) + d_z * np.abs(b))
+    return f
+
+
+def tracking_bound(trajectory: FeatureTrajectory, model: TrackingModel) -> TrackingBound:
+    """The bound of the module docstring along ``trajectory`` (its camera is the controller's)."""
+    cam = trajectory.camera
+    t = np.arange(0.0, trajectory.duration + model.dt / 2, model.dt)
+    uv, duv, Z = trajectory.sample(t)
+    xy = cam.xy_from_uv(uv)
+    ds = (cam.xy_from_uv(uv + duv) - xy).reshape(len(t), -1)  # normalized, per second
+    v_ff = np.einsum("sij,sj->si", np.linalg.pinv(point_interaction(xy, Z)), ds)
+    d_z = model.depth_error_bound
+    f = worst_velocity_error(cam, uv, Z, duv, v_ff, model.calibration_uncertainty, d_z)
+    gain = model.gain * (1.0 - d_z)  # depths too small slow the feedback down as much
+    a = math.exp(-gain * model.dt)
+    b, out = np.zeros(f.shape[1:]), np.empty_like(f)
+    for k in range(len(t)):  # db/dt = -gain b + |f|, f held over each period
+        b = a * b + (1.0 - a) / gain * f[k]
+        out[k] = b
+    sigma, _ = _progress(trajectory, t)
+    return TrackingBound(t, sigma, out, trajectory.offset(sigma))
+
+
+def _progress(trajectory: FeatureTrajectory, t: Array) -> tuple[Array, Array]:
+    if trajectory.duration <= 0.0:
+        return np.ones_like(t), np.zeros_like(t)
+    return quintic(t / trajectory.duration)
+
+
+def margin_profile(trajectory: FeatureTrajectory, model: TrackingModel) -> MarginProfile:
+    """The extra planning margins along ``trajectory`` (see the module docstring)."""
+    tb = tracking_bound(trajectory, model)
+    extra = (tb.bound + np.abs(tb.offset)).max(axis=1) + model.noise_margin_px  # (S, 2)
+    sigma, keep = np.unique(tb.sigma, return_index=True)
+    return MarginProfile(sigma, extra[keep])
+
+
+def _trajectory(
+    p: Plan, model: TrackingModel, uv_start: Array | None, uv_end: Array | None
+) -> FeatureTrajectory:
+    if uv_start is None or uv_end is None:
+        uv, _ = p.problem.camera.project_batch(p.problem.points_w, *p.poses(np.array([0.0, 1.0])))
+        uv_start = uv[0] if uv_start is None else uv_start
+        uv_end = uv[1] if uv_end is None else uv_end
+    return FeatureTrajectory.from_plan(
+        p, planned=True, camera=p.problem.camera, waypoint_period_s=model.waypoint_period_s,
+        uv_start=uv_start, uv_end=uv_end,
+    )  # fmt: skip
+
+
+def plan_with_uncertainty(
+    problem: PlanningProblem,
+    model: TrackingModel | None,
+    *,
+    uv_start: Array | None = None,
+    uv_end: Array | None = None,
+) -> Plan:
+    """Plan ``problem`` with the margins that ``model``'s uncertainties call for.
+
+    ``uv_start``, ``uv_end`` (N, 2) [px]: the features measured in the initial and desired
+    images, when known (their offsets from the projection then count, see the module docstring);
+    without them, the projections. Plans until the plan keeps the margins derived from itself,
+    each round with the larger of all margins derived so far (after ``MAX_ROUNDS`` plans, the
+    last one); the plan's ``plan_time_ms`` is the time of all rounds. Without a model (a
+    scenario that sets its planning margin), the plain plan.
+    """
+    if model is None:
+        return plan(problem)
+    start = time.perf_counter()
+    current = plan(replace(problem, margin_profile=None))
+    profile: MarginProfile | None = None
+    for _ in range(MAX_ROUNDS):
+        derived = margin_profile(_trajectory(current, model, uv_start, uv_end), model)
+        if profile is not None and np.all(derived.extra <= profile.at(derived.sigma) + SETTLED_PX):
+            break
+        extra = derived.extra if profile is None else np.maximum(derived.extra, profile.at(derived.sigma))
+        profile = MarginProfile(derived.sigma, extra)
+        current = plan(replace(problem, margin_profile=profile))
+    return replace(current, plan_time_ms=(time.perf_counter() - start) * 1e3)
+
+
+def plan_scenario(scenario: Scenario) -> Plan:
+    """The plan of ``scenario`` as ``vsplan plan`` makes it: from its poses, with the margins
+    its uncertainties call for (those of the projected images: no measured ones yet)."""
+    problem = PlanningProblem.from_scenario(scenario)
+    return plan_with_uncertainty(problem, TrackingModel.from_scenario(scenario))
