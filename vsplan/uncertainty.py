@@ -133,15 +133,23 @@ class TrackingBound:
     offset: Array
 
 
-def _image_velocity(camera: Camera, uv: Array, Z: Array, v: Array) -> Array:
+def _image_velocity(camera: Camera, uv: Array, Z: Array, v: Array, scale: Array | None = None) -> Array:
     """Pixel velocities (S, N, 2) [px/s] of features ``uv`` (S, N, 2) at depths ``Z`` (S, N) seen
-    by ``camera`` when it moves with twists ``v`` (S, 6) (camera frame, [m/s, rad/s])."""
-    xy = camera.xy_from_uv(uv)
-    x, y, iz = xy[..., 0], xy[..., 1], 1.0 / Z
-    vx, vy, vz, wx, wy, wz = (v[:, k, None] for k in range(6))
+    by ``camera`` when it moves with twists ``v`` (S, 6) (camera frame, [m/s, rad/s]).
+
+    With ``scale`` (V, 4), for V cameras at once whose ``fx, fy, cx, cy`` are ``camera``'s times
+    those factors: shape (V, S, N, 2)."""
+    c = camera
+    k = np.ones((1, 4)) if scale is None else np.asarray(scale, dtype=float)
+    fx, fy, cx, cy = (k[:, j, None, None] * getattr(c, name) for j, name in enumerate(_CALIBRATION))
+    y = (uv[..., 1] - cy) / fy
+    x = (uv[..., 0] - cx - c.skew * y) / fx
+    iz = 1.0 / Z
+    vx, vy, vz, wx, wy, wz = (v[:, j, None] for j in range(6))
     dx = -vx * iz + x * vz * iz + x * y * wx - (1.0 + x * x) * wy + y * wz
     dy = -vy * iz + y * vz * iz + (1.0 + y * y) * wx - x * y * wy - x * wz
-    return np.stack([camera.fx * dx + camera.skew * dy, camera.fy * dy], axis=-1)
+    out = np.stack([fx * dx + c.skew * dy, fy * dy], axis=-1)
+    return out[0] if scale is None else out
 
 
 def worst_velocity_error(
@@ -152,16 +160,20 @@ def worst_velocity_error(
     each within ``d_z`` of ``1 / Z`` (see the module docstring); ``uv``, ``duv`` (S, N, 2), ``Z``
     (S, N), ``v_ff`` (S, 6)."""
     v_lin = np.concatenate([v_ff[:, :3], np.zeros_like(v_ff[:, 3:])], axis=1)
-    f = np.zeros_like(duv)
-    for signs in itertools.product((-1.0, 1.0), repeat=4) if d_c > 0.0 else [(0.0,) * 4]:
-        real = replace(
-            camera,
-            **{k: getattr(camera, k) * (1.0 + s * d_c) for k, s in zip(_CALIBRATION, signs, strict=True)},
-        )
-        a = _image_velocity(real, uv, Z, v_ff) - duv  # f at the controller's depths
-        b = _image_velocity(real, uv, Z, v_lin)  # and its change per relative error of 1/Z
-        f = np.maximum(f, np.abs(a) + d_z * np.abs(b))
-    return f
+    vertices = 1.0 + d_c * np.array(list(itertools.product((-1.0, 1.0), repeat=4)))  # (16, 4)
+    a = _image_velocity(camera, uv, Z, v_ff, vertices) - duv  # f at the controller's depths
+    b = _image_velocity(camera, uv, Z, v_lin, vertices)  # and its change per relative error of 1/Z
+    return (np.abs(a) + d_z * np.abs(b)).max(axis=0)
+
+
+def _feed_forward(L: Array, ds: Array) -> Array:
+    """The controller's feed-forward twists ``L+ ds`` (S, 6) for ``L`` (S, 2N, 6), ``ds`` (S, 2N):
+    the least-squares solution, by the normal equations (``pinv`` where ``L`` is singular)."""
+    Lt = np.swapaxes(L, -1, -2)
+    try:
+        return np.linalg.solve(Lt @ L, (Lt @ ds[..., None]))[..., 0]
+    except np.linalg.LinAlgError:
+        return np.einsum("sij,sj->si", np.linalg.pinv(L), ds)
 
 
 def tracking_bound(trajectory: FeatureTrajectory, model: TrackingModel) -> TrackingBound:
@@ -171,7 +183,7 @@ def tracking_bound(trajectory: FeatureTrajectory, model: TrackingModel) -> Track
     uv, duv, Z = trajectory.sample(t)
     xy = cam.xy_from_uv(uv)
     ds = (cam.xy_from_uv(uv + duv) - xy).reshape(len(t), -1)  # normalized, per second
-    v_ff = np.einsum("sij,sj->si", np.linalg.pinv(point_interaction(xy, Z)), ds)
+    v_ff = _feed_forward(point_interaction(xy, Z), ds)
     d_z = model.depth_error_bound
     f = worst_velocity_error(cam, uv, Z, duv, v_ff, model.calibration_uncertainty, d_z)
     gain = model.gain * (1.0 - d_z)  # depths too small slow the feedback down as much
