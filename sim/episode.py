@@ -7,13 +7,17 @@
 2. The plan (controllers ``planned`` and ``straight``) is made from the two pose estimates
    (the paper's ``*T_0 = *T_o (0T_o)^-1``, expressed in the world through the target's pose),
    and tracked as the time-varying desired features of :mod:`vsplan.servo.trajectory`, which
-   end exactly at ``uv_star``. ``ibvs`` servoes straight to ``uv_star``; ``pbvs`` moves the
-   camera on the straight line to the desired pose from the pose estimated in each image.
+   end exactly at ``uv_star``; ``planned`` keeps the margins that the stated uncertainties call
+   for (:mod:`vsplan.uncertainty`) and, with ``[planner] replan_period_s``, plans again every
+   period from the current pose estimate and image, in the time that remains. ``ibvs`` servoes
+   straight to ``uv_star``; ``pbvs`` moves the camera on the straight line to the desired pose
+   from the pose estimated in each image.
 3. Every control step: measure (:mod:`sim.sensors`), track (:mod:`sim.tracking`: pose estimate,
    short losses bridged; a feature lost for longer stops the camera with status
    ``feature_lost``), compute ``v = -lambda_ L+ (s - s_star(t)) + L_star+ ds_star/dt`` (no
    feed-forward for ``ibvs``), saturate it, send it (:mod:`sim.actuation`), move the camera by
-   the applied twist for ``dt`` and step MuJoCo.
+   the applied twist for ``dt`` and step MuJoCo (the ``[servo] push`` fault displaces it at once,
+   at ``push_at_s``).
 
 The controller works with its own camera model (the scenario's, or one off by
 ``servo.calibration_error``). The ground-truth projection of the target (``uv_true``) is computed
@@ -40,7 +44,7 @@ from sim.scene import Scene, build_scene
 from sim.sensors import Sensor, make_sensor
 from sim.tracking import FeatureTracker, TrackedFeatures
 from vsplan.camera import Camera
-from vsplan.errors import SensingError, check_choice
+from vsplan.errors import InfeasibleError, SensingError, check_choice
 from vsplan.plan import Plan
 from vsplan.planner import plan as make_plan
 from vsplan.poses import Pose
@@ -108,6 +112,8 @@ class EpisodeResult:
     timings_s: dict[str, float]  # totals: render, detect, control, simulate
     wall_time_s: float
     sensor: str = "render"
+    replan_ms: tuple[float, ...] = ()  # the time of each replan done in the loop
+    replan_failures: int = 0  # replans that found no feasible path (the trajectory was kept)
 
     @property
     def converged(self) -> bool:
@@ -278,17 +284,25 @@ class _Loop:
         self.steps: list[StepRecord] = []
         self.recent: deque[Array] = deque(maxlen=scenario.servo.convergence_window)
         self.converged_px = convergence_threshold_px(scenario)
+        self.pushed = False
+        self.replan_ms: list[float] = []
+        self.replan_failures = 0
+        self.next_replan = scenario.replan_period_s
 
     def run(self, max_steps: int, duration: float, on_step: Callable[[StepRecord], None]) -> tuple[str, str]:
         servo = self.scenario.servo
         sent, error_0 = np.zeros(6), None
         for k in range(max_steps + 1):
             t = self.rig.time  # MuJoCo's clock: k dt
+            self._push(t)
             detection = self.eye.measure(self.timings)
             T_wc = self.rig.pose()
             uv_true, _ = self.scenario.camera.project(self.scene.points_w, T_wc)
             start = time.perf_counter()
             tracked = self.tracker.update(detection, sent, servo.dt)
+            due = self.next_replan is not None and t >= self.next_replan - servo.dt / 2
+            if due and tracked.lost is None:
+                self._replan(t, tracked)
             if self.trajectory is not None:
                 uv_s, duv_s, Z_s = self.trajectory.at(t)
             else:
@@ -320,6 +334,39 @@ class _Loop:
             self.rig.move(applied, servo.dt)
             self.timings["simulate"] += time.perf_counter() - start
         return "max_steps", f"not converged after {max_steps} steps"
+
+    def _push(self, t: float) -> None:
+        """The ``[servo] push`` fault: at ``push_at_s``, displace the camera at once (camera frame)."""
+        servo = self.scenario.servo
+        if servo.push_at_s is not None and not self.pushed and t >= servo.push_at_s:
+            self.pushed = True
+            self.rig.place(self.rig.commanded_pose() @ Pose(np.eye(3), np.array(servo.push_position_m)))
+
+    def _replan(self, t: float, tracked: TrackedFeatures) -> None:
+        """Plan again from the current pose estimate and image to the desired pose, over the
+        time that remains (``[planner] replan_period_s``; not in the last period of the path)."""
+        period, trajectory = self.scenario.replan_period_s, self.trajectory
+        self.next_replan += period  # on a fixed schedule: every period from the start
+        if self.controller != "planned" or trajectory is None or t + period > trajectory.duration + 1e-9:
+            self.next_replan = None
+            return
+        start = time.perf_counter()
+        s, T_wo = self.scenario, self.scenario.T_wo
+        problem = PlanningProblem.from_scenario(
+            s, T_wc_initial=T_wo @ tracked.T_co.inverse(), T_wc_desired=T_wo @ self.T_co_star.inverse()
+        )
+        try:
+            p = plan_with_uncertainty(
+                replace(problem, camera=self.cam), TrackingModel.from_scenario(s), uv_start=tracked.uv,
+                uv_end=self.uv_star, start_s=t, duration_s=trajectory.duration,
+            )  # fmt: skip
+        except InfeasibleError:
+            self.replan_failures += 1  # the current trajectory is kept
+        else:
+            self.trajectory = FeatureTrajectory(
+                p, True, self.cam, trajectory.duration, tracked.uv, self.uv_star, t
+            )
+        self.replan_ms.append((time.perf_counter() - start) * 1e3)
 
     def _command(self, tracked: TrackedFeatures, uv_s: Array, duv_s: Array | None, Z_s: Array) -> Array:
         servo = self.scenario.servo
@@ -354,7 +401,7 @@ class _Loop:
     ) -> EpisodeResult:
         return EpisodeResult(
             self.scenario, self.controller, status, message, tuple(self.steps), self.uv_star, plan, duration,
-            self.timings, time.perf_counter() - wall_start, kind,
+            self.timings, time.perf_counter() - wall_start, kind, tuple(self.replan_ms), self.replan_failures,
         )  # fmt: skip
 
 
@@ -394,6 +441,20 @@ def _least(values: Array) -> float | None:
     return float(measured.min()) if measured.size else None
 
 
+def _replans(result: EpisodeResult) -> dict | None:
+    """How many replans ran in the loop, how many failed, and their time [ms]; ``None`` when
+    the scenario does not replan."""
+    if result.scenario.replan_period_s is None:
+        return None
+    ms = np.array(result.replan_ms)
+    return {
+        "count": len(ms),
+        "failed": result.replan_failures,
+        "median_ms": float(np.median(ms)) if len(ms) else None,
+        "max_ms": float(ms.max()) if len(ms) else None,
+    }
+
+
 def summary(result: EpisodeResult) -> dict:
     """The figures of an episode, as printed by ``vsplan run --json`` (``None`` where an episode
     of zero steps, one whose teaching failed, has no value)."""
@@ -429,6 +490,7 @@ def summary(result: EpisodeResult) -> dict:
         "path_length_m": float(np.linalg.norm(np.diff(positions, axis=0), axis=1).sum()),
         "straight_line_length_m": float(np.linalg.norm(s.T_wc_desired.t - s.T_wc_initial.t)),
         "trajectory_duration_s": result.trajectory_duration_s,
+        "replans": _replans(result),
         "wall_time_s": result.wall_time_s,
         "ms_per_step": 1e3 * busy / n if n else None,
         "ms_per_step_split": {k: 1e3 * v / n if n else None for k, v in result.timings_s.items()},

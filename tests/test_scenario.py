@@ -250,6 +250,21 @@ def test_nan_in_toml(tmp_path):
             "constraints.depth_uncertainty = -0.1: expected a fraction in [0, 0.5), e.g. 0.05",
         ),
         (["planner"], {"step": -0.1}, "planner.step = -0.1: expected a positive step gamma"),
+        (
+            ["planner"],
+            {"replan_period_s": 0.0},
+            "planner.replan_period_s = 0.0: expected a positive number [s]",
+        ),
+        (
+            ["servo"],
+            {"push_at_s": 2.0},
+            "servo.push_position_m is missing: expected push_at_s and push_position_m together",
+        ),
+        (
+            ["servo"],
+            {"push_at_s": 2.0, "push_position_m": [0.1, 0.0]},
+            "servo.push_position_m = [0.1, 0.0]: expected a list of 3 finite numbers",
+        ),
     ],
 )
 def test_camera_constraint_and_planner_values(tmp_path, keys, value, message):

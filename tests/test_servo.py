@@ -153,3 +153,21 @@ def test_trajectory_derivative_matches_finite_differences(paper_trajectory):
     for t in np.linspace(0.3, traj.duration - 0.3, 17):
         fd = (traj.at(t + h)[0] - traj.at(t - h)[0]) / (2 * h)
         np.testing.assert_allclose(traj.at(t)[1], fd, rtol=2e-3, atol=2e-2)
+
+
+def test_a_trajectory_replanned_midway_starts_at_the_measured_features_and_keeps_the_time():
+    p = plan(PlanningProblem.from_scenario(load_scenario("paper")))
+    uv, _ = p.problem.camera.project_batch(p.problem.points_w, *p.poses(np.array([0.0, 1.0])))
+    whole = FeatureTrajectory(p, True, p.problem.camera, 10.0, uv[0], uv[1])
+    start = 4.0
+    later = FeatureTrajectory(p, True, p.problem.camera, 10.0, uv[0] + 5.0, uv[1], start_s=start)
+    q0, _ = quintic(start / 10.0)
+    for t in (start, 5.0, 7.5, 10.0):
+        sigma, dsigma = later.progress(t)
+        q, dq = quintic(t / 10.0)
+        assert sigma == pytest.approx((q - q0) / (1.0 - q0), abs=1e-12)
+        assert dsigma * (1.0 - q0) == pytest.approx(dq / 10.0, abs=1e-12)  # the speed goes on as it was
+    np.testing.assert_allclose(later.at(start)[0], uv[0] + 5.0, atol=1e-9)  # from the features measured then
+    np.testing.assert_allclose(later.at(10.0)[0], uv[1], atol=1e-9)  # to the desired image, at T
+    assert later.progress(2.0)[0] == 0.0  # before its start: at its start
+    np.testing.assert_allclose(whole.progress(start)[0], q0)

@@ -145,6 +145,8 @@ class ServoSettings:
             added to each component of the applied twist [m/s], [rad/s].
         actuation_delay_steps: the twist applied at a step is the one computed this many steps
             before (zero before the first).
+        push_at_s, push_position_m: a disturbance: at this time [s] the camera is displaced at
+            once by ``push_position_m`` (3,) [m], in the camera frame (both or neither).
         seed: seed of the actuation noise.
     """
 
@@ -162,6 +164,8 @@ class ServoSettings:
     actuation_noise_linear: float = 0.0
     actuation_noise_angular: float = 0.0
     actuation_delay_steps: int = 0
+    push_at_s: float | None = None
+    push_position_m: tuple[float, float, float] | None = None
     seed: int = 0
 
 
@@ -213,6 +217,7 @@ class Scenario:
     source: str  # the file, or "builtin:NAME"
     servo: ServoSettings = ServoSettings()
     sensor: SensorSettings = SensorSettings()
+    replan_period_s: float | None = None  # [planner]: replan every so often in the loop; None: never
 
     @property
     def target_points_world(self) -> Array:
@@ -242,7 +247,7 @@ TABLE_KEYS: dict[str, tuple[str, ...]] = {
         "planning_margin_v_px", "calibration_uncertainty", "depth_uncertainty", "depth_min_m",
         "workspace_min", "workspace_max",
     ),
-    "planner": ("step",),
+    "planner": ("step", "replan_period_s"),
     "servo": tuple(f.name for f in fields(ServoSettings)),
     "sensor": tuple(f.name for f in fields(SensorSettings)),
 }  # fmt: skip
@@ -496,6 +501,10 @@ def _positive(table: _Table, key: str, default: float, unit: str) -> float:
     return table.number(key, default, check=lambda x: x > 0.0, expected=f"a positive number [{unit}]")
 
 
+def _triple(v: Array | None) -> tuple[float, float, float] | None:
+    return None if v is None else (float(v[0]), float(v[1]), float(v[2]))
+
+
 def _nonnegative(table: _Table, key: str, unit: str) -> float:
     return table.number(key, 0.0, check=lambda x: x >= 0.0, expected=f"a finite number >= 0 [{unit}]")
 
@@ -537,8 +546,13 @@ def _servo(table: _Table | None) -> ServoSettings:
         actuation_noise_linear=_nonnegative(table, "actuation_noise_linear", "m/s"),
         actuation_noise_angular=_nonnegative(table, "actuation_noise_angular", "rad/s"),
         actuation_delay_steps=_count(table, "actuation_delay_steps", 0),
+        push_at_s=_nonnegative(table, "push_at_s", "s") if table.has("push_at_s") else None,
+        push_position_m=_triple(table.vector("push_position_m", 3, None)),
         seed=_count(table, "seed", 0),
     )
+    if (out.push_at_s is None) != (out.push_position_m is None):
+        missing = "push_position_m" if out.push_position_m is None else "push_at_s"
+        raise InputError(table.field(missing), None, "push_at_s and push_position_m together", missing=True)
     return out
 
 
@@ -619,6 +633,9 @@ def scenario_from_dict(data: Any, *, name: str, source: str) -> Scenario:
         constraints = _constraints(top.subtable("constraints", required=False), camera)
         planner = top.subtable("planner", required=False) or _Table({}, "planner", PLANNER_KEYS)
         step = planner.number("step", DEFAULT_STEP, check=lambda x: x > 0.0, expected="a positive step gamma")
+        replan = None
+        if planner.has("replan_period_s"):
+            replan = _positive(planner, "replan_period_s", 1.0, "s")
         servo = _servo(top.subtable("servo", required=False))
         sensor = _sensor(top.subtable("sensor", required=False))
         scenario = Scenario(
@@ -634,6 +651,7 @@ def scenario_from_dict(data: Any, *, name: str, source: str) -> Scenario:
             source=source,
             servo=servo,
             sensor=sensor,
+            replan_period_s=replan,
         )
         _check_views(scenario)
         return scenario

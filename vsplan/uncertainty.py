@@ -51,7 +51,6 @@ from vsplan.planner import plan
 from vsplan.problem import MarginProfile, PlanningProblem
 from vsplan.scenario import Scenario
 from vsplan.servo import FeatureTrajectory, point_interaction
-from vsplan.servo.trajectory import quintic
 
 __all__ = [
     "TrackingBound",
@@ -179,7 +178,7 @@ def _feed_forward(L: Array, ds: Array) -> Array:
 def tracking_bound(trajectory: FeatureTrajectory, model: TrackingModel) -> TrackingBound:
     """The bound of the module docstring along ``trajectory`` (its camera is the controller's)."""
     cam = trajectory.camera
-    t = np.arange(0.0, trajectory.duration + model.dt / 2, model.dt)
+    t = np.arange(trajectory.start_s, trajectory.duration + model.dt / 2, model.dt)
     uv, duv, Z = trajectory.sample(t)
     xy = cam.xy_from_uv(uv)
     ds = (cam.xy_from_uv(uv + duv) - xy).reshape(len(t), -1)  # normalized, per second
@@ -192,14 +191,8 @@ def tracking_bound(trajectory: FeatureTrajectory, model: TrackingModel) -> Track
     for k in range(len(t)):  # db/dt = -gain b + |f|, f held over each period
         b = a * b + (1.0 - a) / gain * f[k]
         out[k] = b
-    sigma, _ = _progress(trajectory, t)
+    sigma, _ = trajectory.progress(t)
     return TrackingBound(t, sigma, out, trajectory.offset(sigma))
-
-
-def _progress(trajectory: FeatureTrajectory, t: Array) -> tuple[Array, Array]:
-    if trajectory.duration <= 0.0:
-        return np.ones_like(t), np.zeros_like(t)
-    return quintic(t / trajectory.duration)
 
 
 def margin_profile(trajectory: FeatureTrajectory, model: TrackingModel) -> MarginProfile:
@@ -210,17 +203,31 @@ def margin_profile(trajectory: FeatureTrajectory, model: TrackingModel) -> Margi
     return MarginProfile(sigma, extra[keep])
 
 
-def _trajectory(
-    p: Plan, model: TrackingModel, uv_start: Array | None, uv_end: Array | None
-) -> FeatureTrajectory:
-    if uv_start is None or uv_end is None:
-        uv, _ = p.problem.camera.project_batch(p.problem.points_w, *p.poses(np.array([0.0, 1.0])))
-        uv_start = uv[0] if uv_start is None else uv_start
-        uv_end = uv[1] if uv_end is None else uv_end
-    return FeatureTrajectory.from_plan(
-        p, planned=True, camera=p.problem.camera, waypoint_period_s=model.waypoint_period_s,
-        uv_start=uv_start, uv_end=uv_end,
-    )  # fmt: skip
+@dataclass(frozen=True)
+class _Ends:
+    """What fixes a plan's trajectory besides the plan: the measured features at its ends (or
+    ``None``: the projections) and its timing (``duration_s`` ``None``: from the plan)."""
+
+    uv_start: Array | None
+    uv_end: Array | None
+    start_s: float
+    duration_s: float | None
+
+    def trajectory(self, p: Plan, model: TrackingModel) -> FeatureTrajectory:
+        uv_start, uv_end = self.uv_start, self.uv_end
+        if uv_start is None or uv_end is None:
+            uv, _ = p.problem.camera.project_batch(p.problem.points_w, *p.poses(np.array([0.0, 1.0])))
+            uv_start = uv[0] if uv_start is None else uv_start
+            uv_end = uv[1] if uv_end is None else uv_end
+        cam = p.problem.camera
+        if self.duration_s is None:
+            return FeatureTrajectory.from_plan(
+                p, planned=True, camera=cam, waypoint_period_s=model.waypoint_period_s,
+                uv_start=uv_start, uv_end=uv_end,
+            )  # fmt: skip
+        return FeatureTrajectory(
+            p, True, cam, self.duration_s, np.asarray(uv_start), np.asarray(uv_end), self.start_s
+        )
 
 
 def plan_with_uncertainty(
@@ -229,23 +236,28 @@ def plan_with_uncertainty(
     *,
     uv_start: Array | None = None,
     uv_end: Array | None = None,
+    start_s: float = 0.0,
+    duration_s: float | None = None,
 ) -> Plan:
     """Plan ``problem`` with the margins that ``model``'s uncertainties call for.
 
     ``uv_start``, ``uv_end`` (N, 2) [px]: the features measured in the initial and desired
     images, when known (their offsets from the projection then count, see the module docstring);
-    without them, the projections. Plans until the plan keeps the margins derived from itself,
-    each round with the larger of all margins derived so far (after ``MAX_ROUNDS`` plans, the
-    last one); the plan's ``plan_time_ms`` is the time of all rounds. Without a model (a
-    scenario that sets its planning margin), the plain plan.
+    without them, the projections. ``start_s``, ``duration_s``: the timing of the trajectory
+    that will track the plan (see :class:`~vsplan.servo.FeatureTrajectory`; default: from the
+    start, over the plan's own duration). Plans until the plan keeps the margins derived from
+    itself, each round with the larger of all margins derived so far (after ``MAX_ROUNDS``
+    plans, the last one); the plan's ``plan_time_ms`` is the time of all rounds. Without a model
+    (a scenario that sets its planning margin), the plain plan.
     """
     if model is None:
         return plan(problem)
     start = time.perf_counter()
+    ends = _Ends(uv_start, uv_end, start_s, duration_s)
     current = plan(replace(problem, margin_profile=None))
     profile: MarginProfile | None = None
     for _ in range(MAX_ROUNDS):
-        derived = margin_profile(_trajectory(current, model, uv_start, uv_end), model)
+        derived = margin_profile(ends.trajectory(current, model), model)
         if profile is not None and np.all(derived.extra <= profile.at(derived.sigma) + SETTLED_PX):
             break
         extra = derived.extra if profile is None else np.maximum(derived.extra, profile.at(derived.sigma))

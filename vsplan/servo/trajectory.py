@@ -48,6 +48,11 @@ class FeatureTrajectory:
 
     ``camera`` is the controller's camera model; ``uv_start`` and ``uv_end`` (N, 2) [px] are the
     features measured in the initial and the desired image.
+
+    A plan made during the episode (replanning) starts at ``start_s`` [s], from the features
+    measured then, and keeps the episode's time scaling: its progress is the remaining share of
+    the quintic, ``(q(t/T) - q(start/T)) / (1 - q(start/T))``, so that the path's speed goes on
+    as it was and the trajectory still ends, at rest, at ``T = duration``.
     """
 
     plan: Plan
@@ -56,6 +61,7 @@ class FeatureTrajectory:
     duration: float
     uv_start: Array
     uv_end: Array
+    start_s: float = 0.0
 
     @classmethod
     def from_plan(
@@ -71,12 +77,15 @@ class FeatureTrajectory:
         steps = float(np.linalg.norm(plan.problem.straight.P0)) / plan.problem.step
         return cls(plan, planned, camera, steps * waypoint_period_s, np.asarray(uv_start), np.asarray(uv_end))
 
-    def progress(self, t: float) -> tuple[float, float]:
-        """``sigma(t)`` and ``d sigma / dt`` [1/s]."""
+    def progress(self, t: ArrayLike) -> tuple[Array, Array]:
+        """``sigma(t)`` and ``d sigma / dt`` [1/s] at times ``t`` (...) [s]."""
+        t = np.asarray(t, dtype=float)
         if self.duration <= 0.0:
-            return 1.0, 0.0
-        q, dq = quintic(t / self.duration)
-        return float(q), float(dq) / self.duration
+            return np.ones_like(t), np.zeros_like(t)
+        q, dq = quintic(np.maximum(t, self.start_s) / self.duration)
+        q0, _ = quintic(self.start_s / self.duration)
+        rest = max(1.0 - float(q0), 1e-12)
+        return (q - q0) / rest, dq / self.duration / rest
 
     def _projection(self, sigma: ArrayLike) -> tuple[Array, Array]:
         R, t = self.plan.poses(sigma, self.planned)
@@ -96,12 +105,7 @@ class FeatureTrajectory:
     def sample(self, t: ArrayLike) -> tuple[Array, Array, Array]:
         """:meth:`at` at times ``t`` (S,) [s]: ``uv_star`` (S, N, 2), ``d uv_star / dt`` (S, N, 2),
         ``Z_star`` (S, N)."""
-        t = np.asarray(t, dtype=float)
-        if self.duration > 0.0:
-            q, dq = quintic(t / self.duration)
-            sigma, dsigma = q, dq / self.duration
-        else:
-            sigma, dsigma = np.ones_like(t), np.zeros_like(t)
+        sigma, dsigma = self.progress(np.asarray(t, dtype=float))
         lo, hi = np.maximum(sigma - _H, 0.0), np.minimum(sigma + _H, 1.0)
         uv, Z = self._projection(np.concatenate([sigma, lo, hi]))
         uv0, uv_lo, uv_hi = np.split(uv, 3)

@@ -1,0 +1,37 @@
+"""Online replanning (``[planner] replan_period_s``) and the push fault (``[servo] push_*``)."""
+
+import numpy as np
+
+from sim.episode import run_episode, summary
+from vsplan.scenario import load_scenario
+
+PUSH = {"servo.push_at_s": 3.0, "servo.push_position_m": [0.2, 0.0, 0.0]}
+
+
+def _paper(**overrides):
+    return load_scenario("paper", {"sensor.type": "projection", **overrides})
+
+
+def test_a_push_displaces_the_camera_at_once_in_its_own_frame():
+    calm = run_episode(_paper(**{"servo.max_steps": 320}), "planned")
+    pushed = run_episode(_paper(**{"servo.max_steps": 320, **PUSH}), "planned")
+    k = next(i for i, r in enumerate(pushed.steps) if r.t >= 3.0)
+    for i in range(k):  # the same episode until then
+        np.testing.assert_array_equal(pushed.steps[i].T_wc.t, calm.steps[i].T_wc.t)
+    before = calm.steps[k].T_wc
+    np.testing.assert_allclose(pushed.steps[k].T_wc.t - before.t, before.R @ [0.2, 0.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(pushed.steps[k].T_wc.R, before.R, atol=1e-12)
+
+
+def test_replanning_keeps_the_margin_where_the_fixed_plan_loses_it_after_a_push():
+    fixed = summary(run_episode(_paper(**PUSH), "planned"))
+    replanned = summary(run_episode(_paper(**PUSH, **{"planner.replan_period_s": 0.25}), "planned"))
+    assert fixed["replans"] is None
+    # the fixed plan steers the displaced camera back to a plan made for where it was
+    assert fixed["status"] == "converged" and fixed["min_margin_px"]["true"] < 19.5
+    # replanning from the current pose estimate and image plans the way back with the margin
+    assert replanned["status"] == "converged" and replanned["min_margin_px"]["true"] >= 20.0
+    r = replanned["replans"]
+    duration = replanned["trajectory_duration_s"]
+    assert r["failed"] == 0 and r["count"] == int(np.floor(duration / 0.25)) - 1  # none in the last period
+    assert r["median_ms"] > 0.0
