@@ -93,9 +93,13 @@ def _print_plan_summary(f: dict) -> None:
         f"scenario {f['scenario']}: {f['waypoints']} waypoints, {f['corrected']} corrected by the QP, "
         f"{f['inserted']} inserted by the dense check"
     )
+    extra = f["uncertainty_margin_px"]
+    for_uncertainty = ""
+    if extra:
+        for_uncertainty = f" + up to {extra['u']:.1f} / {extra['v']:.1f} px (u / v) for the uncertainties"
     print(
         f"  min margin  straight {_px(m['straight'])}   planned {_px(m['planned'])}   "
-        f"(margin {f['margin_px']:g} px, planning margin {f['planning_margin_px']:g} px)"
+        f"(margin {f['margin_px']:g} px, planning margin {f['planning_margin_px']:g} px{for_uncertainty})"
     )
     print(f"  path length straight {length['straight']:.3f} m   planned {length['planned']:.3f} m")
     if f["qp_solves"]:
