@@ -36,7 +36,7 @@ class LinearRows:
 
     def residual(self, t: ArrayLike) -> Array:
         """``G t - h`` (..., k) [m] for positions ``t`` of shape (..., 3)."""
-        return np.einsum("...kj,...j->...k", self.G, np.asarray(t, dtype=float)) - self.h
+        return (self.G @ np.asarray(t, dtype=float)[..., None])[..., 0] - self.h
 
 
 @runtime_checkable
