@@ -3,7 +3,13 @@ import pytest
 from reference import random_rotation
 
 from vsplan.camera import Camera
-from vsplan.constraints import DepthConstraint, VisibilityConstraint, WorkspaceConstraint, stack_rows
+from vsplan.constraints import (
+    DepthConstraint,
+    VisibilityConstraint,
+    WorkspaceConstraint,
+    stack_residuals,
+    stack_rows,
+)
 from vsplan.poses import Pose
 
 CAM = Camera(width=512, height=400, fx=900.0, fy=950.0, cx=250.0, cy=210.0, skew=2.0)
@@ -78,6 +84,14 @@ def test_rows_are_batched_over_rotations():
         single = stack_rows(cs, R[k])
         np.testing.assert_allclose(batch.G[k], single.G, atol=1e-15)
         np.testing.assert_allclose(batch.h[k], single.h, atol=1e-15)
+    # the residuals computed without the rows are those of the rows
+    t = rng.normal(size=(7, 3))
+    np.testing.assert_allclose(stack_residuals(cs, R, t), batch.residual(t), atol=1e-12)
+    margins = VisibilityConstraint(CAM, points, np.linspace(5.0, 40.0, 7), np.linspace(40.0, 5.0, 7))
+    np.testing.assert_allclose(margins.residual(R, t), margins.rows(R).residual(t), atol=1e-12)
+    for k in range(7):  # margins per rotation: row k is that of a constraint with margin k
+        one = VisibilityConstraint(CAM, points, margins.margin_u[k], margins.margin_v[k])
+        np.testing.assert_allclose(margins.rows(R).h[k], one.rows(R[k]).h, atol=1e-12)
 
 
 def test_binding_rows_have_the_same_feasible_set_in_five_rows():

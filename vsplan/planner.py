@@ -30,7 +30,7 @@ import time
 import numpy as np
 from numpy.typing import NDArray
 
-from vsplan.constraints import Constraint, LinearRows, stack_rows
+from vsplan.constraints import Constraint, LinearRows, stack_residuals, stack_rows
 from vsplan.errors import InfeasibleError
 from vsplan.plan import Plan, Waypoint, dense_samples, path_poses
 from vsplan.poses import Pose
@@ -154,16 +154,14 @@ def _segment_violations(problem: PlanningProblem, sig: Array, t_wp: Array) -> Ar
     seg, lam = dense_samples(problem, sig, t_wp)
     if len(seg) == 0:
         return np.zeros(0)
-    rows_wp = stack_rows(problem.constraints(sig), problem.straight.rotation(sig))
-    res_wp = rows_wp.residual(t_wp)  # (M, m)
+    res_wp = stack_residuals(problem.constraints(sig), problem.straight.rotation(sig), t_wp)  # (M, m)
     s = sig[seg] + lam * (sig[seg + 1] - sig[seg])
     R_s, t_s = path_poses(problem, sig, t_wp, s)
-    rows_s = stack_rows(problem.constraints(s), R_s)
     allowed = np.maximum(0.0, (1.0 - lam)[:, None] * res_wp[seg] + lam[:, None] * res_wp[seg + 1])
     _, Z = problem.camera.project_batch(problem.points_w, R_s, t_s)
     cam = problem.camera
     tol = SEGMENT_TOL_PX * np.maximum(Z.min(axis=1), 0.0) / max(cam.fx, cam.fy)
-    excess = (rows_s.residual(t_s) - allowed).max(axis=1) - tol
+    excess = (stack_residuals(problem.constraints(s), R_s, t_s) - allowed).max(axis=1) - tol
     bad = excess > 0.0
     if not bad.any():
         return np.zeros(0)

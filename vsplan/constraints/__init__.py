@@ -1,6 +1,6 @@
 """Constraints on the camera position for a fixed rotation, each yielding rows ``G t <= h``."""
 
-from vsplan.constraints.base import Constraint, LinearRows, normalized_rows, stack_rows
+from vsplan.constraints.base import Constraint, LinearRows, normalized_rows, stack_residuals, stack_rows
 from vsplan.constraints.depth import DepthConstraint
 from vsplan.constraints.visibility import VisibilityConstraint
 from vsplan.constraints.workspace import WorkspaceConstraint
@@ -12,5 +12,6 @@ __all__ = [
     "VisibilityConstraint",
     "WorkspaceConstraint",
     "normalized_rows",
+    "stack_residuals",
     "stack_rows",
 ]

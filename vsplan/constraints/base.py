@@ -7,10 +7,12 @@ of rotations of shape (..., 3, 3)). Rows are scaled to unit norm, so ``G t - h``
 distance [m] of ``t`` to each half-space (positive when violated).
 
 A new kind of constraint (joint limits, obstacles, ...) plugs into the planner by implementing
-this protocol. A constraint may also offer ``binding_rows(R_wc)``: the subset of its rows that
-can bind, with the same feasible set (for a fixed rotation all visibility rows of one border
-share one normal, so only the tightest point per border matters, and of the depth rows only
-the nearest point's); the QP then has 5 rows instead of 5 N, whatever the number of points.
+this protocol. A constraint may also offer ``residual(R_wc, t)``, its rows' ``G t - h`` without
+building ``G`` (for the many samples of the planner's dense check), and ``binding_rows(R_wc)``:
+the subset of its rows that can bind, with the same feasible set (for a fixed rotation all
+visibility rows of one border share one normal, so only the tightest point per border matters,
+and of the depth rows only the nearest point's); the QP then has 5 rows instead of 5 N,
+whatever the number of points.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["Constraint", "LinearRows", "normalized_rows", "stack_rows"]
+__all__ = ["Constraint", "LinearRows", "normalized_rows", "stack_residuals", "stack_rows"]
 
 Array = NDArray[np.float64]
 
@@ -65,3 +67,13 @@ def stack_rows(constraints: Sequence[Constraint], R_wc: Array, *, binding: bool 
     G = np.concatenate([np.broadcast_to(p.G, (*batch, *p.G.shape[-2:])) for p in parts], axis=-2)
     h = np.concatenate([np.broadcast_to(p.h, (*batch, p.h.shape[-1])) for p in parts], axis=-1)
     return LinearRows(G, h)
+
+
+def stack_residuals(constraints: Sequence[Constraint], R_wc: Array, t: ArrayLike) -> Array:
+    """``G t - h`` (..., m) of all rows of ``constraints`` for rotations ``R_wc`` (..., 3, 3) and
+    positions ``t`` (..., 3), in the order of :func:`stack_rows` (a constraint's ``residual``
+    where it has one)."""
+    t = np.asarray(t, dtype=float)
+    batch = np.broadcast_shapes(np.shape(R_wc)[:-2], t.shape[:-1])
+    parts = [c.residual(R_wc, t) if hasattr(c, "residual") else c.rows(R_wc).residual(t) for c in constraints]
+    return np.concatenate([np.broadcast_to(p, (*batch, p.shape[-1])) for p in parts], axis=-1)

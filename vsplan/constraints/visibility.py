@@ -71,6 +71,12 @@ class VisibilityConstraint:
         G = np.broadcast_to(g[..., :, None, :], (*batch, 4, n, 3)).reshape(*batch, 4 * n, 3)
         return LinearRows(G, h.reshape(*batch, 4 * n))
 
+    def residual(self, R_wc: Array, t: Array) -> Array:
+        """``G t - h`` (..., 4 N) of :meth:`rows`, for positions ``t`` (..., 3) [m]."""
+        g, h = self._normals(R_wc)
+        r = (g @ np.asarray(t, dtype=float)[..., None]) - h  # (..., 4, N)
+        return r.reshape(*r.shape[:-2], -1)
+
     def binding_rows(self, R_wc: Array) -> LinearRows:
         """The rows that can bind (..., 4, 3): per border, that of the point nearest to it (all
         rows of one border share the normal ``R_wc alpha_b``, so the least offset binds)."""
