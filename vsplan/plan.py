@@ -45,28 +45,37 @@ class Waypoint:
 
 @dataclass(frozen=True, eq=False)
 class Plan:
-    """A planned path and the figures of its computation."""
+    """A planned path and the figures of its computation.
+
+    The waypoints as arrays: progress ``sigmas`` (M,), camera rotations ``rotations`` (M, 3, 3),
+    centres on the straight path and on the planned one (M, 3) [m], and which were ``corrected``
+    (M,) by the QP or ``inserted`` (M,) by the dense check; :attr:`waypoints` gives them as
+    :class:`Waypoint` records.
+    """
 
     problem: PlanningProblem
-    waypoints: tuple[Waypoint, ...]
+    sigmas: Array
+    rotations: Array
+    straight_positions: Array
+    planned_positions: Array
+    corrected: NDArray[np.bool_]
+    inserted: NDArray[np.bool_]
     qp_solve_us: tuple[float, ...]
     plan_time_ms: float
 
     @cached_property
-    def sigmas(self) -> Array:
-        """Progress (M,) of the waypoints."""
-        return np.array([w.sigma for w in self.waypoints])
-
-    @cached_property
-    def _positions(self) -> tuple[Array, Array]:
-        return (
-            np.array([w.straight.t for w in self.waypoints]),
-            np.array([w.planned.t for w in self.waypoints]),
-        )
+    def waypoints(self) -> tuple[Waypoint, ...]:
+        """The waypoints as records (the poses share the plan's read-only arrays)."""
+        R, t_s, t_p = self.rotations, self.straight_positions, self.planned_positions
+        return tuple(
+            Waypoint(i, float(self.sigmas[i]), Pose(R[i], t_s[i]), Pose(R[i], t_p[i]),
+                     bool(self.corrected[i]), bool(self.inserted[i]))
+            for i in range(len(self.sigmas))
+        )  # fmt: skip
 
     def positions(self, planned: bool = True) -> Array:
         """Camera centres (M, 3) [m] of the planned (or straight) waypoints."""
-        return self._positions[planned]
+        return self.planned_positions if planned else self.straight_positions
 
     def poses(self, sigma: ArrayLike, planned: bool = True) -> tuple[Array, Array]:
         """Camera rotations (..., 3, 3) and centres (..., 3) on the path at progress ``sigma``."""
@@ -123,9 +132,9 @@ def summary(plan: Plan) -> dict:
     straight, planned = plan.positions(planned=False), plan.positions()
     us = np.array(plan.qp_solve_us) if plan.qp_solve_us else np.zeros(0)
     return {
-        "waypoints": len(plan.waypoints),
-        "corrected": sum(w.corrected for w in plan.waypoints),
-        "inserted": sum(w.inserted for w in plan.waypoints),
+        "waypoints": len(plan.sigmas),
+        "corrected": int(plan.corrected.sum()),
+        "inserted": int(plan.inserted.sum()),
         "min_margin_px": {
             "straight": path_min_margin(plan.problem, sig, straight),
             "planned": path_min_margin(plan.problem, sig, planned),

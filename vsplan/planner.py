@@ -32,8 +32,7 @@ from numpy.typing import NDArray
 
 from vsplan.constraints import Constraint, LinearRows, stack_residuals, stack_rows
 from vsplan.errors import InfeasibleError
-from vsplan.plan import Plan, Waypoint, dense_samples, path_poses
-from vsplan.poses import Pose
+from vsplan.plan import Plan, dense_samples, path_poses
 from vsplan.problem import PlanningProblem
 from vsplan.qp import KKT_TOL, ProjectionQP, closest_violation, project_batch
 
@@ -84,20 +83,10 @@ def plan(problem: PlanningProblem) -> Plan:
         )
 
     R = straight.rotation(sig)
-    for a in (R, t_straight, t_planned):
-        a.setflags(write=False)  # the poses below share them
-    waypoints = tuple(
-        Waypoint(
-            i,
-            float(sig[i]),
-            Pose(R[i], t_straight[i]),
-            Pose(R[i], t_planned[i]),
-            bool(corrected[i]),
-            bool(inserted[i]),
-        )
-        for i in range(len(sig))
-    )
-    return Plan(problem, waypoints, tuple(solve_us), (time.perf_counter() - start) * 1e3)
+    for a in (sig, R, t_straight, t_planned, corrected, inserted):
+        a.setflags(write=False)  # the plan's waypoints share them
+    elapsed_ms = (time.perf_counter() - start) * 1e3
+    return Plan(problem, sig, R, t_straight, t_planned, corrected, inserted, tuple(solve_us), elapsed_ms)
 
 
 def _label(sig: Array, s: float) -> str:
