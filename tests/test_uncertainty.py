@@ -196,3 +196,38 @@ def test_the_bound_covers_the_closed_loop_tracking_error(calibration, depth):
         error = np.abs(np.array([st.uv_true - st.uv_desired for st in steps]))
         assert np.all(error <= tb.bound[k] + 1.0), float((error - tb.bound[k]).max())
         assert summary(result)["min_margin_px"]["true"] >= 20.0
+
+
+def test_s_star_itself_keeps_the_planning_margin_with_offsets_from_the_measured_images():
+    """The measured images differ from the projections (calibration, pose estimates): the
+    trajectory s_star(t) = projection + fading offset must keep the margin it promises."""
+    scenario = load_scenario("paper")
+    problem = PlanningProblem.from_scenario(scenario)
+    uv, _ = problem.camera.project_batch(problem.points_w, *plan(problem).poses(np.array([0.0, 1.0])))
+    uv_start, uv_end = uv[0] + [-4.0, 3.0], uv[1] + [3.0, -4.0]  # a few px toward the borders
+    model = TrackingModel.from_scenario(scenario)
+    p = plan_with_uncertainty(problem, model, uv_start=uv_start, uv_end=uv_end)
+    traj = FeatureTrajectory.from_plan(
+        p, planned=True, camera=problem.camera, waypoint_period_s=model.waypoint_period_s,
+        uv_start=uv_start, uv_end=uv_end,
+    )  # fmt: skip
+    tb = tracking_bound(traj, model)
+    uv_s, _, _ = traj.sample(tb.t)
+    inside = (tb.sigma > 0.05) & (tb.sigma < 0.95)  # the ends are the measured images themselves
+    cam, s = problem.camera, scenario.constraints
+    u = np.minimum(uv_s[..., 0], cam.width - uv_s[..., 0])[inside]
+    v = np.minimum(uv_s[..., 1], cam.height - uv_s[..., 1])[inside]
+    b = tb.bound[inside]
+    tol = 0.05  # the dense check's allowance and the interpolation of the profile
+    # each feature keeps the planning margin plus its own tracking bound: s_star's margin minus
+    # the worst tracking error is still the planning margin
+    assert np.all(u >= s.planning_margin_u_px + b[..., 0] - tol)
+    assert np.all(v >= s.planning_margin_v_px + b[..., 1] - tol)
+    # without the offsets in the margins the same trajectory would come closer
+    plain = plan_with_uncertainty(problem, model)
+    loose = FeatureTrajectory.from_plan(
+        plain, planned=True, camera=problem.camera, waypoint_period_s=model.waypoint_period_s,
+        uv_start=uv_start, uv_end=uv_end,
+    )  # fmt: skip
+    uv_l, _, _ = loose.sample(tb.t)
+    assert cam.margin(uv_l[inside]).min() < cam.margin(uv_s[inside]).min()
