@@ -68,7 +68,7 @@ Array = NDArray[np.float64]
 _CALIBRATION = ("fx", "fy", "cx", "cy")
 #: Noise terms: this many standard deviations.
 NOISE_Z = 3.0
-#: Most plans of :func:`plan_with_uncertainty`; the margins only grow, and they settle in 2-3.
+#: Most plans of :func:`plan_with_uncertainty`; the margins only grow, and they settle in 2 to 4.
 MAX_ROUNDS = 6
 #: A plan keeps the margins derived from itself when none exceeds those it was planned with by more [px].
 SETTLED_PX = 0.05
