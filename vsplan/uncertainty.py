@@ -134,7 +134,9 @@ class TrackingBound:
 
 def _image_velocity(camera: Camera, uv: Array, Z: Array, v: Array, scale: Array | None = None) -> Array:
     """Pixel velocities (S, N, 2) [px/s] of features ``uv`` (S, N, 2) at depths ``Z`` (S, N) seen
-    by ``camera`` when it moves with twists ``v`` (S, 6) (camera frame, [m/s, rad/s]).
+    by ``camera`` when it moves with twists ``v`` (S, 6) (camera frame, [m/s, rad/s]): the rows of
+    :func:`~vsplan.servo.point_interaction` written out, so that 16 cameras are evaluated at once
+    without building 16 (S, 2N, 6) matrices (that is 1.6x slower for the whole plan).
 
     With ``scale`` (V, 4), for V cameras at once whose ``fx, fy, cx, cy`` are ``camera``'s times
     those factors: shape (V, S, N, 2)."""
@@ -203,33 +205,6 @@ def margin_profile(trajectory: FeatureTrajectory, model: TrackingModel) -> Margi
     return MarginProfile(sigma, extra[keep])
 
 
-@dataclass(frozen=True)
-class _Ends:
-    """What fixes a plan's trajectory besides the plan: the measured features at its ends (or
-    ``None``: the projections) and its timing (``duration_s`` ``None``: from the plan)."""
-
-    uv_start: Array | None
-    uv_end: Array | None
-    start_s: float
-    duration_s: float | None
-
-    def trajectory(self, p: Plan, model: TrackingModel) -> FeatureTrajectory:
-        uv_start, uv_end = self.uv_start, self.uv_end
-        if uv_start is None or uv_end is None:
-            uv, _ = p.problem.camera.project_batch(p.problem.points_w, *p.poses(np.array([0.0, 1.0])))
-            uv_start = uv[0] if uv_start is None else uv_start
-            uv_end = uv[1] if uv_end is None else uv_end
-        cam = p.problem.camera
-        if self.duration_s is None:
-            return FeatureTrajectory.from_plan(
-                p, planned=True, camera=cam, waypoint_period_s=model.waypoint_period_s,
-                uv_start=uv_start, uv_end=uv_end,
-            )  # fmt: skip
-        return FeatureTrajectory(
-            p, True, cam, self.duration_s, np.asarray(uv_start), np.asarray(uv_end), self.start_s
-        )
-
-
 def plan_with_uncertainty(
     problem: PlanningProblem,
     model: TrackingModel | None,
@@ -253,11 +228,21 @@ def plan_with_uncertainty(
     if model is None:
         return plan(problem)
     start = time.perf_counter()
-    ends = _Ends(uv_start, uv_end, start_s, duration_s)
+
+    def trajectory(p: Plan) -> FeatureTrajectory:  # the one that will track p
+        uv, _ = p.problem.camera.project_batch(p.problem.points_w, *p.poses(np.array([0.0, 1.0])))
+        ends = (uv[0] if uv_start is None else uv_start, uv[1] if uv_end is None else uv_end)
+        if duration_s is None:
+            return FeatureTrajectory.from_plan(
+                p, planned=True, camera=p.problem.camera, waypoint_period_s=model.waypoint_period_s,
+                uv_start=ends[0], uv_end=ends[1],
+            )  # fmt: skip
+        return FeatureTrajectory(p, True, p.problem.camera, duration_s, *map(np.asarray, ends), start_s)
+
     current = plan(replace(problem, margin_profile=None))
     profile: MarginProfile | None = None
     for _ in range(MAX_ROUNDS):
-        derived = margin_profile(ends.trajectory(current, model), model)
+        derived = margin_profile(trajectory(current), model)
         if profile is not None and np.all(derived.extra <= profile.at(derived.sigma) + SETTLED_PX):
             break
         extra = derived.extra if profile is None else np.maximum(derived.extra, profile.at(derived.sigma))

@@ -83,9 +83,14 @@ class FeatureTrajectory:
         if self.duration <= 0.0:
             return np.ones_like(t), np.zeros_like(t)
         q, dq = quintic(np.maximum(t, self.start_s) / self.duration)
-        q0, _ = quintic(self.start_s / self.duration)
-        rest = max(1.0 - float(q0), 1e-12)
+        q0, rest = self._q_start
         return (q - q0) / rest, dq / self.duration / rest
+
+    @cached_property
+    def _q_start(self) -> tuple[float, float]:
+        """The quintic at ``start_s`` and the share of it that remains (for every control step)."""
+        q0 = float(quintic(self.start_s / self.duration)[0])
+        return q0, max(1.0 - q0, 1e-12)
 
     def _projection(self, sigma: ArrayLike) -> tuple[Array, Array]:
         R, t = self.plan.poses(sigma, self.planned)
