@@ -113,13 +113,14 @@ class FeatureTrajectory:
         sigma, dsigma = self.progress(np.asarray(t, dtype=float))
         lo, hi = np.maximum(sigma - _H, 0.0), np.minimum(sigma + _H, 1.0)
         uv, Z = self._projection(np.concatenate([sigma, lo, hi]))
-        uv0, uv_lo, uv_hi = np.split(uv, 3)
+        n = len(sigma)
+        uv0, uv_lo, uv_hi = uv[:n], uv[n : 2 * n], uv[2 * n :]  # slices: np.split costs 40 us a step
         offset_start, offset_end = self._offsets
         s = sigma[:, None, None]
         uv_star = uv0 + (1.0 - s) * offset_start + s * offset_end
         slope = (uv_hi - uv_lo) / (hi - lo)[:, None, None]
         duv = (slope + offset_end - offset_start) * dsigma[:, None, None]
-        return uv_star, duv, Z[: len(t)]
+        return uv_star, duv, Z[:n]
 
     def offset(self, sigma: ArrayLike) -> Array:
         """The offset (..., N, 2) [px] of ``uv_star`` from the path's projection at ``sigma`` (...)."""
