@@ -4,9 +4,13 @@ Prints the median and maximum time per QP solve on the instances the planner sol
 scenario (default ``paper``), on the full rows (5 N) of each waypoint: ProxSuite warm (one
 ProjectionQP object along the path) and cold (a new object per solve); on the binding rows (5):
 ProxSuite warm, and the planner's batch solver (all waypoints at once by active-set enumeration
-with a KKT check, ``vsplan.qp.project_batch``), time per waypoint; the time of the whole plan;
-and, when the optional independent solver quadprog is installed (``pip install -e ".[bench]"``),
-its time on the full rows and its largest disagreement with ProxSuite.
+with a KKT check, ``vsplan.qp.project_batch``), time per waypoint; when the optional independent
+solver quadprog is installed (``pip install -e ".[bench]"``), its time on the full rows and its
+largest disagreement with ProxSuite. Then the whole plan: with the scenario's planning margin
+as a constant (``plan``) and with the margins of its stated uncertainties (``plan_scenario``,
+what ``vsplan plan`` reports), and how the plan time grows with the number of target points
+(the scenario's points and random ones in their bounding box, seed 0: 4 to 256) and with the
+number of waypoints (planner steps 2x to 1/4x the scenario's).
 
     python scripts/bench_qp.py [SCENARIO] [--repeat N]
 """
@@ -14,6 +18,7 @@ its time on the full rows and its largest disagreement with ProxSuite.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 import numpy as np
@@ -22,6 +27,8 @@ from vsplan import PlanningProblem, load_scenario, plan
 from vsplan.constraints import LinearRows, stack_rows
 from vsplan.machine import describe_machine
 from vsplan.qp import ProjectionQP, project_batch
+from vsplan.support import support_points
+from vsplan.uncertainty import plan_scenario
 
 
 def _instances(problem: PlanningProblem, *, binding: bool = False):
@@ -97,12 +104,37 @@ def main() -> None:
                 worst = max(worst, float(np.linalg.norm(t - x)))
         print(f"quadprog:       {_stats(qp_us)}  largest difference to ProxSuite {worst:.2e} m")
 
-    plan_ms = []
-    for _ in range(args.repeat):
+    scenario = load_scenario(args.scenario)
+    print(f"whole plan, constant planning margin: {_plan_ms(problem, 10 * args.repeat)}")
+    unc = [plan_scenario(scenario).plan_time_ms for _ in range(args.repeat)]
+    print(
+        f"whole plan, uncertainty margins:      median {np.median(unc):7.2f} ms   max {np.max(unc):7.2f} ms"
+    )
+
+    rng = np.random.default_rng(0)
+    P = problem.points_w
+    print("points (kept by vsplan.support) and plan time, constant margin:")
+    for n in (len(P), 16, 64, 256):
+        extra = (
+            P.mean(axis=0) + (rng.random((n - len(P), 3)) - 0.5) * np.maximum(np.ptp(P, axis=0), 0.05) * 0.98
+        )
+        many = dataclasses.replace(problem, points_w=np.vstack([P, extra]))
+        print(f"  {n:4d} points ({len(support_points(many)):3d} kept): {_plan_ms(many, 5 * args.repeat)}")
+    print("waypoints and plan time, constant margin:")
+    for k in (2.0, 1.0, 0.5, 0.25):
+        finer = dataclasses.replace(problem, step=problem.step * k)
+        print(f"  {len(plan(finer).sigmas):5d} waypoints: {_plan_ms(finer, 2 * args.repeat)}")
+
+
+def _plan_ms(problem: PlanningProblem, repeat: int) -> str:
+    """The median and maximum time of ``repeat`` plans of ``problem`` (after one to warm up)."""
+    plan(problem)
+    ms = []
+    for _ in range(repeat):
         start = time.perf_counter()
         plan(problem)
-        plan_ms.append((time.perf_counter() - start) * 1e3)
-    print(f"whole plan:     median {np.median(plan_ms):7.2f} ms   max {np.max(plan_ms):7.2f} ms")
+        ms.append((time.perf_counter() - start) * 1e3)
+    return f"median {np.median(ms):7.2f} ms   max {np.max(ms):7.2f} ms"
 
 
 if __name__ == "__main__":

@@ -76,3 +76,39 @@ def random_rotation(rng: np.random.Generator) -> np.ndarray:
             [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
         ]
     )
+
+
+def naive_segment_violations(
+    problem, sig, t_wp, tol_px: float = 0.02, px_per_sample: float = 0.25
+) -> np.ndarray:
+    """The planner's dense check the plain way, for comparison: every row of every point at every
+    sample, poses from matrix exponentials (the straight path's rotation ``R_* exp((1 - s) w0)``),
+    samples so that no point of the target moves more than ``px_per_sample`` (at least 4)."""
+    from vsplan.constraints import stack_residuals
+    from vsplan.rotations import exp_so3
+
+    st, cam, M = problem.straight, problem.camera, problem.points_w
+
+    def poses(s):
+        R = st.T_wc_desired.R @ exp_so3((1.0 - s)[:, None] * st.P0[3:])
+        t = np.stack([np.interp(s, sig, t_wp[:, j]) for j in range(3)], axis=-1)
+        return R, t
+
+    R_wp, _ = poses(sig)
+    uv, _ = cam.project_batch(M, R_wp, t_wp)
+    motion = np.linalg.norm(np.diff(uv, axis=0), axis=-1).max(axis=-1)
+    n = np.clip(np.ceil(motion / px_per_sample), 4, 10_000).astype(int)
+    out = []
+    res_wp = stack_residuals(problem.constraints(sig), R_wp, t_wp)
+    for j in range(len(sig) - 1):
+        lam = np.arange(1, n[j] + 1) / (n[j] + 1)
+        s = sig[j] + lam * (sig[j + 1] - sig[j])
+        R, t = poses(s)
+        allowed = np.maximum(0.0, (1.0 - lam)[:, None] * res_wp[j] + lam[:, None] * res_wp[j + 1])
+        res = stack_residuals(problem.constraints(s), R, t)
+        _, Z = cam.project_batch(M, R, t)
+        tol = tol_px * np.maximum(Z.min(axis=1), 0.0) / max(cam.fx, cam.fy)
+        excess = (res - allowed).max(axis=1) - tol
+        if excess.max() > 0.0:
+            out.append(s[np.argmax(excess)])
+    return np.array(out)

@@ -89,6 +89,9 @@ def test_rows_are_batched_over_rotations():
     np.testing.assert_allclose(stack_residuals(cs, R, t), batch.residual(t), atol=1e-12)
     margins = VisibilityConstraint(CAM, points, np.linspace(5.0, 40.0, 7), np.linspace(40.0, 5.0, 7))
     np.testing.assert_allclose(margins.residual(R, t), margins.rows(R).residual(t), atol=1e-12)
+    depth = DepthConstraint(points, 0.05)
+    X_c = (points - t[:, None, :]) @ R  # R^T (M - t), point by point
+    np.testing.assert_allclose(depth.residual_camera(X_c), depth.rows(R).residual(t), atol=1e-12)
     for k in range(7):  # margins per rotation: row k is that of a constraint with margin k
         one = VisibilityConstraint(CAM, points, margins.margin_u[k], margins.margin_v[k])
         np.testing.assert_allclose(margins.rows(R).h[k], one.rows(R[k]).h, atol=1e-12)

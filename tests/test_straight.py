@@ -81,3 +81,20 @@ def test_closed_form_sigmas_are_the_eq11_iterates():
         assert len(sig) == len(iterated), (k, gamma)
         np.testing.assert_allclose(sig, iterated, atol=1e-12)
         assert sig[0] == 0.0 and sig[-1] == 1.0
+
+
+def test_rodrigues_rotations_and_camera_points_match_matrix_exponentials():
+    from vsplan.rotations import exp_so3
+
+    for seed in range(5):
+        path = _path(seed)
+        s = np.linspace(0.0, 1.0, 101)
+        reference = path.T_wc_desired.R @ exp_so3((1.0 - s)[:, None] * path.P0[3:])  # eq. (11)'s rotation
+        np.testing.assert_allclose(path.rotation(s), reference, atol=1e-14)
+        assert path.rotation(0.3).shape == (3, 3) and path.rotation(s.reshape(1, 101)).shape == (1, 101, 3, 3)
+        rng = np.random.default_rng(seed)
+        t, M = rng.normal(size=(101, 3)), rng.normal(size=(101, 3))
+        X_c = np.einsum("sji,sj->si", reference, M - t)  # R^T (M - t)
+        np.testing.assert_allclose(path.camera_points(s, t, M), X_c, atol=1e-14)
+        angle = rotation_angle(path.rotation(0.2).T @ path.rotation(0.7))
+        assert path.angle(0.2, 0.7) == pytest.approx(angle, abs=1e-12)

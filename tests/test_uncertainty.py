@@ -231,3 +231,16 @@ def test_s_star_itself_keeps_the_planning_margin_with_offsets_from_the_measured_
     )  # fmt: skip
     uv_l, _, _ = loose.sample(tb.t)
     assert cam.margin(uv_l[inside]).min() < cam.margin(uv_s[inside]).min()
+
+
+def test_the_blocked_filter_is_the_recurrence():
+    from vsplan.uncertainty import first_order_filter
+
+    rng = np.random.default_rng(0)
+    for K in (1, 63, 64, 65, 1000):
+        c, a = rng.random((K, 4, 2)), 0.9905
+        b, expected = np.zeros((4, 2)), []
+        for k in range(K):
+            b = a * b + c[k]
+            expected.append(b)
+        np.testing.assert_allclose(first_order_filter(a, c), np.array(expected), rtol=1e-12)

@@ -98,11 +98,18 @@ class Camera:
         Returns ``uv`` (..., N, 2) [px] and ``Z`` (..., N) [m].
         """
         d = np.asarray(points_w, dtype=float) - np.asarray(t_wc, dtype=float)[..., None, :]
-        X_c = np.einsum("...ji,...kj->...ki", np.asarray(R_wc, dtype=float), d)  # R_wc^T (M - t)
+        return self.project_camera(d @ np.asarray(R_wc, dtype=float))  # X_c = R_wc^T (M - t)
+
+    def project_camera(self, X_c: ArrayLike) -> tuple[Array, Array]:
+        """Pixels ``uv`` (..., 2) [px] and depths ``Z`` (...) [m] of camera-frame points (..., 3)."""
+        X_c = np.asarray(X_c, dtype=float)
         Z = X_c[..., 2]
         with np.errstate(divide="ignore", invalid="ignore"):
-            xy = X_c[..., :2] / Z[..., None]
-        return self.uv_from_xy(xy), Z
+            x, y = X_c[..., 0] / Z, X_c[..., 1] / Z
+        uv = np.empty((*X_c.shape[:-1], 2))
+        uv[..., 0] = self.fx * x + self.skew * y + self.cx
+        uv[..., 1] = self.fy * y + self.cy
+        return uv, Z
 
     def margin(self, uv: ArrayLike) -> Array:
         """``min(u, W - u, v, H - v)`` [px] of pixels (..., 2); negative outside the image."""

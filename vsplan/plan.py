@@ -18,7 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 from vsplan.poses import Pose
 from vsplan.problem import PlanningProblem
 
-__all__ = ["Plan", "Waypoint", "dense_samples", "path_length", "plan_to_dict", "summary"]
+__all__ = ["Plan", "Waypoint", "dense_samples", "path_length", "plan_to_dict", "samples_of_image", "summary"]
 
 Array = NDArray[np.float64]
 
@@ -105,6 +105,11 @@ def dense_samples(problem: PlanningProblem, sigmas: Array, positions: Array) -> 
         return np.zeros(0, dtype=int), np.zeros(0)
     R, t = path_poses(problem, sigmas, positions, sigmas)
     uv, _ = problem.camera.project_batch(problem.points_w, R, t)
+    return samples_of_image(uv)
+
+
+def samples_of_image(uv: Array) -> tuple[Array, Array]:
+    """:func:`dense_samples` for the image ``uv`` (M, N, 2) [px] of the points at the waypoints."""
     motion = np.nan_to_num(np.linalg.norm(np.diff(uv, axis=0), axis=-1).max(axis=-1), nan=1e3, posinf=1e3)
     n = np.clip(np.ceil(motion / PX_PER_SAMPLE), MIN_SAMPLES_PER_SEGMENT, 10_000).astype(int)
     seg = np.repeat(np.arange(len(n)), n)

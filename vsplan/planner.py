@@ -9,11 +9,16 @@
    ProjectionQP`) where that fails or the waypoint is infeasible. The two end waypoints are the
    given poses and are never moved.
 3. Dense check between waypoints (the rotation changes along a segment): each segment is sampled
-   (:func:`vsplan.plan.dense_samples`); where a sample violates a row by more than the
-   interpolation of that row's residuals at the two ends allows (zero between feasible
-   waypoints; the ends of the path may sit between the margin and the planning margin), the
-   straight pose at the worst sample becomes a new waypoint, projected if needed. Repeated until
-   no sample violates.
+   and checked (:func:`vsplan.dense_check.segment_violations`); where a sample violates a row
+   by more than the interpolation of that row's residuals at the two ends allows (zero between
+   feasible waypoints; the ends of the path may sit between the margin and the planning
+   margin), the straight pose at the worst sample becomes a new waypoint, projected if needed.
+   Repeated until no sample violates.
+
+With many target points the planner works with the support points only
+(:mod:`vsplan.support`): those that can decide a row somewhere on the path, so the QPs and the
+checks are the same; the dense samples are counted from the image motion of these points, and
+the dense check looks at the others where a row is allowed a positive residual.
 
 The planning margin may vary along the path (``problem.margin_profile``, see
 :mod:`vsplan.uncertainty`): the constraints of a waypoint or sample are those at its progress.
@@ -26,15 +31,18 @@ from __future__ import annotations
 
 import itertools
 import time
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
 
-from vsplan.constraints import Constraint, LinearRows, stack_residuals, stack_rows
+from vsplan.constraints import Constraint, LinearRows, stack_rows
+from vsplan.dense_check import segment_violations
 from vsplan.errors import InfeasibleError
-from vsplan.plan import Plan, dense_samples, path_poses
+from vsplan.plan import Plan
 from vsplan.problem import PlanningProblem
 from vsplan.qp import KKT_TOL, ProjectionQP, closest_violation, project_batch
+from vsplan.support import support_points
 
 __all__ = ["plan"]
 
@@ -42,15 +50,16 @@ Array = NDArray[np.float64]
 
 #: A waypoint violates a row when its residual exceeds this [m].
 VIOLATION_TOL = 1e-9
-#: A dense sample violates a row when it exceeds the allowed residual by the distance [m] that
-#: moves the nearest point this many pixels in the image (Z_min / f_max of the sample).
-SEGMENT_TOL_PX = 0.02
 MAX_REFINEMENT_ROUNDS = 40
 
 
 def plan(problem: PlanningProblem) -> Plan:
     """Plan the path of ``problem`` (see the module docstring)."""
     start = time.perf_counter()
+    full = problem
+    keep = support_points(problem)
+    if len(keep) < len(problem.points_w):  # the same rows bind, with fewer points
+        problem = replace(problem, points_w=problem.points_w[keep])
     straight = problem.straight
     qp = ProjectionQP()
     solve_us: list[float] = []
@@ -58,18 +67,20 @@ def plan(problem: PlanningProblem) -> Plan:
     sig = straight.sigmas(problem.step)
     n_steps = len(sig)
     t_straight = straight.position(sig)
-    t_planned, corrected = _correct(problem, qp, sig, t_straight, np.arange(n_steps), solve_us)
+    R = straight.rotation(sig)
+    t_planned, corrected = _correct(problem, qp, sig, R, t_straight, np.arange(n_steps), solve_us)
     inserted = np.zeros(n_steps, dtype=bool)
 
     for _ in range(MAX_REFINEMENT_ROUNDS):
-        new_sig = _segment_violations(problem, sig, t_planned)
+        new_sig = segment_violations(problem, sig, R, t_planned, None if problem is full else full)
         if len(new_sig) == 0:
             break
-        t_new_straight = straight.position(new_sig)
+        R_new, t_new_straight = straight.rotation(new_sig), straight.position(new_sig)
         labels = [f"between {_label(sig, s)}" for s in new_sig]
-        t_new, c_new = _correct(problem, qp, new_sig, t_new_straight, labels, solve_us, interior=True)
+        t_new, c_new = _correct(problem, qp, new_sig, R_new, t_new_straight, labels, solve_us, interior=True)
         order = np.argsort(np.concatenate([sig, new_sig]), kind="stable")
         sig = np.concatenate([sig, new_sig])[order]
+        R = np.concatenate([R, R_new])[order]
         t_straight = np.concatenate([t_straight, t_new_straight])[order]
         t_planned = np.concatenate([t_planned, t_new])[order]
         corrected = np.concatenate([corrected, c_new])[order]
@@ -82,11 +93,10 @@ def plan(problem: PlanningProblem) -> Plan:
             groups=tuple(c.group for c in problem.constraints()),
         )
 
-    R = straight.rotation(sig)
     for a in (sig, R, t_straight, t_planned, corrected, inserted):
         a.setflags(write=False)  # the plan's waypoints share them
     elapsed_ms = (time.perf_counter() - start) * 1e3
-    return Plan(problem, sig, R, t_straight, t_planned, corrected, inserted, tuple(solve_us), elapsed_ms)
+    return Plan(full, sig, R, t_straight, t_planned, corrected, inserted, tuple(solve_us), elapsed_ms)
 
 
 def _label(sig: Array, s: float) -> str:
@@ -98,6 +108,7 @@ def _correct(
     problem: PlanningProblem,
     qp: ProjectionQP,
     sig: Array,
+    R: Array,
     t_hat: Array,
     labels,
     solve_us: list[float],
@@ -105,7 +116,6 @@ def _correct(
     interior: bool = False,
 ) -> tuple[Array, Array]:
     """Project each position that violates a row; the two path ends stay (unless ``interior``)."""
-    R = problem.straight.rotation(sig)
     rows = stack_rows(problem.constraints(sig), R, binding=True)  # the same feasible set in 5 (+6) rows
     violation = rows.residual(t_hat).max(axis=-1, initial=-np.inf)
     t = t_hat.copy()
@@ -136,29 +146,6 @@ def _correct(
         t[i] = answer.t
         solve_us.append(answer.solve_us)
     return t, corrected
-
-
-def _segment_violations(problem: PlanningProblem, sig: Array, t_wp: Array) -> Array:
-    """Progress of the worst dense sample of every segment that violates a row (sorted)."""
-    seg, lam = dense_samples(problem, sig, t_wp)
-    if len(seg) == 0:
-        return np.zeros(0)
-    res_wp = stack_residuals(problem.constraints(sig), problem.straight.rotation(sig), t_wp)  # (M, m)
-    s = sig[seg] + lam * (sig[seg + 1] - sig[seg])
-    R_s, t_s = path_poses(problem, sig, t_wp, s)
-    allowed = np.maximum(0.0, (1.0 - lam)[:, None] * res_wp[seg] + lam[:, None] * res_wp[seg + 1])
-    _, Z = problem.camera.project_batch(problem.points_w, R_s, t_s)
-    cam = problem.camera
-    tol = SEGMENT_TOL_PX * np.maximum(Z.min(axis=1), 0.0) / max(cam.fx, cam.fy)
-    excess = (stack_residuals(problem.constraints(s), R_s, t_s) - allowed).max(axis=1) - tol
-    bad = excess > 0.0
-    if not bad.any():
-        return np.zeros(0)
-    out = []
-    for j in np.unique(seg[bad]):
-        k = np.flatnonzero(seg == j)
-        out.append(s[k[np.argmax(excess[k])]])
-    return np.array(out)
 
 
 def _infeasible(

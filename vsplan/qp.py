@@ -275,31 +275,29 @@ def project_batch(t_hat: ArrayLike, rows: LinearRows, tol: float = 1e-10) -> tup
 
     In 3 variables the projection lies on a face spanned by at most 3 linearly independent
     active rows, so it is the projection of ``t_hat`` onto the affine hull of one set of 1, 2 or
-    3 rows (or ``t_hat`` itself): the nearest feasible point among those candidates, all computed
-    at once in closed form. The answer is then verified by the KKT conditions with its set's
-    multipliers (feasibility to ``tol``, multipliers >= 0 to ``KKT_TOL``; stationarity and
-    complementarity hold by construction); a waypoint that is infeasible, or whose answer fails
-    the check, is left unverified, for :class:`ProjectionQP` (ProxSuite) to solve or to prove
-    infeasible. ``rows`` should be the binding rows (5, plus 6 for a box), as the number of
-    candidates grows as ``k^3``.
+    3 rows (or ``t_hat`` itself), computed in closed form. A candidate that is feasible (to
+    ``tol``) with multipliers >= 0 (to ``KKT_TOL``) satisfies the KKT conditions (stationarity
+    and complementarity hold by construction), so it *is* the projection (the problem is
+    strictly convex): the sets are tried by size, 1 then 2 then 3, each size only for the
+    positions not yet verified (most waypoints have one active row). A waypoint that is
+    infeasible, or with no verified candidate, is left unverified, for :class:`ProjectionQP`
+    (ProxSuite) to solve or to prove infeasible. ``rows`` should be the binding rows (5, plus 6
+    for a box), as the number of candidates grows as ``k^3``.
     """
     t_hat = np.asarray(t_hat, dtype=float)
     G, h = np.asarray(rows.G, dtype=float), np.asarray(rows.h, dtype=float)
-    M, k = h.shape
-    m = np.arange(M)
-    best, best_z = t_hat.copy(), np.zeros((M, k))
-    feasible = (np.einsum("mkj,mj->mk", G, t_hat) - h).max(axis=1, initial=-np.inf) <= tol
-    best_d = np.where(feasible, 0.0, np.inf)  # t_hat itself, when feasible
-    for S in _subsets(k):
-        cand, lam, ok = _on_subsets(G, h, t_hat, S)
-        good = ok & ((cand @ np.swapaxes(G, 1, 2)) - h[:, None, :] <= tol).all(axis=-1)
-        d = np.where(good, np.linalg.norm(cand - t_hat[:, None, :], axis=-1), np.inf)
-        c = np.argmin(d, axis=1)
-        better = d[m, c] < best_d
-        if better.any():
-            best[better], best_d[better] = cand[m, c][better], d[m, c][better]
-            z = np.zeros((M, k))
-            np.put_along_axis(z, S[c], lam[m, c], axis=1)
-            best_z[better] = z[better]
-    verified = np.isfinite(best_d) & (best_z.min(axis=1, initial=0.0) >= -KKT_TOL)
+    best = t_hat.copy()
+    verified = (np.einsum("mkj,mj->mk", G, t_hat) - h).max(axis=1, initial=-np.inf) <= tol
+    for S in _subsets(h.shape[1]):
+        todo = np.flatnonzero(~verified)
+        if len(todo) == 0:
+            break
+        G_t, h_t = G[todo], h[todo]
+        cand, lam, ok = _on_subsets(G_t, h_t, t_hat[todo], S)
+        good = ok & (lam.min(axis=-1) >= -KKT_TOL)
+        good &= ((cand @ np.swapaxes(G_t, 1, 2)) - h_t[:, None, :] <= tol).all(axis=-1)
+        hit = good.any(axis=1)
+        c = np.argmax(good, axis=1)[hit]
+        best[todo[hit]] = cand[np.flatnonzero(hit), c]
+        verified[todo[hit]] = True
     return best, verified

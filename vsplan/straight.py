@@ -25,7 +25,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from vsplan.errors import InputError
 from vsplan.poses import Pose, pose_vector
-from vsplan.rotations import exp_so3
+from vsplan.rotations import skew
 
 __all__ = ["StraightPath", "potential_field_steps"]
 
@@ -86,11 +86,44 @@ class StraightPath:
         steps = max(math.ceil(n0 / gamma - 1e-12), 1)
         return np.append(np.arange(steps) * (gamma / n0), 1.0)
 
-    def rotation(self, sigma: ArrayLike) -> Array:
-        """Camera rotations ``R_wc`` (..., 3, 3) on the geodesic at progress ``sigma`` (...)."""
+    @cached_property
+    def _rodrigues(self) -> tuple[float, Array]:
+        """The angle ``theta_0`` [rad] of ``(u theta)_0`` and the rows (3, 9) of
+        ``R_* [I, K, K^2]`` (``K`` the skew matrix of the unit axis ``u``), flattened."""
         w0 = self.P0[3:]
-        s = 1.0 - np.asarray(sigma, dtype=float)
-        return self.T_wc_desired.R @ exp_so3(s[..., None] * w0)
+        theta0 = float(np.linalg.norm(w0))
+        K = skew(w0 / theta0) if theta0 > 0.0 else np.zeros((3, 3))
+        R = self.T_wc_desired.R
+        return theta0, np.stack([R, R @ K, R @ K @ K]).reshape(3, 9)
+
+    def rotation(self, sigma: ArrayLike) -> Array:
+        """Camera rotations ``R_wc`` (..., 3, 3) on the geodesic at progress ``sigma`` (...):
+        ``R_* exp((1 - sigma) (u theta)_0)``, by Rodrigues' formula about the fixed axis ``u``,
+        ``R_* (I + sin(theta) K + (1 - cos(theta)) K^2)``, one matrix product for the batch."""
+        s = np.asarray(sigma, dtype=float)
+        theta0, rows = self._rodrigues
+        theta = (1.0 - s.reshape(-1)) * theta0
+        W = np.stack([np.ones_like(theta), np.sin(theta), 1.0 - np.cos(theta)], axis=1)
+        return (W @ rows).reshape(*s.shape, 3, 3)
+
+    def camera_points(self, sigma: Array, t: Array, points_w: Array) -> Array:
+        """Camera-frame coordinates ``X_c = R(sigma)^T (M - t)`` (P, 3) [m] of P triples: progress
+        ``sigma`` (P,), camera centres ``t`` (P, 3) [m] and world points ``M`` (P, 3) [m].
+
+        Without rotation matrices: ``R^T d = A^T d + sin(theta) B^T d + (1 - cos(theta)) C^T d``
+        with ``A, B, C = R_* [I, K, K^2]`` (one matrix product for all P), computed with P as the
+        inner axis; the result is a view of that layout."""
+        theta0, rows = self._rodrigues
+        ABC_T = rows.reshape(3, 3, 3).transpose(0, 2, 1).reshape(9, 3)  # [A^T; B^T; C^T]
+        Y = ABC_T @ (np.asarray(points_w, dtype=float) - np.asarray(t, dtype=float)).T  # (9, P)
+        theta = (1.0 - np.asarray(sigma, dtype=float)) * theta0
+        X = Y[0:3] + np.sin(theta) * Y[3:6] + (1.0 - np.cos(theta)) * Y[6:9]
+        return X.T
+
+    def angle(self, sigma_a: ArrayLike, sigma_b: ArrayLike) -> Array:
+        """The rotation angle [rad] between the poses at progress ``sigma_a`` and ``sigma_b``."""
+        d = np.asarray(sigma_b, dtype=float) - np.asarray(sigma_a, dtype=float)
+        return np.abs(d) * self._rodrigues[0]
 
     def position(self, sigma: ArrayLike) -> Array:
         """Camera centres (..., 3) [m] on the straight line at progress ``sigma`` (...)."""

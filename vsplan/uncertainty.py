@@ -55,6 +55,7 @@ from vsplan.servo import FeatureTrajectory, point_interaction
 __all__ = [
     "TrackingBound",
     "TrackingModel",
+    "first_order_filter",
     "margin_profile",
     "plan_scenario",
     "plan_with_uncertainty",
@@ -140,17 +141,27 @@ def _image_velocity(camera: Camera, uv: Array, Z: Array, v: Array, scale: Array 
 
     With ``scale`` (V, 4), for V cameras at once whose ``fx, fy, cx, cy`` are ``camera``'s times
     those factors: shape (V, S, N, 2)."""
+    du, dv = _image_velocity_t(camera, uv[..., 0].T, uv[..., 1].T, Z.T, v, scale)
+    out = np.stack([du, dv], axis=-1).swapaxes(-2, -3)
+    return out[0] if scale is None else out
+
+
+def _image_velocity_t(
+    camera: Camera, u: Array, v_px: Array, Z: Array, v: Array, scale: Array | None
+) -> tuple[Array, Array]:
+    """:func:`_image_velocity` with the samples as the inner axis (numpy is several times faster
+    so): pixels ``u``, ``v_px`` and depths ``Z`` (N, S); the two components (V, N, S)."""
     c = camera
     k = np.ones((1, 4)) if scale is None else np.asarray(scale, dtype=float)
     fx, fy, cx, cy = (k[:, j, None, None] * getattr(c, name) for j, name in enumerate(_CALIBRATION))
-    y = (uv[..., 1] - cy) / fy
-    x = (uv[..., 0] - cx - c.skew * y) / fx
+    y = (v_px - cy) / fy
+    x = (u - cx - c.skew * y) / fx
     iz = 1.0 / Z
-    vx, vy, vz, wx, wy, wz = (v[:, j, None] for j in range(6))
-    dx = -vx * iz + x * vz * iz + x * y * wx - (1.0 + x * x) * wy + y * wz
-    dy = -vy * iz + y * vz * iz + (1.0 + y * y) * wx - x * y * wy - x * wz
-    out = np.stack([fx * dx + c.skew * dy, fy * dy], axis=-1)
-    return out[0] if scale is None else out
+    vx, vy, vz, wx, wy, wz = np.ascontiguousarray(v.T)
+    xy = x * y
+    dx = (x * vz - vx) * iz + xy * wx - (1.0 + x * x) * wy + y * wz
+    dy = (y * vz - vy) * iz + (1.0 + y * y) * wx - xy * wy - x * wz
+    return fx * dx + c.skew * dy, fy * dy
 
 
 def worst_velocity_error(
@@ -162,9 +173,11 @@ def worst_velocity_error(
     (S, N), ``v_ff`` (S, 6)."""
     v_lin = np.concatenate([v_ff[:, :3], np.zeros_like(v_ff[:, 3:])], axis=1)
     vertices = 1.0 + d_c * np.array(list(itertools.product((-1.0, 1.0), repeat=4)))  # (16, 4)
-    a = _image_velocity(camera, uv, Z, v_ff, vertices) - duv  # f at the controller's depths
-    b = _image_velocity(camera, uv, Z, v_lin, vertices)  # and its change per relative error of 1/Z
-    return (np.abs(a) + d_z * np.abs(b)).max(axis=0)
+    u, v_px, Zt = uv[..., 0].T, uv[..., 1].T, Z.T  # (N, S)
+    a = _image_velocity_t(camera, u, v_px, Zt, v_ff, vertices)  # f + duv at the controller's depths
+    b = _image_velocity_t(camera, u, v_px, Zt, v_lin, vertices)  # its change per relative error of 1/Z
+    f = [(np.abs(a[j] - duv[..., j].T) + d_z * np.abs(b[j])).max(axis=0) for j in range(2)]  # (N, S) each
+    return np.stack(f, axis=-1).swapaxes(0, 1)
 
 
 def _feed_forward(L: Array, ds: Array) -> Array:
@@ -189,12 +202,32 @@ def tracking_bound(trajectory: FeatureTrajectory, model: TrackingModel) -> Track
     f = worst_velocity_error(cam, uv, Z, duv, v_ff, model.calibration_uncertainty, d_z)
     gain = model.gain * (1.0 - d_z)  # depths too small slow the feedback down as much
     a = math.exp(-gain * model.dt)
-    b, out = np.zeros(f.shape[1:]), np.empty_like(f)
-    for k in range(len(t)):  # db/dt = -gain b + |f|, f held over each period
-        b = a * b + (1.0 - a) / gain * f[k]
-        out[k] = b
+    out = first_order_filter(a, (1.0 - a) / gain * f)  # db/dt = -gain b + |f|, f held over each period
     sigma, _ = trajectory.progress(t)
     return TrackingBound(t, sigma, out, trajectory.offset(sigma))
+
+
+#: Samples per block of :func:`first_order_filter`.
+_BLOCK = 64
+
+
+def first_order_filter(a: float, c: Array) -> Array:
+    """``b_k = a b_{k-1} + c_k`` from ``b_{-1} = 0`` along the first axis of ``c`` (K, ...), for
+    ``0 <= a <= 1``: by blocks of ``_BLOCK`` samples, each one matrix product with the powers of
+    ``a`` (a loop over the samples is 5x slower for a plan's thousand control periods)."""
+    K = len(c)
+    flat = c.reshape(K, -1)
+    i = np.arange(_BLOCK)
+    powers = np.tril(a ** np.maximum(i[:, None] - i[None, :], 0))  # (L, L): a^(i - j) for j <= i
+    decay = a ** (i + 1)  # the carry from the previous block
+    out = np.empty_like(flat)
+    carry = np.zeros(flat.shape[1])
+    for start in range(0, K, _BLOCK):
+        block = flat[start : start + _BLOCK]
+        L = len(block)
+        out[start : start + L] = powers[:L, :L] @ block + decay[:L, None] * carry
+        carry = out[start + L - 1]
+    return out.reshape(c.shape)
 
 
 def margin_profile(trajectory: FeatureTrajectory, model: TrackingModel) -> MarginProfile:

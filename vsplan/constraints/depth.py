@@ -33,11 +33,18 @@ class DepthConstraint:
         h = np.einsum("...i,ki->...k", r3, self.points_w) - self.depth_min
         return LinearRows(G, h)
 
+    #: Rows per point: row k is that of point k.
+    rows_per_point = 1
+
     def residual(self, R_wc: Array, t: Array) -> Array:
         """``G t - h`` (..., N) of :meth:`rows`, for positions ``t`` (..., 3) [m]."""
         r3 = np.asarray(R_wc)[..., :, 2]
         along = (r3 * np.asarray(t, dtype=float)).sum(axis=-1)
         return along[..., None] - (r3 @ self.points_w.T - self.depth_min)
+
+    def residual_camera(self, X_c: Array) -> Array:
+        """``G t - h`` (..., n) of points given in the camera frame, ``X_c`` (..., n, 3) [m]."""
+        return self.depth_min - X_c[..., 2]
 
     def binding_rows(self, R_wc: Array) -> LinearRows:
         """The one row that can bind (..., 1, 3): that of the nearest point."""

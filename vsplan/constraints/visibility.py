@@ -49,6 +49,15 @@ class VisibilityConstraint:
         """The four border vectors ``alpha`` (..., 4, 3) in the camera frame (... the margins' shape)."""
         c = self.camera
         m0, n0 = np.broadcast_arrays(np.asarray(self.margin_u, float), np.asarray(self.margin_v, float))
+        if m0.ndim == 0:
+            return np.array(
+                [
+                    [c.fx, c.skew, c.cx - m0],
+                    [-c.fx, -c.skew, c.width - m0 - c.cx],
+                    [0.0, c.fy, c.cy - n0],
+                    [0.0, -c.fy, c.height - n0 - c.cy],
+                ]
+            )
         one, zero = np.ones_like(m0), np.zeros_like(m0)
         borders = (
             (c.fx * one, c.skew * one, c.cx - m0),
@@ -58,11 +67,14 @@ class VisibilityConstraint:
         )
         return np.stack([np.stack(b, axis=-1) for b in borders], axis=-2)
 
+    #: Rows per point (the four borders); row ``b * N + k`` is border b of point k.
+    rows_per_point = 4
+
     def _normals(self, R_wc: Array) -> tuple[Array, Array]:
         """The unit normals ``R_wc alpha_b / |alpha_b|`` (..., 4, 3) and the offsets of every point
         (..., 4, N): border b's row of point k is ``normal_b . t <= offset_bk``."""
-        g = self.alphas() @ np.swapaxes(R_wc, -1, -2)
-        g = g / np.linalg.norm(g, axis=-1, keepdims=True)
+        a = self.alphas()
+        g = (a / np.linalg.norm(a, axis=-1, keepdims=True)) @ np.swapaxes(R_wc, -1, -2)  # |R a| = |a|
         return g, g @ self.points_w.T
 
     def rows(self, R_wc: Array) -> LinearRows:
@@ -73,9 +85,30 @@ class VisibilityConstraint:
 
     def residual(self, R_wc: Array, t: Array) -> Array:
         """``G t - h`` (..., 4 N) of :meth:`rows`, for positions ``t`` (..., 3) [m]."""
-        g, h = self._normals(R_wc)
-        r = (g @ np.asarray(t, dtype=float)[..., None]) - h  # (..., 4, N)
-        return r.reshape(*r.shape[:-2], -1)
+        X_c = (self.points_w - np.asarray(t, dtype=float)[..., None, :]) @ np.asarray(R_wc, dtype=float)
+        return self.residual_camera(X_c)
+
+    def residual_camera(self, X_c: Array) -> Array:
+        """``G t - h`` (..., 4 n) of points given in the camera frame, ``X_c`` (..., n, 3) [m]
+        (:meth:`rows`' points or others, with the margins of the batch shape ...): border b's
+        residual is ``-alpha_b . X_c / |alpha_b|``, as a rotation keeps the norm of ``alpha``."""
+        c = self.camera
+        X, Y, Z = X_c[..., 0], X_c[..., 1], X_c[..., 2]
+        m0 = np.asarray(self.margin_u, dtype=float)[..., None]
+        n0 = np.asarray(self.margin_v, dtype=float)[..., None]
+        a = (c.cx - m0, c.width - m0 - c.cx, c.cy - n0, c.height - n0 - c.cy)  # third components
+        fu = np.hypot(c.fx, c.skew)
+        u = c.fx * X + c.skew * Y
+        r = np.stack(
+            [
+                -(u + a[0] * Z) / np.hypot(fu, a[0]),
+                (u - a[1] * Z) / np.hypot(fu, a[1]),
+                -(c.fy * Y + a[2] * Z) / np.hypot(c.fy, a[2]),
+                (c.fy * Y - a[3] * Z) / np.hypot(c.fy, a[3]),
+            ],
+            axis=-2,
+        )  # (..., 4, n)
+        return r.reshape(*r.shape[:-2], 4 * r.shape[-1])
 
     def binding_rows(self, R_wc: Array) -> LinearRows:
         """The rows that can bind (..., 4, 3): per border, that of the point nearest to it (all

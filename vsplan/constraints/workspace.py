@@ -21,6 +21,8 @@ class WorkspaceConstraint:
     lower: Array
     upper: Array
     group: str = "workspace"
+    #: The rows do not depend on the rotation: along a straight segment a residual is linear.
+    rotation_free = True
 
     def rows(self, R_wc: Array) -> LinearRows:
         G = np.vstack([np.eye(3), -np.eye(3)])

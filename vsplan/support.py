@@ -1,0 +1,82 @@
+"""The points that can bind: of many target points, those that decide every row along the path.
+
+For a fixed camera rotation, all visibility rows of one border share the world normal
+``g_b = R_wc alpha_b / |alpha_b|`` and differ only in their offset ``g_b . M_k``; the depth rows
+share ``r3`` (the optical axis) and differ in ``r3 . M_k``. The largest residual of a border
+(and the nearest depth) at *any* camera position is therefore that of the point with the least
+offset, the support point of the target in the direction ``g_b``. Along the straight path the
+directions turn with the rotation (``theta_0`` per unit of progress) and with margins that vary
+along the path (``|d alpha| / |alpha|``, at most the margin's change over the focal length). Over
+an arc of directions that start at ``g_0`` and turn by at most ``phi``, a point ``k`` can be a
+support point only if ``g_0 . (M_k - M_v) <= phi |M_k - M_v|`` for the support point ``v`` at
+``g_0`` (``g . (M_k - M_v)`` changes by at most ``phi |M_k - M_v|``). :func:`support_points`
+keeps the points that pass this test on ``ARCS`` arcs covering the path, for the five
+directions: every row's largest residual, and the nearest depth, are those of a kept point, at
+every pose of the path, exactly (up to rounding). The planner then works with the kept points
+only (:mod:`vsplan.planner`, :mod:`vsplan.dense_check`), whatever the number of points of the
+target: 4 to 256 points cost it about the same.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vsplan.problem import PlanningProblem
+
+__all__ = ["ARCS", "margin_change", "support_points"]
+
+Array = NDArray[np.float64]
+
+#: Arcs the path's directions are cut into for :func:`support_points`.
+ARCS = 64
+#: Targets of at most this many points are kept whole (nothing to gain).
+SMALL_TARGET = 8
+
+
+def support_points(problem: PlanningProblem) -> NDArray[np.int_]:
+    """Indices (sorted) of the points of ``problem`` that can be a support point of a border or
+    of the depth along the path (see the module docstring)."""
+    M = problem.points_w
+    n = len(M)
+    if n <= SMALL_TARGET:
+        return np.arange(n)
+    edges = np.linspace(0.0, 1.0, ARCS + 1)
+    sig = edges[:-1]
+    R = problem.straight.rotation(sig)  # (K, 3, 3)
+    visibility = problem.constraints(sig)[0]
+    a = visibility.alphas()
+    a = a / np.linalg.norm(a, axis=-1, keepdims=True)
+    directions = np.concatenate([a @ np.swapaxes(R, -1, -2), R[:, None, :, 2]], axis=1)  # (K, 5, 3)
+    turn = problem.straight.angle(edges[:-1], edges[1:])  # (K,)
+    phi = np.concatenate(
+        [
+            np.repeat((turn + margin_change(problem, edges[:-1], edges[1:]))[:, None], 4, axis=1),
+            turn[:, None],
+        ],
+        axis=1,
+    ).reshape(-1)  # (5 K,)
+    offset = directions.reshape(-1, 3) @ M.T  # (5 K, N)
+    v = np.argmin(offset, axis=1)
+    gap = offset - offset[np.arange(len(v)), v][:, None]
+    support, which = np.unique(v, return_inverse=True)  # few distinct support points
+    dist = np.linalg.norm(M[support][:, None, :] - M[None, :, :], axis=-1)[which]  # (5 K, N)
+    keep = (gap <= phi[:, None] * dist + 1e-12 * (1.0 + np.abs(offset).max())).any(axis=0)
+    return np.flatnonzero(keep)
+
+
+def margin_change(problem: PlanningProblem, sig_a: Array, sig_b: Array) -> Array:
+    """The largest change (J,) of a border's unit vector ``alpha / |alpha|`` between progresses
+    ``sig_a`` and ``sig_b`` (J,) that the margin profile causes: the total variation of the
+    margins there over the focal length (``|d alpha| / |alpha|``, ``|alpha| >= f``); zero
+    without a profile."""
+    profile = problem.margin_profile
+    if profile is None:
+        return np.zeros(len(sig_a))
+    tv = np.concatenate([np.zeros((1, 2)), np.cumsum(np.abs(np.diff(profile.extra, axis=0)), axis=0)])
+
+    def total(s: Array) -> Array:  # the total variation from the start, (J, 2)
+        return np.stack([np.interp(s, profile.sigma, tv[:, j]) for j in range(2)], axis=-1)
+
+    change = np.abs(total(sig_b) - total(sig_a)) / np.array([problem.camera.fx, problem.camera.fy])
+    return change.max(axis=1)
