@@ -61,7 +61,8 @@ def support_points(problem: PlanningProblem) -> NDArray[np.int_]:
     gap = offset - offset[np.arange(len(v)), v][:, None]
     support, which = np.unique(v, return_inverse=True)  # few distinct support points
     dist = np.linalg.norm(M[support][:, None, :] - M[None, :, :], axis=-1)[which]  # (5 K, N)
-    keep = (gap <= phi[:, None] * dist + 1e-12 * (1.0 + np.abs(offset).max())).any(axis=0)
+    eps = 1e-12 * (1.0 + np.sqrt((M * M).sum(axis=1).max()))  # rounding: |offset| <= |M_k|
+    keep = (gap - phi[:, None] * dist <= eps).any(axis=0)
     return np.flatnonzero(keep)
 
 
