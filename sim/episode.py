@@ -14,8 +14,10 @@
    from the pose estimated in each image.
 3. Every control step: measure (:mod:`sim.sensors`), track (:mod:`sim.tracking`: pose estimate,
    short losses bridged; a feature lost for longer stops the camera with status
-   ``feature_lost``), compute ``v = -lambda_ L+ (s - s_star(t)) + L_star+ ds_star/dt`` (no
-   feed-forward for ``ibvs``), saturate it, send it (:mod:`sim.actuation`), move the camera by
+   ``feature_lost``), filter the features with the twist sent (``planned`` and ``straight``:
+   :class:`vsplan.servo.FeatureObserver`, ``[servo] feature_filter_gain``), compute
+   ``v = -lambda_ L+ (s - s_star(t)) + L_star+ ds_star/dt`` (no feed-forward for ``ibvs``),
+   saturate it, send it (:mod:`sim.actuation`), move the camera by
    the applied twist for ``dt`` and step MuJoCo (the ``[servo] push`` fault displaces it at once,
    at ``push_at_s``).
 
@@ -52,6 +54,7 @@ from vsplan.problem import PlanningProblem
 from vsplan.rotations import rotation_angle
 from vsplan.scenario import SENSOR_TYPES, Scenario
 from vsplan.servo import (
+    FeatureObserver,
     FeatureTrajectory,
     ibvs_velocity,
     interaction_matrix,
@@ -255,6 +258,11 @@ def run_episode(
     return loop.result(status, message, plan, duration, wall_start, kind)
 
 
+#: A detection this far [px] from the observer's prediction, plus 5 sigma of the pixel noise, is
+#: a jump (a push, a marker found again elsewhere): the observer restarts from it.
+OBSERVER_RESET_PX = 2.0
+
+
 class _Loop:
     """The control loop's state: tracker, actuator, steps, timings."""
 
@@ -278,6 +286,11 @@ class _Loop:
             cam, scene.points_o, eye.marker_radius, T_co_0, scenario.sensor.max_lost_frames
         )
         self.actuator = Actuator(scenario.servo)
+        self.observer = (
+            FeatureObserver(cam, scenario.servo.feature_filter_gain)
+            if controller in ("planned", "straight")
+            else None
+        )
         self.Z_star = T_co_star.transform(scene.points_o)[:, 2]
         self.distance_0 = float(np.linalg.norm(T_co_0.t))
         self.timings = dict.fromkeys(TIMED, 0.0)
@@ -313,6 +326,10 @@ class _Loop:
                 error = float(np.linalg.norm(tracked.uv - uv_s, axis=1).max())
                 error_0 = error if error_0 is None else error_0
                 status, message = self._status(tracked.uv, error, error_0, t >= duration, tracked.T_co)
+                if self.observer is not None:  # the features filtered with the motion sent
+                    tracked = replace(
+                        tracked, uv=self.observer.update(tracked.uv, self._depths(tracked), sent, servo.dt)
+                    )
                 command = self._command(tracked, uv_s, duv_s, Z_s) if status == "running" else np.zeros(6)
                 if not np.all(np.isfinite(command)):
                     status, message, command = (
@@ -373,9 +390,20 @@ class _Loop:
         if self.controller == "pbvs":
             raw = pbvs_velocity(self.T_co_star @ tracked.T_co.inverse(), servo.gain)
         else:
-            Z = tracked.T_co.transform(self.scene.points_o)[:, 2] * (1.0 + servo.depth_error)
-            raw = _ibvs(self.scenario, self.cam, tracked.uv, Z, uv_s, duv_s, Z_s * (1.0 + servo.depth_error))
+            raw = _ibvs(
+                self.scenario,
+                self.cam,
+                tracked.uv,
+                self._depths(tracked),
+                uv_s,
+                duv_s,
+                Z_s * (1.0 + servo.depth_error),
+            )
         return saturate(raw, servo.max_linear_speed, servo.max_angular_speed)
+
+    def _depths(self, tracked: TrackedFeatures) -> Array:
+        """The controller's depths [m] (N,): from its pose estimate, with ``servo.depth_error``."""
+        return tracked.T_co.transform(self.scene.points_o)[:, 2] * (1.0 + self.scenario.servo.depth_error)
 
     def _status(self, uv: Array, error: float, error_0: float, finished: bool, T_co: Pose) -> tuple[str, str]:
         """``running``, ``converged`` or ``diverged`` after measuring ``uv`` (tracking error ``error``)."""

@@ -23,14 +23,26 @@ def test_a_push_displaces_the_camera_at_once_in_its_own_frame():
     np.testing.assert_allclose(pushed.steps[k].T_wc.R, before.R, atol=1e-12)
 
 
+def _after_push(result) -> float:
+    """The least true margin [px] from the step after the push on (the push's own displacement
+    is the disturbance: no controller acts on it)."""
+    camera = result.scenario.camera
+    t = np.array([r.t for r in result.steps])
+    k = int(np.flatnonzero(t >= PUSH["servo.push_at_s"] - 1e-9)[0])
+    moved = [np.linalg.norm(result.steps[i].T_wc.t - result.steps[i - 1].T_wc.t) for i in (k, k + 1)]
+    k += int(np.argmax(moved))  # the step at which the camera jumped
+    return min(float(camera.margin(r.uv_true).min()) for r in result.steps[k + 1 :])
+
+
 def test_replanning_keeps_the_margin_where_the_fixed_plan_loses_it_after_a_push():
-    fixed = summary(run_episode(_paper(**PUSH), "planned"))
-    replanned = summary(run_episode(_paper(**PUSH, **{"planner.replan_period_s": 0.25}), "planned"))
+    fixed_run = run_episode(_paper(**PUSH), "planned")
+    replanned_run = run_episode(_paper(**PUSH, **{"planner.replan_period_s": 0.25}), "planned")
+    fixed, replanned = summary(fixed_run), summary(replanned_run)
     assert fixed["replans"] is None
     # the fixed plan steers the displaced camera back to a plan made for where it was
-    assert fixed["status"] == "converged" and fixed["min_margin_px"]["true"] < 19.5
+    assert fixed["status"] == "converged" and _after_push(fixed_run) < 19.5
     # replanning from the current pose estimate and image plans the way back with the margin
-    assert replanned["status"] == "converged" and replanned["min_margin_px"]["true"] >= 20.0
+    assert replanned["status"] == "converged" and _after_push(replanned_run) >= 20.0
     r = replanned["replans"]
     duration = replanned["trajectory_duration_s"]
     assert r["failed"] == 0 and r["count"] == int(np.floor(duration / 0.25)) - 1  # none in the last period

@@ -16,10 +16,10 @@ from vsplan.poses import Pose, exp_se3
 from vsplan.problem import MarginProfile, PlanningProblem
 from vsplan.scenario import load_scenario
 from vsplan.servo import FeatureTrajectory, point_interaction
+from vsplan.servo.interaction import image_velocity
 from vsplan.uncertainty import (
     SETTLED_PX,
     TrackingModel,
-    _image_velocity,
     margin_profile,
     plan_scenario,
     plan_with_uncertainty,
@@ -45,7 +45,7 @@ def test_image_velocity_matches_finite_differences_of_the_projection():
         fd = (_uv(CAM, points_w, T_wc @ exp_se3(v * h)) - _uv(CAM, points_w, T_wc @ exp_se3(-v * h))) / (
             2 * h
         )
-        np.testing.assert_allclose(_image_velocity(CAM, uv[None], Z[None], v[None])[0], fd, atol=1e-4)
+        np.testing.assert_allclose(image_velocity(CAM, uv[None], Z[None], v[None])[0], fd, atol=1e-4)
 
 
 def test_the_worst_case_covers_sampled_cameras_and_depths():
@@ -72,7 +72,7 @@ def test_the_worst_case_covers_sampled_cameras_and_depths():
                 },
             )
             Z_real = Z / (1.0 + d_z * e[4:])  # 1 / Z_real = (1 + error) / Z
-            f = np.abs(_image_velocity(real, uv[None], Z_real[None], v_ff[None])[0] - duv)
+            f = np.abs(image_velocity(real, uv[None], Z_real[None], v_ff[None])[0] - duv)
             assert np.all(f <= bound * (1 + 1e-6) + 1e-9), (f / bound).max()
             reached = max(reached, (f / bound).max())
         assert reached > 0.999  # a corner attains it

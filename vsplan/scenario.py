@@ -136,6 +136,10 @@ class ServoSettings:
             whole twist is scaled down, keeping its direction.
         waypoint_period_s: time between two waypoints of eq. (11) [s]: the trajectory lasts
             ``(||P_0|| / gamma) * waypoint_period_s`` (see :mod:`vsplan.servo.trajectory`).
+        feature_filter_gain: the trajectory-tracking controllers (``planned``, ``straight``)
+            use features filtered with the commanded motion, corrected by this fraction of the
+            detection each period (:class:`vsplan.servo.FeatureObserver`); 1 uses the detections
+            as they are. ``ibvs`` and ``pbvs`` never filter (the classic laws).
 
     Faults (all off by default):
         calibration_error: the controller's K has fx, fy, cx, cy off by this fraction (0.05: 5 %
@@ -159,6 +163,7 @@ class ServoSettings:
     max_linear_speed: float = 0.5
     max_angular_speed: float = 1.0
     waypoint_period_s: float = 0.04
+    feature_filter_gain: float = 0.1
     calibration_error: float = 0.0
     depth_error: float = 0.0
     actuation_noise_linear: float = 0.0
@@ -541,6 +546,12 @@ def _servo(table: _Table | None) -> ServoSettings:
         max_linear_speed=_positive(table, "max_linear_speed", d.max_linear_speed, "m/s"),
         max_angular_speed=_positive(table, "max_angular_speed", d.max_angular_speed, "rad/s"),
         waypoint_period_s=_positive(table, "waypoint_period_s", d.waypoint_period_s, "s"),
+        feature_filter_gain=table.number(
+            "feature_filter_gain",
+            d.feature_filter_gain,
+            check=lambda x: 0.0 < x <= 1.0,
+            expected="a fraction in (0, 1] (1: no filter)",
+        ),
         calibration_error=_fraction(table, "calibration_error"),
         depth_error=_fraction(table, "depth_error"),
         actuation_noise_linear=_nonnegative(table, "actuation_noise_linear", "m/s"),

@@ -59,11 +59,11 @@ def support_points(problem: PlanningProblem) -> NDArray[np.int_]:
     offset = directions.reshape(-1, 3) @ M.T  # (5 K, N)
     v = np.argmin(offset, axis=1)
     gap = offset - offset[np.arange(len(v)), v][:, None]
-    support, which = np.unique(v, return_inverse=True)  # few distinct support points
-    dist = np.linalg.norm(M[support][:, None, :] - M[None, :, :], axis=-1)[which]  # (5 K, N)
     eps = 1e-12 * (1.0 + np.sqrt((M * M).sum(axis=1).max()))  # rounding: |offset| <= |M_k|
-    keep = (gap - phi[:, None] * dist <= eps).any(axis=0)
-    return np.flatnonzero(keep)
+    diameter = 2.0 * np.sqrt(((M - M.mean(axis=0)) ** 2).sum(axis=1).max())  # >= any |M_k - M_v|
+    r, k = np.nonzero(gap <= phi[:, None] * diameter + eps)  # the test with |M_k - M_v| <= diameter
+    dist = np.linalg.norm(M[k] - M[v[r]], axis=1)  # then exactly, on those pairs only
+    return np.unique(k[gap[r, k] - phi[r] * dist <= eps])
 
 
 def margin_change(problem: PlanningProblem, sig_a: Array, sig_b: Array) -> Array:

@@ -11,9 +11,14 @@ The controller (:mod:`vsplan.servo`) tracks the desired features ``s_star(t)`` [
 
 so each coordinate of each point is bounded by ``b`` with ``db/dt = -lambda_ b + |f|``,
 ``b(0) = 0`` (the exact bound of that linear system; :func:`tracking_bound` integrates it at the
-control period). Over the box of stated uncertainties (``[constraints]
-calibration_uncertainty`` on each of ``fx, fy, cx, cy`` on its own, ``depth_uncertainty`` on
-each point's depth on its own), ``|f|`` is taken at the 16 vertices of the calibration box
+control period). The trajectory-tracking controllers see features filtered with the motion
+they sent (:class:`~vsplan.servo.FeatureObserver`, gain ``K``): these trail the true ones by
+``eps`` with ``eps_k = (1 - K) (eps_{k-1} + |f| dt)``, the controller drives ``e + eps`` to
+zero, so ``de/dt = -lambda_ (e + eps) + f`` and ``b`` integrates ``|f| + lambda_ eps``.
+
+Over the box of stated uncertainties (``[constraints] calibration_uncertainty`` on each of
+``fx, fy, cx, cy`` on its own, ``depth_uncertainty`` on each point's depth on its own), ``|f|``
+is taken at the 16 vertices of the calibration box
 (``f`` is nearly linear in it); for a given camera a point's ``f`` is affine in the relative
 error of its ``1/Z`` (depths enter ``J`` through the translation only), so its largest value over
 the depth errors is exact: ``|f| + d |f_translation|``. The depths come
@@ -51,6 +56,7 @@ from vsplan.planner import plan
 from vsplan.problem import MarginProfile, PlanningProblem
 from vsplan.scenario import Scenario
 from vsplan.servo import FeatureTrajectory, point_interaction
+from vsplan.servo.interaction import image_velocity_t
 
 __all__ = [
     "TrackingBound",
@@ -65,8 +71,6 @@ __all__ = [
 
 Array = NDArray[np.float64]
 
-#: The calibration parameters, each uncertain on its own.
-_CALIBRATION = ("fx", "fy", "cx", "cy")
 #: Noise terms: this many standard deviations.
 NOISE_Z = 3.0
 #: Most plans of :func:`plan_with_uncertainty`; the margins only grow, and they settle in 2 to 4.
@@ -87,6 +91,7 @@ class TrackingModel:
     depth_uncertainty: float
     noise_px: float = 0.0
     teaching_frames: int = 1
+    observer_gain: float = 1.0
 
     @classmethod
     def from_scenario(cls, scenario: Scenario) -> TrackingModel | None:
@@ -102,6 +107,7 @@ class TrackingModel:
             c.depth_uncertainty,
             sensor.noise_px,
             sensor.teaching_frames,
+            servo.feature_filter_gain,
         )
 
     @property
@@ -133,37 +139,6 @@ class TrackingBound:
     offset: Array
 
 
-def _image_velocity(camera: Camera, uv: Array, Z: Array, v: Array, scale: Array | None = None) -> Array:
-    """Pixel velocities (S, N, 2) [px/s] of features ``uv`` (S, N, 2) at depths ``Z`` (S, N) seen
-    by ``camera`` when it moves with twists ``v`` (S, 6) (camera frame, [m/s, rad/s]): the rows of
-    :func:`~vsplan.servo.point_interaction` written out, so that 16 cameras are evaluated at once
-    without building 16 (S, 2N, 6) matrices (that is 1.6x slower for the whole plan).
-
-    With ``scale`` (V, 4), for V cameras at once whose ``fx, fy, cx, cy`` are ``camera``'s times
-    those factors: shape (V, S, N, 2)."""
-    du, dv = _image_velocity_t(camera, uv[..., 0].T, uv[..., 1].T, Z.T, v, scale)
-    out = np.stack([du, dv], axis=-1).swapaxes(-2, -3)
-    return out[0] if scale is None else out
-
-
-def _image_velocity_t(
-    camera: Camera, u: Array, v_px: Array, Z: Array, v: Array, scale: Array | None
-) -> tuple[Array, Array]:
-    """:func:`_image_velocity` with the samples as the inner axis (numpy is several times faster
-    so): pixels ``u``, ``v_px`` and depths ``Z`` (N, S); the two components (V, N, S)."""
-    c = camera
-    k = np.ones((1, 4)) if scale is None else np.asarray(scale, dtype=float)
-    fx, fy, cx, cy = (k[:, j, None, None] * getattr(c, name) for j, name in enumerate(_CALIBRATION))
-    y = (v_px - cy) / fy
-    x = (u - cx - c.skew * y) / fx
-    iz = 1.0 / Z
-    vx, vy, vz, wx, wy, wz = np.ascontiguousarray(v.T)
-    xy = x * y
-    dx = (x * vz - vx) * iz + xy * wx - (1.0 + x * x) * wy + y * wz
-    dy = (y * vz - vy) * iz + (1.0 + y * y) * wx - xy * wy - x * wz
-    return fx * dx + c.skew * dy, fy * dy
-
-
 def worst_velocity_error(
     camera: Camera, uv: Array, Z: Array, duv: Array, v_ff: Array, d_c: float, d_z: float
 ) -> Array:
@@ -174,8 +149,8 @@ def worst_velocity_error(
     v_lin = np.concatenate([v_ff[:, :3], np.zeros_like(v_ff[:, 3:])], axis=1)
     vertices = 1.0 + d_c * np.array(list(itertools.product((-1.0, 1.0), repeat=4)))  # (16, 4)
     u, v_px, Zt = uv[..., 0].T, uv[..., 1].T, Z.T  # (N, S)
-    a = _image_velocity_t(camera, u, v_px, Zt, v_ff, vertices)  # f + duv at the controller's depths
-    b = _image_velocity_t(camera, u, v_px, Zt, v_lin, vertices)  # its change per relative error of 1/Z
+    a = image_velocity_t(camera, u, v_px, Zt, v_ff, vertices)  # f + duv at the controller's depths
+    b = image_velocity_t(camera, u, v_px, Zt, v_lin, vertices)  # its change per relative error of 1/Z
     f = [(np.abs(a[j] - duv[..., j].T) + d_z * np.abs(b[j])).max(axis=0) for j in range(2)]  # (N, S) each
     return np.stack(f, axis=-1).swapaxes(0, 1)
 
@@ -202,7 +177,10 @@ def tracking_bound(trajectory: FeatureTrajectory, model: TrackingModel) -> Track
     f = worst_velocity_error(cam, uv, Z, duv, v_ff, model.calibration_uncertainty, d_z)
     gain = model.gain * (1.0 - d_z)  # depths too small slow the feedback down as much
     a = math.exp(-gain * model.dt)
-    out = first_order_filter(a, (1.0 - a) / gain * f)  # db/dt = -gain b + |f|, f held over each period
+    K = model.observer_gain  # the observer's features lag the truth by eps, which the feedback sees
+    eps = first_order_filter(1.0 - K, (1.0 - K) * model.dt * f) if K < 1.0 else np.zeros_like(f)
+    push = f + model.gain * (1.0 + d_z) * eps  # de/dt = -lambda_ (e + eps) + f
+    out = first_order_filter(a, (1.0 - a) / gain * push)  # db/dt = -gain b + |push|, held over each period
     sigma, _ = trajectory.progress(t)
     return TrackingBound(t, sigma, out, trajectory.offset(sigma))
 

@@ -10,12 +10,15 @@ Conventions (ViSP's and Chaumette & Hutchinson's):
 """
 
 from vsplan.servo.control import ibvs_velocity, pbvs_velocity, saturate
-from vsplan.servo.interaction import interaction_matrix, point_interaction
+from vsplan.servo.interaction import image_velocity, interaction_matrix, point_interaction
+from vsplan.servo.observer import FeatureObserver
 from vsplan.servo.trajectory import FeatureTrajectory, quintic
 
 __all__ = [
+    "FeatureObserver",
     "FeatureTrajectory",
     "ibvs_velocity",
+    "image_velocity",
     "interaction_matrix",
     "pbvs_velocity",
     "point_interaction",

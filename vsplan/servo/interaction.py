@@ -5,9 +5,13 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from vsplan.camera import Camera
 from vsplan.errors import check_choice
 
-__all__ = ["interaction_matrix", "point_interaction"]
+__all__ = ["image_velocity", "interaction_matrix", "point_interaction"]
+
+#: The calibration parameters, in the order of ``image_velocity``'s ``scale``.
+CALIBRATION = ("fx", "fy", "cx", "cy")
 
 Array = NDArray[np.float64]
 
@@ -35,3 +39,34 @@ def interaction_matrix(kind: str, xy: Array, Z: Array, xy_star: Array, Z_star: A
         return point_interaction(xy_star, Z_star)
     check_choice("servo.interaction", kind, ("current", "desired", "mean"))
     return 0.5 * (point_interaction(xy, Z) + point_interaction(xy_star, Z_star))
+
+
+def image_velocity(camera: Camera, uv: Array, Z: Array, v: Array, scale: Array | None = None) -> Array:
+    """Pixel velocities (S, N, 2) [px/s] of features ``uv`` (S, N, 2) at depths ``Z`` (S, N) seen
+    by ``camera`` when it moves with twists ``v`` (S, 6) (camera frame, [m/s, rad/s]): ``K L v``
+    with the rows of :func:`point_interaction` written out, so that many cameras are evaluated
+    at once without building their (S, 2N, 6) matrices.
+
+    With ``scale`` (V, 4), for V cameras at once whose ``fx, fy, cx, cy`` are ``camera``'s times
+    those factors: shape (V, S, N, 2)."""
+    du, dv = image_velocity_t(camera, uv[..., 0].T, uv[..., 1].T, Z.T, v, scale)
+    out = np.stack([du, dv], axis=-1).swapaxes(-2, -3)
+    return out[0] if scale is None else out
+
+
+def image_velocity_t(
+    camera: Camera, u: Array, v_px: Array, Z: Array, v: Array, scale: Array | None = None
+) -> tuple[Array, Array]:
+    """:func:`image_velocity` with the samples as the inner axis (numpy is several times faster
+    so): pixels ``u``, ``v_px`` and depths ``Z`` (N, S); the two components (V, N, S)."""
+    c = camera
+    k = np.ones((1, 4)) if scale is None else np.asarray(scale, dtype=float)
+    fx, fy, cx, cy = (k[:, j, None, None] * getattr(c, name) for j, name in enumerate(CALIBRATION))
+    y = (v_px - cy) / fy
+    x = (u - cx - c.skew * y) / fx
+    iz = 1.0 / Z
+    vx, vy, vz, wx, wy, wz = np.ascontiguousarray(np.asarray(v, dtype=float).T)
+    xy = x * y
+    dx = (x * vz - vx) * iz + xy * wx - (1.0 + x * x) * wy + y * wz
+    dy = (y * vz - vy) * iz + (1.0 + y * y) * wx - xy * wy - x * wz
+    return fx * dx + c.skew * dy, fy * dy
