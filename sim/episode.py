@@ -71,6 +71,7 @@ __all__ = [
     "StepRecord",
     "controller_camera",
     "convergence_threshold_px",
+    "feature_observer",
     "run_episode",
 ]
 
@@ -263,6 +264,15 @@ def run_episode(
 OBSERVER_RESET_PX = 2.0
 
 
+def feature_observer(scenario: Scenario, controller: str, cam: Camera) -> FeatureObserver | None:
+    """The observer through which ``controller`` sees the features (``planned`` and
+    ``straight``; ``None`` for the classic laws), with the controller's camera ``cam``."""
+    if controller not in ("planned", "straight"):
+        return None
+    reset_px = OBSERVER_RESET_PX + 5.0 * scenario.sensor.noise_px
+    return FeatureObserver(cam, scenario.servo.feature_filter_gain, reset_px)
+
+
 class _Loop:
     """The control loop's state: tracker, actuator, steps, timings."""
 
@@ -286,11 +296,7 @@ class _Loop:
             cam, scene.points_o, eye.marker_radius, T_co_0, scenario.sensor.max_lost_frames
         )
         self.actuator = Actuator(scenario.servo)
-        self.observer = (
-            FeatureObserver(cam, scenario.servo.feature_filter_gain)
-            if controller in ("planned", "straight")
-            else None
-        )
+        self.observer = feature_observer(scenario, controller, cam)
         self.Z_star = T_co_star.transform(scene.points_o)[:, 2]
         self.distance_0 = float(np.linalg.norm(T_co_0.t))
         self.timings = dict.fromkeys(TIMED, 0.0)

@@ -69,3 +69,24 @@ def test_a_jump_restarts_the_estimate():
     np.testing.assert_array_equal(obs.update(moved, Z, np.zeros(6), DT), moved)
     small = moved + 1.0
     np.testing.assert_allclose(obs.update(small, Z, np.zeros(6), DT), moved + 0.1)
+
+
+def test_the_loop_gives_the_trackers_an_observer_whose_jumps_are_above_the_noise():
+    from sim.episode import OBSERVER_RESET_PX, feature_observer
+    from vsplan.scenario import load_scenario
+
+    for sigma in (0.0, 1.0, 2.0):
+        scenario = load_scenario("paper", {"sensor.noise_px": sigma})
+        for controller in ("planned", "straight"):
+            obs = feature_observer(scenario, controller, scenario.camera)
+            assert obs.K == scenario.servo.feature_filter_gain == 0.1
+            assert obs.reset_px == OBSERVER_RESET_PX + 5.0 * sigma
+        assert feature_observer(scenario, "ibvs", scenario.camera) is None
+        assert feature_observer(scenario, "pbvs", scenario.camera) is None
+    # at 2 px of noise the innovations (about 2.2 px per coordinate) never look like a jump
+    obs = feature_observer(load_scenario("paper", {"sensor.noise_px": 2.0}), "planned", CAM)
+    rng = np.random.default_rng(2)
+    obs.update(UV, Z, np.zeros(6), DT)
+    for _ in range(2000):
+        out = obs.update(UV + rng.normal(scale=2.0, size=UV.shape), Z, np.zeros(6), DT)
+        assert np.abs(out - UV).max() < 4.0  # filtered (0.23 x 2 px), never reset to a raw detection
