@@ -30,7 +30,7 @@ is below zero excess at every sample of its segment).
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -66,7 +66,7 @@ def segment_violations(
     seg, lam = samples_of_image(uv)
     if len(seg) == 0:
         return np.zeros(0)
-    samples = _Samples(problem, sig, t_wp, seg, lam)
+    samples = _Samples.along(sig, t_wp, seg, lam)
     dist = np.sqrt(np.einsum("mnj,mnj->mn", X_wp, X_wp))
     reach = _reach(problem, sig[:-1], sig[1:], t_wp[:-1], t_wp[1:], dist[:-1], dist[1:])
     excess = np.full(len(seg), -np.inf)  # before the tolerance
@@ -102,21 +102,26 @@ def segment_violations(
     return np.array(out)
 
 
+@dataclass(frozen=True, eq=False)
 class _Samples:
-    """Dense samples numbered segment by segment: segment ``seg`` (S,) of the waypoints ``sig``,
-    ``t_wp``, fraction ``lam`` (S,); progress ``s`` and centre ``t`` (S, 3) [m] of each."""
+    """Dense samples numbered segment by segment: segment ``seg`` (S,), fraction ``lam`` (S,),
+    progress ``s`` (S,) and camera centre ``t`` (S, 3) [m] of each."""
 
-    def __init__(self, problem: PlanningProblem, sig: Array, t_wp: Array, seg: Array, lam: Array) -> None:
-        self.seg, self.lam = seg, lam
-        self.s = sig[seg] + lam * (sig[seg + 1] - sig[seg])
+    seg: Array
+    lam: Array
+    s: Array
+    t: Array
+
+    @classmethod
+    def along(cls, sig: Array, t_wp: Array, seg: Array, lam: Array) -> _Samples:
+        """The samples ``seg``, ``lam`` of the waypoints at progress ``sig`` with centres ``t_wp``."""
         tT = t_wp.T
-        self.t = (tT[:, seg] + lam * (tT[:, seg + 1] - tT[:, seg])).T  # a view of (3, S)
+        t = (tT[:, seg] + lam * (tT[:, seg + 1] - tT[:, seg])).T  # a view of (3, S)
+        return cls(seg, lam, sig[seg] + lam * (sig[seg + 1] - sig[seg]), t)
 
     def subset(self, k: Array, seg: Array) -> _Samples:
         """Samples ``k`` (increasing), renumbered into segments ``seg`` (len(k),)."""
-        out = object.__new__(_Samples)
-        out.seg, out.lam, out.s, out.t = seg, self.lam[k], self.s[k], self.t[k]
-        return out
+        return _Samples(seg, self.lam[k], self.s[k], self.t[k])
 
     def allowed(self, i: Array, r_a: Array, r_b: Array) -> Array:
         """What samples ``i`` (P,) may have of rows whose residuals at the segment's ends are
@@ -149,7 +154,7 @@ def _every_point(
     """The excess (before the tolerance) of samples ``k`` (increasing) of ``seg``, ``lam`` over
     the rows of every point of ``problem``'s point constraints."""
     ends, local = np.unique(seg[k], return_inverse=True)  # the segments, renumbered
-    samples = _Samples(problem, sig, t_wp, seg, lam).subset(k, local)
+    samples = _Samples.along(sig, t_wp, seg, lam).subset(k, local)
     w = np.concatenate([ends, ends + 1])
     out = np.full(len(k), -np.inf)
     for c_wp, c_s in zip(problem.constraints(sig[w]), problem.constraints(samples.s), strict=True):
