@@ -332,11 +332,10 @@ class _Loop:
                 error = float(np.linalg.norm(tracked.uv - uv_s, axis=1).max())
                 error_0 = error if error_0 is None else error_0
                 status, message = self._status(tracked.uv, error, error_0, t >= duration, tracked.T_co)
+                Z = self._depths(tracked)
                 if self.observer is not None:  # the features filtered with the motion sent
-                    tracked = replace(
-                        tracked, uv=self.observer.update(tracked.uv, self._depths(tracked), sent, servo.dt)
-                    )
-                command = self._command(tracked, uv_s, duv_s, Z_s) if status == "running" else np.zeros(6)
+                    tracked = replace(tracked, uv=self.observer.update(tracked.uv, Z, sent, servo.dt))
+                command = self._command(tracked, Z, uv_s, duv_s, Z_s) if status == "running" else np.zeros(6)
                 if not np.all(np.isfinite(command)):
                     status, message, command = (
                         "diverged",
@@ -391,20 +390,15 @@ class _Loop:
             )
         self.replan_ms.append((time.perf_counter() - start) * 1e3)
 
-    def _command(self, tracked: TrackedFeatures, uv_s: Array, duv_s: Array | None, Z_s: Array) -> Array:
+    def _command(
+        self, tracked: TrackedFeatures, Z: Array, uv_s: Array, duv_s: Array | None, Z_s: Array
+    ) -> Array:
+        """The saturated twist for the features ``tracked`` at the controller's depths ``Z``."""
         servo = self.scenario.servo
         if self.controller == "pbvs":
             raw = pbvs_velocity(self.T_co_star @ tracked.T_co.inverse(), servo.gain)
         else:
-            raw = _ibvs(
-                self.scenario,
-                self.cam,
-                tracked.uv,
-                self._depths(tracked),
-                uv_s,
-                duv_s,
-                Z_s * (1.0 + servo.depth_error),
-            )
+            raw = _ibvs(self.scenario, self.cam, tracked.uv, Z, uv_s, duv_s, Z_s * (1.0 + servo.depth_error))
         return saturate(raw, servo.max_linear_speed, servo.max_angular_speed)
 
     def _depths(self, tracked: TrackedFeatures) -> Array:

@@ -77,7 +77,11 @@ def segment_violations(
         if hasattr(c_wp, "residual_camera"):
             own = c_wp.points_w is problem.points_w
             r_wp = c_wp.residual_camera(X_wp) if own else _residual(c_wp, R_wp, t_wp)  # (M, m)
-            seg_reach = reach if own else _segment_reach(problem, sig, t_wp, c_wp.points_w)
+            seg_reach = (
+                reach
+                if own
+                else _points_reach(problem, sig[:-1], sig[1:], t_wp[:-1], t_wp[1:], c_wp.points_w)
+            )
             i, e, top = _point_rows(problem, c_s, r_wp[:-1], r_wp[1:], seg_reach, samples)
             np.maximum.at(largest, i, top)
         else:  # every row at every sample
@@ -161,9 +165,8 @@ def _every_point(
         if not hasattr(c_wp, "residual_camera"):
             continue  # rows of the reduced problem already
         r = _residual(c_wp, R_wp[w], t_wp[w])
-        dist = np.linalg.norm(c_wp.points_w[None, :, :] - t_wp[w][:, None, :], axis=-1)
         J = len(ends)
-        reach = _reach(problem, sig[ends], sig[ends + 1], t_wp[ends], t_wp[ends + 1], dist[:J], dist[J:])
+        reach = _points_reach(problem, sig[ends], sig[ends + 1], t_wp[ends], t_wp[ends + 1], c_wp.points_w)
         i, e, _ = _point_rows(problem, c_s, r[:J], r[J:], reach, samples)
         np.maximum.at(out, i, e)
     return out
@@ -180,10 +183,12 @@ def _pairs(count: Array, near: NDArray[np.bool_]) -> tuple[Array, Array]:
     return pair_first + np.arange(n.sum()), np.repeat(k, n)
 
 
-def _segment_reach(problem: PlanningProblem, sig: Array, t_wp: Array, points_w: Array) -> Array:
-    """:func:`_reach` of every segment of the waypoints for the points ``points_w``."""
-    dist = np.linalg.norm(points_w[None, :, :] - t_wp[:, None, :], axis=-1)
-    return _reach(problem, sig[:-1], sig[1:], t_wp[:-1], t_wp[1:], dist[:-1], dist[1:])
+def _points_reach(
+    problem: PlanningProblem, sig_a: Array, sig_b: Array, t_a: Array, t_b: Array, points_w: Array
+) -> Array:
+    """:func:`_reach` of segments for the points ``points_w`` (their distances computed here)."""
+    dist = np.linalg.norm(points_w[None, :, :] - np.concatenate([t_a, t_b])[:, None, :], axis=-1)
+    return _reach(problem, sig_a, sig_b, t_a, t_b, dist[: len(t_a)], dist[len(t_a) :])
 
 
 def _reach(
