@@ -16,7 +16,7 @@ DT = 0.01
 
 
 def test_gain_one_passes_the_detections_through():
-    obs = FeatureObserver(CAM, 1.0)
+    obs = FeatureObserver(CAM, 1.0, reset_px=5.0)
     rng = np.random.default_rng(0)
     for _ in range(5):
         uv = UV + rng.normal(size=UV.shape)
@@ -34,7 +34,7 @@ def test_noise_reaches_the_controller_as_an_alpha_filter_passes_it(K):
 
 def test_with_the_right_model_the_moving_features_are_followed_without_lag():
     v = np.array([0.05, -0.02, 0.03, 0.1, -0.05, 0.08])
-    obs = FeatureObserver(CAM, 0.1)
+    obs = FeatureObserver(CAM, 0.1, reset_px=5.0)
     uv, worst = UV.copy(), 0.0
     for _ in range(200):  # the true motion is the model's, integrated at a finer step
         for _ in range(10):
