@@ -50,7 +50,8 @@ class Plan:
     The waypoints as arrays: progress ``sigmas`` (M,), camera rotations ``rotations`` (M, 3, 3),
     centres on the straight path and on the planned one (M, 3) [m], and which were ``corrected``
     (M,) by the QP or ``inserted`` (M,) by the dense check; :attr:`waypoints` gives them as
-    :class:`Waypoint` records.
+    :class:`Waypoint` records. With an arm (``problem.mount``) and joint-aware planning,
+    ``configurations`` (M, n) holds the arm's joints at each waypoint.
     """
 
     problem: PlanningProblem
@@ -62,6 +63,7 @@ class Plan:
     inserted: NDArray[np.bool_]
     qp_solve_us: tuple[float, ...]
     plan_time_ms: float
+    configurations: Array | None = None  # (M, n) [rad]: the arm's joints at each waypoint
 
     @cached_property
     def waypoints(self) -> tuple[Waypoint, ...]:

@@ -23,6 +23,10 @@ the dense check looks at the others where a row is allowed a positive residual.
 The planning margin may vary along the path (``problem.margin_profile``, see
 :mod:`vsplan.uncertainty`): the constraints of a waypoint or sample are those at its progress.
 
+With an arm carrying the camera (``problem.mount``, ``plan_joints``), the plan then gains a
+configuration per waypoint and moves the waypoints where the joints would leave their range
+(:mod:`vsplan.robot.planning`).
+
 A waypoint with no feasible position raises :class:`~vsplan.errors.InfeasibleError` naming the
 waypoint and the constraint groups that cannot hold together.
 """
@@ -42,6 +46,7 @@ from vsplan.errors import InfeasibleError
 from vsplan.plan import Plan
 from vsplan.problem import PlanningProblem
 from vsplan.qp import KKT_TOL, ProjectionQP, closest_violation, project_batch
+from vsplan.robot.planning import plan_configurations
 from vsplan.support import support_points
 
 __all__ = ["plan"]
@@ -95,8 +100,10 @@ def plan(problem: PlanningProblem) -> Plan:
 
     for a in (sig, R, t_straight, t_planned, corrected, inserted):
         a.setflags(write=False)  # the plan's waypoints share them
-    elapsed_ms = (time.perf_counter() - start) * 1e3
-    return Plan(full, sig, R, t_straight, t_planned, corrected, inserted, tuple(solve_us), elapsed_ms)
+    out = Plan(full, sig, R, t_straight, t_planned, corrected, inserted, tuple(solve_us), 0.0)
+    if full.mount is not None and full.plan_joints:
+        out = plan_configurations(out)
+    return replace(out, plan_time_ms=(time.perf_counter() - start) * 1e3)
 
 
 def _label(sig: Array, s: float) -> str:

@@ -16,6 +16,7 @@ from vsplan.constraints import (
     WorkspaceConstraint,
 )
 from vsplan.poses import Pose
+from vsplan.robot.mount import ArmMount
 from vsplan.scenario import ConstraintSettings, Scenario
 from vsplan.straight import StraightPath
 
@@ -51,6 +52,8 @@ class PlanningProblem:
     ``extra_constraints`` plug further constraints (any :class:`~vsplan.constraints.Constraint`)
     into the QP next to visibility, depth and workspace. ``margin_profile`` adds margins that
     vary along the path to the planning margins (:mod:`vsplan.uncertainty` derives them).
+    ``mount``: an arm carrying the camera, starting at the configuration ``q_initial``; with
+    ``plan_joints`` the plan keeps its joints inside their range (:mod:`vsplan.robot.planning`).
     """
 
     camera: Camera
@@ -61,6 +64,9 @@ class PlanningProblem:
     step: float  # gamma of eq. (11)
     extra_constraints: tuple[Constraint, ...] = field(default=())
     margin_profile: MarginProfile | None = None
+    mount: ArmMount | None = None
+    q_initial: Array | None = None
+    plan_joints: bool = True
 
     @classmethod
     def from_scenario(
@@ -78,6 +84,9 @@ class PlanningProblem:
             T_wc_desired=T_wc_desired or scenario.T_wc_desired,
             settings=scenario.constraints,
             step=scenario.step,
+            mount=scenario.robot.mount,
+            q_initial=scenario.robot.q_initial,
+            plan_joints=scenario.robot.plan_joints,
         )
 
     @cached_property

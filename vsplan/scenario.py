@@ -13,6 +13,7 @@ in radians, pixels in px; poses are given in the world frame. Schema (optional k
     [planner]                      # step (optional): gamma of eq. (11)
     [servo]                        # optional, see ServoSettings
     [sensor]                       # optional, see SensorSettings
+    [robot]                        # optional: an arm carrying the camera, see vsplan.robot.settings
 
 An orientation is exactly one of ``rotvec`` (u*theta), ``rpy`` (R = Rz(yaw) Ry(pitch)
 Rx(roll)), ``quat_wxyz`` or, for cameras, ``look_at`` (a world point on the optical axis) with an
@@ -30,7 +31,7 @@ import json
 import math
 import tomllib
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -41,6 +42,9 @@ from numpy.typing import NDArray
 from vsplan.camera import Camera
 from vsplan.errors import InputError, check_choice
 from vsplan.poses import Pose, pose_vector
+from vsplan.robot.ik import POSE_CHECK_TOL, inverse_kinematics, pose_error, reach_pose
+from vsplan.robot.panda import ROBOT_MODELS
+from vsplan.robot.settings import DEFAULT_JOINT_MARGIN_RAD, FREE_CAMERA, ROBOT_KEYS, RobotSettings
 from vsplan.rotations import exp_so3, from_quat_wxyz, from_rpy, look_at
 from vsplan.straight import check_step_count
 
@@ -223,6 +227,7 @@ class Scenario:
     servo: ServoSettings = ServoSettings()
     sensor: SensorSettings = SensorSettings()
     replan_period_s: float | None = None  # [planner]: replan every so often in the loop; None: never
+    robot: RobotSettings = FREE_CAMERA  # [robot]: the free camera, or an arm carrying it
 
     @property
     def target_points_world(self) -> Array:
@@ -255,6 +260,7 @@ TABLE_KEYS: dict[str, tuple[str, ...]] = {
     "planner": ("step", "replan_period_s"),
     "servo": tuple(f.name for f in fields(ServoSettings)),
     "sensor": tuple(f.name for f in fields(SensorSettings)),
+    "robot": ROBOT_KEYS,
 }  # fmt: skip
 TOP_LEVEL_KEYS = ("name", "description", *TABLE_KEYS)
 CONSTRAINT_KEYS, PLANNER_KEYS = TABLE_KEYS["constraints"], TABLE_KEYS["planner"]
@@ -376,14 +382,15 @@ class _Table:
         return _Table(self.data[key], self.field(key), TABLE_KEYS[key])
 
 
-def _orientation(table: _Table, position: Array, *, camera: bool) -> Array:
+def _orientation(table: _Table, position: Array, *, camera: bool, prefix: str = "") -> Array:
+    """The orientation of a table's pose: exactly one of the forms (keys ``prefix + form``)."""
     forms = _ORIENTATIONS if camera else _ORIENTATIONS[:3]
-    given = [f for f in forms if table.has(f)]
+    given = [f for f in forms if table.has(prefix + f)]
     if len(given) > 1:
         raise InputError(
-            table.field(given[1]),
-            table.data[given[1]],
-            f"exactly one orientation form, but {' and '.join(given)} are both given",
+            table.field(prefix + given[1]),
+            table.data[prefix + given[1]],
+            f"exactly one orientation form, but {' and '.join(prefix + g for g in given)} are both given",
         )
     if table.has("up") and given != ["look_at"]:
         raise InputError(table.field("up"), table.data["up"], "up only together with look_at")
@@ -398,14 +405,15 @@ def _orientation(table: _Table, position: Array, *, camera: bool) -> Array:
         return np.eye(3)
     form = given[0]
     if form == "rotvec":
-        return exp_so3(table.vector("rotvec", 3))
+        return exp_so3(table.vector(prefix + "rotvec", 3))
     if form == "rpy":
-        return from_rpy(table.vector("rpy", 3))
+        return from_rpy(table.vector(prefix + "rpy", 3))
     if form == "quat_wxyz":
-        q = table.vector("quat_wxyz", 4)
+        key = prefix + "quat_wxyz"
+        q = table.vector(key, 4)
         if abs(np.linalg.norm(q) - 1.0) > QUAT_NORM_TOL:
             raise InputError(
-                table.field("quat_wxyz"),
+                table.field(key),
                 q.tolist(),
                 f"a unit quaternion [w, x, y, z] (norm 1 +- {QUAT_NORM_TOL}, got {np.linalg.norm(q):.6g})",
             )
@@ -623,6 +631,80 @@ def _check_views(s: Scenario) -> None:
                 )
 
 
+def _robot(table: _Table | None) -> RobotSettings:
+    if table is None:
+        return FREE_CAMERA
+    model = check_choice(table.field("model"), table.string("model", "free"), ("free", *ROBOT_MODELS))
+    if model == "free":
+        for key in table.data:
+            if key != "model":
+                raise InputError(
+                    table.field(key), table.data[key], f"no {key} for the free camera (robot.model = 'free')"
+                )
+        return FREE_CAMERA
+    arm = ROBOT_MODELS[model]
+    T_wb = Pose(
+        _orientation(table, np.zeros(3), camera=False, prefix="base_"),
+        table.vector("base_position", 3, np.zeros(3)),
+    )
+    default_t = FREE_CAMERA.T_fc.t
+    T_fc = Pose(
+        _orientation(table, default_t, camera=False, prefix="hand_eye_"),
+        table.vector("hand_eye_position", 3, default_t),
+    )
+    margin = table.number(
+        "joint_margin_rad", DEFAULT_JOINT_MARGIN_RAD, check=lambda x: 0.0 <= x < 0.5,
+        expected="a joint margin in [0, 0.5) [rad]",
+    )  # fmt: skip
+    q = None
+    if table.has("q_initial"):
+        q = table.vector("q_initial", arm.dof, what="joint angles [rad]")
+        for j in range(arm.dof):
+            if not arm.q_min[j] <= q[j] <= arm.q_max[j]:
+                raise InputError(
+                    f"{table.field('q_initial')}[{j}]", float(q[j]),
+                    f"{arm.joint_names[j]} within its limits [{arm.q_min[j]}, {arm.q_max[j]}] rad",
+                )  # fmt: skip
+    plan_joints = table.raw("plan_joints", "true or false", True)
+    if not isinstance(plan_joints, bool):
+        raise InputError(table.field("plan_joints"), plan_joints, "true or false")
+    return RobotSettings(model, T_wb, T_fc, q, margin, plan_joints)
+
+
+def _with_arm_configuration(s: Scenario) -> Scenario:
+    """An arm scenario with its initial configuration resolved, once both views are checked
+    reachable (see :mod:`vsplan.robot.settings`)."""
+    robot = s.robot
+    mount = robot.mount
+    if mount is None:
+        return s
+    within = f"with every joint {robot.joint_margin_rad:g} rad inside its limits"
+    if robot.q_initial is not None:
+        dp, dR = pose_error(mount, robot.q_initial, s.T_wc_initial)
+        if dp > POSE_CHECK_TOL[0] or dR > POSE_CHECK_TOL[1]:
+            raise InputError(
+                "robot.q_initial", robot.q_initial.tolist(),
+                f"the joints of the initial view: they put the camera {dp * 1e3:.3g} mm and "
+                f"{dR * 1e3:.3g} mrad from it (at most 1 mm and 1 mrad)",
+            )  # fmt: skip
+        q0 = reach_pose(
+            replace(mount, joint_margin_rad=0.0), robot.q_initial, s.T_wc_initial.R, s.T_wc_initial.t
+        )
+        q0 = robot.q_initial if q0 is None else q0
+    else:
+        q0 = inverse_kinematics(mount, s.T_wc_initial)
+        if q0 is None:
+            raise InputError(
+                "initial", s.T_wc_initial.t.tolist(), f"a camera pose the {robot.model} reaches {within}"
+            )
+    desired = s.T_wc_desired
+    if reach_pose(mount, q0, desired.R, desired.t) is None and inverse_kinematics(mount, desired) is None:
+        raise InputError(
+            "desired", s.T_wc_desired.t.tolist(), f"a camera pose the {robot.model} reaches {within}"
+        )
+    return replace(s, robot=replace(robot, q_initial=q0))
+
+
 def _check_points(points: Array, field: str) -> None:
     for i in range(len(points)):
         for j in range(i):
@@ -649,6 +731,7 @@ def scenario_from_dict(data: Any, *, name: str, source: str) -> Scenario:
             replan = _positive(planner, "replan_period_s", 1.0, "s")
         servo = _servo(top.subtable("servo", required=False))
         sensor = _sensor(top.subtable("sensor", required=False))
+        robot = _robot(top.subtable("robot", required=False))
         scenario = Scenario(
             name=top.string("name", name),
             description=top.string("description", ""),
@@ -663,9 +746,10 @@ def scenario_from_dict(data: Any, *, name: str, source: str) -> Scenario:
             servo=servo,
             sensor=sensor,
             replan_period_s=replan,
+            robot=robot,
         )
         _check_views(scenario)
-        return scenario
+        return _with_arm_configuration(scenario)
     except InputError as e:
         raise e.with_source(source) from None
 

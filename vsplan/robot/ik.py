@@ -1,0 +1,153 @@
+"""Arm configurations for camera poses: exact inverse kinematics and the joint-aware waypoint step.
+
+Both iterate on the linearization of the camera pose in the joints around the current iterate
+``q`` (:meth:`vsplan.robot.ArmMount.camera_jacobian`): the position ``p(q + dq) ~ p + J_p dq``
+and the rotation ``R(q + dq) ~ exp([J_w dq]x) R(q)``, both in the world frame. The rotation error
+toward a target ``R*`` is ``e_R = log(R* R(q)^T)`` (world frame), the position error
+``e_p = t* - p(q)``.
+
+- :func:`reach_pose`: the configuration that puts the camera exactly at a pose, by damped
+  least-norm steps ``dq = J^T (J J^T + mu I)^-1 [e_p; e_R]`` from a start (the previous
+  waypoint's configuration), so that the redundant joint moves as little as possible. Fails
+  (``None``) when it does not converge or leaves the joint range.
+- :func:`joint_aware_step`: the paper's projection (eq. 12) with the arm: the camera keeps the
+  waypoint's rotation, its centre is as close as possible to the straight-line position ``t_hat``
+  subject to the visibility, depth and workspace rows ``G t <= h``, and the joints stay in
+  ``[q_lower, q_upper]``. Sequential QP on ``dq`` (ProxSuite, :class:`vsplan.robot.joint_qp.
+  JointQP`)::
+
+      min  1/2 |p + J_p dq - t_hat|^2 + 1/2 mu |dq|^2
+      s.t. J_w dq = e_R,   G (p + J_p dq) <= h,   max(q_lower - q, -trust) <= dq <= min(q_upper - q, trust)
+
+  until ``|dq| < STEP_TOL``. At that fixed point the damping term vanishes, so the answer is the
+  exact optimum of the nonlinear problem (a KKT point): where the joints do not bind it is the
+  same position as the visibility QP's.
+- :func:`inverse_kinematics`: a view's configuration found from several starts (the arm's
+  neutral configuration first, then seeded random ones in the joint range), the same SQP with
+  both position and rotation as costs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from vsplan.constraints import LinearRows
+from vsplan.errors import InfeasibleError
+from vsplan.poses import Pose
+from vsplan.robot.joint_qp import JointQP, QPData
+from vsplan.robot.mount import ArmMount
+from vsplan.rotations import log_so3
+
+__all__ = ["POSE_CHECK_TOL", "inverse_kinematics", "joint_aware_step", "pose_error", "reach_pose"]
+
+Array = NDArray[np.float64]
+
+#: An iteration has converged when its step is below this [rad] (infinity norm).
+STEP_TOL = 1e-11
+#: A configuration reaches a pose when the camera is within these of it [m], [rad].
+POSITION_TOL, ROTATION_TOL = 1e-9, 1e-9
+#: A given configuration matches a view when the camera is within these of it [m], [rad].
+POSE_CHECK_TOL = (1e-3, 1e-3)
+#: Damping of the least-norm and SQP steps [m^2 / rad^2].
+DAMPING = 1e-6
+#: Largest step of a joint per iteration [rad].
+TRUST = 0.3
+MAX_ITERATIONS = 60
+#: Starts of :func:`inverse_kinematics` besides the neutral configuration.
+IK_RANDOM_STARTS = 40
+
+
+def pose_error(mount: ArmMount, q: ArrayLike, T_wc: Pose) -> tuple[float, float]:
+    """Position [m] and rotation [rad] error of the camera at ``q`` from ``T_wc``."""
+    T = mount.camera_pose(q)
+    return float(np.linalg.norm(T.t - T_wc.t)), float(np.linalg.norm(log_so3(T_wc.R @ T.R.T)))
+
+
+def _errors(mount: ArmMount, q: Array, R: Array, t: Array) -> tuple[Array, Array, Array]:
+    T, J = mount.camera_jacobian(q)
+    return t - T.t, log_so3(R @ T.R.T), J
+
+
+def reach_pose(mount: ArmMount, q0: ArrayLike, R: Array, t: Array) -> Array | None:
+    """The configuration near ``q0`` with the camera exactly at ``(R, t)`` and every joint in
+    ``[q_lower, q_upper]``, or ``None`` (see the module docstring)."""
+    q = np.array(q0, dtype=float)
+    for _ in range(MAX_ITERATIONS):
+        e_p, e_R, J = _errors(mount, q, R, t)
+        if np.linalg.norm(e_p) < POSITION_TOL and np.linalg.norm(e_R) < ROTATION_TOL:
+            return q if np.all(q >= mount.q_lower) and np.all(q <= mount.q_upper) else None
+        dq = J.T @ np.linalg.solve(J @ J.T + DAMPING * 1e-6 * np.eye(6), np.concatenate([e_p, e_R]))
+        step = np.abs(dq).max()
+        q = q + dq * min(1.0, TRUST / step)
+    return None
+
+
+def joint_aware_step(
+    mount: ArmMount, q0: ArrayLike, R: Array, t_hat: Array, rows: LinearRows, solver: JointQP | None = None
+) -> Array:
+    """The configuration (n,) of the joint-aware projection of ``t_hat`` at rotation ``R`` under
+    ``rows`` (unit-norm rows ``G t <= h``, (k, 3), (k,)), iterated from ``q0``; raises
+    :class:`~vsplan.errors.InfeasibleError` when the linearized QP has no solution or the
+    iteration does not converge."""
+    solver = solver or JointQP()
+    q = np.array(q0, dtype=float)
+    n = len(q)
+    for _ in range(MAX_ITERATIONS):
+        e_p, e_R, J = _errors(mount, q, R, t_hat)
+        Jp, Jw = J[:3], J[3:]
+        p = t_hat - e_p
+        qp = QPData.make(
+            Jp.T @ Jp + DAMPING * np.eye(n), -Jp.T @ e_p, A=Jw, b=e_R, G=rows.G @ Jp, h=rows.h - rows.G @ p,
+            lb=np.maximum(mount.q_lower - q, -TRUST), ub=np.minimum(mount.q_upper - q, TRUST),
+        )  # fmt: skip
+        dq = solver.solve(qp)
+        q = q + dq
+        if np.abs(dq).max() < STEP_TOL:
+            e_R = log_so3(R @ mount.camera_pose(q).R.T)
+            if np.linalg.norm(e_R) < ROTATION_TOL:
+                return q
+    raise InfeasibleError(
+        f"the joint-aware projection did not converge in {MAX_ITERATIONS} iterations",
+        waypoint=None,
+        groups=(),
+    )
+
+
+def inverse_kinematics(mount: ArmMount, T_wc: Pose, starts: ArrayLike | None = None) -> Array | None:
+    """A configuration in ``[q_lower, q_upper]`` that puts the camera at ``T_wc`` (to
+    ``POSITION_TOL``, ``ROTATION_TOL``), tried from ``starts`` (k, n) (default: the neutral
+    configuration, then ``IK_RANDOM_STARTS`` seeded random ones); ``None`` when none reaches it."""
+    arm = mount.arm
+    if starts is None:
+        rng = np.random.default_rng(0)
+        random = rng.uniform(mount.q_lower, mount.q_upper, size=(IK_RANDOM_STARTS, arm.dof))
+        starts = np.vstack([arm.q_neutral, random])
+    solver = JointQP()
+    for q0 in np.atleast_2d(starts):
+        q = _ik_from(mount, np.clip(q0, mount.q_lower, mount.q_upper), T_wc, solver)
+        if q is not None:
+            return q
+    return None
+
+
+def _ik_from(mount: ArmMount, q0: Array, T_wc: Pose, solver: JointQP) -> Array | None:
+    """Box-constrained Gauss-Newton on the pose error from ``q0``, polished by :func:`reach_pose`."""
+    q, n = q0.copy(), len(q0)
+    for _ in range(MAX_ITERATIONS):
+        e_p, e_R, J = _errors(mount, q, T_wc.R, T_wc.t)
+        e = np.concatenate([e_p, e_R])
+        if np.linalg.norm(e) < 1e-6:
+            return reach_pose(mount, q, T_wc.R, T_wc.t)
+        qp = QPData.make(
+            J.T @ J + 1e-4 * np.eye(n), -J.T @ e,
+            lb=np.maximum(mount.q_lower - q, -TRUST), ub=np.minimum(mount.q_upper - q, TRUST),
+        )  # fmt: skip
+        try:
+            dq = solver.solve(qp)
+        except InfeasibleError:
+            return None
+        if np.abs(dq).max() < 1e-9:
+            return None  # stuck at a bound or in a local minimum
+        q = q + dq
+    return None

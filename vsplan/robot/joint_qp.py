@@ -1,0 +1,127 @@
+"""Small dense QPs in the joint velocities or steps, on ProxSuite, every answer checked by KKT.
+
+``min_x 1/2 x^T H x + c^T x  s.t.  A x = b,  G x <= h,  lb <= x <= ub`` with ``x`` (n,), for
+the arm's joint-space problems: the planner's per-waypoint steps (:mod:`vsplan.robot.planning`)
+and the closed loop's differential IK (``sim.rigs.panda``, which builds its QP with mink).
+
+Settings, as for the visibility QP (:mod:`vsplan.qp`, where the measurements are): ProxQP's
+defaults stop too early (``eps_abs = 1e-5``) and can report a false ``PRIMAL_INFEASIBLE``; here
+``eps_abs = 1e-9``, ``eps_rel = 0``, the duality-gap test on, tight infeasibility tolerances and
+the joint box passed as ProxQP's native box constraints. An answer is accepted only when the KKT
+conditions hold (relative to the size of the data); otherwise the QP is solved again cold with a
+larger iteration budget, and only then is a failure reported: :class:`~vsplan.errors.InfeasibleError`
+when ProxQP's careful attempt says primal infeasible, :class:`~vsplan.errors.SolverError` else.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from proxsuite import proxqp
+
+from vsplan.errors import InfeasibleError, SolverError
+
+__all__ = ["JointQP", "QPData", "kkt_error"]
+
+Array = NDArray[np.float64]
+
+_SOLVED = proxqp.QPSolverOutput.PROXQP_SOLVED
+_INFEASIBLE = proxqp.QPSolverOutput.PROXQP_PRIMAL_INFEASIBLE
+_NO_LOWER = -1e20
+#: Accepted KKT residual, relative to ``1 + |c| + |b| + |h|``.
+KKT_REL_TOL = 1e-7
+
+
+@dataclass(frozen=True, eq=False)
+class QPData:
+    """``H`` (n, n), ``c`` (n,), equalities ``A`` (m, n) ``b`` (m,), inequalities ``G`` (k, n)
+    ``h`` (k,) and the box ``lb``, ``ub`` (n,) (``-inf``/``inf`` where unbounded)."""
+
+    H: Array
+    c: Array
+    A: Array
+    b: Array
+    G: Array
+    h: Array
+    lb: Array
+    ub: Array
+
+    @classmethod
+    def make(cls, H, c, *, A=None, b=None, G=None, h=None, lb=None, ub=None) -> QPData:
+        n = len(c)
+        empty = np.zeros((0, n))
+        return cls(
+            np.asarray(H, float), np.asarray(c, float),
+            empty if A is None else np.atleast_2d(A), np.zeros(0) if b is None else np.asarray(b, float),
+            empty if G is None else np.atleast_2d(G), np.zeros(0) if h is None else np.asarray(h, float),
+            np.full(n, -np.inf) if lb is None else np.asarray(lb, float),
+            np.full(n, np.inf) if ub is None else np.asarray(ub, float),
+        )  # fmt: skip
+
+
+def kkt_error(qp: QPData, x: Array, y: Array, z: Array, z_box: Array) -> float:
+    """The largest KKT residual of ``x`` with multipliers ``y`` (equalities), ``z`` >= 0
+    (inequalities) and ``z_box`` (the box: positive at the upper bound, negative at the lower),
+    relative to the size of the data."""
+    scale = 1.0 + max(np.abs(qp.c).max(initial=0), np.abs(qp.b).max(initial=0), np.abs(qp.h).max(initial=0))
+    r_in = qp.G @ x - qp.h
+    stationarity = qp.H @ x + qp.c + qp.A.T @ y + qp.G.T @ z + z_box
+    lower, upper = x - qp.lb, qp.ub - x
+    gap_box = np.where(z_box > 0, upper, np.where(z_box < 0, lower, 0.0)) * np.abs(z_box)
+    return (
+        max(
+            np.abs(qp.A @ x - qp.b).max(initial=0.0),
+            r_in.max(initial=0.0),
+            -lower.min(initial=0.0),
+            -upper.min(initial=0.0),
+            -z.min(initial=0.0),
+            np.abs(stationarity).max(initial=0.0),
+            np.abs(z * r_in).max(initial=0.0),
+            np.abs(gap_box).max(initial=0.0),
+        )
+        / scale
+    )
+
+
+class JointQP:
+    """Solves :class:`QPData` problems with ProxSuite (see the module docstring)."""
+
+    def solve(self, qp: QPData) -> Array:
+        """The optimum ``x`` (n,), verified by KKT; raises on infeasible or unsolved problems."""
+        status = None
+        for careful in (False, True):
+            solver = self._solver(qp, careful)
+            solver.solve()
+            res = solver.results
+            status = res.info.status
+            if status == _SOLVED:
+                k = len(qp.h)
+                x = res.x.copy()
+                if kkt_error(qp, x, res.y, np.maximum(res.z[:k], 0.0), res.z[k:]) <= KKT_REL_TOL:
+                    return x
+        if status == _INFEASIBLE:
+            raise InfeasibleError("the joint-space QP is infeasible", waypoint=None, groups=())
+        raise SolverError(f"ProxQP returned {status.name} on a joint-space QP of {len(qp.c)} variables")
+
+    @staticmethod
+    def _solver(qp: QPData, careful: bool) -> proxqp.dense.QP:
+        n, m, k = len(qp.c), len(qp.b), len(qp.h)
+        solver = proxqp.dense.QP(
+            n, m, k, True, proxqp.dense.HessianType.Dense, proxqp.dense.DenseBackend.PrimalDualLDLT
+        )
+        s = solver.settings
+        s.eps_abs, s.eps_rel = 1e-10, 0.0
+        s.eps_primal_inf, s.eps_dual_inf = (1e-20 if careful else 1e-14), 1e-14
+        s.check_duality_gap = True
+        s.eps_duality_gap_abs, s.eps_duality_gap_rel = 1e-10, 0.0
+        s.max_iter = 20_000 if careful else 2_000
+        s.nb_iterative_refinement = 3
+        big = 1e20
+        solver.init(
+            qp.H, qp.c, qp.A if m else None, qp.b if m else None, qp.G if k else None,
+            np.full(k, _NO_LOWER) if k else None, qp.h if k else None,
+            np.maximum(qp.lb, -big), np.minimum(qp.ub, big), compute_preconditioner=careful,
+        )  # fmt: skip
+        return solver

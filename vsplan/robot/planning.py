@@ -1,0 +1,131 @@
+"""Joint limits in the plan: a configuration per waypoint, the camera path moved where the joints bind.
+
+The paper's formulation "allows the introduction of more constraints, like joint limits of the
+arm": here the per-waypoint projection (eq. 12) gains the arm (:func:`vsplan.robot.ik.
+joint_aware_step`). After the visibility plan (:mod:`vsplan.planner`), the waypoints are taken in
+order of progress, each from the previous one's configuration (the first is the arm's initial
+configuration):
+
+1. The plan's pose is reached exactly by least-norm steps (:func:`vsplan.robot.ik.reach_pose`):
+   where that keeps every joint ``joint_margin_rad`` inside its limits, the waypoint keeps its
+   position (so without binding joints the plan is the visibility plan, to the last bit).
+2. Otherwise the joint-aware projection of the straight-line position: the waypoint's rotation
+   held, the visibility, depth and workspace rows at its progress, the joints in their range.
+   The last waypoint (the desired pose) is reached exactly or the plan is infeasible.
+3. Where a position moved, the dense check between waypoints runs on the new path
+   (:func:`vsplan.dense_check.segment_violations`) and inserts waypoints as in the planner.
+
+Between two waypoints the arm's joints move by the small difference of their configurations
+(at most ``max_joint_step_rad`` of the summary), inside the joint range, which is convex.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vsplan.constraints import stack_rows
+from vsplan.dense_check import segment_violations
+from vsplan.errors import InfeasibleError
+from vsplan.plan import Plan
+from vsplan.problem import PlanningProblem
+from vsplan.robot.ik import joint_aware_step, reach_pose
+from vsplan.robot.joint_qp import JointQP
+
+__all__ = ["plan_configurations"]
+
+Array = NDArray[np.float64]
+
+#: A position violates a row when its residual exceeds this [m] (as in the planner).
+VIOLATION_TOL = 1e-9
+MAX_REFINEMENT_ROUNDS = 40
+
+
+def plan_configurations(plan: Plan) -> Plan:
+    """``plan`` with a configuration per waypoint, moved and refined where the joints bind
+    (see the module docstring); ``plan.problem`` must have a ``mount`` and ``q_initial``."""
+    problem = plan.problem
+    solver = JointQP()
+    sig, R = plan.sigmas.copy(), plan.rotations.copy()
+    t_s, t = plan.straight_positions.copy(), plan.planned_positions.copy()
+    corrected, inserted = plan.corrected.copy(), plan.inserted.copy()
+    q = np.zeros((len(sig), problem.mount.arm.dof))
+    moved = _configurations(problem, sig, R, t_s, t, corrected, q, np.arange(len(sig)), solver)
+    for _ in range(MAX_REFINEMENT_ROUNDS):
+        new_sig = segment_violations(problem, sig, R, t) if moved else np.zeros(0)
+        if len(new_sig) == 0:
+            break
+        order = np.argsort(np.concatenate([sig, new_sig]), kind="stable")
+        grow = len(new_sig)
+        sig = np.concatenate([sig, new_sig])[order]
+        R = np.concatenate([R, problem.straight.rotation(new_sig)])[order]
+        t_s = np.concatenate([t_s, problem.straight.position(new_sig)])[order]
+        t = np.concatenate([t, problem.straight.position(new_sig)])[order]
+        q = np.concatenate([q, np.zeros((grow, q.shape[1]))])[order]
+        corrected = np.concatenate([corrected, np.zeros(grow, bool)])[order]
+        inserted = np.concatenate([inserted, np.ones(grow, bool)])[order]
+        fresh = np.flatnonzero(order >= len(order) - grow)
+        _configurations(problem, sig, R, t_s, t, corrected, q, fresh, solver)
+    else:
+        raise InfeasibleError(
+            f"visibility between waypoints could not be ensured with the joint limits after "
+            f"{MAX_REFINEMENT_ROUNDS} refinements; try a smaller planner.step",
+            waypoint=None,
+            groups=("visibility", "joints"),
+        )
+    for a in (sig, R, t_s, t, corrected, inserted, q):
+        a.setflags(write=False)
+    return replace(
+        plan, sigmas=sig, rotations=R, straight_positions=t_s, planned_positions=t,
+        corrected=corrected, inserted=inserted, configurations=q,
+    )  # fmt: skip
+
+
+def _configurations(
+    problem: PlanningProblem,
+    sig: Array,
+    R: Array,
+    t_s: Array,
+    t: Array,
+    corrected: NDArray[np.bool_],
+    q: Array,
+    todo: Array,
+    solver: JointQP,
+) -> bool:
+    """Fill the configurations ``q`` (M, n) of the waypoints ``todo`` (increasing), each from its
+    predecessor's; ``t`` and ``corrected`` are updated where a position moves (then ``True``)."""
+    mount, moved = problem.mount, False
+    for i in todo:
+        if i == 0:
+            q[0] = problem.q_initial
+            continue
+        rows = stack_rows(problem.constraints(sig[i]), R[i], binding=True)
+        feasible = rows.residual(t[i]).max(initial=-np.inf) <= VIOLATION_TOL or i == len(sig) - 1
+        q_i = reach_pose(mount, q[i - 1], R[i], t[i]) if feasible else None
+        if q_i is None and i == len(sig) - 1:
+            raise _infeasible(problem, i, len(sig), sig[i], "the desired pose is out of reach")
+        if q_i is None:
+            try:
+                q_i = joint_aware_step(mount, q[i - 1], R[i], t_s[i], rows, solver)
+            except InfeasibleError:
+                raise _infeasible(
+                    problem, i, len(sig), sig[i], "no camera position keeps the features in the margin"
+                ) from None
+            t[i] = mount.camera_pose(q_i).t
+            corrected[i] = corrected[i] or bool(np.linalg.norm(t[i] - t_s[i]) > VIOLATION_TOL)
+            moved = True
+        q[i] = q_i
+    return moved
+
+
+def _infeasible(problem: PlanningProblem, i: int, count: int, sigma: float, what: str) -> InfeasibleError:
+    margin = problem.mount.joint_margin_rad
+    return InfeasibleError(
+        f"no arm configuration at waypoint {i} of {count} (progress {sigma:.3f}): {what} with every "
+        f"joint {margin:g} rad inside its limits; the visibility and joints constraints cannot hold "
+        "together: move the arm's base, lower robot.joint_margin_rad or change the poses",
+        waypoint=i,
+        groups=("visibility", "joints"),
+    )
