@@ -21,6 +21,11 @@
    the applied twist for ``dt`` and step MuJoCo (the ``[servo] push`` fault displaces it at once,
    at ``push_at_s``).
 
+With an arm (``[robot] model``, :mod:`sim.rigs.panda`) the twist moves the arm through its
+differential IK and dynamics; the plan then carries a configuration per waypoint, toward which
+the arm's redundant joint is drawn at the trajectory's progress, and a replan starts from the
+arm's current joints. An arm episode's summary adds the least joint margin.
+
 The controller works with its own camera model (the scenario's, or one off by
 ``servo.calibration_error``). The ground-truth projection of the target (``uv_true``) is computed
 for the log and the checks only; the controller never sees it.
@@ -39,9 +44,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sim.actuation import Actuator
-from sim.motion import CameraRig
 from sim.pose_estimation import estimate_pose
 from sim.render import SceneRenderer
+from sim.rigs import Rig, make_rig
 from sim.scene import Scene, build_scene
 from sim.sensors import Sensor, make_sensor
 from sim.tracking import FeatureTracker, TrackedFeatures
@@ -99,6 +104,7 @@ class StepRecord:
     uv_desired: Array
     velocity: Array
     bridged: NDArray[np.bool_]
+    q: Array | None = None  # the arm's joints [rad] (n,); None for the free camera
 
 
 @dataclass(frozen=True, eq=False)
@@ -165,7 +171,7 @@ def convergence_threshold_px(scenario: Scenario) -> float:
 
 
 def _teach(
-    sensor: Sensor, rig: CameraRig, camera: Camera, points_o: Array, T_wc: Pose, what: str, frames: int
+    sensor: Sensor, rig: Rig, camera: Camera, points_o: Array, T_wc: Pose, what: str, frames: int
 ) -> tuple[Pose, Array]:
     """Place the camera at ``T_wc``; the pose estimate and the features there, the mean of
     ``frames`` frames (lost frames are taken again). :class:`SensingError` when a marker is not
@@ -209,7 +215,7 @@ def run_episode(
     wall_start = time.perf_counter()
     scene = build_scene(scenario)
     data = mujoco.MjData(scene.model)
-    rig = CameraRig(scene, data)
+    rig = make_rig(scene, data, scenario)
     servo, cam = scenario.servo, controller_camera(scenario)
     with SceneRenderer(scene) as renderer:
         eye = make_sensor(kind, scenario.sensor, scene, renderer, data, rig)
@@ -287,7 +293,7 @@ class _Loop:
         T_co_star: Pose,
         T_co_0: Pose,
         eye: Sensor,
-        rig: CameraRig,
+        rig: Rig,
     ) -> None:
         self.scenario, self.scene, self.cam, self.controller = scenario, scene, cam, controller
         self.trajectory, self.uv_star, self.T_co_star = trajectory, uv_star, T_co_star
@@ -322,6 +328,7 @@ class _Loop:
             due = self.next_replan is not None and t >= self.next_replan - servo.dt / 2
             if due and tracked.lost is None:
                 self._replan(t, tracked)
+            self._posture(t)
             if self.trajectory is not None:
                 uv_s, duv_s, Z_s = self.trajectory.at(t)
             else:
@@ -347,7 +354,9 @@ class _Loop:
             )
             self.timings["control"] += time.perf_counter() - start
             uv_measured = np.where(tracked.bridged[:, None], np.nan, tracked.uv)
-            record = StepRecord(t, T_wc, uv_measured, uv_true, uv_s, applied, tracked.bridged)
+            record = StepRecord(
+                t, T_wc, uv_measured, uv_true, uv_s, applied, tracked.bridged, self.rig.joints()
+            )
             self.steps.append(record)
             on_step(record)
             if status != "running":
@@ -356,6 +365,15 @@ class _Loop:
             self.rig.move(applied, servo.dt)
             self.timings["simulate"] += time.perf_counter() - start
         return "max_steps", f"not converged after {max_steps} steps"
+
+    def _posture(self, t: float) -> None:
+        """Draw an arm's redundant joint toward the plan's configuration at the current progress."""
+        plan = self.trajectory.plan if self.trajectory is not None else None
+        if plan is None or plan.configurations is None:
+            return
+        sigma = float(self.trajectory.progress(t)[0])
+        q = plan.configurations
+        self.rig.set_posture([np.interp(sigma, plan.sigmas, q[:, j]) for j in range(q.shape[1])])
 
     def _push(self, t: float) -> None:
         """The ``[servo] push`` fault: at ``push_at_s``, displace the camera at once (camera frame)."""
@@ -377,6 +395,8 @@ class _Loop:
         problem = PlanningProblem.from_scenario(
             s, T_wc_initial=T_wo @ tracked.T_co.inverse(), T_wc_desired=T_wo @ self.T_co_star.inverse()
         )
+        if problem.mount is not None:  # from where the arm is now
+            problem = replace(problem, q_initial=self.rig.joints())
         try:
             p = plan_with_uncertainty(
                 replace(problem, camera=self.cam), TrackingModel.from_scenario(s), uv_start=tracked.uv,
@@ -483,6 +503,15 @@ def _replans(result: EpisodeResult) -> dict | None:
     }
 
 
+def _joint_margin(result: EpisodeResult) -> float | None:
+    """The least distance of any joint to its limit over the steps [rad] (negative: a joint
+    left its range); ``None`` for the free camera or an episode of zero steps."""
+    mount = result.scenario.robot.mount
+    if mount is None or not result.steps:
+        return None
+    return float(mount.arm.limit_margin(np.array([r.q for r in result.steps])).min())
+
+
 def summary(result: EpisodeResult) -> dict:
     """The figures of an episode, as printed by ``vsplan run --json`` (``None`` where an episode
     of zero steps, one whose teaching failed, has no value)."""
@@ -518,6 +547,7 @@ def summary(result: EpisodeResult) -> dict:
         "path_length_m": float(np.linalg.norm(np.diff(positions, axis=0), axis=1).sum()),
         "straight_line_length_m": float(np.linalg.norm(s.T_wc_desired.t - s.T_wc_initial.t)),
         "trajectory_duration_s": result.trajectory_duration_s,
+        "min_joint_margin_rad": _joint_margin(result),
         "replans": _replans(result),
         "wall_time_s": result.wall_time_s,
         "ms_per_step": 1e3 * busy / n if n else None,

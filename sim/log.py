@@ -17,6 +17,21 @@ def _pairs(uv: np.ndarray) -> list[list[float] | None]:
     return [p.tolist() if np.all(np.isfinite(p)) else None for p in np.asarray(uv)]
 
 
+def _robot(result: EpisodeResult) -> dict | None:
+    """The arm of an arm episode: its model, joint names and limits [rad]; ``None`` for the free camera."""
+    mount = result.scenario.robot.mount
+    if mount is None:
+        return None
+    arm = mount.arm
+    return {
+        "model": arm.name,
+        "joint_names": list(arm.joint_names),
+        "q_min": arm.q_min.tolist(),
+        "q_max": arm.q_max.tolist(),
+        "joint_margin_rad": mount.joint_margin_rad,
+    }
+
+
 def episode_to_dict(result: EpisodeResult, *, complete: bool = True) -> dict:
     """Summary, camera, target, margins, the final desired features and the steps."""
     s = result.scenario
@@ -27,6 +42,7 @@ def episode_to_dict(result: EpisodeResult, *, complete: bool = True) -> dict:
         "target_points_world": s.target_points_world.tolist(),
         "margin_px": s.constraints.margin_px,
         "uv_star": result.uv_star.tolist(),
+        "robot": _robot(result),
         "steps": [
             {
                 "t": r.t,
@@ -36,6 +52,7 @@ def episode_to_dict(result: EpisodeResult, *, complete: bool = True) -> dict:
                 "uv_desired": r.uv_desired.tolist(),
                 "velocity": r.velocity.tolist(),
                 "bridged": r.bridged.tolist(),
+                **({"q": r.q.tolist()} if r.q is not None else {}),
             }
             for r in result.steps
         ],

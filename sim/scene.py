@@ -10,11 +10,19 @@ the image centre with the opposite sign to OpenCV's, and its pixel centres sit a
 coordinates where OpenCV's sit at integers (``tests/test_render.py`` checks this to 0.1 px).
 The offscreen buffer (default 640x480) is set to the image size. MuJoCo cannot render a skewed
 pixel grid, so a scenario with ``skew != 0`` is refused.
+
+Rigs: the free camera is the mocap body ``camera_rig`` of ``models/scene.xml`` and the model's
+time step is the control period. An arm scenario (``[robot] model``) instead attaches the arm of
+``models/<model>.xml`` at ``T_wb`` (names prefixed ``arm/``) and mounts the eye camera on its
+flange at the hand-eye transform ``T_fc``, with a site ``eye_site`` carrying the OpenCV camera
+axes (the frame the differential IK moves); MuJoCo then integrates the arm's dynamics in
+``substeps`` physics steps of at most ``PHYSICS_STEP_S`` per control period.
 """
 
 from __future__ import annotations
 
 import colorsys
+import math
 from dataclasses import dataclass
 from importlib import resources
 
@@ -47,6 +55,10 @@ MUJOCO_MIN_VERSION = (3, 6, 0)
 
 FLIP = np.diag([1.0, -1.0, -1.0])
 EYE, OUTSIDE, RIG = "eye", "outside", "camera_rig"
+#: The arm's names carry this prefix; ``EYE_SITE`` is the camera frame (OpenCV axes) on its flange.
+ARM_PREFIX, EYE_SITE = "arm/", "eye_site"
+#: The longest physics step of an arm scene [s]: the control period is split into substeps.
+PHYSICS_STEP_S = 0.002
 #: Marker colours are scaled by this so that lighting never saturates a channel (models/scene.xml).
 MARKER_BRIGHTNESS = 0.7
 #: Geom group of the camera rig's own geometry, hidden from the eye.
@@ -65,6 +77,7 @@ class Scene:
     marker_rgb: NDArray[np.uint8]  # (N, 3), the colour of each point's marker
     outside_T_wc: Pose  # pose of the outside camera (OpenCV convention)
     outside_camera: Camera  # its intrinsics, for drawing into its image
+    substeps: int = 1  # physics steps per control period (1: the kinematic free camera)
 
     @property
     def points_w(self) -> Array:
@@ -110,7 +123,11 @@ def build_scene(scenario: Scenario) -> Scene:
             source=scenario.source,
         )
     spec = mujoco.MjSpec.from_string((resources.files("models") / "scene.xml").read_text())
-    spec.option.timestep = scenario.servo.dt
+    substeps = math.ceil(scenario.servo.dt / PHYSICS_STEP_S - 1e-9) if scenario.robot.is_arm else 1
+    spec.option.timestep = scenario.servo.dt / substeps
+    if scenario.robot.is_arm:  # the servos' damping is stiff: integrated implicitly
+        spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+        _mount_arm(spec, scenario)
     spec.visual.global_.offwidth = max(cam.width, 1)
     spec.visual.global_.offheight = max(cam.height, 1)
     spec.stat.extent = 1.0  # znear, zfar of <map> are in units of the extent: 1 mm .. 100 m
@@ -148,13 +165,37 @@ def build_scene(scenario: Scenario) -> Scene:
     outside.quat = mujoco_quat(outside_T_wc.R)
     outside_camera = _fovy_camera(float(outside.fovy), cam.width, cam.height)
 
-    rig = spec.body(RIG)
-    rig.pos = scenario.T_wc_initial.t
-    rig.quat = mujoco_quat(scenario.T_wc_initial.R)
+    if not scenario.robot.is_arm:
+        rig = spec.body(RIG)
+        rig.pos = scenario.T_wc_initial.t
+        rig.quat = mujoco_quat(scenario.T_wc_initial.R)
     model = spec.compile()
     return Scene(
-        model, cam, scenario.target_points.copy(), scenario.T_wo, radius, rgb, outside_T_wc, outside_camera
-    )
+        model, cam, scenario.target_points.copy(), scenario.T_wo, radius, rgb, outside_T_wc, outside_camera,
+        substeps,
+    )  # fmt: skip
+
+
+def _mount_arm(spec: mujoco.MjSpec, scenario: Scenario) -> None:
+    """Replace the free camera by the scenario's arm carrying the eye camera on its flange."""
+    robot = scenario.robot
+    T_fc = robot.T_fc
+    housing = [spec.geom(name) for name in ("rig_body", "rig_lens")]
+    flange_geoms = [
+        (g.name, g.type, np.array(g.size), T_fc.t + (T_fc.R @ FLIP) @ np.array(g.pos)) for g in housing
+    ]
+    spec.delete(spec.body(RIG))
+    arm = mujoco.MjSpec.from_string((resources.files("models") / f"{robot.model}.xml").read_text())
+    frame = spec.worldbody.add_frame(pos=robot.T_wb.t, quat=to_quat_wxyz(robot.T_wb.R))
+    frame.attach_body(arm.body("link0"), ARM_PREFIX, "")
+    flange = spec.body(ARM_PREFIX + "flange")
+    flange.add_camera(name=EYE, pos=T_fc.t, quat=mujoco_quat(T_fc.R))
+    flange.add_site(name=EYE_SITE, pos=T_fc.t, quat=to_quat_wxyz(T_fc.R), group=RIG_GROUP)
+    for name, kind, size, pos in flange_geoms:
+        flange.add_geom(
+            name=name, type=kind, size=size, pos=pos, quat=mujoco_quat(T_fc.R), group=RIG_GROUP,
+            material="rig" if name == "rig_body" else "lens", contype=0, conaffinity=0, mass=0.05,
+        )  # fmt: skip
 
 
 def _fovy_camera(fovy_deg: float, width: int, height: int) -> Camera:
@@ -194,8 +235,12 @@ def _outside_view(scenario: Scenario) -> Pose:
     to one side and above."""
     target = scenario.target_points_world.mean(axis=0)
     c0, c1 = scenario.T_wc_initial.t, scenario.T_wc_desired.t
-    centre = (target + c0 + c1) / 3.0
-    spread = max(float(np.linalg.norm(p - centre)) for p in (target, c0, c1)) + 0.3
+    seen = [target, c0, c1]
+    if scenario.robot.is_arm:  # the arm too: its base and its shoulder
+        base = scenario.robot.T_wb
+        seen += [base.t, base.t + base.R @ np.array([0.0, 0.0, 0.6])]
+    centre = np.mean(seen, axis=0)
+    spread = max(float(np.linalg.norm(p - centre)) for p in seen) + 0.3
     view = 0.5 * (c0 + c1) - target
     view = view / max(float(np.linalg.norm(view)), 1e-9)
     up = np.array([0.0, 0.0, 1.0])

@@ -24,8 +24,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sim.detect import Detection, MarkerDetector, border_loss, sphere_image_bounds
-from sim.motion import CameraRig
 from sim.render import SceneRenderer
+from sim.rigs import Rig
 from sim.scene import Scene
 from vsplan.scenario import SensorSettings
 
@@ -70,7 +70,7 @@ class ProjectionSensor:
     marker_radius = 0.0
     image = None
 
-    def __init__(self, scene: Scene, rig: CameraRig) -> None:
+    def __init__(self, scene: Scene, rig: Rig) -> None:
         self.scene, self.rig = scene, rig
 
     def measure(self, timings: dict[str, float]) -> Detection:
@@ -115,7 +115,7 @@ def make_sensor(
     scene: Scene,
     renderer: SceneRenderer,
     data: mujoco.MjData,
-    rig: CameraRig,
+    rig: Rig,
 ) -> Sensor:
     """The sensor of ``kind`` (``render`` or ``projection``) with the faults of ``settings``."""
     base: Sensor = (

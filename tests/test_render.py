@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from sim.detect import MarkerDetector, sphere_image_bounds, sphere_image_centre
-from sim.motion import CameraRig
 from sim.render import SceneRenderer
+from sim.rigs import FreeCameraRig
 from sim.scene import build_scene
 from sim.sensors import ProjectionSensor, RenderSensor
 from vsplan.camera import Camera
@@ -53,7 +53,7 @@ def test_detected_centroids_match_the_analytic_projection(camera):
     scenario = dataclasses.replace(base, camera=camera)
     scene = build_scene(scenario)
     data = mujoco.MjData(scene.model)
-    rig = CameraRig(scene, data)
+    rig = FreeCameraRig(scene, data)
     detector = MarkerDetector(scene.marker_rgb)
     errors = []
     rng = np.random.default_rng(0)
@@ -77,7 +77,7 @@ def test_camera_pose_is_fresh_after_a_step():
     scenario = load_scenario("paper")
     scene = build_scene(scenario)
     data = mujoco.MjData(scene.model)
-    rig = CameraRig(scene, data)
+    rig = FreeCameraRig(scene, data)
     rig.place(scenario.T_wc_initial)
     v = np.array([0.1, -0.05, 0.2, 0.3, -0.2, 0.1])
     expected = scenario.T_wc_initial
@@ -108,7 +108,7 @@ def test_both_sensors_lose_a_marker_at_the_same_place_by_the_border_rule():
     scenario = load_scenario("paper")
     scene = build_scene(scenario)
     data = mujoco.MjData(scene.model)
-    rig = CameraRig(scene, data)
+    rig = FreeCameraRig(scene, data)
     T0 = scenario.T_wc_initial
     k = int(np.argmin(scenario.camera.project(scene.points_w, T0)[0][:, 0]))
 

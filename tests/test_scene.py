@@ -4,7 +4,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from sim.motion import CameraRig
+from sim.rigs import FreeCameraRig
 from sim.scene import EYE, build_scene, marker_colors
 from vsplan.camera import Camera
 from vsplan.poses import Pose
@@ -43,7 +43,7 @@ def test_scene_compiles_and_steps_without_warnings(name, scenario):
     markers = [model.geom(f"marker{k}") for k in range(len(scenario.target_points))]
     assert all(g.size[0] == pytest.approx(scenario.marker_radius_m) for g in markers)
     data = mujoco.MjData(model)
-    rig = CameraRig(scene, data)
+    rig = FreeCameraRig(scene, data)
     rig.place(scenario.T_wc_initial)
     for _ in range(100):
         rig.move([0.05, 0.0, 0.02, 0.0, 0.1, 0.0], scenario.servo.dt)

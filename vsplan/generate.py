@@ -11,6 +11,13 @@ whatever their number. Each scenario has a category, cycling over:
 Otherwise views are up to 40 degrees off the normal, 0.9 to 1.8 m away (for a 1000 px focal
 length; distances scale with it), rolled by up to 0.8 rad, aimed within 5 cm of the target.
 
+With ``robot="panda"`` the scenarios are eye-in-hand on a Panda standing at the world origin
+(:mod:`vsplan.robot`): a target of 4 to 6 points (planar or raised, up to 0.24 m across) lies on
+the table (z = 0) 0.35 to 0.65 m in front of the arm, the camera (fx 500 to 800 px) looks at it
+from 0.28 to 0.5 m, up to 35 degrees off the vertical, with the same three categories (rolls of
+1.5 to 3.0 rad, one view 40 to 55 degrees off, distances in a ratio of 1.5 to 1.9); both views
+must be reachable with the joints ``joint_margin_rad`` inside their limits (the loader checks it).
+
 Every scenario is valid by construction, checked by the same loader as any file (every point in
 front of both cameras and inside the margin), and its markers are clear of each other in both
 images (a detector could not tell merged markers apart).
@@ -18,6 +25,7 @@ images (a detector could not tell merged markers apart).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -49,6 +57,42 @@ def _target(rng: np.random.Generator) -> Array:
             return np.round(points, 4)
 
 
+@dataclass(frozen=True)
+class _ViewRanges:
+    """The ranges views are drawn from: angle off the target's normal [deg], distance [m] (for
+    a 1000 px focal length, scaled), the two rolls' range [rad], and per category the large
+    roll [rad], the oblique angle [deg], the near distance [m] and the distance ratio."""
+
+    angle: float
+    distance: tuple[float, float]
+    roll: float
+    large_roll: tuple[float, float]
+    oblique: tuple[float, float]
+    near: tuple[float, float]
+    ratio: tuple[float, float]
+
+
+FREE_VIEWS = _ViewRanges(40.0, (0.9, 1.8), 0.8, (1.5, 3.1), (45.0, 70.0), (0.75, 1.0), (1.8, 2.8))
+ARM_VIEWS = _ViewRanges(35.0, (0.28, 0.5), 0.8, (1.5, 3.0), (40.0, 55.0), (0.25, 0.3), (1.5, 1.9))
+
+
+def _views(
+    rng: np.random.Generator, category: str, r: _ViewRanges, scale: float = 1.0
+) -> tuple[Array, Array, Array]:
+    """The two views' angles off the normal [rad], distances [m] and rolls [rad] of ``category``."""
+    angles = rng.uniform(0.0, np.radians(r.angle), 2)
+    distances = rng.uniform(*r.distance, 2) * scale
+    rolls = rng.uniform(-r.roll, r.roll, 2)
+    if category == "large_rotation":
+        rolls[1] = rolls[0] + rng.choice([-1.0, 1.0]) * rng.uniform(*r.large_roll)
+    elif category == "oblique":
+        angles[int(rng.integers(2))] = rng.uniform(*np.radians(r.oblique))
+    else:
+        near = rng.uniform(*r.near) * scale
+        distances = np.array([near, near * rng.uniform(*r.ratio)])[rng.permutation(2)]
+    return angles, distances, rolls
+
+
 def _view(rng: np.random.Generator, centre: Array, angle: float, distance: float, roll: float) -> dict:
     """A camera ``distance`` [m] from ``centre``, ``angle`` [rad] off the target normal (-y)."""
     azimuth = rng.uniform(-np.pi, np.pi)
@@ -64,22 +108,55 @@ def _draw(rng: np.random.Generator, category: str) -> dict:
     camera = {"width": 512, "height": 512, "fx": fx, "fy": fx, "cx": 256.0, "cy": 256.0}
     points = _target(rng)
     centre = points.mean(axis=0) @ exp_so3([np.pi / 2, 0.0, 0.0]).T
-    scale = fx / 1000.0
-    angles = rng.uniform(0.0, np.radians(40.0), 2)
-    distances = rng.uniform(0.9, 1.8, 2) * scale
-    rolls = rng.uniform(-0.8, 0.8, 2)
-    if category == "large_rotation":
-        rolls[1] = rolls[0] + rng.choice([-1.0, 1.0]) * rng.uniform(1.5, 3.1)
-    elif category == "oblique":
-        angles[int(rng.integers(2))] = rng.uniform(np.radians(45.0), np.radians(70.0))
-    else:
-        near = rng.uniform(0.75, 1.0) * scale
-        distances = np.array([near, near * rng.uniform(1.8, 2.8)])[rng.permutation(2)]
+    angles, distances, rolls = _views(rng, category, FREE_VIEWS, fx / 1000.0)
     return {
         "camera": camera,
         "target": {"points": points.tolist(), "position": [0.0, 0.0, 0.0], "rotvec": [np.pi / 2, 0.0, 0.0]},
         "initial": _view(rng, centre, angles[0], distances[0], rolls[0]),
         "desired": _view(rng, centre, angles[1], distances[1], rolls[1]),
+    }
+
+
+def _arm_target(rng: np.random.Generator) -> Array:
+    """4 to 6 points at least 0.06 m apart in a 0.24 x 0.24 m square, planar or with raised points."""
+    n = int(rng.integers(4, 7))
+    height = 0.0 if rng.random() < 0.3 else 0.06
+    while True:
+        points = np.column_stack([rng.uniform(-0.12, 0.12, (n, 2)), rng.uniform(0.0, height, n)])
+        gaps = np.linalg.norm(points[:, None] - points[None], axis=-1) + np.eye(n)
+        centred = points[:, :2] - points[:, :2].mean(axis=0)
+        if gaps.min() >= 0.06 and np.linalg.svd(centred, compute_uv=False)[-1] > 0.03:
+            return np.round(points, 4)
+
+
+def _arm_view(rng: np.random.Generator, centre: Array, angle: float, distance: float, roll: float) -> dict:
+    """A camera ``distance`` [m] from ``centre``, ``angle`` [rad] off the vertical, on the arm's side."""
+    azimuth = rng.uniform(-np.pi, np.pi)
+    direction = np.array([np.sin(angle) * np.cos(azimuth), np.sin(angle) * np.sin(azimuth), np.cos(angle)])
+    position = centre + distance * direction
+    aim = centre + rng.uniform(-0.02, 0.02, 3)
+    R = look_at(position, aim, [1.0, 0.0, 0.0]) @ exp_so3([0.0, 0.0, roll])
+    return {"position": np.round(position, 4).tolist(), "rotvec": np.round(log_so3(R), 6).tolist()}
+
+
+def _draw_arm(rng: np.random.Generator, category: str, robot: str) -> dict:
+    fx = float(np.round(rng.uniform(500.0, 800.0), 1))
+    camera = {"width": 512, "height": 512, "fx": fx, "fy": fx, "cx": 256.0, "cy": 256.0}
+    points = _arm_target(rng)
+    position = np.array([rng.uniform(0.35, 0.65), rng.uniform(-0.3, 0.3), 0.0])
+    spin = rng.uniform(-np.pi, np.pi)
+    centre = position + exp_so3([0.0, 0.0, spin]) @ points.mean(axis=0)
+    angles, distances, rolls = _views(rng, category, ARM_VIEWS)
+    return {
+        "camera": camera,
+        "target": {
+            "points": points.tolist(),
+            "position": np.round(position, 4).tolist(),
+            "rotvec": [0.0, 0.0, spin],
+        },
+        "initial": _arm_view(rng, centre, angles[0], distances[0], rolls[0]),
+        "desired": _arm_view(rng, centre, angles[1], distances[1], rolls[1]),
+        "robot": {"model": robot},
     }
 
 
@@ -96,13 +173,14 @@ def _clear(s: Scenario) -> bool:
     return True
 
 
-def random_scenario(seed: int, index: int) -> dict:
-    """Scenario ``index`` of ``seed`` as a mapping (the contents of a scenario file)."""
+def random_scenario(seed: int, index: int, robot: str = "free") -> dict:
+    """Scenario ``index`` of ``seed`` as a mapping (the contents of a scenario file), for the
+    free camera or eye-in-hand on ``robot``."""
     rng = np.random.default_rng([seed, index])
     category = CATEGORIES[index % len(CATEGORIES)]
-    name = f"random_s{seed}_{index:03d}"
+    name = f"random_s{seed}_{index:03d}" if robot == "free" else f"random_{robot}_s{seed}_{index:03d}"
     for _ in range(MAX_TRIES):
-        data = _draw(rng, category)
+        data = _draw(rng, category) if robot == "free" else _draw_arm(rng, category, robot)
         try:
             scenario = scenario_from_dict(data, name=name, source=name)
         except InputError:
@@ -112,12 +190,13 @@ def random_scenario(seed: int, index: int) -> dict:
     raise VsplanError(f"no valid {category} scenario in {MAX_TRIES} draws (seed {seed}, #{index})")
 
 
-def write_random_scenarios(n: int, seed: int, out_dir: str | Path) -> list[Path]:
-    """Write ``n`` random scenarios of ``seed`` as TOML files into ``out_dir``; their paths."""
+def write_random_scenarios(n: int, seed: int, out_dir: str | Path, robot: str = "free") -> list[Path]:
+    """Write ``n`` random scenarios of ``seed`` (for ``robot``) as TOML files into ``out_dir``;
+    their paths."""
     out_dir = Path(out_dir)
     paths = []
     for index in range(n):
-        data = random_scenario(seed, index)
+        data = random_scenario(seed, index, robot)
         path = out_dir / f"{data['name']}.toml"
         text = scenario_to_toml(data).encode()
         atomic_write(path, lambda f, text=text: f.write(text))

@@ -155,8 +155,17 @@ def summary(plan: Plan) -> dict:
             "median": float(np.median(us)) if len(us) else None,
             "max": float(us.max()) if len(us) else None,
         },
+        "min_joint_margin_rad": _joint_margin(plan),
         "plan_time_ms": plan.plan_time_ms,
     }
+
+
+def _joint_margin(plan: Plan) -> float | None:
+    """The least distance of a planned joint to its limit [rad], or ``None`` without configurations."""
+    mount = plan.problem.mount
+    if mount is None or plan.configurations is None:
+        return None
+    return float(mount.arm.limit_margin(plan.configurations).min())
 
 
 def _largest_extra(plan: Plan) -> dict | None:
@@ -184,6 +193,18 @@ def plan_to_dict(plan: Plan) -> dict:
     if s.workspace_min is not None:
         out["workspace"] = {"min": s.workspace_min.tolist(), "max": s.workspace_max.tolist()}
     out["step"] = plan.problem.step
+    mount = plan.problem.mount
+    if mount is not None:
+        out["robot"] = {
+            "model": mount.arm.name,
+            "joint_names": list(mount.arm.joint_names),
+            "q_min": mount.arm.q_min.tolist(),
+            "q_max": mount.arm.q_max.tolist(),
+            "joint_margin_rad": mount.joint_margin_rad,
+            "base": mount.T_wb.to_dict(),
+            "hand_eye": mount.T_fc.to_dict(),
+        }
+    q = plan.configurations
     out["waypoints"] = [
         {
             "index": w.index,
@@ -192,6 +213,7 @@ def plan_to_dict(plan: Plan) -> dict:
             "planned": w.planned.to_dict(),
             "corrected": w.corrected,
             "inserted": w.inserted,
+            **({"q": q[w.index].tolist()} if q is not None else {}),
         }
         for w in plan.waypoints
     ]

@@ -17,6 +17,7 @@ from vsplan.errors import DependencyError, InputError, VsplanError, check_choice
 from vsplan.generate import write_random_scenarios
 from vsplan.io import check_output_dir, check_output_path, jsonable, write_json
 from vsplan.plan import plan_to_dict, summary
+from vsplan.robot import ROBOT_MODELS
 from vsplan.scenario import SENSOR_TYPES, builtin_scenarios, load_scenario
 from vsplan.uncertainty import plan_scenario
 from vsplan_cli import EXIT_ERROR, EXIT_OK
@@ -55,10 +56,15 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
             print(f"{name:<16} {description}")
         return EXIT_OK
     count = _count(args.random, "--random")
+    robot = _robot(args.robot)
     out = check_output_dir(args.out or "scenarios", "--out")
-    for path in write_random_scenarios(count, args.seed, out):
+    for path in write_random_scenarios(count, args.seed, out, robot):
         print(path)
     return EXIT_OK
+
+
+def _robot(value: str) -> str:
+    return check_choice("--robot", value, ("free", *ROBOT_MODELS))
 
 
 def _count(value: int, option: str) -> int:
@@ -211,10 +217,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         sweep = _sweep(args.sweep) if args.sweep else None
         sources = _scenario_sources(args.scenarios)
         count = _count(args.random, "--random") if args.random is not None else 0
+        robot = _robot(args.robot)
         out = check_output_dir(args.out, "--out")
         if count:
             scenario_dir = check_output_dir(out / "scenarios", "--out")
-            sources += [str(p) for p in write_random_scenarios(count, args.seed, scenario_dir)]
+            sources += [str(p) for p in write_random_scenarios(count, args.seed, scenario_dir, robot)]
         spec = BenchSpec(tuple(sources or builtin_scenarios()), controllers, sensor, sweep)
     for source in spec.sources:  # every input is valid (at every level) before anything runs
         for values in spec.sweep[1] if spec.sweep else [None]:

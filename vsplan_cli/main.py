@@ -69,6 +69,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--seed", type=int, default=0, metavar="S", help="seed of the random scenarios (default 0)"
     )
     p.add_argument("--out", metavar="DIR", help="directory for the random scenarios (default ./scenarios)")
+    p.add_argument(
+        "--robot", default="free", metavar="MODEL",
+        help="random scenarios for the free camera (default) or eye-in-hand on an arm (panda)",
+    )  # fmt: skip
     p = sub.add_parser("plan", help="plan the camera path of a scenario")
     p.add_argument("scenario", metavar="SCENARIO", help="a built-in scenario name or a .toml/.json file")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -99,6 +103,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--seed", type=int, default=0, metavar="S", help="seed of the random scenarios (default 0)"
     )
+    p.add_argument(
+        "--robot", default="free", metavar="MODEL",
+        help="the random scenarios for the free camera (default) or eye-in-hand on an arm (panda)",
+    )  # fmt: skip
     p.add_argument(
         "--controllers", default="planned,straight,ibvs,pbvs", help="comma-separated (default: all four)"
     )

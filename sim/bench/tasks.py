@@ -80,7 +80,12 @@ def run_task(task: EpisodeTask) -> dict:
     straight = s["straight_line_length_m"]
     row.update(
         success=bool(
-            s["converged"] and min_margin is not None and min_margin >= scenario.constraints.margin_px
+            s["converged"]
+            and min_margin is not None
+            and min_margin >= scenario.constraints.margin_px
+            and (
+                s["min_joint_margin_rad"] is None or s["min_joint_margin_rad"] >= 0.0
+            )  # no joint left its range
         ),
         status=s["status"],
         min_margin_px=min_margin,

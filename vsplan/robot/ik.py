@@ -19,12 +19,15 @@ toward a target ``R*`` is ``e_R = log(R* R(q)^T)`` (world frame), the position e
       min  1/2 |p + J_p dq - t_hat|^2 + 1/2 mu |dq|^2
       s.t. J_w dq = e_R,   G (p + J_p dq) <= h,   max(q_lower - q, -trust) <= dq <= min(q_upper - q, trust)
 
-  until ``|dq| < STEP_TOL``. At that fixed point the damping term vanishes, so the answer is the
+  with a backtracking line search on an exact-penalty merit (cost plus ``PENALTY`` times the
+  rotation error and the rows' violations; full steps can cycle near singular wrists), until
+  ``|dq| < STEP_TOL``. At that fixed point the damping term vanishes, so the answer is the
   exact optimum of the nonlinear problem (a KKT point): where the joints do not bind it is the
   same position as the visibility QP's.
 - :func:`inverse_kinematics`: a view's configuration found from several starts (the arm's
-  neutral configuration first, then seeded random ones in the joint range), the same SQP with
-  both position and rotation as costs.
+  neutral configuration first, then seeded random ones in the joint range) by a box-constrained
+  Gauss-Newton iteration on the pose error; of the distinct solutions found, the one nearest
+  to a given configuration (the neutral one by default).
 """
 
 from __future__ import annotations
@@ -33,7 +36,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vsplan.constraints import LinearRows
-from vsplan.errors import InfeasibleError
+from vsplan.errors import InfeasibleError, SolverError
 from vsplan.poses import Pose
 from vsplan.robot.joint_qp import JointQP, QPData
 from vsplan.robot.mount import ArmMount
@@ -49,13 +52,25 @@ STEP_TOL = 1e-11
 POSITION_TOL, ROTATION_TOL = 1e-9, 1e-9
 #: A given configuration matches a view when the camera is within these of it [m], [rad].
 POSE_CHECK_TOL = (1e-3, 1e-3)
+#: Steps of :func:`reach_pose` that also move toward a posture in the null space.
+POSTURE_ITERATIONS = 2
 #: Damping of the least-norm and SQP steps [m^2 / rad^2].
 DAMPING = 1e-6
+#: Damping of the joint-aware SQP's steps [m^2 / rad^2] (Levenberg-Marquardt: a joint step of
+#: 1 rad costs like 3 cm of position); it vanishes at the converged point.
+SQP_DAMPING = 1e-3
+#: KKT tolerance of the joint-aware SQP's steps (relative; the iteration checks its own fixed point).
+STEP_KKT_TOL = 1e-6
+#: Steps of the joint-aware SQP below this [rad] are taken in full (no line search).
+LOCAL_STEP = 1e-4
+#: Weight of the constraint violations in the merit of the joint-aware step [m^2 / rad, m].
+PENALTY = 10.0
 #: Largest step of a joint per iteration [rad].
 TRUST = 0.3
 MAX_ITERATIONS = 60
-#: Starts of :func:`inverse_kinematics` besides the neutral configuration.
-IK_RANDOM_STARTS = 40
+#: Starts of :func:`inverse_kinematics` besides the neutral configuration, and the number of
+#: distinct solutions it compares.
+IK_RANDOM_STARTS, IK_SOLUTIONS = 40, 6
 
 
 def pose_error(mount: ArmMount, q: ArrayLike, T_wc: Pose) -> tuple[float, float]:
@@ -69,17 +84,27 @@ def _errors(mount: ArmMount, q: Array, R: Array, t: Array) -> tuple[Array, Array
     return t - T.t, log_so3(R @ T.R.T), J
 
 
-def reach_pose(mount: ArmMount, q0: ArrayLike, R: Array, t: Array) -> Array | None:
+def reach_pose(
+    mount: ArmMount, q0: ArrayLike, R: Array, t: Array, posture: ArrayLike | None = None
+) -> Array | None:
     """The configuration near ``q0`` with the camera exactly at ``(R, t)`` and every joint in
-    ``[q_lower, q_upper]``, or ``None`` (see the module docstring)."""
+    ``[q_lower, q_upper]``, or ``None`` (see the module docstring). With ``posture`` (n,), the
+    first ``POSTURE_ITERATIONS`` steps also move the redundant joints toward it in the null
+    space of the camera Jacobian (which leaves the pose as it is, to first order)."""
     q = np.array(q0, dtype=float)
-    for _ in range(MAX_ITERATIONS):
+    for k in range(MAX_ITERATIONS):
         e_p, e_R, J = _errors(mount, q, R, t)
-        if np.linalg.norm(e_p) < POSITION_TOL and np.linalg.norm(e_R) < ROTATION_TOL:
+        if (
+            k >= POSTURE_ITERATIONS
+            and np.linalg.norm(e_p) < POSITION_TOL
+            and np.linalg.norm(e_R) < ROTATION_TOL
+        ):
             return q if np.all(q >= mount.q_lower) and np.all(q <= mount.q_upper) else None
-        dq = J.T @ np.linalg.solve(J @ J.T + DAMPING * 1e-6 * np.eye(6), np.concatenate([e_p, e_R]))
-        step = np.abs(dq).max()
-        q = q + dq * min(1.0, TRUST / step)
+        J_pinv = J.T @ np.linalg.inv(J @ J.T + DAMPING * 1e-6 * np.eye(6))
+        dq = J_pinv @ np.concatenate([e_p, e_R])
+        if posture is not None and k < POSTURE_ITERATIONS:
+            dq += (posture - q) - J_pinv @ (J @ (posture - q))
+        q = q + dq * min(1.0, TRUST / max(np.abs(dq).max(), 1e-300))
     return None
 
 
@@ -93,20 +118,28 @@ def joint_aware_step(
     solver = solver or JointQP()
     q = np.array(q0, dtype=float)
     n = len(q)
+    merit = _merit(mount, R, t_hat, rows)
     for _ in range(MAX_ITERATIONS):
         e_p, e_R, J = _errors(mount, q, R, t_hat)
         Jp, Jw = J[:3], J[3:]
         p = t_hat - e_p
         qp = QPData.make(
-            Jp.T @ Jp + DAMPING * np.eye(n), -Jp.T @ e_p, A=Jw, b=e_R, G=rows.G @ Jp, h=rows.h - rows.G @ p,
+            Jp.T @ Jp + SQP_DAMPING * np.eye(n), -Jp.T @ e_p,
+            A=Jw, b=e_R, G=rows.G @ Jp, h=rows.h - rows.G @ p,
             lb=np.maximum(mount.q_lower - q, -TRUST), ub=np.minimum(mount.q_upper - q, TRUST),
         )  # fmt: skip
-        dq = solver.solve(qp)
-        q = q + dq
+        dq = solver.solve(qp, STEP_KKT_TOL)
         if np.abs(dq).max() < STEP_TOL:
-            e_R = log_so3(R @ mount.camera_pose(q).R.T)
-            if np.linalg.norm(e_R) < ROTATION_TOL:
+            if np.linalg.norm(e_R) < ROTATION_TOL and rows.residual(p).max(initial=-np.inf) <= 1e-9:
                 return q
+            q = q + dq
+            continue
+        # Backtracking on the exact-penalty merit (a full step can cycle near a singularity);
+        # close to the solution full steps converge, where the merit changes only by roundoff.
+        now, alpha = merit(q), 1.0
+        while np.abs(dq).max() > LOCAL_STEP and merit(q + alpha * dq) >= now and alpha > 1e-6:
+            alpha *= 0.5
+        q = q + alpha * dq
     raise InfeasibleError(
         f"the joint-aware projection did not converge in {MAX_ITERATIONS} iterations",
         waypoint=None,
@@ -114,21 +147,46 @@ def joint_aware_step(
     )
 
 
-def inverse_kinematics(mount: ArmMount, T_wc: Pose, starts: ArrayLike | None = None) -> Array | None:
+def _merit(mount: ArmMount, R: Array, t_hat: Array, rows: LinearRows):
+    """The exact-penalty merit of :func:`joint_aware_step`: the cost plus ``PENALTY`` times the
+    rotation error [rad] and the rows' violations [m]."""
+
+    def merit(q: Array) -> float:
+        T = mount.camera_pose(q)
+        violation = np.maximum(rows.residual(T.t), 0.0).sum()
+        return 0.5 * float(np.sum((T.t - t_hat) ** 2)) + PENALTY * (
+            float(np.linalg.norm(log_so3(R @ T.R.T))) + float(violation)
+        )
+
+    return merit
+
+
+def inverse_kinematics(
+    mount: ArmMount, T_wc: Pose, starts: ArrayLike | None = None, *, prefer: ArrayLike | None = None
+) -> Array | None:
     """A configuration in ``[q_lower, q_upper]`` that puts the camera at ``T_wc`` (to
     ``POSITION_TOL``, ``ROTATION_TOL``), tried from ``starts`` (k, n) (default: the neutral
-    configuration, then ``IK_RANDOM_STARTS`` seeded random ones); ``None`` when none reaches it."""
+    configuration, then ``IK_RANDOM_STARTS`` seeded random ones); ``None`` when none reaches it.
+
+    Of the first ``IK_SOLUTIONS`` distinct solutions, the one nearest to ``prefer`` (n,)
+    (default: the arm's neutral configuration, elbow up, as an operator would teach it)."""
     arm = mount.arm
+    prefer = arm.q_neutral if prefer is None else np.asarray(prefer, dtype=float)
     if starts is None:
         rng = np.random.default_rng(0)
         random = rng.uniform(mount.q_lower, mount.q_upper, size=(IK_RANDOM_STARTS, arm.dof))
-        starts = np.vstack([arm.q_neutral, random])
+        starts = np.vstack([prefer, random])
     solver = JointQP()
+    found: list[Array] = []
     for q0 in np.atleast_2d(starts):
         q = _ik_from(mount, np.clip(q0, mount.q_lower, mount.q_upper), T_wc, solver)
-        if q is not None:
-            return q
-    return None
+        if q is not None and all(np.abs(q - other).max() > 1e-6 for other in found):
+            found.append(q)
+            if len(found) == IK_SOLUTIONS:
+                break
+    if not found:
+        return None
+    return min(found, key=lambda q: float(np.linalg.norm(q - prefer)))
 
 
 def _ik_from(mount: ArmMount, q0: Array, T_wc: Pose, solver: JointQP) -> Array | None:
@@ -144,8 +202,8 @@ def _ik_from(mount: ArmMount, q0: Array, T_wc: Pose, solver: JointQP) -> Array |
             lb=np.maximum(mount.q_lower - q, -TRUST), ub=np.minimum(mount.q_upper - q, TRUST),
         )  # fmt: skip
         try:
-            dq = solver.solve(qp)
-        except InfeasibleError:
+            dq = solver.solve(qp, np.inf)
+        except (InfeasibleError, SolverError):
             return None
         if np.abs(dq).max() < 1e-9:
             return None  # stuck at a bound or in a local minimum

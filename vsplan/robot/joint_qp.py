@@ -8,9 +8,12 @@ Settings, as for the visibility QP (:mod:`vsplan.qp`, where the measurements are
 defaults stop too early (``eps_abs = 1e-5``) and can report a false ``PRIMAL_INFEASIBLE``; here
 ``eps_abs = 1e-9``, ``eps_rel = 0``, the duality-gap test on, tight infeasibility tolerances and
 the joint box passed as ProxQP's native box constraints. An answer is accepted only when the KKT
-conditions hold (relative to the size of the data); otherwise the QP is solved again cold with a
-larger iteration budget, and only then is a failure reported: :class:`~vsplan.errors.InfeasibleError`
-when ProxQP's careful attempt says primal infeasible, :class:`~vsplan.errors.SolverError` else.
+conditions hold (relative to the size of the data; an ill-conditioned ``H`` can leave a bound's
+multiplier of the wrong sign by 1e-6, so iterations that check their own convergence pass a
+looser tolerance); otherwise the QP is solved again cold with a
+larger iteration budget, and only then is a failure reported, after an independent test of
+feasibility (the elastic problem of :func:`least_violation`): :class:`~vsplan.errors.InfeasibleError`
+when no point meets the constraints, :class:`~vsplan.errors.SolverError` when one does.
 """
 
 from __future__ import annotations
@@ -23,15 +26,16 @@ from proxsuite import proxqp
 
 from vsplan.errors import InfeasibleError, SolverError
 
-__all__ = ["JointQP", "QPData", "kkt_error"]
+__all__ = ["JointQP", "QPData", "kkt_error", "least_violation"]
 
 Array = NDArray[np.float64]
 
 _SOLVED = proxqp.QPSolverOutput.PROXQP_SOLVED
-_INFEASIBLE = proxqp.QPSolverOutput.PROXQP_PRIMAL_INFEASIBLE
 _NO_LOWER = -1e20
 #: Accepted KKT residual, relative to ``1 + |c| + |b| + |h|``.
 KKT_REL_TOL = 1e-7
+#: A QP whose constraints cannot be met to within this is infeasible.
+FEASIBILITY_TOL = 1e-7
 
 
 @dataclass(frozen=True, eq=False)
@@ -88,8 +92,10 @@ def kkt_error(qp: QPData, x: Array, y: Array, z: Array, z_box: Array) -> float:
 class JointQP:
     """Solves :class:`QPData` problems with ProxSuite (see the module docstring)."""
 
-    def solve(self, qp: QPData) -> Array:
-        """The optimum ``x`` (n,), verified by KKT; raises on infeasible or unsolved problems."""
+    def solve(self, qp: QPData, tol: float = KKT_REL_TOL) -> Array:
+        """The optimum ``x`` (n,), its KKT residual at most ``tol`` (relative; ``inf``: ProxQP's
+        verdict is enough, for the steps of an iteration that checks its own convergence);
+        raises on infeasible or unsolved problems."""
         status = None
         for careful in (False, True):
             solver = self._solver(qp, careful)
@@ -99,11 +105,18 @@ class JointQP:
             if status == _SOLVED:
                 k = len(qp.h)
                 x = res.x.copy()
-                if kkt_error(qp, x, res.y, np.maximum(res.z[:k], 0.0), res.z[k:]) <= KKT_REL_TOL:
+                if tol == np.inf or kkt_error(qp, x, res.y, np.maximum(res.z[:k], 0.0), res.z[k:]) <= tol:
                     return x
-        if status == _INFEASIBLE:
-            raise InfeasibleError("the joint-space QP is infeasible", waypoint=None, groups=())
-        raise SolverError(f"ProxQP returned {status.name} on a joint-space QP of {len(qp.c)} variables")
+        violation = least_violation(qp)
+        if violation > FEASIBILITY_TOL:
+            raise InfeasibleError(
+                f"the joint-space QP is infeasible (least violation {violation:.3g})",
+                waypoint=None,
+                groups=(),
+            )
+        raise SolverError(
+            f"ProxQP returned {status.name} on a feasible joint-space QP of {len(qp.c)} variables"
+        )
 
     @staticmethod
     def _solver(qp: QPData, careful: bool) -> proxqp.dense.QP:
@@ -125,3 +138,22 @@ class JointQP:
             np.maximum(qp.lb, -big), np.minimum(qp.ub, big), compute_preconditioner=careful,
         )  # fmt: skip
         return solver
+
+
+def least_violation(qp: QPData) -> float:
+    """The least largest violation of the equalities and inequalities of ``qp`` over its box
+    (0 when feasible): the elastic problem ``min 1/2 |s|^2`` with ``A x - s_eq = b``,
+    ``G x - s_in <= h``, always feasible, solved by ProxSuite (its own verdict of infeasibility
+    can be false, see :mod:`vsplan.qp`)."""
+    n, m, k = len(qp.c), len(qp.b), len(qp.h)
+    N = n + m + k
+    H = np.diag(np.concatenate([np.full(n, 1e-12), np.ones(m + k)]))
+    A = np.hstack([qp.A, -np.eye(m), np.zeros((m, k))])
+    G = np.hstack([qp.G, np.zeros((k, m)), -np.eye(k)])
+    lb = np.concatenate([qp.lb, np.full(m + k, -np.inf)])
+    ub = np.concatenate([qp.ub, np.full(m + k, np.inf)])
+    elastic = QPData(H, np.zeros(N), A, qp.b, G, qp.h, lb, ub)
+    solver = JointQP._solver(elastic, careful=True)
+    solver.solve()
+    x = solver.results.x
+    return float(np.abs(x[n:]).max(initial=0.0))

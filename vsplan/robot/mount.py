@@ -12,7 +12,7 @@ the frame of the controllers' twists (:mod:`vsplan.servo`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -43,6 +43,10 @@ class ArmMount:
     @property
     def q_upper(self) -> Array:
         return self.arm.q_max - self.joint_margin_rad
+
+    def with_margin(self, joint_margin_rad: float) -> ArmMount:
+        """The same mount with another joint margin (0: the hard limits)."""
+        return replace(self, joint_margin_rad=joint_margin_rad)
 
     def camera_pose(self, q: ArrayLike) -> Pose:
         """``T_wc(q)``."""

@@ -6,9 +6,13 @@ joint_aware_step`). After the visibility plan (:mod:`vsplan.planner`), the waypo
 order of progress, each from the previous one's configuration (the first is the arm's initial
 configuration):
 
-1. The plan's pose is reached exactly by least-norm steps (:func:`vsplan.robot.ik.reach_pose`):
-   where that keeps every joint ``joint_margin_rad`` inside its limits, the waypoint keeps its
-   position (so without binding joints the plan is the visibility plan, to the last bit).
+1. The plan's pose is reached exactly (:func:`vsplan.robot.ik.reach_pose`), the redundant
+   joint moved in the null space toward the posture ``(1 - sigma) q_initial + sigma q_goal``,
+   where ``q_goal`` is the configuration of the desired view nearest to ``q_initial`` (of
+   several IK solutions; so the self-motion heads early for the configuration the path must
+   end in): where that keeps every
+   joint ``joint_margin_rad`` inside its limits, the waypoint keeps its position (so without
+   binding joints the plan is the visibility plan, to the last bit).
 2. Otherwise the joint-aware projection of the straight-line position: the waypoint's rotation
    held, the visibility, depth and workspace rows at its progress, the joints in their range.
    The last waypoint (the desired pose) is reached exactly or the plan is infeasible.
@@ -21,6 +25,7 @@ Between two waypoints the arm's joints move by the small difference of their con
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import replace
 
 import numpy as np
@@ -28,10 +33,10 @@ from numpy.typing import NDArray
 
 from vsplan.constraints import stack_rows
 from vsplan.dense_check import segment_violations
-from vsplan.errors import InfeasibleError
+from vsplan.errors import InfeasibleError, SolverError
 from vsplan.plan import Plan
 from vsplan.problem import PlanningProblem
-from vsplan.robot.ik import joint_aware_step, reach_pose
+from vsplan.robot.ik import inverse_kinematics, joint_aware_step, reach_pose
 from vsplan.robot.joint_qp import JointQP
 
 __all__ = ["plan_configurations"]
@@ -45,14 +50,30 @@ MAX_REFINEMENT_ROUNDS = 40
 
 def plan_configurations(plan: Plan) -> Plan:
     """``plan`` with a configuration per waypoint, moved and refined where the joints bind
-    (see the module docstring); ``plan.problem`` must have a ``mount`` and ``q_initial``."""
+    (see the module docstring); ``plan.problem`` must have a ``mount`` and ``q_initial``.
+
+    The configurations are sought for each candidate end configuration in turn (the desired
+    view's configuration reached from the initial one by least joint motion, the nearest to the
+    initial one of several IK solutions, the nearest to the arm's neutral configuration, then
+    none: least joint motion only); the first that gets through is kept."""
+    errors = []
+    for goal in _goals(plan.problem):
+        try:
+            return _with_configurations(plan, goal)
+        except (InfeasibleError, SolverError) as e:
+            errors.append(e)
+    raise max(errors, key=lambda e: getattr(e, "waypoint", None) or -1)
+
+
+def _with_configurations(plan: Plan, goal: Array | None) -> Plan:
+    """:func:`plan_configurations` for one end configuration ``goal`` (``None``: no posture)."""
     problem = plan.problem
     solver = JointQP()
     sig, R = plan.sigmas.copy(), plan.rotations.copy()
     t_s, t = plan.straight_positions.copy(), plan.planned_positions.copy()
     corrected, inserted = plan.corrected.copy(), plan.inserted.copy()
     q = np.zeros((len(sig), problem.mount.arm.dof))
-    moved = _configurations(problem, sig, R, t_s, t, corrected, q, np.arange(len(sig)), solver)
+    moved = _configurations(problem, sig, R, t_s, t, corrected, q, np.arange(len(sig)), solver, goal)
     for _ in range(MAX_REFINEMENT_ROUNDS):
         new_sig = segment_violations(problem, sig, R, t) if moved else np.zeros(0)
         if len(new_sig) == 0:
@@ -67,7 +88,7 @@ def plan_configurations(plan: Plan) -> Plan:
         corrected = np.concatenate([corrected, np.zeros(grow, bool)])[order]
         inserted = np.concatenate([inserted, np.ones(grow, bool)])[order]
         fresh = np.flatnonzero(order >= len(order) - grow)
-        _configurations(problem, sig, R, t_s, t, corrected, q, fresh, solver)
+        _configurations(problem, sig, R, t_s, t, corrected, q, fresh, solver, goal)
     else:
         raise InfeasibleError(
             f"visibility between waypoints could not be ensured with the joint limits after "
@@ -93,6 +114,7 @@ def _configurations(
     q: Array,
     todo: Array,
     solver: JointQP,
+    goal: Array | None,
 ) -> bool:
     """Fill the configurations ``q`` (M, n) of the waypoints ``todo`` (increasing), each from its
     predecessor's; ``t`` and ``corrected`` are updated where a position moves (then ``True``)."""
@@ -103,13 +125,14 @@ def _configurations(
             continue
         rows = stack_rows(problem.constraints(sig[i]), R[i], binding=True)
         feasible = rows.residual(t[i]).max(initial=-np.inf) <= VIOLATION_TOL or i == len(sig) - 1
-        q_i = reach_pose(mount, q[i - 1], R[i], t[i]) if feasible else None
+        posture = None if goal is None else (1.0 - sig[i]) * problem.q_initial + sig[i] * goal
+        q_i = reach_pose(mount, q[i - 1], R[i], t[i], posture) if feasible else None
         if q_i is None and i == len(sig) - 1:
             raise _infeasible(problem, i, len(sig), sig[i], "the desired pose is out of reach")
         if q_i is None:
             try:
                 q_i = joint_aware_step(mount, q[i - 1], R[i], t_s[i], rows, solver)
-            except InfeasibleError:
+            except (InfeasibleError, SolverError):
                 raise _infeasible(
                     problem, i, len(sig), sig[i], "no camera position keeps the features in the margin"
                 ) from None
@@ -118,6 +141,22 @@ def _configurations(
             moved = True
         q[i] = q_i
     return moved
+
+
+def _goals(problem: PlanningProblem) -> Iterator[Array | None]:
+    """Candidate end configurations, computed as they are asked for (see :func:`plan_configurations`)."""
+    T, mount, q0 = problem.T_wc_desired, problem.mount, problem.q_initial
+    seen: list[Array] = []
+    for make in (
+        lambda: reach_pose(mount, q0, T.R, T.t),
+        lambda: inverse_kinematics(mount, T, prefer=q0),
+        lambda: inverse_kinematics(mount, T),
+    ):
+        q = make()
+        if q is not None and all(np.abs(q - other).max() > 1e-6 for other in seen):
+            seen.append(q)
+            yield q
+    yield None
 
 
 def _infeasible(problem: PlanningProblem, i: int, count: int, sigma: float, what: str) -> InfeasibleError:

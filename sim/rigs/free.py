@@ -19,10 +19,10 @@ from sim.scene import EYE, FLIP, RIG, Scene, mujoco_quat
 from vsplan.poses import Pose, exp_se3
 from vsplan.rotations import from_quat_wxyz
 
-__all__ = ["CameraRig"]
+__all__ = ["FreeCameraRig"]
 
 
-class CameraRig:
+class FreeCameraRig:
     """Moves the eye camera of ``scene`` in ``data``."""
 
     def __init__(self, scene: Scene, data: mujoco.MjData) -> None:
@@ -58,3 +58,10 @@ class CameraRig:
     def _write(self, T_wc: Pose) -> None:
         self.data.mocap_pos[self._mocap] = T_wc.t
         self.data.mocap_quat[self._mocap] = mujoco_quat(T_wc.R)
+
+    def joints(self) -> None:
+        """The free camera has no joints."""
+        return None
+
+    def set_posture(self, q: ArrayLike) -> None:
+        """Nothing to do: the free camera has no joints."""
