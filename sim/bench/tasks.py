@@ -22,7 +22,7 @@ COLUMNS = (
     "scenario", "controller", "sensor", "sweep", "success", "status", "min_margin_px",
     "final_feature_error_px", "path_ratio", "max_depth_m", "steps", "wall_time_s", "error",
     "min_margin_detected_px", "final_position_error_m", "final_rotation_error_rad", "path_length_m",
-    "straight_line_length_m", "source",
+    "straight_line_length_m", "min_joint_margin_rad", "source",
 )  # fmt: skip
 
 
@@ -100,6 +100,7 @@ def run_task(task: EpisodeTask) -> dict:
         final_rotation_error_rad=s["final_rotation_error_rad"],
         path_length_m=s["path_length_m"],
         straight_line_length_m=straight,
+        min_joint_margin_rad=s["min_joint_margin_rad"],
     )
     return row
 

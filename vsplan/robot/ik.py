@@ -42,12 +42,21 @@ from vsplan.robot.joint_qp import JointQP, QPData
 from vsplan.robot.mount import ArmMount
 from vsplan.rotations import log_so3
 
-__all__ = ["POSE_CHECK_TOL", "inverse_kinematics", "joint_aware_step", "pose_error", "reach_pose"]
+__all__ = [
+    "POSE_CHECK_TOL",
+    "inverse_kinematics",
+    "joint_aware_step",
+    "pose_error",
+    "reach_pose",
+    "reach_pose_in_range",
+]
 
 Array = NDArray[np.float64]
 
-#: An iteration has converged when its step is below this [rad] (infinity norm).
-STEP_TOL = 1e-11
+#: An iteration has converged when its step is below this [rad] (infinity norm): the joint-space
+#: QPs are solved to about 1e-9 rad where a wrist is near singular, and steps of that size can
+#: alternate at the fixed point.
+STEP_TOL = 1e-8
 #: A configuration reaches a pose when the camera is within these of it [m], [rad].
 POSITION_TOL, ROTATION_TOL = 1e-9, 1e-9
 #: A given configuration matches a view when the camera is within these of it [m], [rad].
@@ -56,9 +65,13 @@ POSE_CHECK_TOL = (1e-3, 1e-3)
 POSTURE_ITERATIONS = 2
 #: Damping of the least-norm and SQP steps [m^2 / rad^2].
 DAMPING = 1e-6
-#: Damping of the joint-aware SQP's steps [m^2 / rad^2] (Levenberg-Marquardt: a joint step of
-#: 1 rad costs like 3 cm of position); it vanishes at the converged point.
-SQP_DAMPING = 1e-3
+#: Initial damping of the joint-aware SQP's steps [m^2 / rad^2] (Levenberg-Marquardt: a joint
+#: step of 1 rad costs like 3 cm of position; divided by 10 after every full step, so that the
+#: iteration converges fast); it vanishes at the converged point. Its iteration budget.
+SQP_DAMPING, SQP_ITERATIONS = 1e-3, 100
+#: The least damping: below it, steps along the arm's self-motion (where the cost is flat) grow
+#: from roundoff and the iteration cycles.
+MIN_DAMPING = 1e-6
 #: KKT tolerance of the joint-aware SQP's steps (relative; the iteration checks its own fixed point).
 STEP_KKT_TOL = 1e-6
 #: Steps of the joint-aware SQP below this [rad] are taken in full (no line search).
@@ -114,17 +127,38 @@ def joint_aware_step(
     """The configuration (n,) of the joint-aware projection of ``t_hat`` at rotation ``R`` under
     ``rows`` (unit-norm rows ``G t <= h``, (k, 3), (k,)), iterated from ``q0``; raises
     :class:`~vsplan.errors.InfeasibleError` when the linearized QP has no solution or the
-    iteration does not converge."""
+    iteration does not converge.
+
+    Two globalizations are tried in turn: a fixed damping with a line search, which converges
+    on most waypoints, then an adaptive (Levenberg-Marquardt) damping with a second-order
+    correction of each trial point back onto the rotation, for the valleys along the arm's
+    self-motion where the first crawls (a step along the self-motion leaves the rotation at
+    second order, and the merit would refuse it)."""
     solver = solver or JointQP()
-    q = np.array(q0, dtype=float)
+    for adaptive in (False, True):
+        q = _sqp(mount, np.array(q0, dtype=float), R, t_hat, rows, solver, adaptive)
+        if q is not None:
+            return q
+    raise InfeasibleError(
+        f"the joint-aware projection did not converge in {SQP_ITERATIONS} iterations",
+        waypoint=None,
+        groups=(),
+    )
+
+
+def _sqp(
+    mount: ArmMount, q: Array, R: Array, t_hat: Array, rows: LinearRows, solver: JointQP, adaptive: bool
+) -> Array | None:
+    """The SQP of :func:`joint_aware_step` from ``q``; ``None`` when it does not converge."""
     n = len(q)
     merit = _merit(mount, R, t_hat, rows)
-    for _ in range(MAX_ITERATIONS):
+    mu = SQP_DAMPING
+    for _ in range(SQP_ITERATIONS):
         e_p, e_R, J = _errors(mount, q, R, t_hat)
         Jp, Jw = J[:3], J[3:]
         p = t_hat - e_p
         qp = QPData.make(
-            Jp.T @ Jp + SQP_DAMPING * np.eye(n), -Jp.T @ e_p,
+            Jp.T @ Jp + mu * np.eye(n), -Jp.T @ e_p,
             A=Jw, b=e_R, G=rows.G @ Jp, h=rows.h - rows.G @ p,
             lb=np.maximum(mount.q_lower - q, -TRUST), ub=np.minimum(mount.q_upper - q, TRUST),
         )  # fmt: skip
@@ -137,14 +171,28 @@ def joint_aware_step(
         # Backtracking on the exact-penalty merit (a full step can cycle near a singularity);
         # close to the solution full steps converge, where the merit changes only by roundoff.
         now, alpha = merit(q), 1.0
-        while np.abs(dq).max() > LOCAL_STEP and merit(q + alpha * dq) >= now and alpha > 1e-6:
+
+        candidate = _trial(mount, q, dq, 1.0, R, adaptive)
+        while np.abs(dq).max() > LOCAL_STEP and merit(candidate) >= now and alpha > 1e-6:
             alpha *= 0.5
-        q = q + alpha * dq
-    raise InfeasibleError(
-        f"the joint-aware projection did not converge in {MAX_ITERATIONS} iterations",
-        waypoint=None,
-        groups=(),
-    )
+            candidate = _trial(mount, q, dq, alpha, R, adaptive)
+        if adaptive:
+            mu = max(mu * 0.1, MIN_DAMPING) if alpha == 1.0 else min(mu * 10.0, 1e-1)
+        q = candidate if np.abs(dq).max() > LOCAL_STEP else q + dq
+    return None
+
+
+def _trial(mount: ArmMount, q: Array, dq: Array, alpha: float, R: Array, corrected: bool) -> Array:
+    """The trial point ``q + alpha dq``, moved back onto the rotation ``R`` when ``corrected``."""
+    return _corrected(mount, q + alpha * dq, R) if corrected else q + alpha * dq
+
+
+def _corrected(mount: ArmMount, q: Array, R: Array) -> Array:
+    """``q`` moved back onto the rotation ``R`` by one least-norm step (inside the joint range)."""
+    T, J = mount.camera_jacobian(q)
+    Jw = J[3:]
+    d = Jw.T @ np.linalg.solve(Jw @ Jw.T + 1e-12 * np.eye(3), log_so3(R @ T.R.T))
+    return np.clip(q + d, mount.q_lower, mount.q_upper)
 
 
 def _merit(mount: ArmMount, R: Array, t_hat: Array, rows: LinearRows):
@@ -190,22 +238,44 @@ def inverse_kinematics(
 
 
 def _ik_from(mount: ArmMount, q0: Array, T_wc: Pose, solver: JointQP) -> Array | None:
-    """Box-constrained Gauss-Newton on the pose error from ``q0``, polished by :func:`reach_pose`."""
-    q, n = q0.copy(), len(q0)
+    """Box-constrained Gauss-Newton on the pose error from ``q0``, polished by :func:`reach_pose`
+    (or, where that leaves the joint range, by :func:`reach_pose_in_range`)."""
+    q = _gauss_newton(mount, q0, T_wc.R, T_wc.t, solver, 1e-6)
+    if q is None:
+        return None
+    polished = reach_pose(mount, q, T_wc.R, T_wc.t)
+    return polished if polished is not None else reach_pose_in_range(mount, q, T_wc.R, T_wc.t, solver)
+
+
+def reach_pose_in_range(
+    mount: ArmMount, q0: ArrayLike, R: Array, t: Array, solver: JointQP | None = None
+) -> Array | None:
+    """The configuration near ``q0`` with the camera exactly at ``(R, t)`` (to ``POSITION_TOL``,
+    ``ROTATION_TOL``) found by box-constrained steps that never leave ``[q_lower, q_upper]`` (for
+    a pose whose least-norm path from ``q0`` would cross a limit), or ``None``."""
+    return _gauss_newton(mount, np.asarray(q0, dtype=float), R, t, solver or JointQP(), POSITION_TOL)
+
+
+def _gauss_newton(
+    mount: ArmMount, q0: Array, R: Array, t: Array, solver: JointQP, tol: float
+) -> Array | None:
+    """Box-constrained Levenberg-Marquardt on the pose error until it is below ``tol``."""
+    q, n = np.clip(q0, mount.q_lower, mount.q_upper), len(q0)
     for _ in range(MAX_ITERATIONS):
-        e_p, e_R, J = _errors(mount, q, T_wc.R, T_wc.t)
+        e_p, e_R, J = _errors(mount, q, R, t)
         e = np.concatenate([e_p, e_R])
-        if np.linalg.norm(e) < 1e-6:
-            return reach_pose(mount, q, T_wc.R, T_wc.t)
+        size = float(np.linalg.norm(e))
+        if size < tol:
+            return q
         qp = QPData.make(
-            J.T @ J + 1e-4 * np.eye(n), -J.T @ e,
+            J.T @ J + min(1e-4, size) * np.eye(n), -J.T @ e,
             lb=np.maximum(mount.q_lower - q, -TRUST), ub=np.minimum(mount.q_upper - q, TRUST),
         )  # fmt: skip
         try:
             dq = solver.solve(qp, np.inf)
         except (InfeasibleError, SolverError):
             return None
-        if np.abs(dq).max() < 1e-9:
+        if np.abs(dq).max() < 1e-12:
             return None  # stuck at a bound or in a local minimum
-        q = q + dq
+        q = np.clip(q + dq, mount.q_lower, mount.q_upper)
     return None

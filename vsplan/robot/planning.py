@@ -36,7 +36,7 @@ from vsplan.dense_check import segment_violations
 from vsplan.errors import InfeasibleError, SolverError
 from vsplan.plan import Plan
 from vsplan.problem import PlanningProblem
-from vsplan.robot.ik import inverse_kinematics, joint_aware_step, reach_pose
+from vsplan.robot.ik import inverse_kinematics, joint_aware_step, reach_pose, reach_pose_in_range
 from vsplan.robot.joint_qp import JointQP
 
 __all__ = ["plan_configurations"]
@@ -127,6 +127,8 @@ def _configurations(
         feasible = rows.residual(t[i]).max(initial=-np.inf) <= VIOLATION_TOL or i == len(sig) - 1
         posture = None if goal is None else (1.0 - sig[i]) * problem.q_initial + sig[i] * goal
         q_i = reach_pose(mount, q[i - 1], R[i], t[i], posture) if feasible else None
+        if q_i is None and feasible:  # the least-norm path crosses a limit: stay inside it
+            q_i = reach_pose_in_range(mount, q[i - 1], R[i], t[i], solver)
         if q_i is None and i == len(sig) - 1:
             raise _infeasible(problem, i, len(sig), sig[i], "the desired pose is out of reach")
         if q_i is None:
