@@ -238,7 +238,7 @@ def _outside_view(scenario: Scenario) -> Pose:
     seen = [target, c0, c1]
     if scenario.robot.is_arm:  # the arm too: its base and its shoulder
         base = scenario.robot.T_wb
-        seen += [base.t, base.t + base.R @ np.array([0.0, 0.0, 0.6])]
+        seen += [base.t, base.t + base.R @ np.array([0.0, 0.0, 1.0])]
     centre = np.mean(seen, axis=0)
     spread = max(float(np.linalg.norm(p - centre)) for p in seen) + 0.3
     view = 0.5 * (c0 + c1) - target
