@@ -242,8 +242,8 @@ def run_episode(
             if controller == "planned":  # with the margins the stated uncertainties call for
                 model = TrackingModel.from_scenario(scenario)
                 plan = plan_with_uncertainty(problem, model, uv_start=uv_0, uv_end=uv_star)
-            else:  # the straight path is not corrected: no margins to keep
-                plan = make_plan(problem)
+            else:  # the straight path is not corrected: no margins (or joints) to keep
+                plan = make_plan(replace(problem, plan_joints=False))
             trajectory = FeatureTrajectory.from_plan(
                 plan, planned=controller == "planned", camera=cam,
                 waypoint_period_s=servo.waypoint_period_s, uv_start=uv_0, uv_end=uv_star,

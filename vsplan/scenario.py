@@ -687,9 +687,7 @@ def _with_arm_configuration(s: Scenario) -> Scenario:
                 f"the joints of the initial view: they put the camera {dp * 1e3:.3g} mm and "
                 f"{dR * 1e3:.3g} mrad from it (at most 1 mm and 1 mrad)",
             )  # fmt: skip
-        q0 = reach_pose(
-            replace(mount, joint_margin_rad=0.0), robot.q_initial, s.T_wc_initial.R, s.T_wc_initial.t
-        )
+        q0 = reach_pose(mount.with_margin(0.0), robot.q_initial, s.T_wc_initial.R, s.T_wc_initial.t)
         q0 = robot.q_initial if q0 is None else q0
     else:
         q0 = inverse_kinematics(mount, s.T_wc_initial)

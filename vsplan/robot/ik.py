@@ -8,8 +8,10 @@ toward a target ``R*`` is ``e_R = log(R* R(q)^T)`` (world frame), the position e
 
 - :func:`reach_pose`: the configuration that puts the camera exactly at a pose, by damped
   least-norm steps ``dq = J^T (J J^T + mu I)^-1 [e_p; e_R]`` from a start (the previous
-  waypoint's configuration), so that the redundant joint moves as little as possible. Fails
-  (``None``) when it does not converge or leaves the joint range.
+  waypoint's configuration), so that the redundant joint moves as little as possible (or, for
+  its first steps, toward a given posture in the null space). Fails (``None``) when it does
+  not converge or ends outside the joint range; :func:`reach_pose_in_range` then tries
+  box-constrained Levenberg-Marquardt steps that never leave it.
 - :func:`joint_aware_step`: the paper's projection (eq. 12) with the arm: the camera keeps the
   waypoint's rotation, its centre is as close as possible to the straight-line position ``t_hat``
   subject to the visibility, depth and workspace rows ``G t <= h``, and the joints stay in
@@ -20,7 +22,8 @@ toward a target ``R*`` is ``e_R = log(R* R(q)^T)`` (world frame), the position e
       s.t. J_w dq = e_R,   G (p + J_p dq) <= h,   max(q_lower - q, -trust) <= dq <= min(q_upper - q, trust)
 
   with a backtracking line search on an exact-penalty merit (cost plus ``PENALTY`` times the
-  rotation error and the rows' violations; full steps can cycle near singular wrists), until
+  rotation error and the rows' violations; full steps can cycle near singular wrists), and, if
+  that does not converge, adaptive damping with a second-order correction, until
   ``|dq| < STEP_TOL``. At that fixed point the damping term vanishes, so the answer is the
   exact optimum of the nonlinear problem (a KKT point): where the joints do not bind it is the
   same position as the visibility QP's.
@@ -63,8 +66,8 @@ POSITION_TOL, ROTATION_TOL = 1e-9, 1e-9
 POSE_CHECK_TOL = (1e-3, 1e-3)
 #: Steps of :func:`reach_pose` that also move toward a posture in the null space.
 POSTURE_ITERATIONS = 2
-#: Damping of the least-norm and SQP steps [m^2 / rad^2].
-DAMPING = 1e-6
+#: Damping of the least-norm steps' pseudo-inverse [m^2] (only against exact singularity).
+PINV_DAMPING = 1e-12
 #: Initial damping of the joint-aware SQP's steps [m^2 / rad^2] (Levenberg-Marquardt: a joint
 #: step of 1 rad costs like 3 cm of position; divided by 10 after every full step, so that the
 #: iteration converges fast); it vanishes at the converged point. Its iteration budget.
@@ -113,7 +116,7 @@ def reach_pose(
             and np.linalg.norm(e_R) < ROTATION_TOL
         ):
             return q if np.all(q >= mount.q_lower) and np.all(q <= mount.q_upper) else None
-        J_pinv = J.T @ np.linalg.inv(J @ J.T + DAMPING * 1e-6 * np.eye(6))
+        J_pinv = J.T @ np.linalg.inv(J @ J.T + PINV_DAMPING * np.eye(6))
         dq = J_pinv @ np.concatenate([e_p, e_R])
         if posture is not None and k < POSTURE_ITERATIONS:
             dq += (posture - q) - J_pinv @ (J @ (posture - q))

@@ -8,19 +8,21 @@ configuration):
 
 1. The plan's pose is reached exactly (:func:`vsplan.robot.ik.reach_pose`), the redundant
    joint moved in the null space toward the posture ``(1 - sigma) q_initial + sigma q_goal``,
-   where ``q_goal`` is the configuration of the desired view nearest to ``q_initial`` (of
-   several IK solutions; so the self-motion heads early for the configuration the path must
-   end in): where that keeps every
-   joint ``joint_margin_rad`` inside its limits, the waypoint keeps its position (so without
-   binding joints the plan is the visibility plan, to the last bit).
+   where ``q_goal`` is a configuration of the desired view (see :func:`plan_configurations`),
+   so that the self-motion heads early for the configuration the path must end in; where the
+   least-norm path crosses a limit, the pose is sought again by steps that stay inside the
+   joint range (:func:`vsplan.robot.ik.reach_pose_in_range`). Where that keeps every joint
+   ``joint_margin_rad`` inside its limits, the waypoint keeps its position (so without binding
+   joints the plan is the visibility plan, to the last bit).
 2. Otherwise the joint-aware projection of the straight-line position: the waypoint's rotation
    held, the visibility, depth and workspace rows at its progress, the joints in their range.
    The last waypoint (the desired pose) is reached exactly or the plan is infeasible.
 3. Where a position moved, the dense check between waypoints runs on the new path
    (:func:`vsplan.dense_check.segment_violations`) and inserts waypoints as in the planner.
 
-Between two waypoints the arm's joints move by the small difference of their configurations
-(at most ``max_joint_step_rad`` of the summary), inside the joint range, which is convex.
+Between two waypoints the arm's joints move by the small difference of their configurations,
+and stay inside the joint range, which is convex (the closed loop's differential IK realizes
+the camera path, drawn toward these configurations: :mod:`sim.rigs.panda`).
 """
 
 from __future__ import annotations
