@@ -310,3 +310,22 @@ def test_scenarios_random_writes_reproducible_files(tmp_path):
     assert bad.returncode == 2 and bad.stderr.startswith(
         "vsplan: error: --random = 0: expected a number of scenarios >= 1"
     )
+
+
+def test_scenarios_random_for_the_arm(tmp_path):
+    """Random arm scenarios: reachable views (the loader checks), the arm named, reproducible."""
+    out = tmp_path / "arm"
+    done = run("scenarios", "--random", "2", "--seed", "3", "--robot", "panda", "--out", str(out))
+    assert done.returncode == 0
+    files = sorted(out.iterdir())
+    assert [p.name for p in files] == ["random_panda_s3_000.toml", "random_panda_s3_001.toml"]
+    for path in files:
+        scenario = load_scenario(path)
+        mount = scenario.robot.mount
+        assert scenario.robot.model == "panda" and mount is not None
+        q = scenario.robot.q_initial
+        assert np.all(q >= mount.q_lower) and np.all(q <= mount.q_upper)
+        np.testing.assert_allclose(mount.camera_pose(q).t, scenario.T_wc_initial.t, atol=1e-9)
+    bad = run("scenarios", "--random", "2", "--robot", "ur5", "--out", str(out))
+    assert bad.returncode == 2
+    assert bad.stderr.startswith("vsplan: error: --robot = 'ur5': expected one of free, panda")
