@@ -185,8 +185,9 @@ def test_joint_aware_plan_is_the_visibility_plan_where_joints_do_not_bind():
     assert problem.mount.arm.limit_margin(arm.configurations).min() >= problem.mount.joint_margin_rad - 1e-12
 
 
-def test_joint_aware_plan_keeps_joints_and_features_where_the_free_plan_cannot():
-    scenario = load_scenario("arm_joint_limit")
+@pytest.mark.parametrize("name", ["arm_joint_limit", "arm_elbow_limit"])
+def test_joint_aware_plan_keeps_joints_and_features_where_the_free_plan_cannot(name):
+    scenario = load_scenario(name)
     problem = PlanningProblem.from_scenario(scenario)
     mount = problem.mount
     free = plan(replace(problem, plan_joints=False))
