@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from sim.scene import ARM_PREFIX, EYE, EYE_SITE, FLIP, Scene
-from vsplan.errors import InputError
+from vsplan.errors import InfeasibleError, InputError, SolverError
 from vsplan.poses import Pose, exp_se3
 from vsplan.robot.ik import inverse_kinematics, reach_pose
 from vsplan.robot.joint_qp import JointQP, QPData
@@ -85,6 +85,7 @@ class ArmRig:
         self.solver = JointQP()
         self.q_ref = robot.q_initial.copy()
         self.posture: Array | None = None
+        self.ik_failures = 0  # control periods in which the differential IK had no step
 
     @property
     def time(self) -> float:
@@ -146,7 +147,11 @@ class ArmRig:
 
     def move(self, v: ArrayLike, dt: float) -> None:
         """Hold the twist ``v`` (6,) [m/s, rad/s] for ``dt`` [s]: IK, servo references, physics."""
-        dq = self.joint_step(v, dt)
+        try:
+            dq = self.joint_step(v, dt)
+        except (InfeasibleError, SolverError):  # no step within the limits: hold still this period
+            self.ik_failures += 1
+            dq = np.zeros(self.mount.arm.dof)
         self.q_ref = self.q_ref + dq
         self.data.ctrl[self._position] = self.q_ref
         self.data.ctrl[self._velocity] = dq / dt
