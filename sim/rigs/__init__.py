@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from sim.rigs.free import FreeCameraRig
+from sim.rigs.panda import ArmRig
 from sim.scene import Scene
 from vsplan.poses import Pose
 from vsplan.scenario import Scenario
@@ -48,6 +49,3 @@ def make_rig(scene: Scene, data: mujoco.MjData, scenario: Scenario) -> Rig:
     if scenario.robot.is_arm:
         return ArmRig(scene, data, scenario.robot)
     return FreeCameraRig(scene, data)
-
-
-from sim.rigs.panda import ArmRig  # noqa: E402  (after Rig, which it implements)

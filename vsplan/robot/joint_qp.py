@@ -6,7 +6,7 @@ and the closed loop's differential IK (``sim.rigs.panda``, which builds its QP w
 
 Settings, as for the visibility QP (:mod:`vsplan.qp`, where the measurements are): ProxQP's
 defaults stop too early (``eps_abs = 1e-5``) and can report a false ``PRIMAL_INFEASIBLE``; here
-``eps_abs = 1e-9``, ``eps_rel = 0``, the duality-gap test on, tight infeasibility tolerances and
+``eps_abs = 1e-10``, ``eps_rel = 0``, the duality-gap test on, tight infeasibility tolerances and
 the joint box passed as ProxQP's native box constraints. An answer is accepted only when the KKT
 conditions hold (relative to the size of the data; an ill-conditioned ``H`` can leave a bound's
 multiplier of the wrong sign by 1e-6, so iterations that check their own convergence pass a
@@ -73,7 +73,10 @@ def kkt_error(qp: QPData, x: Array, y: Array, z: Array, z_box: Array) -> float:
     r_in = qp.G @ x - qp.h
     stationarity = qp.H @ x + qp.c + qp.A.T @ y + qp.G.T @ z + z_box
     lower, upper = x - qp.lb, qp.ub - x
-    gap_box = np.where(z_box > 0, upper, np.where(z_box < 0, lower, 0.0)) * np.abs(z_box)
+    # complementarity of the box: the multiplier times the gap to its bound, and the multiplier
+    # alone where that bound is infinite (it must vanish there; inf * 1e-15 would not)
+    gap = np.where(z_box > 0, upper, lower)
+    gap_box = np.where(np.isfinite(gap), gap, 1.0) * np.abs(z_box)
     return (
         max(
             np.abs(qp.A @ x - qp.b).max(initial=0.0),
