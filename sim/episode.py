@@ -15,9 +15,10 @@
 3. Every control step: measure (:mod:`sim.sensors`), track (:mod:`sim.tracking`: pose estimate,
    short losses bridged; a feature lost for longer stops the camera with status
    ``feature_lost``), filter the features with the twist sent (``planned`` and ``straight``:
-   :class:`vsplan.servo.FeatureObserver`, ``[servo] feature_filter_gain``), compute
-   ``v = -lambda_ L+ (s - s_star(t)) + L_star+ ds_star/dt`` (no feed-forward for ``ibvs``),
-   saturate it, send it (:mod:`sim.actuation`), move the camera by
+   :class:`vsplan.servo.FeatureObserver`, ``[servo] feature_filter_gain``), compute the
+   controller's twist (:mod:`vsplan.controllers`, one object per episode behind one call; e.g.
+   ``v = -lambda_ L+ (s - s_star(t)) + L_star+ ds_star/dt`` for the plan trackers), saturate it,
+   send it (:mod:`sim.actuation`), move the camera by
    the applied twist for ``dt`` and step MuJoCo (the ``[servo] push`` fault displaces it at once,
    at ``push_at_s``).
 
@@ -37,7 +38,7 @@ import math
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import mujoco
 import numpy as np
@@ -51,6 +52,9 @@ from sim.scene import Scene, build_scene
 from sim.sensors import Sensor, make_sensor
 from sim.tracking import FeatureTracker, TrackedFeatures
 from vsplan.camera import Camera
+from vsplan.controllers import CONTROLLERS as CONTROLLER_SPECS
+from vsplan.controllers import controller_spec
+from vsplan.controllers.base import ControlInput, ControlSetup
 from vsplan.errors import InfeasibleError, SensingError, check_choice
 from vsplan.plan import Plan
 from vsplan.planner import plan as make_plan
@@ -58,15 +62,7 @@ from vsplan.poses import Pose
 from vsplan.problem import PlanningProblem
 from vsplan.rotations import rotation_angle
 from vsplan.scenario import SENSOR_TYPES, Scenario
-from vsplan.servo import (
-    FeatureObserver,
-    FeatureTrajectory,
-    ibvs_velocity,
-    interaction_matrix,
-    pbvs_velocity,
-    point_interaction,
-    saturate,
-)
+from vsplan.servo import FeatureObserver, FeatureTrajectory, saturate
 from vsplan.uncertainty import TrackingModel, plan_with_uncertainty
 
 __all__ = [
@@ -82,7 +78,7 @@ __all__ = [
 
 Array = NDArray[np.float64]
 
-CONTROLLERS = ("planned", "straight", "ibvs", "pbvs")
+CONTROLLERS = tuple(CONTROLLER_SPECS)
 #: Time allowed after the trajectory's end when servo.max_steps is not given [s].
 SETTLE_TIME_S = 15.0
 #: The episode has diverged when the feature error exceeds this many times its initial value
@@ -124,6 +120,8 @@ class EpisodeResult:
     sensor: str = "render"
     replan_ms: tuple[float, ...] = ()  # the time of each replan done in the loop
     replan_failures: int = 0  # replans that found no feasible path (the trajectory was kept)
+    law_ms: tuple[float, ...] = ()  # the controller's own computation per control step [ms]
+    controller_stats: dict = field(default_factory=dict)  # the controller's figures (slack, ...)
 
     @property
     def converged(self) -> bool:
@@ -210,7 +208,7 @@ def run_episode(
     sensor. Ctrl-C (or SIGTERM turned into ``KeyboardInterrupt``) raises
     :class:`EpisodeInterrupted` with the steps done so far.
     """
-    controller = check_choice("--controller", controller, CONTROLLERS)
+    spec = controller_spec(controller)
     kind = check_choice("--sensor", sensor or scenario.sensor.type, SENSOR_TYPES)
     wall_start = time.perf_counter()
     scene = build_scene(scenario)
@@ -232,20 +230,20 @@ def run_episode(
                 scenario, controller, "sensing_failed", str(e), (), uv_nan, None, 0.0, untimed, wall, kind
             )
         plan = trajectory = None
-        if controller in ("planned", "straight"):
+        if spec.plan is not None:
             problem = PlanningProblem.from_scenario(
                 scenario,
                 T_wc_initial=scenario.T_wo @ T_co_0.inverse(),
                 T_wc_desired=scenario.T_wo @ T_co_star.inverse(),
             )
             problem = replace(problem, camera=cam)
-            if controller == "planned":  # with the margins the stated uncertainties call for
+            if spec.plan == "visibility":  # with the margins the stated uncertainties call for
                 model = TrackingModel.from_scenario(scenario)
                 plan = plan_with_uncertainty(problem, model, uv_start=uv_0, uv_end=uv_star)
             else:  # the straight path is not corrected: no margins (or joints) to keep
                 plan = make_plan(replace(problem, plan_joints=False))
             trajectory = FeatureTrajectory.from_plan(
-                plan, planned=controller == "planned", camera=cam,
+                plan, planned=spec.plan == "visibility", camera=cam,
                 waypoint_period_s=servo.waypoint_period_s, uv_start=uv_0, uv_end=uv_star,
             )  # fmt: skip
         duration = trajectory.duration if trajectory else 0.0
@@ -272,8 +270,8 @@ OBSERVER_RESET_PX = 2.0
 
 def feature_observer(scenario: Scenario, controller: str, cam: Camera) -> FeatureObserver | None:
     """The observer through which ``controller`` sees the features (``planned`` and
-    ``straight``; ``None`` for the classic laws), with the controller's camera ``cam``."""
-    if controller not in ("planned", "straight"):
+    ``straight``; ``None`` for the others), with the controller's camera ``cam``."""
+    if not controller_spec(controller).observer:
         return None
     reset_px = OBSERVER_RESET_PX + 5.0 * scenario.sensor.noise_px
     return FeatureObserver(cam, scenario.servo.feature_filter_gain, reset_px)
@@ -298,6 +296,9 @@ class _Loop:
         self.scenario, self.scene, self.cam, self.controller = scenario, scene, cam, controller
         self.trajectory, self.uv_star, self.T_co_star = trajectory, uv_star, T_co_star
         self.eye, self.rig = eye, rig
+        self.spec = controller_spec(controller)
+        self.law = self.spec.make(ControlSetup(scenario, cam, uv_star, T_co_star))
+        self.law_ms: list[float] = []  # the controller's own time per step [ms]
         self.tracker = FeatureTracker(
             cam, scene.points_o, eye.marker_radius, T_co_0, scenario.sensor.max_lost_frames
         )
@@ -342,7 +343,11 @@ class _Loop:
                 Z = self._depths(tracked)
                 if self.observer is not None:  # the features filtered with the motion sent
                     tracked = replace(tracked, uv=self.observer.update(tracked.uv, Z, sent, servo.dt))
-                command = self._command(tracked, Z, uv_s, duv_s, Z_s) if status == "running" else np.zeros(6)
+                command = (
+                    self._command(ControlInput(t, tracked.uv, Z, tracked.T_co, uv_s, duv_s, Z_s))
+                    if status == "running"
+                    else np.zeros(6)
+                )
                 if not np.all(np.isfinite(command)):
                     status, message, command = (
                         "diverged",
@@ -387,7 +392,7 @@ class _Loop:
         time that remains (``[planner] replan_period_s``; not in the last period of the path)."""
         period, trajectory = self.scenario.replan_period_s, self.trajectory
         self.next_replan += period  # on a fixed schedule: every period from the start
-        if self.controller != "planned" or trajectory is None or t + period > trajectory.duration + 1e-9:
+        if self.spec.plan != "visibility" or trajectory is None or t + period > trajectory.duration + 1e-9:
             self.next_replan = None
             return
         start = time.perf_counter()
@@ -410,15 +415,13 @@ class _Loop:
             )
         self.replan_ms.append((time.perf_counter() - start) * 1e3)
 
-    def _command(
-        self, tracked: TrackedFeatures, Z: Array, uv_s: Array, duv_s: Array | None, Z_s: Array
-    ) -> Array:
-        """The saturated twist for the features ``tracked`` at the controller's depths ``Z``."""
+    def _command(self, inp: ControlInput) -> Array:
+        """The controller's saturated twist for ``inp`` (the desired depths with
+        ``servo.depth_error``, as the measured ones); its own time is logged."""
         servo = self.scenario.servo
-        if self.controller == "pbvs":
-            raw = pbvs_velocity(self.T_co_star @ tracked.T_co.inverse(), servo.gain)
-        else:
-            raw = _ibvs(self.scenario, self.cam, tracked.uv, Z, uv_s, duv_s, Z_s * (1.0 + servo.depth_error))
+        start = time.perf_counter()
+        raw = self.law.velocity(replace(inp, Z_s=inp.Z_s * (1.0 + servo.depth_error)))
+        self.law_ms.append((time.perf_counter() - start) * 1e3)
         return saturate(raw, servo.max_linear_speed, servo.max_angular_speed)
 
     def _depths(self, tracked: TrackedFeatures) -> Array:
@@ -450,6 +453,7 @@ class _Loop:
         return EpisodeResult(
             self.scenario, self.controller, status, message, tuple(self.steps), self.uv_star, plan, duration,
             self.timings, time.perf_counter() - wall_start, kind, tuple(self.replan_ms), self.replan_failures,
+            tuple(self.law_ms), self.law.stats(),
         )  # fmt: skip
 
 
@@ -467,19 +471,6 @@ class EpisodeContext:
     max_steps: int
     render_outside: Callable[[], NDArray[np.uint8]]
     render_eye: Callable[[], NDArray[np.uint8]]
-
-
-def _ibvs(
-    scenario: Scenario, cam: Camera, uv: Array, Z: Array, uv_s: Array, duv_s: Array | None, Z_s: Array
-) -> Array:
-    """IBVS twist for features ``uv`` [px] at depths ``Z`` toward ``uv_s`` moving at ``duv_s``."""
-    servo = scenario.servo
-    xy, xy_s = cam.xy_from_uv(uv), cam.xy_from_uv(uv_s)
-    L = interaction_matrix(servo.interaction, xy, Z, xy_s, Z_s)
-    if duv_s is None:
-        return ibvs_velocity(xy.ravel(), xy_s.ravel(), L, servo.gain)
-    ds = (cam.xy_from_uv(uv_s + duv_s) - xy_s).ravel()
-    return ibvs_velocity(xy.ravel(), xy_s.ravel(), L, servo.gain, ds, point_interaction(xy_s, Z_s))
 
 
 def _least(values: Array) -> float | None:
@@ -501,6 +492,14 @@ def _replans(result: EpisodeResult) -> dict | None:
         "median_ms": float(np.median(ms)) if len(ms) else None,
         "max_ms": float(ms.max()) if len(ms) else None,
     }
+
+
+def _law_ms(result: EpisodeResult) -> dict | None:
+    """The controller's own time per control step [ms], median and max; ``None`` without steps."""
+    if not result.law_ms:
+        return None
+    ms = np.array(result.law_ms)
+    return {"median": float(np.median(ms)), "max": float(ms.max())}
 
 
 def _joint_margin(result: EpisodeResult) -> float | None:
@@ -549,6 +548,8 @@ def summary(result: EpisodeResult) -> dict:
         "trajectory_duration_s": result.trajectory_duration_s,
         "min_joint_margin_rad": _joint_margin(result),
         "replans": _replans(result),
+        "control_law_ms": _law_ms(result),
+        "controller_stats": result.controller_stats,
         "wall_time_s": result.wall_time_s,
         "ms_per_step": 1e3 * busy / n if n else None,
         "ms_per_step_split": {k: 1e3 * v / n if n else None for k, v in result.timings_s.items()},

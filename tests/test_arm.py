@@ -15,8 +15,8 @@ from sim.episode import run_episode, summary
 from sim.log import episode_to_dict
 from sim.rigs import ArmRig, make_rig
 from sim.scene import build_scene
+from vsplan.dense_qp import DenseQP, QPData
 from vsplan.poses import exp_se3
-from vsplan.robot.joint_qp import JointQP, QPData
 from vsplan.rotations import log_so3
 from vsplan.scenario import load_scenario
 
@@ -113,7 +113,7 @@ def test_differential_ik_step_equals_daqp(tabletop):
         )
         ref = qpsolvers.solve_problem(problem, solver="daqp").x
         np.testing.assert_allclose(dq, ref, atol=1e-9)
-        x = JointQP().solve(QPData.make(problem.P, problem.q, G=problem.G, h=problem.h))
+        x = DenseQP().solve(QPData.make(problem.P, problem.q, G=problem.G, h=problem.h))
         np.testing.assert_allclose(x, ref, atol=1e-9)
         rig.move(v, scenario.servo.dt)
 

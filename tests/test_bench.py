@@ -122,8 +122,9 @@ def test_dask_cluster_gives_the_same_episodes(tmp_path):
         dask, summary = _bench(tmp_path, "dask", *args, "--scheduler", cluster.scheduler_address)
     assert summary["scheduler"] == cluster.scheduler_address
 
-    def strip(rows):
-        return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]
+    def strip(rows):  # but for the timings
+        timed = ("wall_time_s", "control_ms_median", "control_ms_max")
+        return [{k: v for k, v in r.items() if k not in timed} for r in rows]
 
     assert strip(_episodes(local)) == strip(_episodes(dask))
     assert len(_episodes(dask)) == 4

@@ -9,11 +9,10 @@ from dataclasses import replace
 import mujoco
 import numpy as np
 import pytest
-import qpsolvers
 from scipy.optimize import minimize
 
 from vsplan.constraints import stack_rows
-from vsplan.errors import InfeasibleError, InputError
+from vsplan.errors import InputError
 from vsplan.plan import path_min_margin
 from vsplan.planner import plan
 from vsplan.poses import Pose
@@ -21,7 +20,6 @@ from vsplan.problem import PlanningProblem
 from vsplan.qp import ProjectionQP
 from vsplan.robot import PANDA, ArmMount
 from vsplan.robot.ik import inverse_kinematics, joint_aware_step, pose_error
-from vsplan.robot.joint_qp import JointQP, QPData
 from vsplan.rotations import exp_so3, log_so3
 from vsplan.scenario import load_scenario, scenario_from_dict
 
@@ -82,29 +80,6 @@ def test_camera_jacobian_matches_finite_differences():
             np.testing.assert_allclose(w, J[3:, j], atol=1e-7)
         _, J_c = MOUNT.twist_jacobian(q)
         np.testing.assert_allclose(J_c, np.vstack([T.R.T @ J[:3], T.R.T @ J[3:]]), atol=1e-15)
-
-
-def test_joint_qp_equals_daqp_on_random_problems():
-    """Feasible by construction (a point ``x0`` inside every constraint), with active bounds."""
-    rng = np.random.default_rng(2)
-    solver = JointQP()
-    for _ in range(40):
-        M = rng.normal(size=(7, 7))
-        A, G = rng.normal(size=(3, 7)), rng.normal(size=(6, 7))
-        x0 = rng.uniform(-0.15, 0.15, 7)
-        qp = QPData.make(
-            M @ M.T + 0.1 * np.eye(7), 3.0 * rng.normal(size=7), A=A, b=A @ x0,
-            G=G, h=G @ x0 + 0.05 * rng.random(6), lb=np.full(7, -0.3), ub=np.full(7, 0.3),
-        )  # fmt: skip
-        x = solver.solve(qp)
-        ref = qpsolvers.solve_qp(qp.H, qp.c, qp.G, qp.h, qp.A, qp.b, qp.lb, qp.ub, solver="daqp")
-        np.testing.assert_allclose(x, ref, atol=1e-8)
-
-
-def test_joint_qp_reports_an_infeasible_problem():
-    qp = QPData.make(np.eye(2), np.zeros(2), G=np.array([[1.0, 0.0], [-1.0, 0.0]]), h=np.array([-1.0, -1.0]))
-    with pytest.raises(InfeasibleError):
-        JointQP().solve(qp)
 
 
 def test_inverse_kinematics_reaches_reachable_poses():

@@ -19,7 +19,7 @@ from sim.bench import Journal
 from sim.record import record_episode
 from vsplan.scenario import load_scenario
 
-TIMINGS = ("wall_time_s", "ms_per_step", "ms_per_step_split")
+TIMINGS = ("wall_time_s", "ms_per_step", "ms_per_step_split", "control_law_ms")
 
 
 def _without_timings(log: dict) -> dict:

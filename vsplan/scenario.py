@@ -14,6 +14,7 @@ in radians, pixels in px; poses are given in the world frame. Schema (optional k
     [servo]                        # optional, see ServoSettings
     [sensor]                       # optional, see SensorSettings
     [robot]                        # optional: an arm carrying the camera, see vsplan.robot.settings
+    [cbf], [vpc]                   # optional: the online controllers, see vsplan.controllers.settings
 
 An orientation is exactly one of ``rotvec`` (u*theta), ``rpy`` (R = Rz(yaw) Ry(pitch)
 Rx(roll)), ``quat_wxyz`` or, for cameras, ``look_at`` (a world point on the optical axis) with an
@@ -26,6 +27,7 @@ field, the value and what was expected.
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import json
 import math
@@ -40,6 +42,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vsplan.camera import Camera
+from vsplan.controllers.settings import CBFSettings, VPCSettings
 from vsplan.errors import InputError, check_choice
 from vsplan.poses import Pose, pose_vector
 from vsplan.robot.ik import POSE_CHECK_TOL, inverse_kinematics, pose_error, reach_pose
@@ -228,6 +231,8 @@ class Scenario:
     sensor: SensorSettings = SensorSettings()
     replan_period_s: float | None = None  # [planner]: replan every so often in the loop; None: never
     robot: RobotSettings = FREE_CAMERA  # [robot]: the free camera, or an arm carrying it
+    cbf: CBFSettings = dataclasses.field(default_factory=CBFSettings)  # [cbf]: the barrier filter
+    vpc: VPCSettings = dataclasses.field(default_factory=VPCSettings)  # [vpc]: the predictive controller
 
     @property
     def target_points_world(self) -> Array:
@@ -261,6 +266,8 @@ TABLE_KEYS: dict[str, tuple[str, ...]] = {
     "servo": tuple(f.name for f in fields(ServoSettings)),
     "sensor": tuple(f.name for f in fields(SensorSettings)),
     "robot": ROBOT_KEYS,
+    "cbf": tuple(f.name for f in fields(CBFSettings)),
+    "vpc": tuple(f.name for f in fields(VPCSettings)),
 }  # fmt: skip
 TOP_LEVEL_KEYS = ("name", "description", *TABLE_KEYS)
 CONSTRAINT_KEYS, PLANNER_KEYS = TABLE_KEYS["constraints"], TABLE_KEYS["planner"]
@@ -518,8 +525,8 @@ def _triple(v: Array | None) -> tuple[float, float, float] | None:
     return None if v is None else (float(v[0]), float(v[1]), float(v[2]))
 
 
-def _nonnegative(table: _Table, key: str, unit: str) -> float:
-    return table.number(key, 0.0, check=lambda x: x >= 0.0, expected=f"a finite number >= 0 [{unit}]")
+def _nonnegative(table: _Table, key: str, unit: str, default: float = 0.0) -> float:
+    return table.number(key, default, check=lambda x: x >= 0.0, expected=f"a finite number >= 0 [{unit}]")
 
 
 def _fraction(table: _Table, key: str) -> float:
@@ -573,6 +580,42 @@ def _servo(table: _Table | None) -> ServoSettings:
         missing = "push_position_m" if out.push_position_m is None else "push_at_s"
         raise InputError(table.field(missing), None, "push_at_s and push_position_m together", missing=True)
     return out
+
+
+def _optional_margin(table: _Table) -> float | None:
+    return _nonnegative(table, "margin_px", "px") if table.has("margin_px") else None
+
+
+def _cbf(table: _Table | None) -> CBFSettings:
+    if table is None:
+        return CBFSettings()
+    d = CBFSettings()
+    return CBFSettings(
+        alpha=_positive(table, "alpha", d.alpha, "1/s"),
+        margin_px=_optional_margin(table),
+        slack_weight=_positive(table, "slack_weight", d.slack_weight, "(m/s)^2 per (px/s)^2"),
+    )
+
+
+def _vpc(table: _Table | None) -> VPCSettings:
+    if table is None:
+        return VPCSettings()
+    d = VPCSettings()
+
+    def steps(key: str, default: int) -> int:
+        if not table.has(key):
+            return default
+        return table.integer(key, expected="an integer >= 1")
+
+    return VPCSettings(
+        horizon=steps("horizon", d.horizon),
+        step_periods=steps("step_periods", d.step_periods),
+        effort_weight=_positive(table, "effort_weight", d.effort_weight, "per (m/s)^2"),
+        smoothness_weight=_nonnegative(table, "smoothness_weight", "per (m/s)^2", d.smoothness_weight),
+        iterations=steps("iterations", d.iterations),
+        margin_px=_optional_margin(table),
+        slack_weight=_positive(table, "slack_weight", d.slack_weight, "per px^2"),
+    )
 
 
 def _sensor(table: _Table | None) -> SensorSettings:
@@ -730,6 +773,8 @@ def scenario_from_dict(data: Any, *, name: str, source: str) -> Scenario:
         servo = _servo(top.subtable("servo", required=False))
         sensor = _sensor(top.subtable("sensor", required=False))
         robot = _robot(top.subtable("robot", required=False))
+        cbf = _cbf(top.subtable("cbf", required=False))
+        vpc = _vpc(top.subtable("vpc", required=False))
         scenario = Scenario(
             name=top.string("name", name),
             description=top.string("description", ""),
@@ -745,6 +790,8 @@ def scenario_from_dict(data: Any, *, name: str, source: str) -> Scenario:
             sensor=sensor,
             replan_period_s=replan,
             robot=robot,
+            cbf=cbf,
+            vpc=vpc,
         )
         _check_views(scenario)
         return _with_arm_configuration(scenario)

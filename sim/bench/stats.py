@@ -44,6 +44,10 @@ def _per_controller(rows: Sequence[dict], order: Sequence[str]) -> dict:
             "median_final_feature_error_px": _median(
                 r["final_feature_error_px"] for r in mine if r["success"]
             ),
+            "control_ms": {
+                "median": _median(r.get("control_ms_median") for r in mine),
+                "max": max((r["control_ms_max"] for r in mine if r.get("control_ms_max")), default=None),
+            },
             "statuses": dict(sorted(statuses.items())),
             "errors": statuses.get("error", 0),
         }
@@ -52,7 +56,8 @@ def _per_controller(rows: Sequence[dict], order: Sequence[str]) -> dict:
 
 def summarize(rows: Sequence[dict], order: Sequence[str], **info) -> dict:
     """Per controller (in ``order``): episodes, success rate, min margin (median, worst), median
-    path ratio, median steps, outcomes; and the same per level of a sweep."""
+    path ratio, median steps, the controller's time per step (median of the episodes' medians,
+    the largest of any step) [ms], outcomes; and the same per level of a sweep."""
     rows = sorted_rows(rows)
     out = {
         "sensor": ",".join(sorted({r["sensor"] for r in rows})),

@@ -7,6 +7,9 @@ exception) is a row with status ``error`` and its message; the run goes on.
 An episode succeeds when it converged, no feature was lost and every true feature (the exact
 projection of the target) kept the margin at every step; ``min_margin_px`` is that least true
 margin, ``min_margin_detected_px`` the least margin of the measured features (noise included).
+``control_ms_median`` and ``control_ms_max`` are the controller's own computation per control
+step [ms] (:class:`vsplan.controllers.base.Controller`), ``slack_steps`` the periods in which
+``cbf`` or ``vpc`` needed their slack.
 """
 
 from __future__ import annotations
@@ -22,7 +25,8 @@ COLUMNS = (
     "scenario", "controller", "sensor", "sweep", "success", "status", "min_margin_px",
     "final_feature_error_px", "path_ratio", "max_depth_m", "steps", "wall_time_s", "error",
     "min_margin_detected_px", "final_position_error_m", "final_rotation_error_rad", "path_length_m",
-    "straight_line_length_m", "min_joint_margin_rad", "source",
+    "straight_line_length_m", "min_joint_margin_rad", "source", "control_ms_median", "control_ms_max",
+    "slack_steps",
 )  # fmt: skip
 
 
@@ -101,6 +105,9 @@ def run_task(task: EpisodeTask) -> dict:
         path_length_m=s["path_length_m"],
         straight_line_length_m=straight,
         min_joint_margin_rad=s["min_joint_margin_rad"],
+        control_ms_median=(s["control_law_ms"] or {}).get("median"),
+        control_ms_max=(s["control_law_ms"] or {}).get("max"),
+        slack_steps=s["controller_stats"].get("slack_steps"),
     )
     return row
 

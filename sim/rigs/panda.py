@@ -14,7 +14,7 @@ Control period (``dt``), for a camera twist ``v`` (camera frame, OpenCV axes, [m
    at ``IK_LIMIT_GAIN``) and
    :class:`mink.VelocityLimit` (the arm's speed limits).
    The QP is solved by vsplan's ProxSuite wrapper with verified settings and a KKT check
-   (:class:`vsplan.robot.joint_qp.JointQP`) rather than through qpsolvers with ProxQP's
+   (:class:`vsplan.dense_qp.DenseQP`) rather than through qpsolvers with ProxQP's
    defaults, which reported a false ``PRIMAL_INFEASIBLE`` on feasible IK steps (see
    :mod:`vsplan.qp`); ``tests/test_arm.py`` compares its steps with DAQP's.
 2. The joint reference integrates the step, ``q_ref <- q_ref + dq``, ``dq_ref = dq / dt``; the
@@ -35,10 +35,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from sim.scene import ARM_PREFIX, EYE, EYE_SITE, FLIP, Scene
+from vsplan.dense_qp import DenseQP, QPData
 from vsplan.errors import InfeasibleError, InputError, SolverError
 from vsplan.poses import Pose, exp_se3
 from vsplan.robot.ik import inverse_kinematics, reach_pose
-from vsplan.robot.joint_qp import JointQP, QPData
 from vsplan.robot.settings import RobotSettings
 
 __all__ = ["IK_LIMIT_MARGIN_RAD", "ArmRig"]
@@ -55,7 +55,7 @@ IK_LIMIT_MARGIN_RAD, IK_LIMIT_GAIN = 0.02, 0.5
 POSITION_COST, ORIENTATION_COST, POSTURE_COST = 1.0, 0.3, 1e-3
 #: Levenberg-Marquardt damping of the differential IK.
 IK_DAMPING = 1e-8
-#: KKT tolerance of the differential-IK step (relative; see :mod:`vsplan.robot.joint_qp`).
+#: KKT tolerance of the differential-IK step (relative; see :mod:`vsplan.dense_qp`).
 IK_KKT_TOL = 1e-6
 
 
@@ -82,7 +82,7 @@ class ArmRig:
             mink.ConfigurationLimit(self.model, IK_LIMIT_GAIN, IK_LIMIT_MARGIN_RAD),
             mink.VelocityLimit(self.model, dict(zip(names, arm.dq_max, strict=True))),
         ]
-        self.solver = JointQP()
+        self.solver = DenseQP()
         self.q_ref = robot.q_initial.copy()
         self.posture: Array | None = None
         self.ik_failures = 0  # control periods in which the differential IK had no step

@@ -15,8 +15,8 @@ toward a target ``R*`` is ``e_R = log(R* R(q)^T)`` (world frame), the position e
 - :func:`joint_aware_step`: the paper's projection (eq. 12) with the arm: the camera keeps the
   waypoint's rotation, its centre is as close as possible to the straight-line position ``t_hat``
   subject to the visibility, depth and workspace rows ``G t <= h``, and the joints stay in
-  ``[q_lower, q_upper]``. Sequential QP on ``dq`` (ProxSuite, :class:`vsplan.robot.joint_qp.
-  JointQP`)::
+  ``[q_lower, q_upper]``. Sequential QP on ``dq`` (ProxSuite, :class:`vsplan.dense_qp.
+  DenseQP`)::
 
       min  1/2 |p + J_p dq - t_hat|^2 + 1/2 mu |dq|^2
       s.t. J_w dq = e_R,   G (p + J_p dq) <= h,   max(q_lower - q, -trust) <= dq <= min(q_upper - q, trust)
@@ -39,9 +39,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vsplan.constraints import LinearRows
+from vsplan.dense_qp import DenseQP, QPData
 from vsplan.errors import InfeasibleError, SolverError
 from vsplan.poses import Pose
-from vsplan.robot.joint_qp import JointQP, QPData
 from vsplan.robot.mount import ArmMount
 from vsplan.rotations import log_so3
 
@@ -125,7 +125,7 @@ def reach_pose(
 
 
 def joint_aware_step(
-    mount: ArmMount, q0: ArrayLike, R: Array, t_hat: Array, rows: LinearRows, solver: JointQP | None = None
+    mount: ArmMount, q0: ArrayLike, R: Array, t_hat: Array, rows: LinearRows, solver: DenseQP | None = None
 ) -> Array:
     """The configuration (n,) of the joint-aware projection of ``t_hat`` at rotation ``R`` under
     ``rows`` (unit-norm rows ``G t <= h``, (k, 3), (k,)), iterated from ``q0``; raises
@@ -137,7 +137,7 @@ def joint_aware_step(
     correction of each trial point back onto the rotation, for the valleys along the arm's
     self-motion where the first crawls (a step along the self-motion leaves the rotation at
     second order, and the merit would refuse it)."""
-    solver = solver or JointQP()
+    solver = solver or DenseQP()
     for adaptive in (False, True):
         q = _sqp(mount, np.array(q0, dtype=float), R, t_hat, rows, solver, adaptive)
         if q is not None:
@@ -150,7 +150,7 @@ def joint_aware_step(
 
 
 def _sqp(
-    mount: ArmMount, q: Array, R: Array, t_hat: Array, rows: LinearRows, solver: JointQP, adaptive: bool
+    mount: ArmMount, q: Array, R: Array, t_hat: Array, rows: LinearRows, solver: DenseQP, adaptive: bool
 ) -> Array | None:
     """The SQP of :func:`joint_aware_step` from ``q``; ``None`` when it does not converge."""
     n = len(q)
@@ -227,7 +227,7 @@ def inverse_kinematics(
         rng = np.random.default_rng(0)
         random = rng.uniform(mount.q_lower, mount.q_upper, size=(IK_RANDOM_STARTS, arm.dof))
         starts = np.vstack([prefer, random])
-    solver = JointQP()
+    solver = DenseQP()
     found: list[Array] = []
     for q0 in np.atleast_2d(starts):
         q = _ik_from(mount, np.clip(q0, mount.q_lower, mount.q_upper), T_wc, solver)
@@ -240,7 +240,7 @@ def inverse_kinematics(
     return min(found, key=lambda q: float(np.linalg.norm(q - prefer)))
 
 
-def _ik_from(mount: ArmMount, q0: Array, T_wc: Pose, solver: JointQP) -> Array | None:
+def _ik_from(mount: ArmMount, q0: Array, T_wc: Pose, solver: DenseQP) -> Array | None:
     """Box-constrained Gauss-Newton on the pose error from ``q0``, polished by :func:`reach_pose`
     (or, where that leaves the joint range, by :func:`reach_pose_in_range`)."""
     q = _gauss_newton(mount, q0, T_wc.R, T_wc.t, solver, 1e-6)
@@ -251,16 +251,16 @@ def _ik_from(mount: ArmMount, q0: Array, T_wc: Pose, solver: JointQP) -> Array |
 
 
 def reach_pose_in_range(
-    mount: ArmMount, q0: ArrayLike, R: Array, t: Array, solver: JointQP | None = None
+    mount: ArmMount, q0: ArrayLike, R: Array, t: Array, solver: DenseQP | None = None
 ) -> Array | None:
     """The configuration near ``q0`` with the camera exactly at ``(R, t)`` (to ``POSITION_TOL``,
     ``ROTATION_TOL``) found by box-constrained steps that never leave ``[q_lower, q_upper]`` (for
     a pose whose least-norm path from ``q0`` would cross a limit), or ``None``."""
-    return _gauss_newton(mount, np.asarray(q0, dtype=float), R, t, solver or JointQP(), POSITION_TOL)
+    return _gauss_newton(mount, np.asarray(q0, dtype=float), R, t, solver or DenseQP(), POSITION_TOL)
 
 
 def _gauss_newton(
-    mount: ArmMount, q0: Array, R: Array, t: Array, solver: JointQP, tol: float
+    mount: ArmMount, q0: Array, R: Array, t: Array, solver: DenseQP, tol: float
 ) -> Array | None:
     """Box-constrained Levenberg-Marquardt on the pose error until it is below ``tol``."""
     q, n = np.clip(q0, mount.q_lower, mount.q_upper), len(q0)

@@ -35,11 +35,11 @@ from numpy.typing import NDArray
 
 from vsplan.constraints import stack_rows
 from vsplan.dense_check import segment_violations
+from vsplan.dense_qp import DenseQP
 from vsplan.errors import InfeasibleError, SolverError
 from vsplan.plan import Plan
 from vsplan.problem import PlanningProblem
 from vsplan.robot.ik import inverse_kinematics, joint_aware_step, reach_pose, reach_pose_in_range
-from vsplan.robot.joint_qp import JointQP
 
 __all__ = ["plan_configurations"]
 
@@ -70,7 +70,7 @@ def plan_configurations(plan: Plan) -> Plan:
 def _with_configurations(plan: Plan, goal: Array | None) -> Plan:
     """:func:`plan_configurations` for one end configuration ``goal`` (``None``: no posture)."""
     problem = plan.problem
-    solver = JointQP()
+    solver = DenseQP()
     sig, R = plan.sigmas.copy(), plan.rotations.copy()
     t_s, t = plan.straight_positions.copy(), plan.planned_positions.copy()
     corrected, inserted = plan.corrected.copy(), plan.inserted.copy()
@@ -115,7 +115,7 @@ def _configurations(
     corrected: NDArray[np.bool_],
     q: Array,
     todo: Array,
-    solver: JointQP,
+    solver: DenseQP,
     goal: Array | None,
 ) -> bool:
     """Fill the configurations ``q`` (M, n) of the waypoints ``todo`` (increasing), each from its

@@ -1,8 +1,10 @@
-"""Small dense QPs in the joint velocities or steps, on ProxSuite, every answer checked by KKT.
+"""Small dense QPs on ProxSuite, every answer checked by KKT.
 
 ``min_x 1/2 x^T H x + c^T x  s.t.  A x = b,  G x <= h,  lb <= x <= ub`` with ``x`` (n,), for
-the arm's joint-space problems: the planner's per-waypoint steps (:mod:`vsplan.robot.planning`)
-and the closed loop's differential IK (``sim.rigs.panda``, which builds its QP with mink).
+the arm's joint-space problems (the planner's per-waypoint steps, :mod:`vsplan.robot.planning`,
+and the closed loop's differential IK, ``sim.rigs.panda``, which builds its QP with mink) and the
+online controllers' QPs (:mod:`vsplan.controllers.cbf`, :mod:`vsplan.controllers.vpc`), which
+pass the previous period's answer as a warm start (``x0``, ``z0``).
 
 Settings, as for the visibility QP (:mod:`vsplan.qp`, where the measurements are): ProxQP's
 defaults stop too early (``eps_abs = 1e-5``) and can report a false ``PRIMAL_INFEASIBLE``; here
@@ -26,7 +28,7 @@ from proxsuite import proxqp
 
 from vsplan.errors import InfeasibleError, SolverError
 
-__all__ = ["JointQP", "QPData", "kkt_error", "least_violation"]
+__all__ = ["DenseQP", "QPData", "kkt_error", "least_violation"]
 
 Array = NDArray[np.float64]
 
@@ -92,42 +94,63 @@ def kkt_error(qp: QPData, x: Array, y: Array, z: Array, z_box: Array) -> float:
     )
 
 
-class JointQP:
+class DenseQP:
     """Solves :class:`QPData` problems with ProxSuite (see the module docstring)."""
 
-    def solve(self, qp: QPData, tol: float = KKT_REL_TOL) -> Array:
+    def __init__(self) -> None:
+        #: The inequality multipliers of the last warm-started answer (the ``z0`` of the next).
+        self.z = np.zeros(0)
+
+    def solve(
+        self, qp: QPData, tol: float = KKT_REL_TOL, x0: Array | None = None, z0: Array | None = None
+    ) -> Array:
         """The optimum ``x`` (n,), its KKT residual at most ``tol`` (relative; ``inf``: ProxQP's
         verdict is enough, for the steps of an iteration that checks its own convergence);
-        raises on infeasible or unsolved problems."""
+        raises on infeasible or unsolved problems.
+
+        ``x0`` (n,) warm-starts the first attempt (the careful retry is cold), with ``z0`` the
+        :attr:`z` of a previous warm answer to a problem of the same shape. ProxQP 0.8 cannot
+        warm-start a problem with its native box (it drops the box multipliers and refuses
+        them as a guess), so a warm attempt passes the finite bounds as rows of ``G``."""
         status = None
         for careful in (False, True):
-            solver = self._solver(qp, careful)
-            solver.solve()
+            warm = x0 is not None and not careful
+            problem = _box_as_rows(qp) if warm else qp
+            solver = self._solver(problem, careful, warm)
+            if warm:
+                z_guess = z0 if z0 is not None and len(z0) == len(problem.h) else np.zeros(len(problem.h))
+                solver.solve(x0, np.zeros(len(qp.b)), z_guess)
+            else:
+                solver.solve()
             res = solver.results
             status = res.info.status
             if status == _SOLVED:
-                k = len(qp.h)
                 x = res.x.copy()
-                if tol == np.inf or kkt_error(qp, x, res.y, np.maximum(res.z[:k], 0.0), res.z[k:]) <= tol:
+                z, z_box = _multipliers(qp, res.z, warm)
+                if tol == np.inf or kkt_error(qp, x, res.y, z, z_box) <= tol:
+                    if warm:
+                        self.z = res.z.copy()
                     return x
         violation = least_violation(qp)
         if violation > FEASIBILITY_TOL:
             raise InfeasibleError(
-                f"the joint-space QP is infeasible (least violation {violation:.3g})",
+                f"the QP is infeasible (least violation {violation:.3g})",
                 waypoint=None,
                 groups=(),
             )
-        raise SolverError(
-            f"ProxQP returned {status.name} on a feasible joint-space QP of {len(qp.c)} variables"
-        )
+        raise SolverError(f"ProxQP returned {status.name} on a feasible QP of {len(qp.c)} variables")
 
     @staticmethod
-    def _solver(qp: QPData, careful: bool) -> proxqp.dense.QP:
+    def _solver(qp: QPData, careful: bool, warm: bool = False) -> proxqp.dense.QP:
+        """A ProxQP object for ``qp``; ``warm``: for a warm start, without the native box (``qp``
+        has none then, see :func:`_box_as_rows`)."""
         n, m, k = len(qp.c), len(qp.b), len(qp.h)
         solver = proxqp.dense.QP(
-            n, m, k, True, proxqp.dense.HessianType.Dense, proxqp.dense.DenseBackend.PrimalDualLDLT
+            n, m, k, not warm, proxqp.dense.HessianType.Dense, proxqp.dense.DenseBackend.PrimalDualLDLT
         )
         s = solver.settings
+        if warm:  # set before init (see vsplan.qp)
+            s.initial_guess = proxqp.InitialGuess.WARM_START
         s.eps_abs, s.eps_rel = 1e-10, 0.0
         s.eps_primal_inf, s.eps_dual_inf = (1e-20 if careful else 1e-14), 1e-14
         s.check_duality_gap = True
@@ -135,12 +158,37 @@ class JointQP:
         s.max_iter = 20_000 if careful else 2_000
         s.nb_iterative_refinement = 3
         big = 1e20
+        box = () if warm else (np.maximum(qp.lb, -big), np.minimum(qp.ub, big))
         solver.init(
             qp.H, qp.c, qp.A if m else None, qp.b if m else None, qp.G if k else None,
-            np.full(k, _NO_LOWER) if k else None, qp.h if k else None,
-            np.maximum(qp.lb, -big), np.minimum(qp.ub, big), compute_preconditioner=careful,
+            np.full(k, _NO_LOWER) if k else None, qp.h if k else None, *box,
+            compute_preconditioner=careful,
         )  # fmt: skip
         return solver
+
+
+def _box_as_rows(qp: QPData) -> QPData:
+    """``qp`` with its finite bounds as rows of ``G`` (upper bounds, then lower ones) and no box."""
+    n = len(qp.c)
+    upper, lower = np.flatnonzero(np.isfinite(qp.ub)), np.flatnonzero(np.isfinite(qp.lb))
+    eye = np.eye(n)
+    G = np.vstack([qp.G, eye[upper], -eye[lower]])
+    h = np.concatenate([qp.h, qp.ub[upper], -qp.lb[lower]])
+    free = np.full(n, np.inf)
+    return QPData(qp.H, qp.c, qp.A, qp.b, G, h, -free, free)
+
+
+def _multipliers(qp: QPData, z: Array, folded: bool) -> tuple[Array, Array]:
+    """ProxQP's ``z`` as ``qp``'s inequality multipliers (k,) >= 0 and box multipliers (n,)
+    (positive at an upper bound), from the native layout or that of :func:`_box_as_rows`."""
+    k, n = len(qp.h), len(qp.c)
+    z_box = np.zeros(n)
+    if not folded:
+        return np.maximum(z[:k], 0.0), z[k:]
+    upper, lower = np.flatnonzero(np.isfinite(qp.ub)), np.flatnonzero(np.isfinite(qp.lb))
+    z_box[upper] += z[k : k + len(upper)]
+    z_box[lower] -= z[k + len(upper) :]
+    return np.maximum(z[:k], 0.0), z_box
 
 
 def least_violation(qp: QPData) -> float:
@@ -156,7 +204,7 @@ def least_violation(qp: QPData) -> float:
     lb = np.concatenate([qp.lb, np.full(m + k, -np.inf)])
     ub = np.concatenate([qp.ub, np.full(m + k, np.inf)])
     elastic = QPData(H, np.zeros(N), A, qp.b, G, qp.h, lb, ub)
-    solver = JointQP._solver(elastic, careful=True)
+    solver = DenseQP._solver(elastic, careful=True)
     solver.solve()
     x = solver.results.x
     return float(np.abs(x[n:]).max(initial=0.0))

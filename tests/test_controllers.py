@@ -1,0 +1,175 @@
+"""The controllers (vsplan.controllers): the CBF filter against its analytic solution and an
+independent QP solver, the VPC prediction against composed poses and finite differences, and
+both in closed loop (rendered images) where classic IBVS loses a feature."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import qpsolvers
+
+from vsplan.controllers import CONTROLLERS, make_controller
+from vsplan.controllers.base import ControlInput, ControlSetup
+from vsplan.controllers.cbf import CBF
+from vsplan.controllers.vpc import VPC, exp_twists, predict
+from vsplan.dense_qp import DenseQP, QPData
+from vsplan.errors import InputError
+from vsplan.generate import random_scenario
+from vsplan.poses import Pose, exp_se3
+from vsplan.scenario import load_scenario, scenario_from_dict
+
+PAPER = load_scenario("paper")
+
+
+def _setup(scenario=PAPER) -> ControlSetup:
+    T_co_star = scenario.T_wc_desired.inverse() @ scenario.T_wo
+    uv_star, _ = scenario.camera.project(scenario.target_points_world, scenario.T_wc_desired)
+    return ControlSetup(scenario, scenario.camera, uv_star, T_co_star)
+
+
+def _input(setup: ControlSetup, T_wc: Pose) -> ControlInput:
+    s = setup.scenario
+    uv, Z = s.camera.project(s.target_points_world, T_wc)
+    Z_s = setup.T_co_star.transform(s.target_points)[:, 2]
+    return ControlInput(0.0, uv, Z, T_wc.inverse() @ s.T_wo, setup.uv_star, None, Z_s)
+
+
+def _daqp(qp: QPData) -> np.ndarray:
+    return qpsolvers.solve_qp(qp.H, qp.c, qp.G, qp.h, None, None, qp.lb, qp.ub, solver="daqp")
+
+
+def test_every_controller_is_built_and_gives_a_finite_twist():
+    setup = _setup()
+    for name in CONTROLLERS:
+        v = make_controller(name, setup).velocity(_input(setup, PAPER.T_wc_initial))
+        assert v.shape == (6,) and np.isfinite(v).all() and np.abs(v).max() > 1e-3, name
+
+
+def test_cbf_equals_the_analytic_projection_onto_its_one_active_barrier():
+    """One point near the left border, the reference twist pushing it out: the filter's answer
+    is the projection of ``v_ref`` onto that barrier's half-space, ``v_ref - (a.v_ref - alpha h)
+    a / |a|^2``, and the exact penalty leaves the slack at 0."""
+    setup, rng = _setup(), np.random.default_rng(0)
+    cbf = CBF(setup)
+    inp = _input(setup, PAPER.T_wc_initial)
+    uv = inp.uv.copy()
+    uv[:, 0] = np.linspace(200.0, 400.0, len(uv))
+    uv[:, 1] = 256.0
+    uv[0, 0] = 40.0  # 18 px from the 22 px margin
+    inp = ControlInput(0.0, uv, inp.Z, inp.T_co, inp.uv_s, None, inp.Z_s)
+    rows, rhs = cbf.barrier(inp)
+    a, h = rows[0], rhs[0]  # the left border of point 0 [px/s per twist], [px/s]
+    assert h == pytest.approx(cbf.settings.alpha * 18.0)
+    for _ in range(20):
+        v_ref = 0.05 * rng.normal(size=6)
+        v_ref -= (a @ v_ref - h - 0.3) / (a @ a) * a  # pushes point 0 out: a.v_ref = h + 0.3
+        qp = cbf.problem(inp, v_ref)
+        x = DenseQP().solve(qp)
+        np.testing.assert_allclose(x[:6], v_ref - (a @ v_ref - h) / (a @ a) * a, atol=1e-9)
+        assert abs(x[6]) < 1e-10
+        assert np.all(rows[1:] @ x[:6] < rhs[1:])  # no other barrier is touched
+
+
+def test_cbf_filter_equals_daqp_and_keeps_every_barrier():
+    setup, rng = _setup(), np.random.default_rng(1)
+    cbf = CBF(setup)
+    checked = 0
+    for _ in range(30):
+        T = PAPER.T_wc_desired @ exp_se3(np.concatenate([rng.normal(0, 0.1, 3), rng.normal(0, 0.05, 3)]))
+        inp = _input(setup, T)
+        if (cbf.barrier(inp)[1] < 0).any():
+            continue  # a feature already inside the margin: a slack case, tested below
+        v_ref = np.concatenate([rng.uniform(-0.5, 0.5, 3) / 1.8, rng.uniform(-1, 1, 3) / 1.8])
+        qp = cbf.problem(inp, v_ref)
+        x = DenseQP().solve(qp)
+        np.testing.assert_allclose(x, _daqp(qp), atol=1e-7)
+        assert x[6] < 1e-9 and np.all(qp.G[:, :6] @ x[:6] <= qp.h + 1e-9)
+        checked += 1
+    assert checked >= 20
+
+
+def test_exp_twists_equals_exp_se3():
+    rng = np.random.default_rng(2)
+    xi = np.vstack([rng.normal(size=(20, 6)), [[0.1, 0.2, 0.3, 0, 0, 0]], [[0.1, 0, 0, 1e-5, 0, 2e-5]]])
+    R, t = exp_twists(xi)
+    for k, x in enumerate(xi):
+        T = exp_se3(x)
+        np.testing.assert_allclose(R[k], T.R, atol=1e-13)
+        np.testing.assert_allclose(t[k], T.t, atol=1e-13)
+
+
+def test_vpc_prediction_equals_composed_poses_and_its_jacobian_finite_differences():
+    rng = np.random.default_rng(3)
+    P0 = PAPER.T_wc_initial.inverse().transform(PAPER.target_points_world)
+    U, tau = np.column_stack([rng.normal(0, 0.3, (8, 3)), rng.normal(0, 0.5, (8, 3))]), 0.05
+    p = predict(P0, U, tau)
+    C = Pose.identity()
+    for k in range(len(U)):  # camera k+1 = camera k moved by exp(tau u_k), as the rig moves
+        C = C @ exp_se3(tau * U[k])
+        X = C.inverse().transform(P0)
+        np.testing.assert_allclose(p.xy[k], X[:, :2] / X[:, 2:3], atol=1e-13)
+    h = 1e-6
+    J_fd = np.empty_like(p.J)
+    for m in range(len(U)):
+        for j in range(6):
+            dU = np.zeros_like(U)
+            dU[m, j] = h
+            J_fd[:, :, m, j] = (predict(P0, U + dU, tau).xy - predict(P0, U - dU, tau).xy).reshape(
+                len(U), -1
+            ) / (2 * h)
+    assert np.abs(p.J - J_fd).max() <= 1e-7 * np.abs(J_fd).max()
+    assert np.all(J_fd[0, :, 1:] == 0.0)  # a later twist does not move an earlier step
+
+
+def test_vpc_qp_equals_daqp():
+    setup = _setup()
+    vpc = VPC(setup)
+    inp = _input(setup, PAPER.T_wc_initial)
+    P0 = inp.T_co.transform(PAPER.target_points)
+    U = np.tile([0.05, -0.02, 0.1, 0.01, 0.02, -0.03], (vpc.settings.horizon, 1))
+    qp = vpc.problem(predict(P0, U, vpc.tau), U, np.zeros((len(P0), 2)))
+    x = DenseQP().solve(qp)
+    ref = _daqp(qp)
+    assert np.abs(x - ref).max() <= 1e-6 * max(1.0, np.abs(ref).max())
+    assert x.shape == (6 * vpc.settings.horizon + 1,)
+
+
+@pytest.mark.parametrize(
+    ("table", "key", "value"),
+    [("cbf", "alpha", -1.0), ("vpc", "horizon", 0), ("vpc", "step_periods", 1.5), ("cbf", "margin_px", -2)],
+)
+def test_bad_controller_settings_name_the_field(table, key, value):
+    d = random_scenario(1, 0)
+    d[table] = {key: value}
+    with pytest.raises(InputError, match=rf"{table}\.{key}"):
+        scenario_from_dict(d, name="x", source="test")
+
+
+def test_a_feature_inside_the_margin_uses_the_slack_and_is_reported():
+    """With ``cbf.margin_px = 120`` the initial view of ``paper`` has features inside it: the
+    filter cannot keep every barrier, takes the least violation, and says so."""
+    from sim.episode import run_episode, summary
+
+    s = load_scenario("paper", {"cbf.margin_px": 120.0, "servo.max_steps": 30})
+    out = summary(run_episode(s, "cbf", sensor="projection"))
+    assert out["controller_stats"]["slack_steps"] > 0 and out["controller_stats"]["max_violation_px_s"] > 0
+    assert out["control_law_ms"]["median"] > 0
+
+
+@pytest.fixture(scope="module")
+def ibvs_loses_a_feature():
+    """``random_s1_009``: classic IBVS loses a feature at the border (rendered images)."""
+    from sim.episode import run_episode, summary
+
+    s = scenario_from_dict(random_scenario(1, 9), name="random_s1_009", source="test")
+    return s, {c: summary(run_episode(s, c)) for c in ("ibvs", "cbf", "vpc")}
+
+
+def test_ibvs_loses_a_feature_that_cbf_and_vpc_keep_in_view(ibvs_loses_a_feature):
+    s, out = ibvs_loses_a_feature
+    assert out["ibvs"]["status"] == "feature_lost"
+    for c in ("cbf", "vpc"):
+        assert out[c]["status"] == "converged", out[c]["message"]
+        assert out[c]["min_margin_px"]["true"] >= s.constraints.margin_px, c
+        assert out[c]["controller_stats"]["slack_steps"] == 0
+    assert out["cbf"]["controller_stats"]["filtered_steps"] > 0

@@ -1,0 +1,209 @@
+"""``vpc``: visual predictive control (Allibert, Courtial and Chaumette 2010) with the field of
+view as a constraint at every predicted step.
+
+Prediction model: the exact pose propagation ("global model" of Allibert et al.). The target's
+points, in the camera frame from the pose estimate (depths with ``servo.depth_error``), are
+carried through ``N`` steps (``[vpc] horizon``) of ``tau = step_periods * servo.dt`` seconds in
+each of which the camera holds the twist ``u_m``: camera ``m+1`` is camera ``m`` moved by
+``exp(tau u_m)`` (as the loop moves it). Predicted features ``xy_k(U)`` (normalized) are corrected
+by the model's present error ``d = xy_measured - xy_0`` (the internal-model structure of Allibert
+et al.), so that the image constraints hold on the measured pixels.
+
+Cost and constraints, in ``U = [u_0, ..., u_{N-1}]`` (6N,)::
+
+    min  sum_k |xy_k(U) + d - xy_star|^2 + r |U|^2 + q sum_m |u_m - u_{m-1}|^2
+    s.t. A K (xy_k(U) + d) <= b            (every predicted step k = 1..N, point, border)
+         |v_j| <= max_linear_speed, |w_j| <= max_angular_speed   (every step)
+
+with ``r`` = ``effort_weight``, ``q`` = ``smoothness_weight`` (``u_{-1}``: the twist sent last
+period; without it the answer jumps between corners of the speed box from one period to the
+next, which doubled the camera path) and the rows of
+:func:`vsplan.controllers.base.visibility_rows`. The box bounds each component; the loop's
+saturation then scales the twist down as a whole to the norms, which keeps the first step's
+image rows (the present features are inside, and the rows are convex).
+The image rows are soft, as ``cbf``'s (:func:`vsplan.controllers.base.soft_rows`, exact penalty
+``rho delta``, ``rho`` = ``slack_weight``): a feature that cannot be kept inside the margin over
+the horizon gives the least violation instead of no answer (counted: ``slack_steps``, with the
+largest predicted violation [px]). It is solved by sequential QP (``iterations``
+per control period; 1, the real-time iteration, by default): ``xy_k`` is linearized around the
+previous period's solution shifted by one period, with the exact Jacobian of the propagation::
+
+    d xy_k / d u_m = L_k Ad(C_k^-1 C_{m+1}) tau J_r(tau u_m)    (m < k)
+
+(``C_k`` the predicted camera ``k`` in camera 0's frame, ``L_k`` the interaction matrix there, ``Ad``
+the adjoint of SE(3) on twists ``[v, w]``, ``J_r`` SE(3)'s right Jacobian, its series to fifth
+order). The first twist ``u_0`` is applied. One ProxSuite QP
+(:class:`vsplan.dense_qp.DenseQP`) of ``6 N + 1`` variables and ``4 N`` x points rows per
+iteration, warm-started from the shifted solution.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vsplan.controllers.base import ControlInput, ControlSetup, online_margins, soft_rows, visibility_rows
+from vsplan.dense_qp import DenseQP, QPData
+from vsplan.servo import point_interaction
+
+__all__ = ["VPC", "Prediction", "adjoint", "exp_twists", "predict"]
+
+Array = NDArray[np.float64]
+
+#: A slack below this (normalized rows, [m/s]-like) counts as none.
+SLACK_TOL = 1e-6
+
+
+def _skew(w: Array) -> Array:
+    """Skew matrices (..., 3, 3) of vectors (..., 3)."""
+    S = np.zeros((*w.shape[:-1], 3, 3))
+    S[..., 0, 1], S[..., 0, 2], S[..., 1, 2] = -w[..., 2], w[..., 1], -w[..., 0]
+    S[..., 1, 0], S[..., 2, 0], S[..., 2, 1] = w[..., 2], -w[..., 1], w[..., 0]
+    return S
+
+
+def adjoint(R: Array, t: Array) -> Array:
+    """``Ad`` (..., 6, 6) of poses ``(R, t)`` (..., 3, 3), (..., 3) on twists ``[v, w]``: a twist
+    in the moved frame expressed in the frame the pose is given in."""
+    Ad = np.zeros((*R.shape[:-2], 6, 6))
+    Ad[..., :3, :3] = Ad[..., 3:, 3:] = R
+    Ad[..., :3, 3:] = _skew(t) @ R
+    return Ad
+
+
+def _ad(xi: Array) -> Array:
+    """The small adjoints ``ad`` (..., 6, 6) of twists ``[v, w]`` (..., 6)."""
+    a = np.zeros((*xi.shape[:-1], 6, 6))
+    a[..., :3, :3] = a[..., 3:, 3:] = _skew(xi[..., 3:])
+    a[..., :3, 3:] = _skew(xi[..., :3])
+    return a
+
+
+def _right_jacobian(xi: Array, order: int = 5) -> Array:
+    """SE(3)'s right Jacobians (N, 6, 6) of twists ``xi`` (N, 6): ``sum_n (-ad xi)^n / (n+1)!``,
+    to ``order`` (the first term left out is ``|xi|^(order+1) / (order+2)!``: 1e-12 for the
+    steps of a prediction)."""
+    minus_ad = -_ad(xi)
+    term = np.broadcast_to(np.eye(6), minus_ad.shape)
+    J = term.copy()
+    for n in range(1, order + 1):
+        term = term @ minus_ad / (n + 1)
+        J = J + term
+    return J
+
+
+def exp_twists(xi: Array) -> tuple[Array, Array]:
+    """``exp`` of body twists ``xi`` (N, 6), as :func:`vsplan.poses.exp_se3` for many at once:
+    rotations (N, 3, 3) and translations (N, 3)."""
+    theta = np.linalg.norm(xi[:, 3:], axis=1)
+    small = theta < 1e-3
+    th = np.where(small, 1.0, theta)
+    t2 = theta**2
+    a = np.where(small, 1.0 - t2 / 6.0, np.sin(th) / th)
+    b = np.where(small, 0.5 - t2 / 24.0, (1.0 - np.cos(th)) / th**2)
+    c = np.where(small, 1.0 / 6.0 - t2 / 120.0, (th - np.sin(th)) / th**3)
+    K = _skew(xi[:, 3:])
+    K2 = K @ K
+    eye = np.eye(3)
+    R = eye + a[:, None, None] * K + b[:, None, None] * K2
+    V = eye + b[:, None, None] * K + c[:, None, None] * K2
+    return R, np.einsum("nij,nj->ni", V, xi[:, :3])
+
+
+class Prediction:
+    """The predicted features ``xy`` (N_steps, n, 2) of camera-frame points ``P0`` (n, 3) under
+    the twists ``U`` (N_steps, 6) held for ``tau`` [s] each, and their Jacobian ``J``
+    (N_steps, 2n, N_steps, 6): ``J[k, :, m]`` is ``d xy_{k+1} / d u_m``."""
+
+    def __init__(self, P0: Array, U: Array, tau: float) -> None:
+        steps = len(U)
+        R_step, t_step = exp_twists(tau * U)
+        R, t = np.empty((steps, 3, 3)), np.empty((steps, 3))  # C_{m+1}: camera m+1 in camera 0
+        R_m, t_m = np.eye(3), np.zeros(3)
+        for m in range(steps):
+            t_m, R_m = t_m + R_m @ t_step[m], R_m @ R_step[m]
+            R[m], t[m] = R_m, t_m
+        P = np.einsum("kni,kij->knj", P0[None] - t[:, None], R)  # C_k^-1 P0, (steps, n, 3)
+        self.xy = P[..., :2] / P[..., 2:3]
+        R_inv = R.swapaxes(-1, -2)
+        A = point_interaction(self.xy, P[..., 2]) @ adjoint(R_inv, -np.einsum("kij,kj->ki", R_inv, t))
+        B = adjoint(R, t) @ (tau * _right_jacobian(tau * U))
+        self.J = np.einsum("kij,mjl->kiml", A, B)
+        self.J *= np.tril(np.ones((steps, steps)))[:, None, :, None]  # u_m moves steps k >= m only
+
+    def __len__(self) -> int:
+        return len(self.xy)
+
+
+def predict(P0: Array, U: Array, tau: float) -> Prediction:
+    """:class:`Prediction` of ``P0`` (n, 3) [m] under ``U`` (N, 6) [m/s, rad/s] held ``tau`` [s]."""
+    return Prediction(np.asarray(P0, dtype=float), np.asarray(U, dtype=float), tau)
+
+
+class VPC:
+    """Visual predictive control (see the module docstring)."""
+
+    def __init__(self, setup: ControlSetup) -> None:
+        self.setup, self.settings = setup, setup.scenario.vpc
+        servo, N = setup.scenario.servo, setup.scenario.vpc.horizon
+        self.tau = self.settings.step_periods * servo.dt
+        self.A, self.b = visibility_rows(setup.camera, *online_margins(setup, self.settings.margin_px))
+        self.xy_star = setup.camera.xy_from_uv(setup.uv_star)
+        limits = np.tile([servo.max_linear_speed] * 3 + [servo.max_angular_speed] * 3, N)
+        self.lb, self.ub = np.append(-limits, 0.0), np.append(limits, np.inf)
+        cam = setup.camera
+        self.K2 = np.array([[cam.fx, cam.skew], [0.0, cam.fy]])
+        self.solver = DenseQP()
+        self.U = np.zeros((N, 6))
+        self.u_sent = np.zeros(6)  # the last twist returned: u_{-1} of the smoothness term
+        D = np.eye(6 * N) - np.eye(6 * N, k=-6)  # (D U)_m = u_m - u_{m-1}, u_{-1} = 0
+        self.DtD, self.Dt0 = D.T @ D, D.T[:, :6]
+        self.slack_steps, self.max_slack = 0, 0.0
+
+    def velocity(self, inp: ControlInput) -> Array:
+        s = self.setup.scenario
+        P0 = (1.0 + s.servo.depth_error) * inp.T_co.transform(s.target_points)
+        d = self.setup.camera.xy_from_uv(inp.uv) - P0[:, :2] / P0[:, 2:3]
+        U, delta = self._shifted(), 0.0
+        for _ in range(self.settings.iterations):
+            qp = self.problem(predict(P0, U, self.tau), U, d)
+            x = self.solver.solve(qp, x0=np.append(U.ravel(), 0.0), z0=self.solver.z)
+            U, delta = x[:-1].reshape(U.shape), float(x[-1])
+        self.U = U
+        if delta > SLACK_TOL:
+            G_px, h_px = self._image_rows(predict(P0, U, self.tau), U, d)
+            self.slack_steps += 1
+            self.max_slack = max(self.max_slack, float((G_px @ U.ravel() - h_px).max()))
+        self.u_sent = U[0].copy()
+        return U[0].copy()
+
+    def _shifted(self) -> Array:
+        """The previous solution moved on by one control period (of ``step_periods`` per step)."""
+        f = 1.0 / self.settings.step_periods
+        U = self.U.copy()
+        U[:-1] += f * (self.U[1:] - self.U[:-1])
+        return U
+
+    def problem(self, p: Prediction, U: Array, d: Array) -> QPData:
+        """The QP of one sequential-QP iteration, linearized at ``U`` (see the module docstring)."""
+        steps, n = len(p), p.xy.shape[1]
+        w = self.settings
+        J = p.J.reshape(steps * 2 * n, steps * 6)
+        e = (p.xy + d - self.xy_star).ravel() - J @ U.ravel()  # residual = e + J U
+        H = np.zeros((6 * steps + 1,) * 2)
+        H[:-1, :-1] = J.T @ J + w.effort_weight * np.eye(6 * steps) + w.smoothness_weight * self.DtD
+        c = np.append(J.T @ e - w.smoothness_weight * self.Dt0 @ self.u_sent, w.slack_weight)
+        G, h = soft_rows(*self._image_rows(p, U, d))
+        return QPData.make(H, c, G=G, h=h, lb=self.lb, ub=self.ub)
+
+    def _image_rows(self, p: Prediction, U: Array, d: Array) -> tuple[Array, Array]:
+        """The field-of-view rows ``G U <= h`` [px] of every predicted step, linearized at ``U``:
+        ``uv = K (xy + d) ~ uv(U) + K2 J (U' - U)``."""
+        steps, n = len(p), p.xy.shape[1]
+        uv = (p.xy + d) @ self.K2.T + np.array([self.setup.camera.cx, self.setup.camera.cy])
+        Ju = np.einsum("ab,knbm->knam", self.K2, p.J.reshape(steps, n, 2, -1))  # (steps, n, 2, 6N)
+        G = np.einsum("ra,knam->knrm", self.A, Ju).reshape(-1, 6 * steps)
+        return G, (self.b - uv @ self.A.T).ravel() + G @ U.ravel()
+
+    def stats(self) -> dict[str, float | int]:
+        return {"slack_steps": self.slack_steps, "max_violation_px": self.max_slack}
