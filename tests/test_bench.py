@@ -92,7 +92,8 @@ def _episodes(out):
 
 
 def test_bench_random_writes_three_consistent_files(tmp_path):
-    out, summary = _bench(tmp_path, "b", "--random", "8", "--seed", "1", "--workers", "2")
+    args = ["--random", "8", "--seed", "1", "--workers", "2", "--controllers", "planned,ibvs,cbf,vpc"]
+    out, summary = _bench(tmp_path, "b", *args)
     rows = _episodes(out)
     required = {"scenario", "controller", "sensor", "success", "status", "min_margin_px"}
     required |= {"final_feature_error_px", "path_ratio", "max_depth_m", "steps", "wall_time_s", "error"}

@@ -205,7 +205,13 @@ def test_run_errors_exit_2(tmp_path, args, message):
 
 
 @pytest.mark.parametrize(
-    ("controller", "status", "code"), [("ibvs", "converged", 0), ("straight", "feature_lost", 1)]
+    ("controller", "status", "code"),
+    [
+        ("ibvs", "converged", 0),
+        ("straight", "feature_lost", 1),
+        ("cbf", "converged", 0),
+        ("vpc", "converged", 0),
+    ],
 )
 def test_run_exit_code_says_whether_the_episode_converged(controller, status, code):
     result = run("run", "paper", "--controller", controller, "--sensor", "projection", "--json")

@@ -4,6 +4,8 @@ both in closed loop (rendered images) where classic IBVS loses a feature."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import qpsolvers
@@ -17,6 +19,7 @@ from vsplan.errors import InputError
 from vsplan.generate import random_scenario
 from vsplan.poses import Pose, exp_se3
 from vsplan.scenario import load_scenario, scenario_from_dict
+from vsplan.servo import point_interaction
 
 PAPER = load_scenario("paper")
 
@@ -38,6 +41,12 @@ def _daqp(qp: QPData) -> np.ndarray:
     return qpsolvers.solve_qp(qp.H, qp.c, qp.G, qp.h, None, None, qp.lb, qp.ub, solver="daqp")
 
 
+def test_the_command_line_knows_every_controller():
+    from vsplan_cli import CONTROLLER_NAMES
+
+    assert tuple(CONTROLLERS) == CONTROLLER_NAMES
+
+
 def test_every_controller_is_built_and_gives_a_finite_twist():
     setup = _setup()
     for name in CONTROLLERS:
@@ -45,19 +54,30 @@ def test_every_controller_is_built_and_gives_a_finite_twist():
         assert v.shape == (6,) and np.isfinite(v).all() and np.abs(v).max() > 1e-3, name
 
 
-def test_cbf_equals_the_analytic_projection_onto_its_one_active_barrier():
-    """One point near the left border, the reference twist pushing it out: the filter's answer
-    is the projection of ``v_ref`` onto that barrier's half-space, ``v_ref - (a.v_ref - alpha h)
-    a / |a|^2``, and the exact penalty leaves the slack at 0."""
-    setup, rng = _setup(), np.random.default_rng(0)
-    cbf = CBF(setup)
-    inp = _input(setup, PAPER.T_wc_initial)
+EXACT = load_scenario(
+    "paper", {"constraints.calibration_uncertainty": 0.0, "constraints.depth_uncertainty": 0.0}
+)
+
+
+def _near_left_border(setup: ControlSetup) -> ControlInput:
+    """Features in a row across the image, point 0 18 px from the 22 px margin on the left."""
+    inp = _input(setup, setup.scenario.T_wc_initial)
     uv = inp.uv.copy()
     uv[:, 0] = np.linspace(200.0, 400.0, len(uv))
     uv[:, 1] = 256.0
-    uv[0, 0] = 40.0  # 18 px from the 22 px margin
-    inp = ControlInput(0.0, uv, inp.Z, inp.T_co, inp.uv_s, None, inp.Z_s)
-    rows, rhs = cbf.barrier(inp)
+    uv[0, 0] = 40.0
+    return ControlInput(0.0, uv, inp.Z, inp.T_co, inp.uv_s, None, inp.Z_s)
+
+
+def test_cbf_equals_the_analytic_projection_onto_its_one_active_barrier():
+    """One point near the left border, the reference twist pushing it out, an exact model: the
+    filter's answer is the projection of ``v_ref`` onto that barrier's half-space, ``v_ref -
+    (a.v_ref - alpha h) a / |a|^2``, and the exact penalty leaves the slack at 0."""
+    setup, rng = _setup(EXACT), np.random.default_rng(0)
+    cbf = CBF(setup)
+    inp = _near_left_border(setup)
+    rows, rhs, _ = cbf.barrier(inp)
+    assert rows.shape == (4 * len(inp.uv), 6)  # no uncertainty: one row per point and border
     a, h = rows[0], rhs[0]  # the left border of point 0 [px/s per twist], [px/s]
     assert h == pytest.approx(cbf.settings.alpha * 18.0)
     for _ in range(20):
@@ -68,6 +88,35 @@ def test_cbf_equals_the_analytic_projection_onto_its_one_active_barrier():
         np.testing.assert_allclose(x[:6], v_ref - (a @ v_ref - h) / (a @ a) * a, atol=1e-9)
         assert abs(x[6]) < 1e-10
         assert np.all(rows[1:] @ x[:6] < rhs[1:])  # no other barrier is touched
+
+
+def test_cbf_barrier_holds_for_every_sampled_model_within_the_stated_uncertainty():
+    """The filtered twist keeps ``dh/dt >= -alpha h`` for the true image motion of cameras whose
+    K and depths differ from the controller's by up to the stated 5 % and 10 %: the rate
+    computed with each sampled truth (pixels are measured, so ``h`` is exact), not the model's."""
+    setup, rng = _setup(), np.random.default_rng(4)
+    cbf, inp = CBF(setup), _near_left_border(setup)
+    rows, rhs, _ = cbf.barrier(inp)
+    assert rows.shape == (32 * 4 * len(inp.uv), 6)  # 32 vertex models
+    alpha_h = rhs[: 4 * len(inp.uv)]  # the same for every model
+    cam, c = PAPER.camera, PAPER.constraints
+    worst_nominal = -np.inf
+    for _ in range(10):
+        v_ref = np.concatenate([rng.uniform(-0.29, 0.29, 3), rng.uniform(-0.58, 0.58, 3)])
+        v = DenseQP().solve(cbf.problem(inp, v_ref))[:6]
+        for _ in range(50):  # a truth: K = K_model / (1 + e), Z = Z_model / (1 + d)
+            e = rng.uniform(-1, 1) * c.calibration_uncertainty
+            d = rng.uniform(-1, 1) * c.depth_uncertainty
+            true_cam = dataclasses.replace(
+                cam, **{k: getattr(cam, k) / (1 + e) for k in ("fx", "fy", "cx", "cy")}
+            )
+            xy = true_cam.xy_from_uv(inp.uv)
+            L = point_interaction(xy, inp.Z / (1 + d)).reshape(-1, 2, 6)
+            K2 = np.array([[true_cam.fx, true_cam.skew], [0.0, true_cam.fy]])
+            rate = np.einsum("bk,nkj->nbj", cbf.A, K2 @ L).reshape(-1, 6) @ v  # a^T uv_dot [px/s]
+            assert np.all(rate <= alpha_h + 1e-6)
+            worst_nominal = max(worst_nominal, float((rate - alpha_h).max()))
+    assert worst_nominal > -5.0  # some truths came close: the bound is not vacuous
 
 
 def test_cbf_filter_equals_daqp_and_keeps_every_barrier():
@@ -127,7 +176,8 @@ def test_vpc_qp_equals_daqp():
     inp = _input(setup, PAPER.T_wc_initial)
     P0 = inp.T_co.transform(PAPER.target_points)
     U = np.tile([0.05, -0.02, 0.1, 0.01, 0.02, -0.03], (vpc.settings.horizon, 1))
-    qp = vpc.problem(predict(P0, U, vpc.tau), U, np.zeros((len(P0), 2)))
+    H, c, G, h, G_m, h_m, _ = vpc.problem(predict(P0, U, vpc.tau), U, np.zeros((len(P0), 2)), inp.uv, inp.Z)
+    qp = QPData.make(H, c, G=np.vstack([G, G_m]), h=np.concatenate([h, h_m]), lb=vpc.lb, ub=vpc.ub)
     x = DenseQP().solve(qp)
     ref = _daqp(qp)
     assert np.abs(x - ref).max() <= 1e-6 * max(1.0, np.abs(ref).max())

@@ -9,3 +9,6 @@ EXIT_INPUT = 2  # bad input: one line on stderr, no traceback
 EXIT_INTERRUPTED = 130  # Ctrl-C or SIGTERM
 #: How long ``bench --scheduler`` waits for the Dask scheduler to answer [s].
 SCHEDULER_TIMEOUT_S = 10.0
+#: The controllers' names, for the help texts (the CLI parses its arguments before it imports
+#: the library; a test keeps this equal to ``vsplan.controllers.CONTROLLERS``).
+CONTROLLER_NAMES = ("planned", "straight", "ibvs", "pbvs", "cbf", "vpc")

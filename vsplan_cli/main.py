@@ -24,7 +24,7 @@ import signal
 import sys
 from collections.abc import Iterator, Sequence
 
-from vsplan_cli import EXIT_INPUT, EXIT_INTERRUPTED, SCHEDULER_TIMEOUT_S
+from vsplan_cli import CONTROLLER_NAMES, EXIT_INPUT, EXIT_INTERRUPTED, SCHEDULER_TIMEOUT_S
 
 __all__ = ["build_parser", "main"]
 
@@ -85,7 +85,9 @@ def build_parser() -> argparse.ArgumentParser:
         "and the unfinished video is removed. On a terminal a progress line is shown on stderr.",
     )
     p.add_argument("scenario", metavar="SCENARIO", help="a built-in scenario name or a .toml/.json file")
-    p.add_argument("--controller", default="planned", help="planned (default), straight, ibvs or pbvs")
+    p.add_argument(
+        "--controller", default="planned", help=f"one of {', '.join(CONTROLLER_NAMES)} (default planned)"
+    )
     p.add_argument(
         "--sensor", help="render (rendered image + OpenCV, the default) or projection (analytic + noise)"
     )
@@ -107,9 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--robot", default="free", metavar="MODEL",
         help="the random scenarios for the free camera (default) or eye-in-hand on an arm (panda)",
     )  # fmt: skip
-    p.add_argument(
-        "--controllers", default="planned,straight,ibvs,pbvs", help="comma-separated (default: all four)"
-    )
+    p.add_argument("--controllers", default=",".join(CONTROLLER_NAMES), help="comma-separated (default: all)")
     p.add_argument("--workers", type=int, help="local worker processes (default: the core count)")
     p.add_argument(
         "--scheduler", metavar="ADDRESS", help="run on the Dask cluster at tcp://HOST:PORT instead"

@@ -9,6 +9,8 @@ which the loop saturates (``servo.max_linear_speed``, ``max_angular_speed``) and
 
 from __future__ import annotations
 
+import itertools
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Protocol
 
@@ -17,9 +19,23 @@ from numpy.typing import NDArray
 
 from vsplan.camera import Camera
 from vsplan.controllers.settings import BUFFER_PX
+from vsplan.dense_qp import DenseQP, QPData
+from vsplan.errors import SolverError
 from vsplan.poses import Pose
+from vsplan.servo.interaction import image_velocity_t
 
-__all__ = ["ControlInput", "ControlSetup", "Controller", "online_margins", "soft_rows", "visibility_rows"]
+__all__ = [
+    "ControlInput",
+    "ControlSetup",
+    "Controller",
+    "border_rate_rows",
+    "model_vertices",
+    "online_margins",
+    "reachable",
+    "soft_rows",
+    "solve_with_cuts",
+    "visibility_rows",
+]
 
 if TYPE_CHECKING:  # the scenario module reads the controllers' settings
     from vsplan.scenario import Scenario
@@ -96,3 +112,92 @@ def soft_rows(G: Array, h: Array) -> tuple[Array, Array]:
     can be met and ``rho`` exceeds the sum of their multipliers."""
     norms = np.maximum(np.linalg.norm(G, axis=1), 1e-12)
     return np.hstack([G / norms[:, None], -np.ones((len(G), 1))]), h / norms
+
+
+def model_vertices(setup: ControlSetup) -> tuple[Array, Array]:
+    """The models of the image motion the stated uncertainties allow, as the vertices of their
+    box: ``scale`` (V, 4), the true ``fx, fy, cx, cy`` over the controller's (each its own
+    factor ``1 / (1 +- calibration_uncertainty)``, as :mod:`vsplan.uncertainty`), and
+    ``depth`` (D,), the true depths over the controller's (``1 / (1 +- depth_uncertainty)``):
+    V D models; one, the controller's own, without uncertainty."""
+    c = setup.scenario.constraints
+    if c.calibration_uncertainty == 0.0 and c.depth_uncertainty == 0.0:
+        return np.ones((1, 4)), np.ones(1)
+    k = np.array(list(itertools.product((-1.0, 1.0), repeat=4)))
+    return 1.0 / (1.0 + c.calibration_uncertainty * k), 1.0 / (
+        1.0 + c.depth_uncertainty * np.array([-1.0, 1.0])
+    )
+
+
+def border_rate_rows(camera: Camera, models: tuple[Array, Array], A: Array, uv: Array, Z: Array) -> Array:
+    """How fast each measured feature ``uv`` (N, 2) [px] at the controller's depths ``Z`` (N,)
+    approaches each border, per unit of camera twist, under every model of
+    :func:`model_vertices` (``models``) of the controller's ``camera``: rows (V D N 4, 6)
+    [px/s per (m/s, rad/s)], ordered (depth, K, point, border), ``A`` (4, 2) the border normals
+    of :func:`visibility_rows` (``A uv_dot``). The rate is linear in the twist and, over the
+    small box of the uncertainties, nearly affine in the model, so a bound on the rate that
+    holds at every vertex holds for every model in the box."""
+    scale, depth = models
+    n, D = len(uv), len(depth)
+    twists = np.tile(np.eye(6), (D, 1))  # (6 D, 6): the unit twists, once per depth
+    u = np.broadcast_to(uv[:, :1], (n, 6 * D))
+    v_px = np.broadcast_to(uv[:, 1:], (n, 6 * D))
+    Zd = Z[:, None] * np.repeat(depth, 6)[None, :]  # (N, 6 D)
+    du, dv = image_velocity_t(camera, u, v_px, Zd, twists, scale)  # (V, N, 6 D) each
+    rows = A[:, 0, None, None, None] * du + A[:, 1, None, None, None] * dv  # (4, V, N, 6 D)
+    rows = rows.reshape(4, len(scale), n, D, 6)
+    return rows.transpose(3, 1, 2, 0, 4).reshape(-1, 6)
+
+
+def reachable(rows: Array, rhs: Array, limits: Array) -> NDArray[np.bool_]:
+    """Which rows ``rows x <= rhs`` some ``x`` in the box ``|x_j| <= limits_j`` violates:
+    ``sum_j |rows_j| limits_j > rhs``. The others hold for every twist the box allows and are
+    left out of the QP (most borders are far from most features)."""
+    return np.abs(rows) @ limits > rhs
+
+
+#: A soft row (unit normal) violated by more than this [m/s] at an answer is added as a cut.
+CUT_TOL = 1e-9
+#: Rounds of cuts before giving up (each adds at least one row; 2-3 are typical).
+MAX_CUT_ROUNDS = 30
+
+
+def most_violated(
+    G: Array, h: Array, x: Array, group: Array, exclude: NDArray[np.bool_]
+) -> NDArray[np.bool_]:
+    """The row of each group (the same point and border under different models) that ``x``
+    violates most, among those violated by more than :data:`CUT_TOL` and not in ``exclude``."""
+    violation = G @ x - h
+    candidates = np.flatnonzero((violation > CUT_TOL) & ~exclude)
+    chosen = np.zeros(len(h), dtype=bool)
+    if candidates.size:
+        order = candidates[np.argsort(violation[candidates])]  # the largest last: it wins
+        best = np.full(int(group.max()) + 1, -1)
+        best[group[order]] = order
+        chosen[best[best >= 0]] = True
+    return chosen
+
+
+def solve_with_cuts(
+    solver: DenseQP,
+    qp_of: Callable[[Array, Array], QPData],
+    G: Array,
+    h: Array,
+    group: Array,
+    x0: Array,
+) -> Array:
+    """The optimum over all soft rows ``G x <= h`` (k, n), solved with only the rows that bind:
+    starting from those ``x0`` violates most (one per group), solve, add the rows the answer
+    violates most, until it violates none (then it is the optimum of the whole problem: the
+    left-out rows are met, and leaving out met rows does not move an optimum). ``qp_of(G_s,
+    h_s)`` is the QP with the selected rows. Rows under nearby models are nearly parallel, and
+    all of them at once made ProxQP take tens of milliseconds on 7 variables."""
+    selected = most_violated(G, h, x0, group, np.zeros(len(h), dtype=bool))
+    x = x0
+    for _ in range(MAX_CUT_ROUNDS):
+        x = solver.solve(qp_of(G[selected], h[selected]), x0=x, z0=solver.z)
+        new = most_violated(G, h, x, group, selected)
+        if not new.any():
+            return x
+        selected |= new
+    raise SolverError(f"no answer met every robust row after {MAX_CUT_ROUNDS} rounds of cuts")

@@ -13,7 +13,14 @@ of border ``b`` (:func:`vsplan.controllers.base.visibility_rows`: ``h >= 0`` ins
 and the depths of the pose estimate: ``K2 L_i v`` is the feature's image velocity [px/s]. With
 the exact model ``h`` then decays at most as ``exp(-alpha t)``: it never reaches 0. ``h`` is
 measured in the image, so calibration and depth errors change only how well the image motion
-is predicted, not where the features are (the buffer in the margin covers one period of that).
+is predicted, not where the features are; but a feature that slides along a border while
+translation and rotation cancel in the model can cross it at the model error's rate, whatever
+``h`` (a principal point off by 5 % alone moves a feature on the optical axis's row by 13 px/s
+per rad/s of roll that the model does not see). So each condition holds for every model within
+the stated uncertainties (``[constraints] calibration_uncertainty``, ``depth_uncertainty``): the
+rate is computed under each of the 32 vertices of their box (the 16 of ``fx, fy, cx, cy``, times
+the two depth extremes; :func:`vsplan.controllers.base.border_rate_rows`), one row each; without
+them, 10 % of depth error took features to 10 px in 6 of 100 random scenarios.
 
 The barrier rows are soft (:func:`vsplan.controllers.base.soft_rows`: unit normals, one shared
 slack ``delta`` >= 0 with the exact linear penalty ``rho delta``, ``rho`` = ``[cbf]
@@ -24,9 +31,11 @@ counted (``slack_steps`` in the summary, with the largest barrier violation [px/
 keeps the twist within the limits per axis; the loop's saturation then scales it down as a whole,
 which keeps every barrier condition (``h >= 0`` makes the right-hand side ``<= 0``).
 
-One ProxSuite QP of 7 variables and ``4 N`` rows per period (:class:`vsplan.dense_qp.DenseQP`),
-warm-started from the previous period's answer; when ``v_ibvs`` meets every barrier it is the
-optimum and is returned without solving.
+One ProxSuite QP of 7 variables and at most ``128 N`` rows (those a twist in the box can
+violate) per period (:class:`vsplan.dense_qp.DenseQP`),
+when ``v_ibvs`` meets every barrier it is the optimum and is returned without solving; otherwise
+the rows are added as cuts, those that bind first (:func:`vsplan.controllers.base.solve_with_cuts`),
+each QP warm-started from the last answer.
 """
 
 from __future__ import annotations
@@ -34,25 +43,27 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from vsplan.controllers.base import ControlInput, ControlSetup, online_margins, soft_rows, visibility_rows
+from vsplan.controllers.base import (
+    ControlInput,
+    ControlSetup,
+    border_rate_rows,
+    model_vertices,
+    online_margins,
+    reachable,
+    soft_rows,
+    solve_with_cuts,
+    visibility_rows,
+)
 from vsplan.controllers.ibvs import ibvs_twist
 from vsplan.dense_qp import DenseQP, QPData
-from vsplan.servo import point_interaction, saturate
+from vsplan.servo import saturate
 
-__all__ = ["CBF", "image_jacobian"]
+__all__ = ["CBF"]
 
 Array = NDArray[np.float64]
 
 #: A twist changed by less than this [m/s, rad/s] counts as unfiltered, a slack below it as none.
 ACTIVE_TOL = 1e-6
-
-
-def image_jacobian(setup: ControlSetup, xy: Array, Z: Array) -> Array:
-    """``K2 L`` (N, 2, 6): the image velocity [px/s] of each point per unit of twist."""
-    cam = setup.camera
-    L = point_interaction(xy, Z).reshape(-1, 2, 6)
-    K2 = np.array([[cam.fx, cam.skew], [0.0, cam.fy]])
-    return K2 @ L
 
 
 class CBF:
@@ -65,8 +76,8 @@ class CBF:
         limits = np.array([servo.max_linear_speed] * 3 + [servo.max_angular_speed] * 3)
         self.lb, self.ub = np.append(-limits, 0.0), np.append(limits, np.inf)
         self.H = np.diag([1.0] * 6 + [0.0])
+        self.models = model_vertices(setup)
         self.solver = DenseQP()
-        self.x0: Array | None = None
         self.filtered = self.slack_steps = 0
         self.max_violation = 0.0
 
@@ -74,12 +85,14 @@ class CBF:
         servo = self.setup.scenario.servo
         v_ibvs = ibvs_twist(servo, self.setup.camera, inp)
         v_ref = saturate(v_ibvs, servo.max_linear_speed, servo.max_angular_speed)
-        rows, rhs = self.barrier(inp)
-        if (rows @ v_ref <= rhs).all():  # the reference meets every barrier: it is the optimum
-            self.x0 = np.append(v_ref, 0.0)
+        rows, rhs, group = self.barrier(inp)
+        if (rows @ v_ref <= rhs).all():  # the reference meets every barrier (or none can bind)
             return v_ref
-        x = self.solver.solve(self.problem(inp, v_ref), x0=self.x0, z0=self.solver.z)
-        self.x0 = x
+        G, h = soft_rows(rows, rhs)
+        c = np.append(-v_ref, self.settings.slack_weight)
+        x = solve_with_cuts(
+            self.solver, lambda G_s, h_s: self.qp(c, G_s, h_s), G, h, group, np.append(v_ref, 0.0)
+        )
         v, delta = x[:6], float(x[6])
         self.filtered += bool(np.abs(v - v_ref).max() > ACTIVE_TOL)
         if delta > ACTIVE_TOL:
@@ -87,19 +100,28 @@ class CBF:
             self.max_violation = max(self.max_violation, float((rows @ v - rhs).max()))
         return v
 
-    def barrier(self, inp: ControlInput) -> tuple[Array, Array]:
-        """The barrier conditions as rows ``a_b^T K2 L_i`` (4N, 6) [px/s per unit twist] and
-        right-hand sides ``alpha h_ib`` (4N,) [px/s]: ``rows v <= rhs``."""
-        J = image_jacobian(self.setup, self.setup.camera.xy_from_uv(inp.uv), inp.Z)  # (N, 2, 6)
-        rows = np.einsum("bk,nkj->nbj", self.A, J).reshape(-1, 6)
+    def barrier(self, inp: ControlInput) -> tuple[Array, Array, Array]:
+        """The barrier conditions as rows (k, 6) [px/s per unit twist] and right-hand sides
+        ``alpha h_ib`` [px/s], ``rows v <= rhs``: the rate ``a_b^T uv_dot`` of every point and
+        border under each of the V models of the stated uncertainty
+        (:func:`vsplan.controllers.base.border_rate_rows`; V = 1 without uncertainty), but for
+        the rows that no twist within the speed box can violate
+        (:func:`vsplan.controllers.base.reachable`); and each row's (point, border) index."""
+        rows = border_rate_rows(self.setup.camera, self.models, self.A, inp.uv, inp.Z)
         h = (self.b[None, :] - inp.uv @ self.A.T).ravel()  # (4N,) [px]
-        return rows, self.settings.alpha * h
+        models = len(rows) // len(h)
+        rhs = np.tile(self.settings.alpha * h, models)
+        keep = reachable(rows, rhs, self.ub[:6])
+        return rows[keep], rhs[keep], np.tile(np.arange(len(h)), models)[keep]
+
+    def qp(self, c: Array, G: Array, h: Array) -> QPData:
+        """The filter's QP in ``[v, delta]`` with the (soft) rows ``G``, ``h``."""
+        return QPData.make(self.H, c, G=G, h=h, lb=self.lb, ub=self.ub)
 
     def problem(self, inp: ControlInput, v_ref: Array) -> QPData:
-        """The filter's QP (see the module docstring) in ``[v, delta]``, for ``inp``'s features."""
-        G, h = soft_rows(*self.barrier(inp))
-        c = np.append(-v_ref, self.settings.slack_weight)
-        return QPData.make(self.H, c, G=G, h=h, lb=self.lb, ub=self.ub)
+        """The filter's whole QP (see the module docstring), every robust row included."""
+        rows, rhs, _ = self.barrier(inp)
+        return self.qp(np.append(-v_ref, self.settings.slack_weight), *soft_rows(rows, rhs))
 
     def stats(self) -> dict[str, float | int]:
         return {

@@ -24,16 +24,21 @@ image rows (the present features are inside, and the rows are convex).
 The image rows are soft, as ``cbf``'s (:func:`vsplan.controllers.base.soft_rows`, exact penalty
 ``rho delta``, ``rho`` = ``slack_weight``): a feature that cannot be kept inside the margin over
 the horizon gives the least violation instead of no answer (counted: ``slack_steps``, with the
-largest predicted violation [px]). It is solved by sequential QP (``iterations``
-per control period; 1, the real-time iteration, by default): ``xy_k`` is linearized around the
-previous period's solution shifted by one period, with the exact Jacobian of the propagation::
+largest predicted violation [px]). The first predicted step, the one the loop executes
+before it measures again, also keeps the margin under every model within the stated calibration
+and depth uncertainty, to first order: ``A (uv + tau uv_dot_V(u_0)) <= b`` for the 32 vertex
+models of :func:`vsplan.controllers.base.border_rate_rows` (as ``cbf``'s barrier); without them
+the features slid up to 0.4 px past the margin along a border under 10 % of depth error.
+It is solved by sequential QP (``iterations`` per control period; 1, the real-time iteration,
+by default): ``xy_k`` is linearized around the previous period's solution shifted by one
+period, with the exact Jacobian of the propagation::
 
     d xy_k / d u_m = L_k Ad(C_k^-1 C_{m+1}) tau J_r(tau u_m)    (m < k)
 
 (``C_k`` the predicted camera ``k`` in camera 0's frame, ``L_k`` the interaction matrix there, ``Ad``
 the adjoint of SE(3) on twists ``[v, w]``, ``J_r`` SE(3)'s right Jacobian, its series to fifth
 order). The first twist ``u_0`` is applied. One ProxSuite QP
-(:class:`vsplan.dense_qp.DenseQP`) of ``6 N + 1`` variables and ``4 N`` x points rows per
+(:class:`vsplan.dense_qp.DenseQP`) of ``6 N + 1`` variables and ``4 (N + 32)`` x points rows per
 iteration, warm-started from the shifted solution.
 """
 
@@ -42,7 +47,17 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from vsplan.controllers.base import ControlInput, ControlSetup, online_margins, soft_rows, visibility_rows
+from vsplan.controllers.base import (
+    ControlInput,
+    ControlSetup,
+    border_rate_rows,
+    model_vertices,
+    online_margins,
+    reachable,
+    soft_rows,
+    solve_with_cuts,
+    visibility_rows,
+)
 from vsplan.dense_qp import DenseQP, QPData
 from vsplan.servo import point_interaction
 
@@ -154,6 +169,7 @@ class VPC:
         cam = setup.camera
         self.K2 = np.array([[cam.fx, cam.skew], [0.0, cam.fy]])
         self.solver = DenseQP()
+        self.models = model_vertices(setup)
         self.U = np.zeros((N, 6))
         self.u_sent = np.zeros(6)  # the last twist returned: u_{-1} of the smoothness term
         D = np.eye(6 * N) - np.eye(6 * N, k=-6)  # (D U)_m = u_m - u_{m-1}, u_{-1} = 0
@@ -166,8 +182,7 @@ class VPC:
         d = self.setup.camera.xy_from_uv(inp.uv) - P0[:, :2] / P0[:, 2:3]
         U, delta = self._shifted(), 0.0
         for _ in range(self.settings.iterations):
-            qp = self.problem(predict(P0, U, self.tau), U, d)
-            x = self.solver.solve(qp, x0=np.append(U.ravel(), 0.0), z0=self.solver.z)
+            x = self.solve(predict(P0, U, self.tau), U, d, inp.uv, inp.Z)
             U, delta = x[:-1].reshape(U.shape), float(x[-1])
         self.U = U
         if delta > SLACK_TOL:
@@ -184,8 +199,13 @@ class VPC:
         U[:-1] += f * (self.U[1:] - self.U[:-1])
         return U
 
-    def problem(self, p: Prediction, U: Array, d: Array) -> QPData:
-        """The QP of one sequential-QP iteration, linearized at ``U`` (see the module docstring)."""
+    def problem(
+        self, p: Prediction, U: Array, d: Array, uv_now: Array, Z_now: Array
+    ) -> tuple[Array, Array, Array, Array, Array]:
+        """One sequential-QP iteration linearized at ``U`` (see the module docstring): the cost
+        ``H`` (6N+1, 6N+1), ``c``; the soft rows of the horizon ``G``, ``h``; and those of the first
+        step under every model of the uncertainty, ``G_m``, ``h_m``, with their (point, border)
+        index ``group`` (added as cuts by :meth:`solve`)."""
         steps, n = len(p), p.xy.shape[1]
         w = self.settings
         J = p.J.reshape(steps * 2 * n, steps * 6)
@@ -194,7 +214,28 @@ class VPC:
         H[:-1, :-1] = J.T @ J + w.effort_weight * np.eye(6 * steps) + w.smoothness_weight * self.DtD
         c = np.append(J.T @ e - w.smoothness_weight * self.Dt0 @ self.u_sent, w.slack_weight)
         G, h = soft_rows(*self._image_rows(p, U, d))
-        return QPData.make(H, c, G=G, h=h, lb=self.lb, ub=self.ub)
+        # the first step under every model of the stated uncertainty, to first order in tau
+        rates = self.tau * border_rate_rows(
+            self.setup.camera, self.models, self.A, uv_now, Z_now
+        )  # (V 4n, 6)
+        h_now = (self.b - uv_now @ self.A.T).ravel()
+        models = len(rates) // len(h_now)
+        h_m = np.tile(h_now, models)
+        keep = reachable(rates, h_m, self.ub[:6])
+        G_m = np.zeros((int(keep.sum()), 6 * steps))
+        G_m[:, :6] = rates[keep]
+        return (H, c, G, h, *soft_rows(G_m, h_m[keep]), np.tile(np.arange(len(h_now)), models)[keep])
+
+    def solve(self, p: Prediction, U: Array, d: Array, uv_now: Array, Z_now: Array) -> Array:
+        """``[U, delta]`` of one iteration: the horizon's rows always, the models' as cuts."""
+        H, c, G, h, G_m, h_m, group = self.problem(p, U, d, uv_now, Z_now)
+
+        def qp(G_s: Array, h_s: Array) -> QPData:
+            return QPData.make(
+                H, c, G=np.vstack([G, G_s]), h=np.concatenate([h, h_s]), lb=self.lb, ub=self.ub
+            )
+
+        return solve_with_cuts(self.solver, qp, G_m, h_m, group, np.append(U.ravel(), 0.0))
 
     def _image_rows(self, p: Prediction, U: Array, d: Array) -> tuple[Array, Array]:
         """The field-of-view rows ``G U <= h`` [px] of every predicted step, linearized at ``U``:
