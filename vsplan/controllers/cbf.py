@@ -27,15 +27,16 @@ slack ``delta`` >= 0 with the exact linear penalty ``rho delta``, ``rho`` = ``[c
 slack_weight``): when no twist within the speed limits meets every barrier (a feature already
 inside the margin, two borders pulling apart), the QP still has an answer, the one that
 violates them least, and otherwise the slack is exactly 0. The periods that needed it are
-counted (``slack_steps`` in the summary, with the largest barrier violation [px/s]). The box on the components
-keeps the twist within the limits per axis; the loop's saturation then scales it down as a whole,
-which keeps every barrier condition (``h >= 0`` makes the right-hand side ``<= 0``).
+counted (``slack_steps`` in the summary, with the largest barrier violation [px/s]). The box
+on the components keeps the twist within the limits per axis; the loop's saturation then scales
+it down as a whole, which keeps every barrier condition met (``c rows v <= c alpha h <= alpha h``
+for ``0 < c <= 1`` and ``h >= 0``).
 
-One ProxSuite QP of 7 variables and at most ``128 N`` rows (those a twist in the box can
-violate) per period (:class:`vsplan.dense_qp.DenseQP`),
-when ``v_ibvs`` meets every barrier it is the optimum and is returned without solving; otherwise
-the rows are added as cuts, those that bind first (:func:`vsplan.controllers.base.solve_with_cuts`),
-each QP warm-started from the last answer.
+One ProxSuite QP of 7 variables per period (:class:`vsplan.dense_qp.DenseQP`) on at most
+``128 N`` rows, those that a twist in the box can violate. When ``v_ibvs`` meets every barrier
+it is the optimum and is returned without a solve; otherwise the rows go in as cuts, those
+that bind first (:func:`vsplan.controllers.base.solve_with_cuts`), each QP warm-started from
+the last answer.
 """
 
 from __future__ import annotations
