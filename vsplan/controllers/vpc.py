@@ -38,8 +38,9 @@ period, with the exact Jacobian of the propagation::
 (``C_k`` the predicted camera ``k`` in camera 0's frame, ``L_k`` the interaction matrix there, ``Ad``
 the adjoint of SE(3) on twists ``[v, w]``, ``J_r`` SE(3)'s right Jacobian, its series to fifth
 order). The first twist ``u_0`` is applied. One ProxSuite QP
-(:class:`vsplan.dense_qp.DenseQP`) of ``6 N + 1`` variables and ``4 (N + 32)`` x points rows per
-iteration, warm-started from the shifted solution.
+(:class:`vsplan.dense_qp.DenseQP`) of ``6 N + 1`` variables and ``4 N`` rows per point per
+iteration, plus those of the first step's model rows that bind (added as cuts,
+:func:`vsplan.controllers.base.solve_with_cuts`), warm-started from the shifted solution.
 """
 
 from __future__ import annotations
@@ -190,7 +191,7 @@ class VPC:
             self.slack_steps += 1
             self.max_slack = max(self.max_slack, float((G_px @ U.ravel() - h_px).max()))
         self.u_sent = U[0].copy()
-        return U[0].copy()
+        return self.u_sent.copy()
 
     def _shifted(self) -> Array:
         """The previous solution moved on by one control period (of ``step_periods`` per step)."""
