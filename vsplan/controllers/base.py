@@ -29,11 +29,13 @@ __all__ = [
     "ControlSetup",
     "Controller",
     "border_rate_rows",
+    "margin_distances",
     "model_vertices",
     "online_margins",
     "reachable",
     "soft_rows",
     "solve_with_cuts",
+    "speed_limits",
     "visibility_rows",
 ]
 
@@ -90,6 +92,19 @@ def visibility_rows(camera: Camera, margin_u_px: float, margin_v_px: float) -> t
     A = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])
     b = np.array([-margin_u_px, camera.width - margin_u_px, -margin_v_px, camera.height - margin_v_px])
     return A, b
+
+
+def speed_limits(setup: ControlSetup) -> Array:
+    """The speed box (6,): ``max_linear_speed`` on each of ``v`` [m/s], ``max_angular_speed``
+    on each of ``w`` [rad/s]."""
+    servo = setup.scenario.servo
+    return np.array([servo.max_linear_speed] * 3 + [servo.max_angular_speed] * 3)
+
+
+def margin_distances(A: Array, b: Array, uv: Array) -> Array:
+    """``h = b - A uv`` (..., N * 4) [px]: how far each feature ``uv`` (..., N, 2) is inside the
+    margin of each border (rows of :func:`visibility_rows`), point by point."""
+    return (b - uv @ A.T).reshape(*uv.shape[:-2], -1)
 
 
 def online_margins(setup: ControlSetup, margin_px: float | None) -> tuple[float, float]:

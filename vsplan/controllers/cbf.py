@@ -48,11 +48,13 @@ from vsplan.controllers.base import (
     ControlInput,
     ControlSetup,
     border_rate_rows,
+    margin_distances,
     model_vertices,
     online_margins,
     reachable,
     soft_rows,
     solve_with_cuts,
+    speed_limits,
     visibility_rows,
 )
 from vsplan.controllers.ibvs import ibvs_twist
@@ -72,9 +74,8 @@ class CBF:
 
     def __init__(self, setup: ControlSetup) -> None:
         self.setup, self.settings = setup, setup.scenario.cbf
-        servo = setup.scenario.servo
         self.A, self.b = visibility_rows(setup.camera, *online_margins(setup, self.settings.margin_px))
-        limits = np.array([servo.max_linear_speed] * 3 + [servo.max_angular_speed] * 3)
+        limits = speed_limits(setup)
         self.lb, self.ub = np.append(-limits, 0.0), np.append(limits, np.inf)
         self.H = np.diag([1.0] * 6 + [0.0])
         self.models = model_vertices(setup)
@@ -109,7 +110,7 @@ class CBF:
         the rows that no twist within the speed box can violate
         (:func:`vsplan.controllers.base.reachable`); and each row's (point, border) index."""
         rows = border_rate_rows(self.setup.camera, self.models, self.A, inp.uv, inp.Z)
-        h = (self.b[None, :] - inp.uv @ self.A.T).ravel()  # (4N,) [px]
+        h = margin_distances(self.A, self.b, inp.uv)  # (4N,) [px]
         models = len(rows) // len(h)
         rhs = np.tile(self.settings.alpha * h, models)
         keep = reachable(rows, rhs, self.ub[:6])

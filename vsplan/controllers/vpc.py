@@ -52,11 +52,13 @@ from vsplan.controllers.base import (
     ControlInput,
     ControlSetup,
     border_rate_rows,
+    margin_distances,
     model_vertices,
     online_margins,
     reachable,
     soft_rows,
     solve_with_cuts,
+    speed_limits,
     visibility_rows,
 )
 from vsplan.dense_qp import DenseQP, QPData
@@ -165,7 +167,7 @@ class VPC:
         self.tau = self.settings.step_periods * servo.dt
         self.A, self.b = visibility_rows(setup.camera, *online_margins(setup, self.settings.margin_px))
         self.xy_star = setup.camera.xy_from_uv(setup.uv_star)
-        limits = np.tile([servo.max_linear_speed] * 3 + [servo.max_angular_speed] * 3, N)
+        limits = np.tile(speed_limits(setup), N)
         self.lb, self.ub = np.append(-limits, 0.0), np.append(limits, np.inf)
         cam = setup.camera
         self.K2 = np.array([[cam.fx, cam.skew], [0.0, cam.fy]])
@@ -219,7 +221,7 @@ class VPC:
         rates = self.tau * border_rate_rows(
             self.setup.camera, self.models, self.A, uv_now, Z_now
         )  # (V 4n, 6)
-        h_now = (self.b - uv_now @ self.A.T).ravel()
+        h_now = margin_distances(self.A, self.b, uv_now)
         models = len(rates) // len(h_now)
         h_m = np.tile(h_now, models)
         keep = reachable(rates, h_m, self.ub[:6])
@@ -245,7 +247,7 @@ class VPC:
         uv = (p.xy + d) @ self.K2.T + np.array([self.setup.camera.cx, self.setup.camera.cy])
         Ju = np.einsum("ab,knbm->knam", self.K2, p.J.reshape(steps, n, 2, -1))  # (steps, n, 2, 6N)
         G = np.einsum("ra,knam->knrm", self.A, Ju).reshape(-1, 6 * steps)
-        return G, (self.b - uv @ self.A.T).ravel() + G @ U.ravel()
+        return G, margin_distances(self.A, self.b, uv).ravel() + G @ U.ravel()
 
     def stats(self) -> dict[str, float | int]:
         return {"slack_steps": self.slack_steps, "max_violation_px": self.max_slack}
