@@ -38,6 +38,12 @@ _NO_LOWER = -1e20
 KKT_REL_TOL = 1e-7
 #: A QP whose constraints cannot be met to within this is infeasible.
 FEASIBILITY_TOL = 1e-7
+#: ProxQP's first proximal parameter of the inequalities for a warm start (its default 0.1 is
+#: for a cold start: from a guess near the answer, a small one lets the augmented Lagrangian
+#: keep the guessed active set; on vpc's QPs of 61 variables and 280 rows, 6 iterations instead
+#: of 64 (median), 36 instead of 117 (largest), the same answers; 1e-2 failed some, and the
+#: native box with a small one failed, hence only here, where the box is rows).
+WARM_MU_IN = 1e-5
 
 
 @dataclass(frozen=True, eq=False)
@@ -151,6 +157,7 @@ class DenseQP:
         s = solver.settings
         if warm:  # set before init (see vsplan.qp)
             s.initial_guess = proxqp.InitialGuess.WARM_START
+            s.default_mu_in = WARM_MU_IN
         s.eps_abs, s.eps_rel = 1e-10, 0.0
         s.eps_primal_inf, s.eps_dual_inf = (1e-20 if careful else 1e-14), 1e-14
         s.check_duality_gap = True

@@ -25,10 +25,14 @@ def point_interaction(xy: ArrayLike, Z: ArrayLike) -> Array:
     xy = np.asarray(xy, dtype=float)
     x, y = xy[..., 0], xy[..., 1]
     iz = 1.0 / np.asarray(Z, dtype=float)
-    zero = np.zeros_like(x)
-    Lx = np.stack([-iz, zero, x * iz, x * y, -(1.0 + x * x), y], axis=-1)
-    Ly = np.stack([zero, -iz, y * iz, 1.0 + y * y, -x * y, -x], axis=-1)
-    return np.stack([Lx, Ly], axis=-2).reshape(*x.shape[:-1], -1, 6)
+    L = np.zeros((*x.shape, 2, 6))
+    L[..., 0, 0] = L[..., 1, 1] = -iz
+    L[..., 0, 2], L[..., 1, 2] = x * iz, y * iz
+    L[..., 0, 3] = x * y
+    L[..., 1, 4] = -L[..., 0, 3]
+    L[..., 0, 4], L[..., 1, 3] = -1.0 - x * x, 1.0 + y * y
+    L[..., 0, 5], L[..., 1, 5] = y, -x
+    return L.reshape(*x.shape[:-1], -1, 6)
 
 
 def interaction_matrix(kind: str, xy: Array, Z: Array, xy_star: Array, Z_star: Array) -> Array:
