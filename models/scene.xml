@@ -10,7 +10,10 @@
     to the integrated pose each control period. mj_step integrates nothing and applies no
     gravity (there is nothing to act on); it advances data.time, the episode's one clock, by
     the timestep (= the control period) and updates the camera's pose.
-  - The rig's own geometry is in geom group 3, which the eye does not render.
+  - The rig's own geometry is in geom group 3, which the eye does not render. The backdrop is
+    scenery, in group 2: the eye renders it only for images people look at (videos), since
+    the detector ignores unsaturated pixels and a grey board filling the image doubled the
+    software renderer's time per frame.
   - Markers are emissive and lit only by one soft directional light without shadows (the
     headlight is off). Lighting scales a marker's colour by at most 1.3 here, and the builder
     gives markers colours of at most 0.7 (sim/scene.py), so no channel saturates: every pixel of
@@ -39,7 +42,7 @@
       <geom name="rig_lens" type="cylinder" size="0.018 0.012" pos="0 0 0.008" material="lens" group="3" contype="0" conaffinity="0"/>
     </body>
     <body name="target"/>
-    <geom name="backdrop" type="box" size="1 1 0.005" material="backdrop" contype="0" conaffinity="0"/>
+    <geom name="backdrop" type="box" size="1 1 0.005" material="backdrop" group="2" contype="0" conaffinity="0"/>
     <camera name="outside" pos="0 0 0" fovy="50"/>
   </worldbody>
 </mujoco>

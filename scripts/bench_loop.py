@@ -1,17 +1,25 @@
-"""Benchmark of the closed loop: milliseconds per control step, split into render, detection,
-control (pose estimation, desired features, control law) and simulation, and the real-time
-factor (simulated time over wall time), over whole episodes without video.
+"""Benchmark of the closed loop against the rendering floor: milliseconds per control step,
+split into render (with the read-back of the pixels), detection, pose estimation, control,
+logging (with the video, when one is written) and simulation; beside it the floor, a bare MuJoCo
+scene (a camera and four spheres, same image size, no multisampling, the same OpenGL backend;
+:func:`sim.render.floor_frame_ms`) measured in the same run, before every episode; and their ratio.
 
-    python scripts/bench_loop.py [SCENARIO] [--controller planned] [--repeat 3]
+    python scripts/bench_loop.py [SCENARIO] [--controller planned] [--repeat 3] [--video]
+
+``--video`` writes each episode's video (to a temporary directory) as ``vsplan run --video``.
 """
 
 from __future__ import annotations
 
 import argparse
+import tempfile
+from pathlib import Path
 
 import numpy as np
 
-from sim.episode import run_episode
+from sim.episode import TIMED
+from sim.record import record_episode
+from sim.render import floor_frame_ms
 from vsplan.machine import describe_machine
 from vsplan.scenario import load_scenario
 
@@ -21,32 +29,33 @@ def main() -> None:
     parser.add_argument("scenario", nargs="?", default="paper")
     parser.add_argument("--controller", default="planned")
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--video", action="store_true")
     args = parser.parse_args()
     scenario = load_scenario(args.scenario)
+    cam = scenario.camera
     print(f"machine: {describe_machine()}")
     print(
-        f"scenario {scenario.name}, controller {args.controller}, "
-        f"{scenario.camera.width}x{scenario.camera.height}"
+        f"scenario {scenario.name}, controller {args.controller}, {cam.width}x{cam.height}, "
+        f"video {'on' if args.video else 'off'}"
     )
     rows = []
-    for _ in range(args.repeat):
-        result = run_episode(scenario, args.controller)
-        n = len(result.steps)
-        split = {k: 1e3 * v / n for k, v in result.timings_s.items()}
-        total = sum(split.values())
-        rtf = n * scenario.servo.dt / result.wall_time_s
-        rows.append([*split.values(), total, result.wall_time_s, rtf])
-        print(
-            f"  {n} steps, {result.status}: "
-            + ", ".join(f"{k} {v:.2f}" for k, v in split.items())
-            + f" -> {total:.2f} ms/step; episode {result.wall_time_s:.2f} s wall, real-time factor {rtf:.2f}"
-        )
+    with tempfile.TemporaryDirectory() as tmp:
+        for k in range(args.repeat):
+            floor = float(np.median(floor_frame_ms(cam.width, cam.height)))
+            video = Path(tmp) / f"episode{k}.mp4" if args.video else None
+            result = record_episode(scenario, args.controller, video=video)
+            n = len(result.steps)
+            split = [1e3 * result.timings_s[part] / n for part in TIMED]
+            total = sum(split)
+            rows.append([*split, total, floor, total / floor])
+            print(
+                f"  {n} steps, {result.status}: "
+                + ", ".join(f"{part} {v:.2f}" for part, v in zip(TIMED, split, strict=True))
+                + f" -> {total:.2f} ms/step; floor {floor:.2f} ms; ratio {total / floor:.2f}"
+            )
     med = np.median(np.array(rows), axis=0)
-    print(
-        f"median: render {med[0]:.2f} ms, detection {med[1]:.2f} ms, control {med[2]:.2f} ms, simulation "
-        f"{med[3]:.2f} ms, total {med[4]:.2f} ms/step; real-time factor {med[6]:.2f} "
-        f"(including setup: scene build, teaching images, plan)"
-    )
+    parts = ", ".join(f"{part} {v:.2f}" for part, v in zip(TIMED, med, strict=False))
+    print(f"median: {parts}; total {med[-3]:.2f} ms/step; floor {med[-2]:.2f} ms; ratio {med[-1]:.2f}")
 
 
 if __name__ == "__main__":

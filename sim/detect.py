@@ -34,6 +34,7 @@ from vsplan.camera import Camera
 __all__ = [
     "Detection",
     "MarkerDetector",
+    "TrackingDetector",
     "border_loss",
     "sphere_centre_uv",
     "sphere_image_bounds",
@@ -98,27 +99,64 @@ class MarkerDetector:
         saturated = hsv[:, 1] >= MIN_SATURATION
         return mask, xy, np.where(saturated, self._lut[hsv[:, 0]], 0)
 
+    def _blobs(
+        self, mask: NDArray[np.uint8], xy: Array, label: Array, x: Array, y: Array, width: int, height: int
+    ) -> _Blobs:
+        """The connected blobs of the :meth:`_marker_pixels` ``mask``, ``xy``, ``label`` of an
+        image whose pixels ``xy`` are pixels ``(x, y)`` (M,) of an image ``width`` x ``height``."""
+        count, cc = cv2.connectedComponents(mask, connectivity=8)
+        comp = cc[xy[:, 1], xy[:, 0]]
+        votes = np.bincount(comp * (self.n + 1) + label, minlength=count * (self.n + 1))
+        on_border = (x == 0) | (y == 0) | (x == width - 1) | (y == height - 1)
+        return _Blobs(
+            np.bincount(comp, minlength=count),
+            votes.reshape(count, -1)[:, 1:],
+            np.bincount(comp, weights=x, minlength=count),
+            np.bincount(comp, weights=y, minlength=count),
+            np.bincount(comp[on_border], minlength=count) > 0,
+        )
+
     def detect(self, image: NDArray[np.uint8]) -> Detection:
         """Find every marker in ``image`` (H, W, 3) uint8 RGB."""
         height, width = image.shape[:2]
         mask, xy, label = self._marker_pixels(image)
-        count, cc = cv2.connectedComponents(mask, connectivity=8)
-        comp = cc[xy[:, 1], xy[:, 0]]
-        area = np.bincount(comp, minlength=count)
-        votes = np.bincount(comp * (self.n + 1) + label, minlength=count * (self.n + 1)).reshape(count, -1)[
-            :, 1:
-        ]
-        sum_x = np.bincount(comp, weights=xy[:, 0], minlength=count)
-        sum_y = np.bincount(comp, weights=xy[:, 1], minlength=count)
-        on_border = (xy[:, 0] == 0) | (xy[:, 1] == 0) | (xy[:, 0] == width - 1) | (xy[:, 1] == height - 1)
-        touches = np.bincount(comp[on_border], minlength=count) > 0
+        return self._assign(self._blobs(mask, xy, label, xy[:, 0], xy[:, 1], width, height))
 
-        blobs: dict[int, list[int]] = {}
+    def detect_in(self, image: NDArray[np.uint8], windows: NDArray[np.int64]) -> Detection | None:
+        """:meth:`detect` on the pixels of ``windows`` (K, 4) ``[x0, y0, x1, y1]`` (disjoint,
+        ``x1``, ``y1`` excluded) of ``image`` only: the same answer as on the whole image when
+        every marker's pixels are in the windows. ``None`` when a saturated pixel lies on an
+        edge of a window inside the image (a blob may go on outside: the windows do not
+        decide), or a window is empty. The windows are searched at once, side by side in one
+        mosaic with a black column between neighbours."""
+        height, width = image.shape[:2]
+        x0, y0, x1, y1 = np.asarray(windows).T
+        w, h = x1 - x0, y1 - y0
+        if np.any(w <= 0) or np.any(h <= 0):
+            return None
+        start = np.concatenate([[0], np.cumsum(w + 1)[:-1]])
+        mosaic = np.zeros((int(h.max()), int(start[-1] + w[-1]), 3), dtype=np.uint8)
+        for k in range(len(w)):
+            mosaic[: h[k], start[k] : start[k] + w[k]] = image[y0[k] : y1[k], x0[k] : x1[k]]
+        mask, xy, label = self._marker_pixels(mosaic)
+        for k in range(len(w)):
+            tile = mask[: h[k], start[k] : start[k] + w[k]]
+            edges = ((x0[k] > 0, tile[:, 0]), (y0[k] > 0, tile[0]), (x1[k] < width, tile[:, -1]))
+            if any(inner and edge.any() for inner, edge in (*edges, (y1[k] < height, tile[-1]))):
+                return None
+        k = np.searchsorted(start, xy[:, 0], side="right") - 1
+        x, y = xy[:, 0] - start[k] + x0[k], xy[:, 1] + y0[k]
+        return self._assign(self._blobs(mask, xy, label, x, y, width, height))
+
+    def _assign(self, blobs: _Blobs) -> Detection:
+        """Each marker's blob, or why it has none (the rules of the module docstring)."""
+        area = blobs.area
+        found: dict[int, list[int]] = {}
         merged: dict[int, set[int]] = {}
-        for c in np.flatnonzero((area >= self.min_area_px) & (votes.sum(axis=1) > 0)):
-            k = int(np.argmax(votes[c]))
-            blobs.setdefault(k, []).append(int(c))
-            for j in np.flatnonzero(votes[c]):
+        for c in np.flatnonzero((area >= self.min_area_px) & (blobs.votes.sum(axis=1) > 0)):
+            k = int(np.argmax(blobs.votes[c]))
+            found.setdefault(k, []).append(int(c))
+            for j in np.flatnonzero(blobs.votes[c]):
                 if j != k:
                     merged.setdefault(k, set()).add(int(j))
                     merged.setdefault(int(j), set()).add(k)
@@ -126,7 +164,7 @@ class MarkerDetector:
         area_px = np.zeros(self.n)
         missing: list[str | None] = []
         for k in range(self.n):
-            comps = blobs.get(k, [])
+            comps = found.get(k, [])
             reason = None
             if k in merged:
                 reason = f"merged with point {min(merged[k])}"
@@ -134,14 +172,103 @@ class MarkerDetector:
                 reason = "not found"
             elif len(comps) > 1:
                 reason = f"split into {len(comps)} blobs (partly occluded)"
-            elif touches[comps[0]]:
+            elif blobs.touches[comps[0]]:
                 reason = "clipped by the image border"
             else:
                 c = comps[0]
-                uv[k] = sum_x[c] / area[c], sum_y[c] / area[c]
+                uv[k] = blobs.sum_x[c] / area[c], blobs.sum_y[c] / area[c]
                 area_px[k] = area[c]
             missing.append(reason)
         return Detection(uv, area_px, tuple(missing))
+
+
+@dataclass(frozen=True, eq=False)
+class _Blobs:
+    """Connected blobs: pixel count (C,), votes (C, n) of each marker's hue, sums of the pixels'
+    x and y (C,) [px], and whether a blob touches the image border (C,)."""
+
+    area: Array
+    votes: NDArray[np.int64]
+    sum_x: Array
+    sum_y: Array
+    touches: NDArray[np.bool_]
+
+
+#: Regions of interest: a window around a marker's predicted blob extends this many blob radii
+#: [px] plus the frame's predicted motion plus :data:`WINDOW_PAD_PX` from its predicted centre.
+WINDOW_RADII = 1.5
+WINDOW_PAD_PX = 4.0
+#: A blob found in its window with less than this fraction of its last area may have lost a
+#: part outside the windows (a marker partly hidden, split): the whole image decides.
+MIN_AREA_KEPT = 0.7
+
+
+class TrackingDetector:
+    """:class:`MarkerDetector` in regions of interest around where each marker is predicted
+    from the last two frames (constant image velocity), as trackers do; the whole image is
+    searched at the first frame and whenever a window does not decide: a marker not found in
+    the windows (missing, merged, split, clipped), a blob reaching a window's edge inside the
+    image, or one that shrank below :data:`MIN_AREA_KEPT` of its last area. A window that
+    decides gives exactly the whole image's answer (its blobs are whole, and every marker's
+    blob is in one), so the loss rules and the accuracy are those of :meth:`MarkerDetector.detect`;
+    ``tests/test_detect.py`` compares the two frame by frame along episodes."""
+
+    def __init__(self, detector: MarkerDetector) -> None:
+        self.detector = detector
+        self.last: Detection | None = None
+        self.before: Detection | None = None
+        self.frames = self.full_searches = 0
+
+    def detect(self, image: NDArray[np.uint8]) -> Detection:
+        self.frames += 1
+        windows = self.windows(image.shape[1], image.shape[0])
+        detection = None if windows is None else self.detector.detect_in(image, windows)
+        if not self._decides(detection):
+            detection = self.detector.detect(image)
+            self.full_searches += 1
+        self.before, self.last = self.last, detection
+        return detection
+
+    def _decides(self, detection: Detection | None) -> bool:
+        """Whether the windows' answer stands (see the class docstring)."""
+        if detection is None or not detection.all_found:
+            return False
+        return bool(np.all(detection.area_px >= MIN_AREA_KEPT * self.last.area_px))
+
+    def windows(self, width: int, height: int) -> Array | None:
+        """Disjoint windows ``[x0, y0, x1, y1]`` (K, 4) covering each marker's predicted blob, or
+        ``None`` when a marker was not found in the last frame."""
+        last = self.last
+        if last is None or not last.all_found:
+            return None
+        motion = np.zeros_like(last.uv)
+        if self.before is not None and self.before.all_found:
+            motion = last.uv - self.before.uv
+        centre = last.uv + motion
+        half = WINDOW_RADII * np.sqrt(last.area_px / np.pi) + np.linalg.norm(motion, axis=1) + WINDOW_PAD_PX
+        boxes = np.column_stack([centre - half[:, None], centre + half[:, None] + 1.0])
+        boxes = np.clip(np.round(boxes), 0, [width, height, width, height]).astype(int)
+        return _disjoint(boxes)
+
+
+def _disjoint(boxes: NDArray[np.int64]) -> NDArray[np.int64]:
+    """``boxes`` (K, 4) ``[x0, y0, x1, y1]`` with every pair that overlaps or touches replaced
+    by its bounding box, until none do."""
+    boxes = [b for b in boxes]
+    merged = True
+    while merged:
+        merged = False
+        for i in range(len(boxes)):
+            for j in range(i + 1, len(boxes)):
+                a, b = boxes[i], boxes[j]
+                if a[0] <= b[2] and b[0] <= a[2] and a[1] <= b[3] and b[1] <= a[3]:
+                    boxes[i] = np.concatenate([np.minimum(a[:2], b[:2]), np.maximum(a[2:], b[2:])])
+                    del boxes[j]
+                    merged = True
+                    break
+            if merged:
+                break
+    return np.array(boxes)
 
 
 def sphere_image_centre(camera: Camera, X_c: ArrayLike, radius: float) -> Array:

@@ -115,7 +115,7 @@ class EpisodeResult:
     uv_star: Array  # (N, 2) features detected in the desired image [px]
     plan: Plan | None
     trajectory_duration_s: float
-    timings_s: dict[str, float]  # totals: render, detect, control, simulate
+    timings_s: dict[str, float]  # totals [s] of the parts of TIMED
     wall_time_s: float
     sensor: str = "render"
     replan_ms: tuple[float, ...] = ()  # the time of each replan done in the loop
@@ -145,8 +145,29 @@ def controller_camera(scenario: Scenario) -> Camera:
     return replace(c, fx=c.fx * (1 + e), fy=c.fy * (1 + e), cx=c.cx * (1 + e), cy=c.cy * (1 + e))
 
 
-#: The parts of a control step that are timed (``EpisodeResult.timings_s``).
-TIMED = ("render", "detect", "control", "simulate")
+#: The parts of a control step that are timed (``EpisodeResult.timings_s``): the eye's render
+#: (with the read-back of its pixels: the software renderer draws when they are read), the
+#: detection, pose estimation and tracking, control (the desired features, the observer, the
+#: control law, the actuator), logging (the step's record, the ground truth, and ``on_step``:
+#: the video, when one is written) and simulation.
+TIMED = ("render", "detect", "pose", "control", "log", "simulate")
+
+
+class _Stopwatch:
+    """Adds the time since the last lap to one of ``timings`` [s] per lap."""
+
+    def __init__(self, timings: dict[str, float]) -> None:
+        self.timings, self.last = timings, time.perf_counter()
+
+    def start(self) -> None:
+        self.last = time.perf_counter()
+
+    def lap(self, part: str) -> None:
+        now = time.perf_counter()
+        self.timings[part] += now - self.last
+        self.last = now
+
+
 #: Lost frames tolerated while teaching, per frame to average.
 TEACH_ATTEMPTS = 100
 #: Convergence test: the feature error averaged over n frames may exceed ``convergence_px`` by
@@ -200,12 +221,14 @@ def run_episode(
     *,
     sensor: str | None = None,
     on_step: Callable[[StepRecord, NDArray[np.uint8] | None, EpisodeContext], None] | None = None,
+    eye_scenery: bool = False,
 ) -> EpisodeResult:
     """Run one closed-loop episode of ``scenario`` with ``controller`` (see the module docstring).
 
     ``sensor`` overrides the scenario's ``[sensor] type``. ``on_step(record, image, context)`` is
     called after every measured step (videos use it); ``image`` is ``None`` for the projection
-    sensor. Ctrl-C (or SIGTERM turned into ``KeyboardInterrupt``) raises
+    sensor, and shows the backdrop only with ``eye_scenery`` (:class:`sim.render.SceneRenderer`;
+    the detections are the same either way). Ctrl-C (or SIGTERM turned into ``KeyboardInterrupt``) raises
     :class:`EpisodeInterrupted` with the steps done so far.
     """
     spec = controller_spec(controller)
@@ -215,7 +238,7 @@ def run_episode(
     data = mujoco.MjData(scene.model)
     rig = make_rig(scene, data, scenario)
     servo, cam = scenario.servo, controller_camera(scenario)
-    with SceneRenderer(scene) as renderer:
+    with SceneRenderer(scene, eye_scenery) as renderer:
         eye = make_sensor(kind, scenario.sensor, scene, renderer, data, rig)
         frames = scenario.sensor.teaching_frames
         try:
@@ -316,16 +339,15 @@ class _Loop:
         self.next_replan = scenario.replan_period_s
 
     def run(self, max_steps: int, duration: float, on_step: Callable[[StepRecord], None]) -> tuple[str, str]:
-        servo = self.scenario.servo
+        servo, clock = self.scenario.servo, _Stopwatch(self.timings)
         sent, error_0 = np.zeros(6), None
         for k in range(max_steps + 1):
             t = self.rig.time  # MuJoCo's clock: k dt
             self._push(t)
             detection = self.eye.measure(self.timings)
-            T_wc = self.rig.pose()
-            uv_true, _ = self.scenario.camera.project(self.scene.points_w, T_wc)
-            start = time.perf_counter()
+            clock.start()
             tracked = self.tracker.update(detection, sent, servo.dt)
+            clock.lap("pose")
             due = self.next_replan is not None and t >= self.next_replan - servo.dt / 2
             if due and tracked.lost is None:
                 self._replan(t, tracked)
@@ -357,18 +379,20 @@ class _Loop:
             sent, applied = (
                 self.actuator.apply(command) if status == "running" else (np.zeros(6), np.zeros(6))
             )
-            self.timings["control"] += time.perf_counter() - start
+            clock.lap("control")
+            T_wc = self.rig.pose()
+            uv_true, _ = self.scenario.camera.project(self.scene.points_w, T_wc)  # logged, for checking
             uv_measured = np.where(tracked.bridged[:, None], np.nan, tracked.uv)
             record = StepRecord(
                 t, T_wc, uv_measured, uv_true, uv_s, applied, tracked.bridged, self.rig.joints()
             )
             self.steps.append(record)
             on_step(record)
+            clock.lap("log")
             if status != "running":
                 return status, message
-            start = time.perf_counter()
             self.rig.move(applied, servo.dt)
-            self.timings["simulate"] += time.perf_counter() - start
+            clock.lap("simulate")
         return "max_steps", f"not converged after {max_steps} steps"
 
     def _posture(self, t: float) -> None:

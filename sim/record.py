@@ -38,7 +38,10 @@ def record_episode(
             observe(record, image, context)
 
     try:
-        result = run_episode(scenario, controller, sensor=sensor, on_step=on_step if observers else None)
+        result = run_episode(
+            scenario, controller, sensor=sensor, on_step=on_step if observers else None,
+            eye_scenery=recorder is not None,
+        )  # fmt: skip
     except EpisodeInterrupted as interrupted:
         if recorder is not None:
             recorder.close(keep=False)

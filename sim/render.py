@@ -2,8 +2,16 @@
 
 The OpenGL context is chosen here, when the first renderer is made, from ``MUJOCO_GL``:
 ``egl`` (headless, the default when ``MUJOCO_GL`` is unset), ``osmesa`` (Mesa's pure software
-fallback) or ``glfw`` (a hidden window, needs a display). Nothing changes the environment: MuJoCo
+fallback) or ``glfw`` (a hidden window, needs a display). ``MUJOCO_GL`` is only read: MuJoCo
 picks its own default context class when it is imported, and vsplan does not use it.
+
+Threads: Mesa's software rasterizer (llvmpipe) starts one worker thread per core
+(``LP_NUM_THREADS``). For images this small they cost more than they give, and on a 2-core
+machine they compete with the loop's own work: measured in one run, a bare frame took 1.86 ms
+with them and 1.12 ms without, and a whole control step of ``paper`` 5.74 ms against 3.88 ms
+(``scripts/bench_loop.py``; the other parts of the step were slower too). So unless the user
+set it, ``LP_NUM_THREADS=0`` (rasterize in the calling thread) is set before the first context
+is made (Mesa reads it then); it changes nothing in the images.
 
 Images are RGB (H, W, 3) uint8, rows top to bottom (OpenGL reads them bottom to top).
 
@@ -18,17 +26,18 @@ from __future__ import annotations
 
 import importlib
 import os
+import time
 
 import cv2
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from sim.scene import EYE, OUTSIDE, RIG_GROUP, Scene
+from sim.scene import EYE, OUTSIDE, RIG_GROUP, SCENERY_GROUP, Scene
 from vsplan.errors import DependencyError, InputError
 from vsplan.io import deferred_interrupts
 
-__all__ = ["SceneRenderer", "gl_backend"]
+__all__ = ["SceneRenderer", "floor_frame_ms", "gl_backend"]
 
 #: MUJOCO_GL values and the MuJoCo module of each context class.
 GL_BACKENDS = {"egl": "mujoco.egl", "osmesa": "mujoco.osmesa", "glfw": "mujoco.glfw"}
@@ -43,8 +52,13 @@ def gl_backend() -> str:
     return name
 
 
+#: Mesa's llvmpipe worker threads, unless the user set LP_NUM_THREADS (module docstring).
+LLVMPIPE_THREADS = "0"
+
+
 def _gl_context(width: int, height: int):
     name = gl_backend()
+    os.environ.setdefault("LP_NUM_THREADS", LLVMPIPE_THREADS)
     try:
         return importlib.import_module(GL_BACKENDS[name]).GLContext(width, height)
     except Exception as e:  # a missing system library shows up here, as ImportError or OSError
@@ -57,12 +71,16 @@ def _gl_context(width: int, height: int):
 class SceneRenderer:
     """Renders the eye camera and the outside camera of ``scene``; close it (or use ``with``).
 
-    Renderers are used from the thread that made them."""
+    The eye shows the scenery (the backdrop, :data:`sim.scene.SCENERY_GROUP`) only with
+    ``eye_scenery``, for images people look at: the markers' pixels, and so every detection, are
+    the same without it (the detector ignores unsaturated pixels; no multisampling blends the
+    edges), and the software renderer draws a frame without a board filling it in about 60 % of
+    the time. Renderers are used from the thread that made them."""
 
     #: The GL context current in this process (rendering happens in one thread).
     _current_gl: object | None = None
 
-    def __init__(self, scene: Scene) -> None:
+    def __init__(self, scene: Scene, eye_scenery: bool = True) -> None:
         model = scene.model
         self._model = model
         self._width, self._height = scene.camera.width, scene.camera.height
@@ -75,6 +93,7 @@ class SceneRenderer:
         self._rect = mujoco.MjrRect(0, 0, self._width, self._height)
         self._eye_option = mujoco.MjvOption()
         self._eye_option.geomgroup[RIG_GROUP] = 0  # the eye does not see its own rig
+        self._eye_option.geomgroup[SCENERY_GROUP] = int(eye_scenery)
         self._outside_option = mujoco.MjvOption()
         self._outside_option.geomgroup[RIG_GROUP] = 1  # groups 3-5 are hidden by default
         self._eye = self._fixed_camera(int(model.camera(EYE).id))
@@ -128,3 +147,50 @@ class SceneRenderer:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+#: The floor a control step is measured against: a camera and four spheres, MuJoCo's defaults
+#: (its headlight, no shadows) but for the offscreen size and no multisampling.
+FLOOR_MJCF = """<mujoco>
+  <visual><global offwidth="{w}" offheight="{h}"/><quality offsamples="0"/></visual>
+  <worldbody>
+    <camera name="eye" pos="0 0 1" fovy="45"/>
+    <geom type="sphere" size="0.02" pos="-0.1 -0.1 0" rgba="1 0 0 1"/>
+    <geom type="sphere" size="0.02" pos="0.1 -0.1 0" rgba="0 1 0 1"/>
+    <geom type="sphere" size="0.02" pos="0.1 0.1 0" rgba="0 0 1 1"/>
+    <geom type="sphere" size="0.02" pos="-0.1 0.1 0" rgba="1 1 0 1"/>
+  </worldbody>
+</mujoco>"""
+
+
+def floor_frame_ms(width: int, height: int, frames: int = 300) -> NDArray[np.float64]:
+    """The time [ms] of each of ``frames`` frames (after 20 not timed) of the bare scene of
+    :data:`FLOOR_MJCF` at ``width`` x ``height`` through the same OpenGL backend as the loop:
+    ``mjv_updateScene``, ``mjr_render`` and ``mjr_readPixels`` into a buffer, nothing else."""
+    model = mujoco.MjModel.from_xml_string(FLOOR_MJCF.format(w=width, h=height))
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    with deferred_interrupts():
+        gl = _gl_context(width, height)
+        gl.make_current()
+        SceneRenderer._current_gl = gl
+        context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
+    try:
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, context)
+        scene, option = mujoco.MjvScene(model, maxgeom=100), mujoco.MjvOption()
+        camera = SceneRenderer._fixed_camera(0)
+        rect, pixels = mujoco.MjrRect(0, 0, width, height), np.empty((height, width, 3), dtype=np.uint8)
+        times = []
+        for k in range(frames + 20):
+            start = time.perf_counter()
+            mujoco.mjv_updateScene(model, data, option, None, camera, mujoco.mjtCatBit.mjCAT_ALL.value, scene)
+            mujoco.mjr_render(rect, scene, context)
+            mujoco.mjr_readPixels(pixels, None, rect, context)
+            if k >= 20:
+                times.append(time.perf_counter() - start)
+    finally:
+        with deferred_interrupts():
+            context.free()
+            gl.free()
+            SceneRenderer._current_gl = None
+    return 1e3 * np.array(times)

@@ -39,6 +39,8 @@ from vsplan.scenario import Scenario
 __all__ = [
     "FLIP",
     "MUJOCO_MIN_VERSION",
+    "RIG_GROUP",
+    "SCENERY_GROUP",
     "Scene",
     "build_scene",
     "marker_colors",
@@ -63,6 +65,8 @@ PHYSICS_STEP_S = 0.002
 MARKER_BRIGHTNESS = 0.7
 #: Geom group of the camera rig's own geometry, hidden from the eye.
 RIG_GROUP = 3
+#: Geom group of the scenery (the backdrop): what a person sees, the detector does not need.
+SCENERY_GROUP = 2
 
 
 @dataclass(frozen=True, eq=False)

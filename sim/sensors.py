@@ -1,8 +1,10 @@
 """Sensors: how the loop measures the features at the camera's current pose.
 
 - :class:`RenderSensor` renders the eye image offscreen and detects the markers in it with
-  OpenCV (:mod:`sim.detect`). Its centroids are the centres of the spheres' images, so pose
-  estimation undoes that bias with ``marker_radius``.
+  OpenCV (:mod:`sim.detect`), in regions of interest around where they were last seen
+  (:class:`~sim.detect.TrackingDetector`: the whole image's answer, found faster). Its
+  centroids are the centres of the spheres' images, so pose estimation undoes that bias with
+  ``marker_radius``.
 - :class:`ProjectionSensor` replaces render and detection by the analytic projection of the
   target points at the true pose, a perfect detector: for large studies. It loses a marker by
   the detector's border rule (:func:`sim.detect.border_loss`), from the exact image of its
@@ -23,7 +25,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from sim.detect import Detection, MarkerDetector, border_loss, sphere_image_bounds
+from sim.detect import Detection, MarkerDetector, TrackingDetector, border_loss, sphere_image_bounds
 from sim.render import SceneRenderer
 from sim.rigs import Rig
 from sim.scene import Scene
@@ -49,7 +51,7 @@ class RenderSensor:
 
     def __init__(self, scene: Scene, renderer: SceneRenderer, data: mujoco.MjData) -> None:
         self.renderer, self.data = renderer, data
-        self.detector = MarkerDetector(scene.marker_rgb)
+        self.detector = TrackingDetector(MarkerDetector(scene.marker_rgb))
         self.marker_radius = scene.marker_radius
         self.image: NDArray[np.uint8] | None = None
 

@@ -1,7 +1,14 @@
 import numpy as np
 import pytest
 
-from sim.detect import MarkerDetector, border_loss, sphere_centre_uv, sphere_image_bounds, sphere_image_centre
+from sim.detect import (
+    MarkerDetector,
+    TrackingDetector,
+    border_loss,
+    sphere_centre_uv,
+    sphere_image_bounds,
+    sphere_image_centre,
+)
 from sim.scene import marker_colors
 from vsplan.camera import Camera
 
@@ -98,3 +105,39 @@ def test_border_rule():
         None, "clipped by the image border", "clipped by the image border", "not found", "not found",
         "behind the camera",
     ]  # fmt: skip
+
+
+def moving_discs(frames):
+    """Frames of four discs with every event the loss rules know: disc 2 leaves through the
+    border (clipped, not found) and comes back; discs 0 and 1 meet (merged), one hides the
+    other (not found) and they part; a black bar splits disc 3, then a block hides part of it
+    (it shrinks); and at frame 110 every disc jumps (a push)."""
+    for k in range(frames):
+        u2 = 280.0 + 3.0 * (np.clip(k - 20, 0, 10) - np.clip(k - 30, 0, 10))
+        meet = 2.0 * np.clip(k - 45, 0, 30)
+        discs = [(0, 100.0 + meet, 50.0), (1, 200.0 - meet, 50.5), (2, u2, 150.0)]
+        discs.append((3, 150.3, 150.0 + 0.1 * k))
+        jump = (-25.0, -18.0) if k >= 110 else (0.0, 0.0)
+        image = image_with([(j, u + jump[0], v + jump[1], 7.0) for j, u, v in discs])
+        u3, v3 = int(150.3 + jump[0]), int(150.0 + 0.1 * k + jump[1])
+        if 85 <= k < 95:  # a bar through disc 3's centre
+            image[v3 - 12 : v3 + 12, u3 - 1 : u3 + 2] = 0
+        elif 95 <= k < 105:  # a block over its right part
+            image[v3 - 12 : v3 + 12, u3 + 3 : u3 + 12] = 0
+        yield image
+
+
+def test_tracking_detector_gives_the_whole_image_answer_frame_by_frame():
+    """The regions of interest decide most frames, and every frame's detection is exactly the
+    whole image's: the same centroids to the bit and the same loss reasons."""
+    whole, tracking = MarkerDetector(RGB), TrackingDetector(MarkerDetector(RGB))
+    reasons = set()
+    for image in moving_discs(130):
+        expected, got = whole.detect(image), tracking.detect(image)
+        assert got.missing == expected.missing
+        np.testing.assert_array_equal(got.uv, expected.uv)
+        np.testing.assert_array_equal(got.area_px, expected.area_px)
+        reasons |= {m.split(" with")[0].split(" into")[0] for m in expected.missing if m}
+    assert reasons == {"merged", "clipped by the image border", "not found", "split"}, reasons
+    assert tracking.frames == 130
+    assert tracking.full_searches < 0.5 * tracking.frames, tracking.full_searches

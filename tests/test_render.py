@@ -6,7 +6,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from sim.detect import MarkerDetector, sphere_image_bounds, sphere_image_centre
+from sim.detect import MarkerDetector, TrackingDetector, sphere_image_bounds, sphere_image_centre
+from sim.episode import run_episode
 from sim.render import SceneRenderer
 from sim.rigs import FreeCameraRig
 from sim.scene import build_scene
@@ -137,3 +138,29 @@ def test_both_sensors_lose_a_marker_at_the_same_place_by_the_border_rule():
     assert first["render"]["clipped by the image border"] > 5  # found at first
     for why in ("clipped by the image border", "not found"):
         assert abs(first["render"][why] - first["projection"][why]) <= 1, first
+
+
+def test_eye_images_give_the_same_detections_in_windows_and_without_the_scenery():
+    """Along the camera path of `straight` on `paper` (which ends when a marker is clipped by
+    the border): the tracking detector's windows and the whole image agree on every frame, to
+    the bit, and so do images rendered with and without the backdrop."""
+    scenario = load_scenario("paper")
+    path = [r.T_wc for r in run_episode(scenario, "straight", sensor="projection").steps]
+    assert len(path) > 200
+    scene = build_scene(scenario)
+    data = mujoco.MjData(scene.model)
+    rig = FreeCameraRig(scene, data)
+    whole, tracking = MarkerDetector(scene.marker_rgb), TrackingDetector(MarkerDetector(scene.marker_rgb))
+    lost = 0
+    with SceneRenderer(scene, eye_scenery=True) as shown, SceneRenderer(scene, eye_scenery=False) as bare:
+        for T_wc in path:
+            rig.place(T_wc)
+            with_board, image = shown.eye(data), bare.eye(data)
+            assert (with_board != image).any(axis=2).mean() > 0.5  # the board fills the image
+            expected, got, plain = whole.detect(with_board), tracking.detect(image), whole.detect(image)
+            for d in (got, plain):
+                assert d.missing == expected.missing
+                np.testing.assert_array_equal(d.uv, expected.uv)
+            lost += not expected.all_found
+    assert lost >= 1  # the marker clipped at the end
+    assert tracking.full_searches <= lost + 2, (tracking.full_searches, lost)
