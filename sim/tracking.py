@@ -27,7 +27,7 @@ from sim.detect import Detection
 from sim.pose_estimation import estimate_pose
 from vsplan.camera import Camera
 from vsplan.errors import SensingError
-from vsplan.poses import Pose, exp_se3
+from vsplan.poses import Pose, after_camera_motion
 
 __all__ = ["FeatureTracker", "TrackedFeatures"]
 
@@ -61,7 +61,7 @@ class FeatureTracker:
 
     def update(self, detection: Detection, v_last: Array, dt: float) -> TrackedFeatures:
         """The features of this frame, given the twist [m/s, rad/s] applied since the last one."""
-        predicted = exp_se3(np.asarray(v_last, dtype=float) * dt).inverse() @ self.T_co
+        predicted = after_camera_motion(self.T_co, np.asarray(v_last, dtype=float) * dt)
         found = detection.found
         self.missing_frames = np.where(found, 0, self.missing_frames + 1)
         failure = None

@@ -2,7 +2,15 @@ import numpy as np
 import pytest
 from reference import expm, random_rotation
 
-from vsplan.poses import Pose, exp_se3, interpolate, log_se3, pose_from_vector, pose_vector
+from vsplan.poses import (
+    Pose,
+    after_camera_motion,
+    exp_se3,
+    interpolate,
+    log_se3,
+    pose_from_vector,
+    pose_vector,
+)
 from vsplan.rotations import rotation_angle, skew
 
 
@@ -74,3 +82,14 @@ def test_interpolate_endpoints_and_straight_line():
     np.testing.assert_allclose(interpolate(A, B, 0.25).t, 0.75 * A.t + 0.25 * B.t, atol=1e-15)
     half = interpolate(A, B, 0.5).R
     assert rotation_angle(A.R.T @ half) == pytest.approx(rotation_angle(half.T @ B.R), abs=1e-12)
+
+
+def test_after_camera_motion_is_the_inverse_exponential_composed():
+    rng = np.random.default_rng(7)
+    for scale in (1e-7, 1e-3, 0.5, 2.0):
+        T = Pose(random_rotation(rng), rng.normal(size=3))
+        xi = rng.normal(size=6) * scale
+        moved = after_camera_motion(T, xi)
+        expected = exp_se3(xi).inverse() @ T
+        np.testing.assert_allclose(moved.R, expected.R, atol=1e-14)
+        np.testing.assert_allclose(moved.t, expected.t, atol=1e-14)

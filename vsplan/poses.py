@@ -16,6 +16,7 @@ Conventions:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,6 +26,7 @@ from vsplan.rotations import exp_so3, geodesic, log_so3, skew
 
 __all__ = [
     "Pose",
+    "after_camera_motion",
     "exp_se3",
     "interpolate",
     "log_se3",
@@ -95,23 +97,52 @@ class Pose:
         return {"position": self.t.tolist(), "rotvec": self.rotvec.tolist()}
 
 
+def _sinc(x: float) -> float:
+    """``sin(x) / x``, 1 at 0."""
+    return math.sin(x) / x if abs(x) > 1e-4 else 1.0 - x * x / 6.0
+
+
 def _series_coefficients(theta: float) -> tuple[float, float, float]:
-    """``a = sin/theta``, ``b = (1-cos)/theta^2``, ``c = (theta-sin)/theta^3`` without 0/0."""
-    a = float(np.sinc(theta / np.pi))
-    b = 0.5 * float(np.sinc(theta / (2.0 * np.pi))) ** 2
+    """``a = sin/theta``, ``b = (1-cos)/theta^2``, ``c = (theta-sin)/theta^3`` without 0/0
+    (``b = sinc(theta/2)^2 / 2``, free of the cancellation in ``1 - cos``)."""
+    a = _sinc(theta)
+    b = 0.5 * _sinc(0.5 * theta) ** 2
     c = (1.0 - a) / theta**2 if theta > 1e-3 else 1.0 / 6.0 - theta**2 / 120.0
     return a, b, c
 
 
+def _exp_rt(xi: ArrayLike) -> tuple[Array, Array]:
+    """The rotation (3, 3) and translation (3,) of ``exp_se3(xi)``, written out on scalars (the
+    tracker and pose estimation use it every frame, and numpy's per-call cost on 3 x 3 arrays
+    was most of its time)."""
+    vx, vy, vz, x, y, z = (float(c) for c in np.asarray(xi, dtype=float).reshape(6))
+    a, b, c = _series_coefficients(math.sqrt(x * x + y * y + z * z))
+    xx, yy, zz, xy, xz, yz = x * x, y * y, z * z, x * y, x * z, y * z
+    # K = [w]x and K^2 = w w^T - |w|^2 I: the rotation I + a K + b K^2, and V = I + b K + c K^2
+    R = [
+        [1.0 - b * (yy + zz), b * xy - a * z, b * xz + a * y],
+        [b * xy + a * z, 1.0 - b * (xx + zz), b * yz - a * x],
+        [b * xz - a * y, b * yz + a * x, 1.0 - b * (xx + yy)],
+    ]
+    V = [
+        [1.0 - c * (yy + zz), c * xy - b * z, c * xz + b * y],
+        [c * xy + b * z, 1.0 - c * (xx + zz), c * yz - b * x],
+        [c * xz - b * y, c * yz + b * x, 1.0 - c * (xx + yy)],
+    ]
+    return np.array(R), np.array([row[0] * vx + row[1] * vy + row[2] * vz for row in V])
+
+
 def exp_se3(xi: ArrayLike) -> Pose:
-    """Exponential of a body twist ``xi = [v, w]`` (6,): the motion of a constant twist in 1 s."""
-    xi = np.asarray(xi, dtype=float)
-    v, w = xi[:3], xi[3:]
-    theta = float(np.linalg.norm(w))
-    _, b, c = _series_coefficients(theta)
-    K = skew(w)
-    V = np.eye(3) + b * K + c * (K @ K)
-    return Pose(exp_so3(w), V @ v)
+    """Exponential of a body twist ``xi = [v, w]`` (6,): the motion of a constant twist in 1 s
+    (Rodrigues' formula for the rotation, as :func:`vsplan.rotations.exp_so3`)."""
+    return Pose(*_exp_rt(xi))
+
+
+def after_camera_motion(T_co: Pose, xi: ArrayLike) -> Pose:
+    """``exp_se3(xi).inverse() @ T_co``: the pose of an object in the camera after the camera
+    has moved by the body twist ``xi`` (6,) [m, rad]."""
+    R, t = _exp_rt(xi)
+    return Pose(R.T @ T_co.R, R.T @ (T_co.t - t))
 
 
 def log_se3(T: Pose) -> Array:

@@ -1,0 +1,85 @@
+"""Pose estimation: the warm Gauss-Newton refinement against OpenCV's, and the fallbacks."""
+
+import cv2
+import numpy as np
+import pytest
+
+import sim.pose_estimation
+from sim.pose_estimation import estimate_pose, refine_pose
+from vsplan.camera import Camera
+from vsplan.poses import Pose, exp_se3
+from vsplan.rotations import exp_so3, log_so3, look_at
+
+CAMERA = Camera(640, 480, 800.0, 760.0, 300.5, 250.25)
+POINTS = np.array([[-0.1, -0.1, 0.0], [0.1, -0.1, 0.02], [0.1, 0.1, 0.0], [-0.1, 0.1, -0.03], [0, 0, 0.05]])
+
+
+def views(rng, n):
+    """Random target poses ``T_co`` 0.5-2 m in front of the camera, seen from the side."""
+    out = []
+    for _ in range(n):
+        position = rng.normal(size=3)
+        position *= rng.uniform(0.5, 2.0) / np.linalg.norm(position)
+        position[2] = -abs(position[2]) - 0.3
+        T_oc = Pose(look_at(position, rng.normal(size=3) * 0.02), position)
+        out.append(T_oc.inverse())
+    return out
+
+
+def pixels(T_co, noise, rng):
+    uv, _ = CAMERA.project(POINTS, T_co.inverse())
+    return uv + rng.normal(scale=noise, size=uv.shape)
+
+
+def opencv_optimum(uv, guess):
+    """OpenCV's Levenberg-Marquardt run to convergence (1e-15, 200 iterations) from ``guess``."""
+    criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 200, 1e-15)
+    rvec, tvec = cv2.solvePnPRefineLM(
+        POINTS.reshape(-1, 1, 3), uv.reshape(-1, 1, 2), CAMERA.K, None,
+        log_so3(guess.R).reshape(3, 1), guess.t.reshape(3, 1).copy(), criteria,
+    )  # fmt: skip
+    return Pose(exp_so3(rvec.reshape(3)), tvec.reshape(3))
+
+
+def squared_error(T_co, uv):
+    return float(np.square(CAMERA.project(POINTS, T_co.inverse())[0] - uv).sum())
+
+
+@pytest.mark.parametrize("noise", [0.0, 0.5])
+def test_refinement_from_a_frame_away_reaches_the_least_squares_pose(noise):
+    """From the true pose moved by a control period's worth of motion (2 mm, 5 mrad), the
+    refinement lands on the true pose without noise, and with 0.5 px of noise on the pose that
+    OpenCV's LM reaches when run to convergence, with a reprojection error at least as small
+    (OpenCV's LM stops a few 1e-6 short of the optimum)."""
+    rng = np.random.default_rng(3)
+    for T_co in views(rng, 50):
+        uv = pixels(T_co, noise, rng)
+        guess = exp_se3(np.concatenate([rng.normal(size=3) * 2e-3, rng.normal(size=3) * 5e-3])) @ T_co
+        refined = refine_pose(CAMERA, POINTS, uv, guess)
+        assert refined is not None
+        reference = T_co if noise == 0.0 else opencv_optimum(uv, T_co)
+        tol = 1e-8 if noise == 0.0 else 1e-5
+        np.testing.assert_allclose(refined.t, reference.t, atol=tol)
+        np.testing.assert_allclose(refined.R, reference.R, atol=tol)
+        assert squared_error(refined, uv) <= squared_error(reference, uv) + 1e-12
+
+
+def test_a_guess_behind_the_camera_is_not_refined():
+    T_co = views(np.random.default_rng(0), 1)[0]
+    uv = pixels(T_co, 0.0, np.random.default_rng(1))
+    behind = Pose(T_co.R, T_co.t * np.array([1.0, 1.0, -1.0]))
+    assert refine_pose(CAMERA, POINTS, uv, behind) is None
+
+
+def test_estimate_pose_falls_back_to_opencv_when_the_refinement_gives_up(monkeypatch):
+    rng = np.random.default_rng(5)
+    T_co = views(rng, 1)[0]
+    uv = pixels(T_co, 0.3, rng)
+    guess = exp_se3(np.full(6, 1e-3)) @ T_co
+    fast, _ = estimate_pose(CAMERA, POINTS, uv, 0.0, guess)
+    monkeypatch.setattr(sim.pose_estimation, "refine_pose", lambda *args: None)
+    fallback, _ = estimate_pose(CAMERA, POINTS, uv, 0.0, guess)
+    np.testing.assert_allclose(fallback.t, fast.t, atol=1e-5)  # OpenCV's LM stops less close
+    np.testing.assert_allclose(fallback.R, fast.R, atol=1e-5)
+    cold, _ = estimate_pose(CAMERA, POINTS, uv)  # teaching: the global solvers, no guess
+    np.testing.assert_allclose(cold.t, fast.t, atol=1e-5)
