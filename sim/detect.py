@@ -23,6 +23,8 @@ ellipse's centre is at ``(X, Y) Z / (Z^2 - r^2)`` in normalized coordinates
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import cv2
@@ -39,6 +41,7 @@ __all__ = [
     "sphere_centre_uv",
     "sphere_image_bounds",
     "sphere_image_centre",
+    "window_pixels",
 ]
 
 Array = NDArray[np.float64]
@@ -122,44 +125,59 @@ class MarkerDetector:
         mask, xy, label = self._marker_pixels(image)
         return self._assign(self._blobs(mask, xy, label, xy[:, 0], xy[:, 1], width, height))
 
-    def detect_in(self, image: NDArray[np.uint8], windows: NDArray[np.int64]) -> Detection | None:
-        """:meth:`detect` on the pixels of ``windows`` (K, 4) ``[x0, y0, x1, y1]`` (disjoint,
-        ``x1``, ``y1`` excluded) of ``image`` only: the same answer as on the whole image when
-        every marker's pixels are in the windows. ``None`` when a saturated pixel lies on an
-        edge of a window inside the image (a blob may go on outside: the windows do not
-        decide), or a window is empty. The windows are searched at once, side by side in one
-        mosaic with a black column between neighbours."""
-        height, width = image.shape[:2]
+    def detect_in(
+        self, crops: list[NDArray[np.uint8]], windows: NDArray[np.int64], width: int, height: int
+    ) -> Detection | None:
+        """:meth:`detect` on the pixels ``crops`` of ``windows`` (K, 4) ``[x0, y0, x1, y1]``
+        (disjoint, ``x1``, ``y1`` excluded) of an image ``width`` x ``height`` only: the same
+        answer as on the whole image when every marker's pixels are in the windows. ``None`` when
+        a saturated pixel lies on an edge of a window inside the image (a blob may go on
+        outside: the windows do not decide), or a window is empty. The windows are searched at
+        once, side by side in one mosaic with a black column between neighbours."""
         x0, y0, x1, y1 = np.asarray(windows).T
         w, h = x1 - x0, y1 - y0
         if np.any(w <= 0) or np.any(h <= 0):
             return None
         start = np.concatenate([[0], np.cumsum(w + 1)[:-1]])
         mosaic = np.zeros((int(h.max()), int(start[-1] + w[-1]), 3), dtype=np.uint8)
-        for k in range(len(w)):
-            mosaic[: h[k], start[k] : start[k] + w[k]] = image[y0[k] : y1[k], x0[k] : x1[k]]
+        for k, crop in enumerate(crops):
+            mosaic[: h[k], start[k] : start[k] + w[k]] = crop
         mask, xy, label = self._marker_pixels(mosaic)
-        for k in range(len(w)):
-            tile = mask[: h[k], start[k] : start[k] + w[k]]
-            edges = ((x0[k] > 0, tile[:, 0]), (y0[k] > 0, tile[0]), (x1[k] < width, tile[:, -1]))
-            if any(inner and edge.any() for inner, edge in (*edges, (y1[k] < height, tile[-1]))):
-                return None
         k = np.searchsorted(start, xy[:, 0], side="right") - 1
         x, y = xy[:, 0] - start[k] + x0[k], xy[:, 1] + y0[k]
+        inner_edge = ((x == x0[k]) & (x0[k] > 0)) | ((x == x1[k] - 1) & (x1[k] < width))
+        inner_edge |= ((y == y0[k]) & (y0[k] > 0)) | ((y == y1[k] - 1) & (y1[k] < height))
+        if inner_edge.any():
+            return None
         return self._assign(self._blobs(mask, xy, label, x, y, width, height))
 
     def _assign(self, blobs: _Blobs) -> Detection:
         """Each marker's blob, or why it has none (the rules of the module docstring)."""
+        valid = np.flatnonzero((blobs.area >= self.min_area_px) & (blobs.votes.sum(axis=1) > 0))
+        votes = blobs.votes[valid]
+        owner = votes.argmax(axis=1)
+        if (
+            len(valid) == self.n
+            and np.array_equal(np.sort(owner), np.arange(self.n))
+            and np.count_nonzero(votes) == self.n
+            and not blobs.touches[valid].any()
+        ):  # the usual frame: one whole blob of one hue per marker
+            c = valid[np.argsort(owner)]
+            uv = np.column_stack([blobs.sum_x[c], blobs.sum_y[c]]) / blobs.area[c, None]
+            return Detection(uv, blobs.area[c].astype(float), (None,) * self.n)
+        return self._assign_each(blobs, valid, owner)
+
+    def _assign_each(self, blobs: _Blobs, valid: Array, owner: Array) -> Detection:
+        """:meth:`_assign` marker by marker, when some marker is missing, merged, split or clipped."""
         area = blobs.area
         found: dict[int, list[int]] = {}
         merged: dict[int, set[int]] = {}
-        for c in np.flatnonzero((area >= self.min_area_px) & (blobs.votes.sum(axis=1) > 0)):
-            k = int(np.argmax(blobs.votes[c]))
-            found.setdefault(k, []).append(int(c))
-            for j in np.flatnonzero(blobs.votes[c]):
+        for c, k in zip(valid.tolist(), owner.tolist(), strict=True):
+            found.setdefault(k, []).append(c)
+            for j in np.flatnonzero(blobs.votes[c]).tolist():
                 if j != k:
-                    merged.setdefault(k, set()).add(int(j))
-                    merged.setdefault(int(j), set()).add(k)
+                    merged.setdefault(k, set()).add(j)
+                    merged.setdefault(j, set()).add(k)
         uv = np.full((self.n, 2), np.nan)
         area_px = np.zeros(self.n)
         missing: list[str | None] = []
@@ -220,11 +238,24 @@ class TrackingDetector:
         self.frames = self.full_searches = 0
 
     def detect(self, image: NDArray[np.uint8]) -> Detection:
+        """The markers in ``image`` (H, W, 3) uint8 RGB."""
+        return self.detect_from(
+            lambda windows: image if windows is None else window_pixels(image, windows),
+            image.shape[1],
+            image.shape[0],
+        )
+
+    def detect_from(self, read: Callable, width: int, height: int) -> Detection:
+        """The markers in an image ``width`` x ``height`` read through ``read(windows)``: the
+        pixels of ``windows`` (K, 4) as one array each, or (``None``) the whole image (a
+        renderer's :meth:`~sim.render.SceneRenderer.read`, which reads the windows only)."""
         self.frames += 1
-        windows = self.windows(image.shape[1], image.shape[0])
-        detection = None if windows is None else self.detector.detect_in(image, windows)
+        windows = self.windows(width, height)
+        detection = (
+            None if windows is None else self.detector.detect_in(read(windows), windows, width, height)
+        )
         if not self._decides(detection):
-            detection = self.detector.detect(image)
+            detection = self.detector.detect(read(None))
             self.full_searches += 1
         self.before, self.last = self.last, detection
         return detection
@@ -235,40 +266,47 @@ class TrackingDetector:
             return False
         return bool(np.all(detection.area_px >= MIN_AREA_KEPT * self.last.area_px))
 
-    def windows(self, width: int, height: int) -> Array | None:
+    def windows(self, width: int, height: int) -> NDArray[np.int64] | None:
         """Disjoint windows ``[x0, y0, x1, y1]`` (K, 4) covering each marker's predicted blob, or
         ``None`` when a marker was not found in the last frame."""
         last = self.last
         if last is None or not last.all_found:
             return None
-        motion = np.zeros_like(last.uv)
-        if self.before is not None and self.before.all_found:
-            motion = last.uv - self.before.uv
-        centre = last.uv + motion
-        half = WINDOW_RADII * np.sqrt(last.area_px / np.pi) + np.linalg.norm(motion, axis=1) + WINDOW_PAD_PX
-        boxes = np.column_stack([centre - half[:, None], centre + half[:, None] + 1.0])
-        boxes = np.clip(np.round(boxes), 0, [width, height, width, height]).astype(int)
-        return _disjoint(boxes)
+        moving = self.before is not None and self.before.all_found
+        before = self.before.uv.tolist() if moving else last.uv.tolist()
+        boxes = []
+        for (u, v), (u_, v_), area in zip(last.uv.tolist(), before, last.area_px.tolist(), strict=True):
+            du, dv = u - u_, v - v_
+            half = WINDOW_RADII * math.sqrt(area / math.pi) + math.hypot(du, dv) + WINDOW_PAD_PX
+            cu, cv = u + du, v + dv
+            boxes.append([
+                min(max(round(cu - half), 0), width), min(max(round(cv - half), 0), height),
+                min(max(round(cu + half + 1.0), 0), width), min(max(round(cv + half + 1.0), 0), height),
+            ])  # fmt: skip
+        return np.array(_disjoint(boxes), dtype=np.int64)
 
 
-def _disjoint(boxes: NDArray[np.int64]) -> NDArray[np.int64]:
-    """``boxes`` (K, 4) ``[x0, y0, x1, y1]`` with every pair that overlaps or touches replaced
-    by its bounding box, until none do."""
-    boxes = [b for b in boxes]
-    merged = True
-    while merged:
-        merged = False
-        for i in range(len(boxes)):
-            for j in range(i + 1, len(boxes)):
-                a, b = boxes[i], boxes[j]
-                if a[0] <= b[2] and b[0] <= a[2] and a[1] <= b[3] and b[1] <= a[3]:
-                    boxes[i] = np.concatenate([np.minimum(a[:2], b[:2]), np.maximum(a[2:], b[2:])])
-                    del boxes[j]
-                    merged = True
-                    break
-            if merged:
+def window_pixels(image: NDArray[np.uint8], windows: NDArray[np.int64]) -> list[NDArray[np.uint8]]:
+    """The pixels of each window ``[x0, y0, x1, y1]`` of ``image``."""
+    return [image[y0:y1, x0:x1] for x0, y0, x1, y1 in windows]
+
+
+def _disjoint(boxes: list[list[int]]) -> list[list[int]]:
+    """``boxes`` ``[x0, y0, x1, y1]`` with every pair that overlaps or touches replaced by its
+    bounding box, until none do."""
+    boxes = [list(b) for b in boxes]
+    i = 0
+    while i < len(boxes):
+        a = boxes[i]
+        for j in range(i + 1, len(boxes)):
+            b = boxes[j]
+            if a[0] <= b[2] and b[0] <= a[2] and a[1] <= b[3] and b[1] <= a[3]:
+                boxes[i] = [min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3])]
+                del boxes[j]
+                i = -1  # start again: the grown box may now touch an earlier one
                 break
-    return np.array(boxes)
+        i += 1
+    return boxes
 
 
 def sphere_image_centre(camera: Camera, X_c: ArrayLike, radius: float) -> Array:

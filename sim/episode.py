@@ -146,11 +146,12 @@ def controller_camera(scenario: Scenario) -> Camera:
 
 
 #: The parts of a control step that are timed (``EpisodeResult.timings_s``): the eye's render
-#: (with the read-back of its pixels: the software renderer draws when they are read), the
+#: (the scene update and the draw call), the read-back of its pixels (the software renderer
+#: rasterizes when they are first read, so most of the drawing is timed here), the
 #: detection, pose estimation and tracking, control (the desired features, the observer, the
 #: control law, the actuator), logging (the step's record, the ground truth, and ``on_step``:
 #: the video, when one is written) and simulation.
-TIMED = ("render", "detect", "pose", "control", "log", "simulate")
+TIMED = ("render", "readback", "detect", "pose", "control", "log", "simulate")
 
 
 class _Stopwatch:
@@ -221,15 +222,17 @@ def run_episode(
     *,
     sensor: str | None = None,
     on_step: Callable[[StepRecord, NDArray[np.uint8] | None, EpisodeContext], None] | None = None,
-    eye_scenery: bool = False,
+    eye_images: bool = False,
 ) -> EpisodeResult:
     """Run one closed-loop episode of ``scenario`` with ``controller`` (see the module docstring).
 
     ``sensor`` overrides the scenario's ``[sensor] type``. ``on_step(record, image, context)`` is
     called after every measured step (videos use it); ``image`` is ``None`` for the projection
-    sensor, and shows the backdrop only with ``eye_scenery`` (:class:`sim.render.SceneRenderer`;
-    the detections are the same either way). Ctrl-C (or SIGTERM turned into ``KeyboardInterrupt``) raises
-    :class:`EpisodeInterrupted` with the steps done so far.
+    sensor, and for the render sensor unless ``eye_images`` (videos): then every eye image is
+    read back whole and shows the backdrop (:class:`sim.render.SceneRenderer`,
+    :class:`sim.sensors.RenderSensor`; the detections are the same either way). Ctrl-C (or
+    SIGTERM turned into ``KeyboardInterrupt``) raises :class:`EpisodeInterrupted` with the steps
+    done so far.
     """
     spec = controller_spec(controller)
     kind = check_choice("--sensor", sensor or scenario.sensor.type, SENSOR_TYPES)
@@ -238,8 +241,8 @@ def run_episode(
     data = mujoco.MjData(scene.model)
     rig = make_rig(scene, data, scenario)
     servo, cam = scenario.servo, controller_camera(scenario)
-    with SceneRenderer(scene, eye_scenery) as renderer:
-        eye = make_sensor(kind, scenario.sensor, scene, renderer, data, rig)
+    with SceneRenderer(scene, eye_images) as renderer:
+        eye = make_sensor(kind, scenario.sensor, scene, renderer, data, rig, eye_images)
         frames = scenario.sensor.teaching_frames
         try:
             T_co_star, uv_star = _teach(

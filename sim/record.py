@@ -40,7 +40,7 @@ def record_episode(
     try:
         result = run_episode(
             scenario, controller, sensor=sensor, on_step=on_step if observers else None,
-            eye_scenery=recorder is not None,
+            eye_images=recorder is not None,
         )  # fmt: skip
     except EpisodeInterrupted as interrupted:
         if recorder is not None:

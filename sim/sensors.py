@@ -45,23 +45,42 @@ class Sensor(Protocol):
 
 
 class RenderSensor:
-    """Render + OpenCV detection (the default)."""
+    """Render + OpenCV detection (the default). With ``keep_images`` (videos) every frame is read
+    back whole and kept as :attr:`image`; otherwise only the tracker's windows are read (the
+    whole frame when they do not decide) and :attr:`image` is ``None``."""
 
     name = "render"
 
-    def __init__(self, scene: Scene, renderer: SceneRenderer, data: mujoco.MjData) -> None:
-        self.renderer, self.data = renderer, data
+    def __init__(
+        self, scene: Scene, renderer: SceneRenderer, data: mujoco.MjData, keep_images: bool = False
+    ) -> None:
+        self.renderer, self.data, self.keep_images = renderer, data, keep_images
         self.detector = TrackingDetector(MarkerDetector(scene.marker_rgb))
         self.marker_radius = scene.marker_radius
+        self.size = (scene.camera.width, scene.camera.height)
         self.image: NDArray[np.uint8] | None = None
 
     def measure(self, timings: dict[str, float]) -> Detection:
         start = time.perf_counter()
-        self.image = self.renderer.eye(self.data)
-        mid = time.perf_counter()
-        detection = self.detector.detect(self.image)
-        timings["render"] += mid - start
-        timings["detect"] += time.perf_counter() - mid
+        self.renderer.draw_eye(self.data)
+        drawn = time.perf_counter()
+        reading = 0.0
+
+        def read(windows: NDArray[np.int64] | None):
+            nonlocal reading
+            begin = time.perf_counter()
+            pixels = self.renderer.read(windows)
+            reading += time.perf_counter() - begin
+            return pixels
+
+        if self.keep_images:
+            self.image = read(None)
+            detection = self.detector.detect(self.image)
+        else:
+            detection = self.detector.detect_from(read, *self.size)
+        timings["render"] += drawn - start
+        timings["readback"] += reading
+        timings["detect"] += time.perf_counter() - drawn - reading
         return detection
 
 
@@ -118,10 +137,14 @@ def make_sensor(
     renderer: SceneRenderer,
     data: mujoco.MjData,
     rig: Rig,
+    keep_images: bool = False,
 ) -> Sensor:
-    """The sensor of ``kind`` (``render`` or ``projection``) with the faults of ``settings``."""
+    """The sensor of ``kind`` (``render`` or ``projection``) with the faults of ``settings``;
+    ``keep_images``: see :class:`RenderSensor`."""
     base: Sensor = (
-        ProjectionSensor(scene, rig) if kind == "projection" else RenderSensor(scene, renderer, data)
+        ProjectionSensor(scene, rig)
+        if kind == "projection"
+        else RenderSensor(scene, renderer, data, keep_images)
     )
     if settings.noise_px > 0.0 or settings.drop_rate > 0.0:
         return FaultySensor(base, settings.noise_px, settings.drop_rate, settings.seed)

@@ -83,18 +83,27 @@ def test_classic_ibvs_converges_on_paper(scenario):
 def test_features_come_from_the_image(scenario, monkeypatch):
     """Paint over one marker in the rendered image after 50 steps: the loop must lose it (after
     bridging it for ``max_lost_frames`` frames)."""
-    original = SceneRenderer.eye
+    draw, read = SceneRenderer.draw_eye, SceneRenderer.read
     count = {"n": 0}
 
-    def eye(self, data):
-        image = original(self, data).copy()
+    def draw_eye(self, data):
         count["n"] += 1
-        if count["n"] > 2 * scenario.sensor.teaching_frames + 50:  # the teaching images, then 50 steps
-            red = (image[..., 0] > 120) & (image[..., 1] < 40) & (image[..., 2] < 40)
-            image[red] = 160
+        draw(self, data)
+
+    def painted(image):
+        image = image.copy()
+        red = (image[..., 0] > 120) & (image[..., 1] < 40) & (image[..., 2] < 40)
+        image[red] = 160
         return image
 
-    monkeypatch.setattr(SceneRenderer, "eye", eye)
+    def read_painted(self, windows=None):  # the windows the tracker reads, or the whole image
+        pixels = read(self, windows)
+        if count["n"] <= 2 * scenario.sensor.teaching_frames + 50:  # the teaching images, then 50 steps
+            return pixels
+        return painted(pixels) if windows is None else [painted(p) for p in pixels]
+
+    monkeypatch.setattr(SceneRenderer, "draw_eye", draw_eye)
+    monkeypatch.setattr(SceneRenderer, "read", read_painted)
     result = run_episode(scenario, "planned")
     frames = scenario.sensor.max_lost_frames
     assert result.status == "feature_lost"

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from sim.detect import MarkerDetector, TrackingDetector, sphere_image_bounds, sphere_image_centre
-from sim.episode import run_episode
+from sim.episode import TIMED, run_episode
 from sim.render import SceneRenderer
 from sim.rigs import FreeCameraRig
 from sim.scene import build_scene
@@ -130,7 +130,7 @@ def test_both_sensors_lose_a_marker_at_the_same_place_by_the_border_rule():
         for i in range(150):  # 30 px: from 3 px inside until the whole marker is out
             rig.place(left_edge(lo + i * step)[1])
             for name, sensor in (("render", render), ("projection", projection)):
-                reasons[name].append(sensor.measure({"render": 0.0, "detect": 0.0}).missing[k])
+                reasons[name].append(sensor.measure(dict.fromkeys(TIMED, 0.0)).missing[k])
     first = {
         name: {why: r.index(why) for why in ("clipped by the image border", "not found")}
         for name, r in reasons.items()

@@ -75,14 +75,18 @@ class Camera:
         """Pixels (..., 2) of normalized coordinates (..., 2)."""
         xy = np.asarray(xy, dtype=float)
         x, y = xy[..., 0], xy[..., 1]
-        return np.stack([self.fx * x + self.skew * y + self.cx, self.fy * y + self.cy], axis=-1)
+        uv = np.empty(xy.shape)
+        uv[..., 0] = self.fx * x + self.skew * y + self.cx
+        uv[..., 1] = self.fy * y + self.cy
+        return uv
 
     def xy_from_uv(self, uv: ArrayLike) -> Array:
         """Normalized coordinates (..., 2) of pixels (..., 2)."""
         uv = np.asarray(uv, dtype=float)
-        y = (uv[..., 1] - self.cy) / self.fy
-        x = (uv[..., 0] - self.cx - self.skew * y) / self.fx
-        return np.stack([x, y], axis=-1)
+        xy = np.empty(uv.shape)
+        xy[..., 1] = y = (uv[..., 1] - self.cy) / self.fy
+        xy[..., 0] = (uv[..., 0] - self.cx - self.skew * y) / self.fx
+        return xy
 
     def project(self, points_w: ArrayLike, T_wc: Pose) -> tuple[Array, Array]:
         """Pixels ``uv`` (N, 2) and depths ``Z`` (N,) [m] of world points (N, 3).

@@ -61,6 +61,17 @@ class Pose:
         object.__setattr__(self, "t", _frozen(self.t, (3,)))
 
     @classmethod
+    def _owned(cls, R: Array, t: Array) -> Pose:
+        """A pose of arrays just computed here, (3, 3) and (3,) float, that nothing else holds:
+        made read-only in place instead of copied (poses are made several times per frame)."""
+        R.setflags(write=False)
+        t.setflags(write=False)
+        pose = object.__new__(cls)
+        object.__setattr__(pose, "R", R)
+        object.__setattr__(pose, "t", t)
+        return pose
+
+    @classmethod
     def identity(cls) -> Pose:
         return cls(np.eye(3), np.zeros(3))
 
@@ -83,10 +94,10 @@ class Pose:
         return T
 
     def inverse(self) -> Pose:
-        return Pose(self.R.T, -self.R.T @ self.t)
+        return Pose._owned(self.R.T.copy(), -self.R.T @ self.t)
 
     def __matmul__(self, other: Pose) -> Pose:
-        return Pose(self.R @ other.R, self.R @ other.t + self.t)
+        return Pose._owned(self.R @ other.R, self.R @ other.t + self.t)
 
     def transform(self, points: ArrayLike) -> Array:
         """``p_a`` for points ``p_b`` of shape (N, 3) (or (3,))."""
@@ -135,14 +146,14 @@ def _exp_rt(xi: ArrayLike) -> tuple[Array, Array]:
 def exp_se3(xi: ArrayLike) -> Pose:
     """Exponential of a body twist ``xi = [v, w]`` (6,): the motion of a constant twist in 1 s
     (Rodrigues' formula for the rotation, as :func:`vsplan.rotations.exp_so3`)."""
-    return Pose(*_exp_rt(xi))
+    return Pose._owned(*_exp_rt(xi))
 
 
 def after_camera_motion(T_co: Pose, xi: ArrayLike) -> Pose:
     """``exp_se3(xi).inverse() @ T_co``: the pose of an object in the camera after the camera
     has moved by the body twist ``xi`` (6,) [m, rad]."""
     R, t = _exp_rt(xi)
-    return Pose(R.T @ T_co.R, R.T @ (T_co.t - t))
+    return Pose._owned(R.T @ T_co.R, R.T @ (T_co.t - t))
 
 
 def log_se3(T: Pose) -> Array:

@@ -28,11 +28,12 @@ Array = NDArray[np.float64]
 def ibvs_twist(servo: ServoSettings, cam: Camera, inp: ControlInput) -> Array:
     """The IBVS twist (6,) for ``inp``'s features toward ``uv_s`` moving at ``duv_s``."""
     xy, xy_s = cam.xy_from_uv(inp.uv), cam.xy_from_uv(inp.uv_s)
-    L = interaction_matrix(servo.interaction, xy, inp.Z, xy_s, inp.Z_s)
+    L_s = point_interaction(xy_s, inp.Z_s)
+    L = interaction_matrix(servo.interaction, xy, inp.Z, xy_s, inp.Z_s, L_s)
     if inp.duv_s is None:
         return ibvs_velocity(xy.ravel(), xy_s.ravel(), L, servo.gain)
     ds = (cam.xy_from_uv(inp.uv_s + inp.duv_s) - xy_s).ravel()
-    return ibvs_velocity(xy.ravel(), xy_s.ravel(), L, servo.gain, ds, point_interaction(xy_s, inp.Z_s))
+    return ibvs_velocity(xy.ravel(), xy_s.ravel(), L, servo.gain, ds, L_s)
 
 
 class IBVS:

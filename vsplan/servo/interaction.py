@@ -35,14 +35,18 @@ def point_interaction(xy: ArrayLike, Z: ArrayLike) -> Array:
     return L.reshape(*x.shape[:-1], -1, 6)
 
 
-def interaction_matrix(kind: str, xy: Array, Z: Array, xy_star: Array, Z_star: Array) -> Array:
-    """``L`` at the ``current`` features, at the ``desired`` ones, or the ``mean`` of both."""
+def interaction_matrix(
+    kind: str, xy: Array, Z: Array, xy_star: Array, Z_star: Array, L_star: Array | None = None
+) -> Array:
+    """``L`` at the ``current`` features, at the ``desired`` ones, or the ``mean`` of both;
+    ``L_star``, if given, is the one at the desired features (not computed again)."""
     if kind == "current":
         return point_interaction(xy, Z)
+    L_star = point_interaction(xy_star, Z_star) if L_star is None else L_star
     if kind == "desired":
-        return point_interaction(xy_star, Z_star)
+        return L_star
     check_choice("servo.interaction", kind, ("current", "desired", "mean"))
-    return 0.5 * (point_interaction(xy, Z) + point_interaction(xy_star, Z_star))
+    return 0.5 * (point_interaction(xy, Z) + L_star)
 
 
 def image_velocity(camera: Camera, uv: Array, Z: Array, v: Array, scale: Array | None = None) -> Array:
@@ -64,8 +68,11 @@ def image_velocity_t(
     """:func:`image_velocity` with the samples as the inner axis (numpy is several times faster
     so): pixels ``u``, ``v_px`` and depths ``Z`` (N, S); the two components (V, N, S)."""
     c = camera
-    k = np.ones((1, 4)) if scale is None else np.asarray(scale, dtype=float)
-    fx, fy, cx, cy = (k[:, j, None, None] * getattr(c, name) for j, name in enumerate(CALIBRATION))
+    if scale is None:  # one camera: its own parameters (the observer's case, every frame)
+        fx, fy, cx, cy = c.fx, c.fy, c.cx, c.cy
+    else:
+        k = np.asarray(scale, dtype=float)
+        fx, fy, cx, cy = (k[:, j, None, None] * getattr(c, name) for j, name in enumerate(CALIBRATION))
     y = (v_px - cy) / fy
     x = (u - cx - c.skew * y) / fx
     iz = 1.0 / Z
@@ -73,4 +80,5 @@ def image_velocity_t(
     xy = x * y
     dx = (x * vz - vx) * iz + xy * wx - (1.0 + x * x) * wy + y * wz
     dy = (y * vz - vy) * iz + (1.0 + y * y) * wx - xy * wy - x * wz
-    return fx * dx + c.skew * dy, fy * dy
+    du, dv = fx * dx + c.skew * dy, fy * dy
+    return (du[None], dv[None]) if scale is None else (du, dv)
