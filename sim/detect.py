@@ -90,8 +90,8 @@ class MarkerDetector:
         """The mask of saturated pixels (H, W), and their coordinates (M, 2) [x, y] and labels
         (M,) (marker index + 1, 0 for a hue that is no marker's)."""
         r, g, b = cv2.split(image)
-        chroma = cv2.subtract(cv2.max(cv2.max(r, g), b), cv2.min(cv2.min(r, g), b))
         value = cv2.max(cv2.max(r, g), b)
+        chroma = cv2.subtract(value, cv2.min(cv2.min(r, g), b))
         mask = ((chroma >= MIN_SATURATION // 2) & (value >= MIN_VALUE)).view(np.uint8)
         xy = cv2.findNonZero(mask)
         if xy is None:

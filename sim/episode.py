@@ -221,18 +221,15 @@ def run_episode(
     controller: str = "planned",
     *,
     sensor: str | None = None,
-    on_step: Callable[[StepRecord, NDArray[np.uint8] | None, EpisodeContext], None] | None = None,
-    eye_images: bool = False,
+    on_step: Callable[[StepRecord, EpisodeContext, bool], None] | None = None,
 ) -> EpisodeResult:
     """Run one closed-loop episode of ``scenario`` with ``controller`` (see the module docstring).
 
-    ``sensor`` overrides the scenario's ``[sensor] type``. ``on_step(record, image, context)`` is
-    called after every measured step (videos use it); ``image`` is ``None`` for the projection
-    sensor, and for the render sensor unless ``eye_images`` (videos): then every eye image is
-    read back whole and shows the backdrop (:class:`sim.render.SceneRenderer`,
-    :class:`sim.sensors.RenderSensor`; the detections are the same either way). Ctrl-C (or
-    SIGTERM turned into ``KeyboardInterrupt``) raises :class:`EpisodeInterrupted` with the steps
-    done so far.
+    ``sensor`` overrides the scenario's ``[sensor] type``. ``on_step(record, context, last)`` is
+    called after every measured step (videos use it; ``last`` on the episode's final step, the
+    camera still where it was measured: ``context.render_eye()`` shows it). Ctrl-C (or SIGTERM
+    turned into ``KeyboardInterrupt``) raises :class:`EpisodeInterrupted` with the steps done so
+    far.
     """
     spec = controller_spec(controller)
     kind = check_choice("--sensor", sensor or scenario.sensor.type, SENSOR_TYPES)
@@ -241,8 +238,8 @@ def run_episode(
     data = mujoco.MjData(scene.model)
     rig = make_rig(scene, data, scenario)
     servo, cam = scenario.servo, controller_camera(scenario)
-    with SceneRenderer(scene, eye_images) as renderer:
-        eye = make_sensor(kind, scenario.sensor, scene, renderer, data, rig, eye_images)
+    with SceneRenderer(scene) as renderer:
+        eye = make_sensor(kind, scenario.sensor, scene, renderer, data, rig)
         frames = scenario.sensor.teaching_frames
         try:
             T_co_star, uv_star = _teach(
@@ -276,12 +273,12 @@ def run_episode(
         max_steps = servo.max_steps or math.ceil((duration + SETTLE_TIME_S) / servo.dt)
         context = EpisodeContext(
             scene, scenario, controller, kind, plan, trajectory, uv_star, max_steps,
-            lambda: renderer.outside(data), lambda: renderer.eye(data),
+            lambda scale=1.0: renderer.outside(data, scale), lambda: renderer.eye_frame(data),
         )  # fmt: skip
         loop = _Loop(scenario, scene, cam, controller, trajectory, uv_star, T_co_star, T_co_0, eye, rig)
         try:
             status, message = loop.run(
-                max_steps, duration, lambda r: on_step(r, eye.image, context) if on_step else None
+                max_steps, duration, lambda r, last: on_step(r, context, last) if on_step else None
             )
         except KeyboardInterrupt:
             status, message = "interrupted", f"interrupted after {len(loop.steps)} steps"
@@ -341,7 +338,9 @@ class _Loop:
         self.replan_failures = 0
         self.next_replan = scenario.replan_period_s
 
-    def run(self, max_steps: int, duration: float, on_step: Callable[[StepRecord], None]) -> tuple[str, str]:
+    def run(
+        self, max_steps: int, duration: float, on_step: Callable[[StepRecord, bool], None]
+    ) -> tuple[str, str]:
         servo, clock = self.scenario.servo, _Stopwatch(self.timings)
         sent, error_0 = np.zeros(6), None
         for k in range(max_steps + 1):
@@ -390,7 +389,7 @@ class _Loop:
                 t, T_wc, uv_measured, uv_true, uv_s, applied, tracked.bridged, self.rig.joints()
             )
             self.steps.append(record)
-            on_step(record)
+            on_step(record, status != "running")
             clock.lap("log")
             if status != "running":
                 return status, message
@@ -496,8 +495,8 @@ class EpisodeContext:
     trajectory: FeatureTrajectory | None
     uv_star: Array
     max_steps: int
-    render_outside: Callable[[], NDArray[np.uint8]]
-    render_eye: Callable[[], NDArray[np.uint8]]
+    render_outside: Callable[..., NDArray[np.uint8]]  # (scale=1.0): SceneRenderer.outside
+    render_eye: Callable[[], NDArray[np.uint8]]  # the detector's frame now: SceneRenderer.eye_frame
 
 
 def _least(values: Array) -> float | None:

@@ -58,7 +58,7 @@ class EpisodeProgress:
     def __init__(self, line: StatusLine | None = None) -> None:
         self.line = line or StatusLine()
 
-    def __call__(self, record: StepRecord, image: object, context: EpisodeContext) -> None:
+    def __call__(self, record: StepRecord, context: EpisodeContext, last: bool = False) -> None:
         if not self.line.due():
             return
         cam = context.scenario.camera

@@ -26,22 +26,19 @@ def record_episode(
     sensor: str | None = None,
     video: str | Path | None = None,
     log: str | Path | None = None,
-    progress: Callable[[StepRecord, object, EpisodeContext], None] | None = None,
+    progress: Callable[[StepRecord, EpisodeContext, bool], None] | None = None,
 ) -> EpisodeResult:
     """:func:`sim.episode.run_episode`, writing a video (one frame per step) and a JSON log;
     ``progress`` is called after every step too (e.g. :class:`sim.progress.EpisodeProgress`)."""
-    recorder = EpisodeVideo(video, fps=1.0 / scenario.servo.dt) if video else None
+    recorder = EpisodeVideo(video, dt=scenario.servo.dt) if video else None
     observers = [f for f in (recorder, progress) if f is not None]
 
-    def on_step(record: StepRecord, image: object, context: EpisodeContext) -> None:
+    def on_step(record: StepRecord, context: EpisodeContext, last: bool) -> None:
         for observe in observers:
-            observe(record, image, context)
+            observe(record, context, last)
 
     try:
-        result = run_episode(
-            scenario, controller, sensor=sensor, on_step=on_step if observers else None,
-            eye_images=recorder is not None,
-        )  # fmt: skip
+        result = run_episode(scenario, controller, sensor=sensor, on_step=on_step if observers else None)
     except EpisodeInterrupted as interrupted:
         if recorder is not None:
             recorder.close(keep=False)

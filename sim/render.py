@@ -71,16 +71,17 @@ def _gl_context(width: int, height: int):
 class SceneRenderer:
     """Renders the eye camera and the outside camera of ``scene``; close it (or use ``with``).
 
-    The eye shows the scenery (the backdrop, :data:`sim.scene.SCENERY_GROUP`) only with
-    ``eye_scenery``, for images people look at: the markers' pixels, and so every detection, are
-    the same without it (the detector ignores unsaturated pixels; no multisampling blends the
-    edges), and the software renderer draws a frame without a board filling it in about 60 % of
-    the time. Renderers are used from the thread that made them."""
+    Two eye views: :meth:`eye`, the image for people (videos, figures), shows the scenery (the
+    backdrop, :data:`sim.scene.SCENERY_GROUP`); :meth:`draw_eye`, the detector's frame, does
+    not. The markers' pixels, and so every detection, are the same in both (the detector ignores
+    unsaturated pixels; no multisampling blends the edges; ``tests/test_render.py``), and the
+    software renderer draws a frame without a board filling it in about 60 % of the time.
+    Renderers are used from the thread that made them."""
 
     #: The GL context current in this process (rendering happens in one thread).
     _current_gl: object | None = None
 
-    def __init__(self, scene: Scene, eye_scenery: bool = True) -> None:
+    def __init__(self, scene: Scene) -> None:
         model = scene.model
         self._model = model
         self._width, self._height = scene.camera.width, scene.camera.height
@@ -93,12 +94,15 @@ class SceneRenderer:
         self._rect = mujoco.MjrRect(0, 0, self._width, self._height)
         self._eye_option = mujoco.MjvOption()
         self._eye_option.geomgroup[RIG_GROUP] = 0  # the eye does not see its own rig
-        self._eye_option.geomgroup[SCENERY_GROUP] = int(eye_scenery)
+        self._eye_option.geomgroup[SCENERY_GROUP] = 0  # nor, for the detector, the scenery
+        self._view_option = mujoco.MjvOption()
+        self._view_option.geomgroup[RIG_GROUP] = 0
         self._outside_option = mujoco.MjvOption()
         self._outside_option.geomgroup[RIG_GROUP] = 1  # groups 3-5 are hidden by default
         self._eye = self._fixed_camera(int(model.camera(EYE).id))
         self._outside = self._fixed_camera(int(model.camera(OUTSIDE).id))
         self._upside_down = np.empty((self._height, self._width, 3), dtype=np.uint8)
+        self._held: tuple | None = None  # what the buffer holds: the eye frame of this state
 
     def _make_current(self) -> None:
         if SceneRenderer._current_gl is not self._gl:
@@ -114,18 +118,38 @@ class SceneRenderer:
         return camera
 
     def eye(self, data: mujoco.MjData) -> NDArray[np.uint8]:
-        """The image of the eye camera."""
-        self.draw_eye(data)
+        """The image of the eye camera, with the scenery (for people)."""
+        self._draw(data, self._eye, self._view_option)
         return self.read()
 
-    def outside(self, data: mujoco.MjData) -> NDArray[np.uint8]:
-        """The image of the outside camera (the rig is visible)."""
-        self._draw(data, self._outside, self._outside_option)
-        return self.read()
+    def outside(self, data: mujoco.MjData, scale: float = 1.0) -> NDArray[np.uint8]:
+        """The image of the outside camera (the rig is visible), drawn at ``scale`` of the image
+        size and resized to it (0.5: a quarter of the pixels to rasterize, for videos)."""
+        w, h = max(1, round(scale * self._width)), max(1, round(scale * self._height))
+        rect = mujoco.MjrRect(0, 0, w, h)
+        self._draw(data, self._outside, self._outside_option, rect)
+        if (w, h) == (self._width, self._height):
+            return self.read()
+        small = np.empty((h, w, 3), dtype=np.uint8)
+        mujoco.mjr_readPixels(small, None, rect, self._context)
+        return cv2.resize(cv2.flip(small, 0), (self._width, self._height), interpolation=cv2.INTER_LINEAR)
 
     def draw_eye(self, data: mujoco.MjData) -> None:
-        """Draw the eye camera's frame, to be read with :meth:`read` before anything else is drawn."""
+        """Draw the detector's frame of the eye camera (no scenery), to be read with :meth:`read`
+        before anything else is drawn."""
         self._draw(data, self._eye, self._eye_option)
+        self._held = self._state(data)
+
+    def eye_frame(self, data: mujoco.MjData) -> NDArray[np.uint8]:
+        """The detector's frame (no scenery) of ``data``'s state, whole: read from the buffer when
+        it still holds it (the sensor drew it this step), else drawn."""
+        if self._held is None or self._held != self._state(data):
+            self.draw_eye(data)
+        return self.read()
+
+    @staticmethod
+    def _state(data: mujoco.MjData) -> tuple:
+        return float(data.time), data.cam_xpos.tobytes(), data.cam_xmat.tobytes()
 
     def read(self, windows: NDArray[np.int64] | None = None) -> NDArray[np.uint8] | list[NDArray[np.uint8]]:
         """The frame last drawn: the whole image (H, W, 3), or only the pixels of ``windows``
@@ -145,14 +169,21 @@ class SceneRenderer:
             crops.append(upside_down[::-1])
         return crops
 
-    def _draw(self, data: mujoco.MjData, camera: mujoco.MjvCamera, option: mujoco.MjvOption) -> None:
+    def _draw(
+        self,
+        data: mujoco.MjData,
+        camera: mujoco.MjvCamera,
+        option: mujoco.MjvOption,
+        rect: mujoco.MjrRect | None = None,
+    ) -> None:
         if self._context is None:
             raise RuntimeError("the renderer is closed")
         self._make_current()
+        self._held = None
         mujoco.mjv_updateScene(
             self._model, data, option, None, camera, mujoco.mjtCatBit.mjCAT_ALL.value, self._scene
         )
-        mujoco.mjr_render(self._rect, self._scene, self._context)
+        mujoco.mjr_render(rect or self._rect, self._scene, self._context)
 
     def close(self) -> None:
         if self._context is None:

@@ -39,26 +39,22 @@ Array = NDArray[np.float64]
 class Sensor(Protocol):
     name: str
     marker_radius: float  # radius [m] of the markers whose image centres the sensor reports (0: points)
-    image: NDArray[np.uint8] | None  # the last image, if the sensor renders one
 
     def measure(self, timings: dict[str, float]) -> Detection: ...
 
 
 class RenderSensor:
-    """Render + OpenCV detection (the default). With ``keep_images`` (videos) every frame is read
-    back whole and kept as :attr:`image`; otherwise only the tracker's windows are read (the
-    whole frame when they do not decide) and :attr:`image` is ``None``."""
+    """Render + OpenCV detection (the default): the detector's frame
+    (:meth:`sim.render.SceneRenderer.draw_eye`), read back in the tracker's windows only (the
+    whole frame when they do not decide)."""
 
     name = "render"
 
-    def __init__(
-        self, scene: Scene, renderer: SceneRenderer, data: mujoco.MjData, keep_images: bool = False
-    ) -> None:
-        self.renderer, self.data, self.keep_images = renderer, data, keep_images
+    def __init__(self, scene: Scene, renderer: SceneRenderer, data: mujoco.MjData) -> None:
+        self.renderer, self.data = renderer, data
         self.detector = TrackingDetector(MarkerDetector(scene.marker_rgb))
         self.marker_radius = scene.marker_radius
         self.size = (scene.camera.width, scene.camera.height)
-        self.image: NDArray[np.uint8] | None = None
 
     def measure(self, timings: dict[str, float]) -> Detection:
         start = time.perf_counter()
@@ -73,11 +69,7 @@ class RenderSensor:
             reading += time.perf_counter() - begin
             return pixels
 
-        if self.keep_images:
-            self.image = read(None)
-            detection = self.detector.detect(self.image)
-        else:
-            detection = self.detector.detect_from(read, *self.size)
+        detection = self.detector.detect_from(read, *self.size)
         timings["render"] += drawn - start
         timings["readback"] += reading
         timings["detect"] += time.perf_counter() - drawn - reading
@@ -89,7 +81,6 @@ class ProjectionSensor:
 
     name = "projection"
     marker_radius = 0.0
-    image = None
 
     def __init__(self, scene: Scene, rig: Rig) -> None:
         self.scene, self.rig = scene, rig
@@ -117,10 +108,6 @@ class FaultySensor:
         self.rng = np.random.default_rng(seed)
         self.name, self.marker_radius = base.name, base.marker_radius
 
-    @property
-    def image(self) -> NDArray[np.uint8] | None:
-        return self.base.image
-
     def measure(self, timings: dict[str, float]) -> Detection:
         d = self.base.measure(timings)
         noise = self.rng.normal(scale=self.noise_px, size=d.uv.shape) if self.noise_px > 0.0 else 0.0
@@ -137,14 +124,10 @@ def make_sensor(
     renderer: SceneRenderer,
     data: mujoco.MjData,
     rig: Rig,
-    keep_images: bool = False,
 ) -> Sensor:
-    """The sensor of ``kind`` (``render`` or ``projection``) with the faults of ``settings``;
-    ``keep_images``: see :class:`RenderSensor`."""
+    """The sensor of ``kind`` (``render`` or ``projection``) with the faults of ``settings``."""
     base: Sensor = (
-        ProjectionSensor(scene, rig)
-        if kind == "projection"
-        else RenderSensor(scene, renderer, data, keep_images)
+        ProjectionSensor(scene, rig) if kind == "projection" else RenderSensor(scene, renderer, data)
     )
     if settings.noise_px > 0.0 or settings.drop_rate > 0.0:
         return FaultySensor(base, settings.noise_px, settings.drop_rate, settings.seed)

@@ -1,6 +1,7 @@
-"""Episode videos: MP4 through imageio's ffmpeg plugin, one frame per control step.
+"""Episode videos: MP4 through imageio's ffmpeg plugin, in real time (:data:`VIDEO_FPS`).
 
-Left panel, the camera image as the controller saw it, with the margin box, the desired image
+Left panel, the camera image as the detector saw it (its black background painted grey), with
+the margin box, the desired image
 trajectory of every point (thin, in the point's colour), the final desired features marked "+"
 as in the paper's Fig. 7, the detected points (circles) and a line of text (step, time,
 feature error, least margin). Right panel, an outside view of the scene with the straight path
@@ -15,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import subprocess
 import tempfile
+from collections.abc import Callable
 from fractions import Fraction
 from pathlib import Path
 
@@ -35,6 +37,11 @@ MARGIN_COLOUR = (255, 150, 0)
 TEXT_COLOUR = (20, 20, 20)
 #: x264 constant rate factor: 0 lossless .. 51 worst; 15 keeps one-pixel lines crisp.
 CRF = 15
+#: x264's speed preset and threads: encoding runs beside the loop, on the other core of a 2-core
+#: machine; with the default (``medium``, a thread per core) it took both and slowed every part of
+#: the step (``scripts/bench_loop.py --video``: 7.2 ms per step against 3.0 ms with these).
+PRESET = "ultrafast"
+ENCODER_THREADS = 1
 
 
 class VideoWriter:
@@ -68,7 +75,8 @@ class VideoWriter:
             imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-v", "error",
             "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{width}x{height}",
             "-r", str(Fraction(self.fps).limit_denominator()), "-i", "-", "-an",
-            "-vcodec", "libx264", "-pix_fmt", "yuv420p", "-crf", str(CRF), str(self._tmp),
+            "-vcodec", "libx264", "-pix_fmt", "yuv420p", "-crf", str(CRF), "-preset", PRESET,
+            "-threads", str(ENCODER_THREADS), str(self._tmp),
         ]  # fmt: skip
         try:
             return subprocess.Popen(
@@ -88,7 +96,7 @@ class VideoWriter:
         elif size != self._size:
             raise ValueError(f"video frame of {size[0]}x{size[1]} px after frames of {self._size}")
         try:
-            self._process.stdin.write(np.ascontiguousarray(frame, dtype=np.uint8).tobytes())
+            self._process.stdin.write(memoryview(np.ascontiguousarray(frame, dtype=np.uint8)).cast("B"))
         except BrokenPipeError:
             self._fail("ffmpeg stopped")
         self.frames += 1
@@ -124,45 +132,131 @@ class VideoWriter:
         raise OutputError(str(self.path), f"{what}: {lines[-1] if lines else 'no message'}")
 
 
-def _draw_path(image: Image, uv: NDArray, colour: tuple[int, int, int], thickness: int = 1) -> None:
+def _draw_path(image: Image, uv: NDArray, colour: tuple[int, int, int] | int, thickness: int = 1) -> None:
     ok = np.all(np.isfinite(uv), axis=-1)
     if ok.sum() >= 2:
         pts = np.round(uv[ok] * 16).astype(np.int32).reshape(-1, 1, 2)
         cv2.polylines(image, [pts], False, colour, thickness, cv2.LINE_AA, shift=4)
 
 
+class _Overlay:
+    """Lines drawn once and laid over every frame with their anti-aliased edges: ``draw(image,
+    colour)`` is called on a black colour layer with the shapes' colours and on a coverage mask
+    with 255; a frame becomes ``frame (1 - coverage) + layer``. :meth:`add` draws more (the
+    camera's trail, a segment per frame)."""
+
+    def __init__(self, height: int, width: int) -> None:
+        self.layer = np.zeros((height, width, 3), dtype=np.uint8)
+        self.cover = np.zeros((height, width), dtype=np.uint8)
+        self._keep: Image | None = None
+
+    def add(self, draw: Callable[[Image, Callable[[tuple[int, int, int]], object]], None]) -> None:
+        draw(self.layer, lambda colour: colour)
+        draw(self.cover, lambda colour: 255)
+        self._keep = None
+
+    def over(self, frame: Image) -> Image:
+        if self._keep is None:
+            self._keep = cv2.merge([255 - self.cover] * 3)
+        return cv2.add(cv2.multiply(frame, self._keep, scale=1.0 / 255.0), self.layer)
+
+
+#: The eye panel's background (the backdrop's grey), and the outside view's render scale: drawn
+#: at half the size and resized, a quarter of the pixels for the software renderer to fill.
+GROUND = (158, 158, 158)
+OUTSIDE_SCALE = 0.5
+
+#: The video's frame rate [1/s]: a frame every ``round(1 / (VIDEO_FPS dt))`` control steps (and
+#: the last step's), so that it plays in real time; the camera's trail has every step.
+VIDEO_FPS = 25.0
+
+
 class EpisodeVideo:
-    """An ``on_step`` callback for :func:`sim.episode.run_episode` that writes the video."""
+    """An ``on_step`` callback for :func:`sim.episode.run_episode` that writes the video: a frame
+    every :attr:`stride` steps of ``dt`` [s] (``fps`` frames per second of episode time, real time;
+    every step when ``dt`` is longer than a frame). What does not change from frame to frame
+    (the margin box, the desired image paths and final features, the straight and planned paths
+    in the outside view) is drawn once; the trail grows by a segment per frame."""
 
-    def __init__(self, path: str | Path, fps: float) -> None:
-        self.writer = VideoWriter(path, fps)
-        self._desired_paths: NDArray | None = None
-        self._trail: list[NDArray] = []
+    def __init__(self, path: str | Path, dt: float, fps: float = VIDEO_FPS) -> None:
+        self.stride = max(1, round(1.0 / (fps * dt)))
+        self.dt = dt
+        self.writer = VideoWriter(path, fps=1.0 / (self.stride * dt))
+        self._steps = 0
+        self._trail: list[NDArray] = []  # the camera's positions, every step
+        self._drawn = 0  # the trail's positions drawn so far
+        self._eye: _Overlay | None = None
+        self._outside: _Overlay | None = None
+        self._ground: Image | None = None
 
-    def __call__(self, record: StepRecord, image: Image | None, context: EpisodeContext) -> None:
-        if image is None:  # the projection sensor renders nothing: render the view for the video
-            image = context.render_eye()
-        if self._desired_paths is None:
-            self._desired_paths = context.trajectory.path_uv() if context.trajectory else np.zeros((0, 0, 2))
-        eye = self._eye_panel(record, image, context)
+    def __call__(self, record: StepRecord, context: EpisodeContext, last: bool = False) -> None:
+        self._trail.append(record.T_wc.t.copy())
+        self._steps += 1
+        if (self._steps - 1) % self.stride and not last:
+            return
+        if self._eye is None:
+            self._eye, self._outside = self._eye_overlay(context), self._outside_overlay(context)
+        eye = self._eye_panel(record, self._on_ground(context.render_eye()), context)
         outside = self._outside_panel(record, context)
         self.writer.append(np.hstack([eye, outside]))
 
     def close(self, *, keep: bool = True) -> None:
         self.writer.close(keep=keep)
 
-    def _eye_panel(self, record: StepRecord, image: Image, context: EpisodeContext) -> Image:
-        frame = np.ascontiguousarray(image.copy())
+    def _on_ground(self, image: Image) -> Image:
+        """The detector's frame with its black background painted :data:`GROUND` (the scenery is
+        not rendered: it doubled the renderer's time per frame; the markers' pixels are as
+        detected)."""
+        if self._ground is None or self._ground.shape != image.shape:
+            self._ground = np.empty_like(image)
+            self._ground[:] = GROUND
+        black = cv2.inRange(image, (0, 0, 0), (0, 0, 0))
+        return cv2.copyTo(self._ground, black, image)
+
+    @staticmethod
+    def _eye_overlay(context: EpisodeContext) -> _Overlay:
         s = context.scenario
-        m_u, m_v = s.constraints.margin_u_px, s.constraints.margin_v_px
         w, h = s.camera.width, s.camera.height
-        cv2.rectangle(frame, (round(m_u), round(m_v)), (round(w - m_u), round(h - m_v)), MARGIN_COLOUR, 1)
+        m_u, m_v = s.constraints.margin_u_px, s.constraints.margin_v_px
+        desired = context.trajectory.path_uv() if context.trajectory else None
         colours = [tuple(int(c) for c in rgb) for rgb in context.scene.marker_rgb]
-        for k, colour in enumerate(colours):
-            if self._desired_paths.size:
-                _draw_path(frame, self._desired_paths[:, k], tuple(int(0.6 * c) for c in colour))
-            u, v = context.uv_star[k]
-            cv2.drawMarker(frame, (round(u), round(v)), (0, 0, 0), cv2.MARKER_CROSS, 14, 1, cv2.LINE_AA)
+        overlay = _Overlay(h, w)
+
+        def draw(image: Image, ink: Callable) -> None:
+            cv2.rectangle(
+                image, (round(m_u), round(m_v)), (round(w - m_u), round(h - m_v)), ink(MARGIN_COLOUR), 1
+            )
+            for k, colour in enumerate(colours):
+                if desired is not None:
+                    _draw_path(image, desired[:, k], ink(tuple(int(0.6 * c) for c in colour)))
+                u, v = context.uv_star[k]
+                cv2.drawMarker(
+                    image, (round(u), round(v)), ink((0, 0, 0)), cv2.MARKER_CROSS, 14, 1, cv2.LINE_AA
+                )
+
+        overlay.add(draw)
+        return overlay
+
+    @staticmethod
+    def _outside_overlay(context: EpisodeContext) -> _Overlay:
+        cam, T = context.scene.outside_camera, context.scene.outside_T_wc
+        overlay = _Overlay(cam.height, cam.width)
+        if context.plan is not None:
+            straight = cam.project(context.plan.positions(planned=False), T)[0]
+            planned = cam.project(context.plan.positions(planned=True), T)[0]
+
+            def draw(image: Image, ink: Callable) -> None:
+                _draw_path(image, straight, ink((120, 120, 120)))
+                _draw_path(image, planned, ink((30, 80, 230)), 2)
+
+            overlay.add(draw)
+        return overlay
+
+    def _eye_panel(self, record: StepRecord, image: Image, context: EpisodeContext) -> Image:
+        frame = self._eye.over(image)
+        s = context.scenario
+        h = s.camera.height
+        for k in range(len(context.uv_star)):
             if np.all(np.isfinite(record.uv_detected[k])):
                 u, v = record.uv_detected[k]
                 cv2.circle(frame, (round(16 * u), round(16 * v)), 16 * 7, (0, 0, 0), 1, cv2.LINE_AA, shift=4)
@@ -174,7 +268,7 @@ class EpisodeVideo:
                 else np.nan
             )
         worst = np.nanmax(error) if np.isfinite(error).any() else np.nan
-        step = self.writer.frames
+        step = round(record.t / self.dt)
         text = f"step {step}  t {record.t:5.2f} s  error {worst:6.2f} px  margin {margin:5.1f} px"
         cv2.putText(frame, text, (6, h - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.42, TEXT_COLOUR, 1, cv2.LINE_AA)
         cv2.putText(
@@ -190,13 +284,13 @@ class EpisodeVideo:
         return frame
 
     def _outside_panel(self, record: StepRecord, context: EpisodeContext) -> Image:
-        frame = np.ascontiguousarray(context.render_outside().copy())
         cam, T = context.scene.outside_camera, context.scene.outside_T_wc
-        self._trail.append(record.T_wc.t.copy())
-        if context.plan is not None:
-            _draw_path(frame, cam.project(context.plan.positions(planned=False), T)[0], (120, 120, 120))
-            _draw_path(frame, cam.project(context.plan.positions(planned=True), T)[0], (30, 80, 230), 2)
-        _draw_path(frame, cam.project(np.array(self._trail), T)[0], (20, 170, 40), 2)
+        new = np.array(self._trail[max(self._drawn - 1, 0) :])  # from the last point drawn on
+        if len(new) >= 2:
+            uv_new = cam.project(new, T)[0]
+            self._outside.add(lambda image, ink: _draw_path(image, uv_new, ink((20, 170, 40)), 2))
+        self._drawn = len(self._trail)
+        frame = self._outside.over(context.render_outside(OUTSIDE_SCALE))
         uv_target, _ = cam.project(context.scene.points_w, T)
         for (u, v), rgb in zip(uv_target, context.scene.marker_rgb, strict=True):
             cv2.circle(frame, (round(u), round(v)), 3, tuple(int(c) for c in rgb), -1, cv2.LINE_AA)

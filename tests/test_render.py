@@ -152,13 +152,16 @@ def test_eye_images_give_the_same_detections_in_windows_and_without_the_scenery(
     rig = FreeCameraRig(scene, data)
     whole, tracking = MarkerDetector(scene.marker_rgb), TrackingDetector(MarkerDetector(scene.marker_rgb))
     lost = 0
-    with SceneRenderer(scene, eye_scenery=True) as shown, SceneRenderer(scene, eye_scenery=False) as bare:
+    with SceneRenderer(scene) as renderer:
         for T_wc in path:
             rig.place(T_wc)
-            with_board, image = shown.eye(data), bare.eye(data)
+            with_board = renderer.eye(data)  # for people: with the backdrop
+            renderer.draw_eye(data)  # the detector's frame, read whole and in windows
+            image = renderer.read()
             assert (with_board != image).any(axis=2).mean() > 0.5  # the board fills the image
-            expected, got, plain = whole.detect(with_board), tracking.detect(image), whole.detect(image)
-            for d in (got, plain):
+            expected = whole.detect(with_board)
+            got = tracking.detect_from(renderer.read, scene.camera.width, scene.camera.height)
+            for d in (got, whole.detect(image)):
                 assert d.missing == expected.missing
                 np.testing.assert_array_equal(d.uv, expected.uv)
             lost += not expected.all_found

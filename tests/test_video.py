@@ -8,18 +8,25 @@ from sim.video import VideoWriter
 from vsplan.scenario import ServoSettings, load_scenario
 
 
-def test_episode_video_has_one_frame_per_step_and_the_expected_size(tmp_path):
+def test_episode_video_plays_in_real_time_and_has_the_expected_size(tmp_path):
+    """A frame every 4 steps of 10 ms (25 frames per second of episode time) and the last step's;
+    the overlays drawn once are in every frame, the trail grows."""
     scenario = load_scenario("paper")
     scenario = dataclasses.replace(scenario, servo=ServoSettings(max_steps=40))
     path = tmp_path / "episode.mp4"
     result = record_episode(scenario, "planned", video=path)
     assert result.status == "max_steps" and len(result.steps) == 41
     frames = np.stack(list(iio.imiter(path)))
-    assert frames.shape == (len(result.steps), 512, 1024, 3)
+    assert frames.shape == (11, 512, 1024, 3)  # steps 0, 4, ..., 40
+    assert iio.immeta(path)["fps"] == 25.0
     # the left panel is the camera image: the red marker is where it was detected in the first step
     u, v = np.round(result.steps[0].uv_detected[0]).astype(int)
     r, g, b = frames[0, v, u].astype(int)
     assert r > 150 and g < 90 and b < 90
+    # the margin box (drawn once) is in the last frame too, in its colour
+    m = round(scenario.constraints.margin_u_px)
+    r, g, b = frames[-1, 256, m].astype(int)  # orange (255, 150, 0), as a 1 px line survives H.264
+    assert r - b > 80 and r > g > b, (r, g, b)
     assert not list(tmp_path.glob(".*"))  # no temporary file left
 
 

@@ -16,6 +16,8 @@ vanishing angle), including at ``theta`` near 0 and near pi.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -119,7 +121,7 @@ def from_rpy(rpy: ArrayLike) -> Array:
 
 def from_quat_wxyz(q: ArrayLike) -> Array:
     """Rotation matrix of a quaternion ``[w, x, y, z]`` (normalized here)."""
-    w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
+    w, x, y, z = (np.asarray(q, dtype=float) / np.linalg.norm(q)).tolist()  # floats: fast arithmetic
     return np.array(
         [
             [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
@@ -135,20 +137,21 @@ def to_quat_wxyz(R: ArrayLike) -> Array:
     Shepperd's method: the largest of the four components is taken from the trace or a diagonal
     entry, the others from sums of off-diagonal entries divided by it (well conditioned).
     """
-    R = np.asarray(R, dtype=float)
-    m = np.array([np.trace(R), R[0, 0], R[1, 1], R[2, 2]])
-    k = int(np.argmax(m))
-    q = np.zeros(4)
+    R = np.asarray(R, dtype=float).tolist()  # floats: 3 x 3 arithmetic is faster than numpy's
+    m = [R[0][0] + R[1][1] + R[2][2], R[0][0], R[1][1], R[2][2]]
+    k = m.index(max(m))
+    q = [0.0] * 4
     if k == 0:
-        w = 0.5 * np.sqrt(1.0 + m[0])
-        q[:] = w, (R[2, 1] - R[1, 2]) / (4 * w), (R[0, 2] - R[2, 0]) / (4 * w), (R[1, 0] - R[0, 1]) / (4 * w)
+        w = 0.5 * math.sqrt(1.0 + m[0])
+        q[:] = w, (R[2][1] - R[1][2]) / (4 * w), (R[0][2] - R[2][0]) / (4 * w), (R[1][0] - R[0][1]) / (4 * w)
     else:
         a, b, c = k - 1, k % 3, (k + 1) % 3  # the axis with the largest component, then the others
-        s = 0.5 * np.sqrt(1.0 + 2.0 * R[a, a] - m[0])
-        q[0] = (R[c, b] - R[b, c]) / (4 * s)
-        q[1 + a], q[1 + b], q[1 + c] = s, (R[b, a] + R[a, b]) / (4 * s), (R[c, a] + R[a, c]) / (4 * s)
-    q /= np.linalg.norm(q)
-    return q if q[0] >= 0.0 else -q
+        s = 0.5 * math.sqrt(1.0 + 2.0 * R[a][a] - m[0])
+        q[0] = (R[c][b] - R[b][c]) / (4 * s)
+        q[1 + a], q[1 + b], q[1 + c] = s, (R[b][a] + R[a][b]) / (4 * s), (R[c][a] + R[a][c]) / (4 * s)
+    out = np.array(q)
+    out /= np.linalg.norm(out)
+    return out if out[0] >= 0.0 else -out
 
 
 def look_at(position: ArrayLike, target: ArrayLike, up: ArrayLike = (0.0, 0.0, 1.0)) -> Array:
