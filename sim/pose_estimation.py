@@ -12,10 +12,10 @@ along ``paper`` (rendered): the steps shrink about 1000-fold each (median 2e-3, 
 rad), so stopping after the first step below :data:`REFINE_STEP_TOL` (two steps, at most three)
 leaves the pose within about 1e-8 of the optimum (4e-7 with 0.5 px of pixel noise, where the
 steps shrink more slowly), closer than OpenCV's Levenberg-Marquardt stops (9e-7 m from it in
-``paper``, 3e-6 with that noise even with a tolerance of 1e-15), in a third of its time with the
-conversions around it. A guess from
-which it does not converge in :data:`MAX_REFINE_STEPS` steps is refined by
-``SOLVEPNP_ITERATIVE`` instead.
+``paper``, 3e-6 with that noise even with a tolerance of 1e-15). It is not faster: measured
+alone, 180 us against 150 us for OpenCV's LM with the rotation-vector conversions around it
+(one step would take about half). A guess from which it does not converge in
+:data:`MAX_REFINE_STEPS` steps is refined by ``SOLVEPNP_ITERATIVE`` instead.
 
 Without one (teaching), the first pose is the best, by reprojection error after refinement, of
 the solutions of ``SOLVEPNP_SQPNP``, ``SOLVEPNP_EPNP`` and both of ``SOLVEPNP_AP3P``: a nearly

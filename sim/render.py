@@ -71,11 +71,12 @@ def _gl_context(width: int, height: int):
 class SceneRenderer:
     """Renders the eye camera and the outside camera of ``scene``; close it (or use ``with``).
 
-    Two eye views: :meth:`eye`, the image for people (videos, figures), shows the scenery (the
+    Two eye views: :meth:`eye`, the image for people (figures, snapshots), shows the scenery (the
     backdrop, :data:`sim.scene.SCENERY_GROUP`); :meth:`draw_eye`, the detector's frame, does
     not. The markers' pixels, and so every detection, are the same in both (the detector ignores
     unsaturated pixels; no multisampling blends the edges; ``tests/test_render.py``), and the
-    software renderer draws a frame without a board filling it in about 60 % of the time.
+    software renderer draws a frame without a board filling it in half to two thirds of the time
+    (1.55 against 2.96 ms and 1.72 against 2.47 ms, in two runs).
     Renderers are used from the thread that made them."""
 
     #: The GL context current in this process (rendering happens in one thread).

@@ -38,8 +38,10 @@ TEXT_COLOUR = (20, 20, 20)
 #: x264 constant rate factor: 0 lossless .. 51 worst; 15 keeps one-pixel lines crisp.
 CRF = 15
 #: x264's speed preset and threads: encoding runs beside the loop, on the other core of a 2-core
-#: machine; with the default (``medium``, a thread per core) it took both and slowed every part of
-#: the step (``scripts/bench_loop.py --video``: 7.2 ms per step against 3.0 ms with these).
+#: machine. Measured with a frame every 4th step (``paper``, two runs each): 4.3 ms per step with
+#: these, 4.5 ms with x264's default (``medium``, a thread per core), within the runs' spread;
+#: ``ultrafast`` takes the least CPU from the loop and benchmark workers, for files about 3 x
+#: larger than ``veryfast``'s (0.8 MB for ``paper``).
 PRESET = "ultrafast"
 ENCODER_THREADS = 1
 
