@@ -163,9 +163,9 @@ class _Overlay:
         return cv2.add(cv2.multiply(frame, self._keep, scale=1.0 / 255.0), self.layer)
 
 
-#: The eye panel's background (the backdrop's grey), and the outside view's render scale: drawn
+#: The eye panel's background (the backdrop's grey as rendered), and the outside view's render scale: drawn
 #: at half the size and resized, a quarter of the pixels for the software renderer to fill.
-GROUND = (158, 158, 158)
+GROUND = (92, 92, 92)
 OUTSIDE_SCALE = 0.5
 
 #: The video's frame rate [1/s]: a frame every ``round(1 / (VIDEO_FPS dt))`` control steps (and

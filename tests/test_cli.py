@@ -106,6 +106,14 @@ def test_plan_out_writes_the_plan_file(tmp_path, capsys):
             ["plan", "paper", "--out", "/nonexistent/dir/plan.json"],
             "vsplan: error: --out = '/nonexistent/dir/plan.json': expected a file in an existing directory",
         ),
+        (
+            ["snapshot", "paper", "--view", "middle", "--out", "x.png"],
+            "vsplan: error: --view = 'middle': expected one of initial, desired",
+        ),
+        (
+            ["snapshot", "paper", "--view", "initial", "--out", "/nonexistent/dir/x.png"],
+            "vsplan: error: --out = '/nonexistent/dir/x.png': expected a file in an existing directory",
+        ),
     ],
 )
 def test_errors_print_one_line_and_exit_2(args, message):
@@ -335,3 +343,30 @@ def test_scenarios_random_for_the_arm(tmp_path):
     bad = run("scenarios", "--random", "2", "--robot", "ur5", "--out", str(out))
     assert bad.returncode == 2
     assert bad.stderr.startswith("vsplan: error: --robot = 'ur5': expected one of free, panda")
+
+
+@pytest.mark.parametrize("view", ["initial", "desired"])
+def test_snapshot_writes_the_camera_image_of_the_view(tmp_path, view):
+    """The PNG is the eye image at the view: its markers, detected as the loop does, are where
+    the analytic projection of the spheres puts them."""
+    import cv2
+
+    from sim.detect import MarkerDetector, sphere_image_centre
+    from sim.scene import build_scene
+
+    out = tmp_path / f"{view}.png"
+    result = run("snapshot", "paper", "--view", view, "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == f"{view} image written to {out}"
+    assert not list(tmp_path.glob(".*"))  # no temporary file left
+    scenario = load_scenario("paper")
+    image = cv2.cvtColor(cv2.imread(str(out)), cv2.COLOR_BGR2RGB)
+    assert image.shape == (scenario.camera.height, scenario.camera.width, 3)
+    scene = build_scene(scenario)
+    detection = MarkerDetector(scene.marker_rgb).detect(image)
+    assert detection.all_found, detection.missing
+    T_wc = scenario.T_wc_initial if view == "initial" else scenario.T_wc_desired
+    expected = sphere_image_centre(
+        scenario.camera, T_wc.inverse().transform(scene.points_w), scene.marker_radius
+    )
+    assert np.abs(detection.uv - expected).max() <= 0.3

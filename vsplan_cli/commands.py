@@ -38,7 +38,9 @@ def load(command: str) -> VsplanError | None:
     try:
         if command in ("run", "bench"):
             import sim.bench
-            import sim.record  # noqa: F401
+            import sim.record
+        if command == "snapshot":
+            import sim.snapshot  # noqa: F401
         if command in ("bench", "figure"):
             from vsplan.figures import require_matplotlib
 
@@ -285,10 +287,21 @@ def _cmd_figure(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_snapshot(args: argparse.Namespace) -> int:
+    from sim.snapshot import VIEWS, render_view, write_png
+
+    view = check_choice("--view", args.view, VIEWS)
+    out = check_output_path(args.out, "--out")
+    write_png(out, render_view(load_scenario(args.scenario), view))
+    print(f"{view} image written to {out}")
+    return EXIT_OK
+
+
 COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "scenarios": _cmd_scenarios,
     "plan": _cmd_plan,
     "run": _cmd_run,
     "bench": _cmd_bench,
+    "snapshot": _cmd_snapshot,
     "figure": _cmd_figure,
 }

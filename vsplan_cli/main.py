@@ -91,7 +91,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--sensor", help="render (rendered image + OpenCV, the default) or projection (analytic + noise)"
     )
-    p.add_argument("--video", metavar="OUT.mp4", help="write an MP4 video, one frame per control step")
+    p.add_argument(
+        "--video", metavar="OUT.mp4", help="write an MP4 video in real time (25 frames per second)"
+    )
     p.add_argument("--log", metavar="LOG.json", help="write the summary and every step to a JSON file")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout (no progress line)")
     p = sub.add_parser("bench", help="run controllers on scenarios in parallel and summarize")
@@ -131,6 +133,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--resume", metavar="DIR", help="finish the benchmark in DIR: run only the episodes not done yet"
     )
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p = sub.add_parser("snapshot", help="write the camera image of a scenario's initial or desired view")
+    p.add_argument("scenario", metavar="SCENARIO", help="a built-in scenario name or a .toml/.json file")
+    p.add_argument("--view", required=True, help="initial or desired")
+    p.add_argument("--out", required=True, metavar="IMAGE.png", help="the PNG file to write")
     p = sub.add_parser(
         "figure", help="the paper's Fig. 7 for a scenario: camera paths and image trajectories"
     )
