@@ -58,6 +58,7 @@ __all__ = [
     "Scenario",
     "SensorSettings",
     "ServoSettings",
+    "TaughtImage",
     "builtin_scenarios",
     "load_scenario",
     "scenario_from_dict",
@@ -242,10 +243,32 @@ class Scenario:
     @property
     def marker_radius_m(self) -> float:
         """Radius of the marker spheres [m] (the sensor setting, or 2 % of the target size)."""
-        if self.sensor.marker_radius_m is not None:
-            return self.sensor.marker_radius_m
-        d = self.target_points[:, None, :] - self.target_points[None, :, :]
-        return 0.02 * float(np.linalg.norm(d, axis=-1).max())
+        return _marker_radius(self.sensor, self.target_points)
+
+
+def _marker_radius(sensor: SensorSettings, points: Array) -> float:
+    """``sensor.marker_radius_m``, or 2 % of the largest distance between two of ``points``."""
+    if sensor.marker_radius_m is not None:
+        return sensor.marker_radius_m
+    d = points[:, None, :] - points[None, :, :]
+    return 0.02 * float(np.linalg.norm(d, axis=-1).max())
+
+
+@dataclass(frozen=True, eq=False)
+class TaughtImage:
+    """A view given as an image (``[initial]`` or ``[desired]`` ``image = "..."``): what a
+    teacher needs to estimate the camera pose from it (the simulator's, :mod:`sim.teach`)."""
+
+    field: str  # "initial.image": the field errors name
+    path: Path  # resolved against the scenario file's directory
+    camera: Camera
+    points_o: Array  # (N, 3) [m] the target's points, object frame
+    T_wo: Pose
+    marker_radius_m: float
+
+
+#: Estimates the camera pose ``T_wc`` of a :class:`TaughtImage` (raises :class:`InputError`).
+Teacher = Callable[[TaughtImage], Pose]
 
 
 # --------------------------------------------------------------------------- the keys of every table
@@ -255,8 +278,8 @@ _ORIENTATIONS = ("rotvec", "rpy", "quat_wxyz", "look_at")
 TABLE_KEYS: dict[str, tuple[str, ...]] = {
     "camera": ("width", "height", "fx", "fy", "cx", "cy", "skew"),
     "target": ("points", "position", *_ORIENTATIONS[:3]),
-    "initial": ("position", *_ORIENTATIONS, "up"),
-    "desired": ("position", *_ORIENTATIONS, "up"),
+    "initial": ("position", *_ORIENTATIONS, "up", "image"),
+    "desired": ("position", *_ORIENTATIONS, "up", "image"),
     "constraints": (
         "margin_px", "margin_u_px", "margin_v_px", "planning_margin_px", "planning_margin_u_px",
         "planning_margin_v_px", "calibration_uncertainty", "depth_uncertainty", "depth_min_m",
@@ -442,6 +465,28 @@ def _orientation(table: _Table, position: Array, *, camera: bool, prefix: str = 
 def _pose(table: _Table, *, camera: bool) -> Pose:
     position = table.vector("position", 3)
     return Pose(_orientation(table, position, camera=camera), position)
+
+
+def _view(table: _Table, source: str, teach: Teacher | None, taught: Callable[[Path], TaughtImage]) -> Pose:
+    """The camera pose of ``[initial]`` or ``[desired]``: given, or taught from its ``image``
+    (a path relative to the scenario file) by ``teach``."""
+    if not table.has("image"):
+        return _pose(table, camera=True)
+    given = [key for key in ("position", *_ORIENTATIONS, "up") if table.has(key)]
+    if given:
+        raise InputError(
+            table.field(given[0]), table.raw(given[0], ""), "no pose beside an image (one or the other)"
+        )
+    image = table.string("image", "")
+    base = Path(source).parent if not source.startswith("builtin:") else Path(".")
+    path = base / image
+    if teach is None:
+        raise InputError(
+            table.field("image"), str(path),
+            "a pose: a view is taught from an image by the simulator (the vsplan command line, or "
+            "sim.teach.load_scenario)",
+        )  # fmt: skip
+    return teach(taught(path))
 
 
 def _camera(table: _Table) -> Camera:
@@ -753,8 +798,9 @@ def _check_points(points: Array, field: str) -> None:
                 raise InputError(f"{field}[{i}]", points[i].tolist(), f"a point distinct from point {j}")
 
 
-def scenario_from_dict(data: Any, *, name: str, source: str) -> Scenario:
-    """Parse and validate a scenario from a mapping (a parsed TOML or JSON document)."""
+def scenario_from_dict(data: Any, *, name: str, source: str, teach: Teacher | None = None) -> Scenario:
+    """Parse and validate a scenario from a mapping (a parsed TOML or JSON document); a view
+    given as an image is taught by ``teach`` (see :class:`TaughtImage`)."""
     try:
         top = _Table(data, "", TOP_LEVEL_KEYS)
         camera = _camera(top.subtable("camera", required=True))
@@ -762,8 +808,16 @@ def scenario_from_dict(data: Any, *, name: str, source: str) -> Scenario:
         points = target.points("points")
         _check_points(points, target.field("points"))
         T_wo = _pose(target, camera=False)
-        T_wc_initial = _pose(top.subtable("initial", required=True), camera=True)
-        T_wc_desired = _pose(top.subtable("desired", required=True), camera=True)
+        sensor = _sensor(top.subtable("sensor", required=False))
+        views = {}
+        for view in ("initial", "desired"):
+            table = top.subtable(view, required=True)
+
+            def taught(path: Path, field: str = table.field("image")) -> TaughtImage:
+                return TaughtImage(field, path, camera, points, T_wo, _marker_radius(sensor, points))
+
+            views[view] = _view(table, source, teach, taught)
+        T_wc_initial, T_wc_desired = views["initial"], views["desired"]
         constraints = _constraints(top.subtable("constraints", required=False), camera)
         planner = top.subtable("planner", required=False) or _Table({}, "planner", PLANNER_KEYS)
         step = planner.number("step", DEFAULT_STEP, check=lambda x: x > 0.0, expected="a positive step gamma")
@@ -771,7 +825,6 @@ def scenario_from_dict(data: Any, *, name: str, source: str) -> Scenario:
         if planner.has("replan_period_s"):
             replan = _positive(planner, "replan_period_s", 1.0, "s")
         servo = _servo(top.subtable("servo", required=False))
-        sensor = _sensor(top.subtable("sensor", required=False))
         robot = _robot(top.subtable("robot", required=False))
         cbf = _cbf(top.subtable("cbf", required=False))
         vpc = _vpc(top.subtable("vpc", required=False))
@@ -830,8 +883,12 @@ def builtin_scenarios() -> dict[str, str]:
     return out
 
 
-def load_scenario(spec: str | Path, overrides: Mapping[str, Any] | None = None) -> Scenario:
+def load_scenario(
+    spec: str | Path, overrides: Mapping[str, Any] | None = None, teach: Teacher | None = None
+) -> Scenario:
     """A scenario from a file path (``.toml`` or ``.json``) or a built-in name (``"paper"``).
+    A view given as an image needs ``teach`` (:func:`sim.teach.load_scenario` passes the
+    simulator's).
 
     ``overrides`` maps dotted fields to values, e.g. ``{"sensor.noise_px": 0.5}``; they are set
     in the file's contents before validation, so they are checked like the file itself.
@@ -855,7 +912,9 @@ def load_scenario(spec: str | Path, overrides: Mapping[str, Any] | None = None) 
                 f"a scenario file or a built-in scenario name ({', '.join(builtin_scenarios())})",
             )
         data, source = tomllib.loads(resource.read_text(encoding="utf-8")), f"builtin:{name}"
-    return scenario_from_dict(_with_overrides(data, overrides or {}, source), name=name, source=source)
+    return scenario_from_dict(
+        _with_overrides(data, overrides or {}, source), name=name, source=source, teach=teach
+    )
 
 
 def _with_overrides(data: Any, overrides: Mapping[str, Any], source: str) -> Any:

@@ -18,7 +18,8 @@ from vsplan.generate import write_random_scenarios
 from vsplan.io import check_output_dir, check_output_path, jsonable, write_json
 from vsplan.plan import plan_to_dict, summary
 from vsplan.robot import ROBOT_MODELS
-from vsplan.scenario import SENSOR_TYPES, builtin_scenarios, load_scenario
+from vsplan.scenario import SENSOR_TYPES, Scenario, TaughtImage, builtin_scenarios
+from vsplan.scenario import load_scenario as _load_scenario
 from vsplan.uncertainty import plan_scenario
 from vsplan_cli import EXIT_ERROR, EXIT_OK
 
@@ -50,6 +51,18 @@ def load(command: str) -> VsplanError | None:
     except VsplanError as e:
         return e
     return None
+
+
+def _teach(view: TaughtImage):
+    """The simulator's teacher of views given as images, loaded only when one is."""
+    from sim.teach import pose_from_image
+
+    return pose_from_image(view)
+
+
+def load_scenario(spec: str, overrides: dict | None = None) -> Scenario:
+    """:func:`vsplan.scenario.load_scenario`, with views given as images taught (:mod:`sim.teach`)."""
+    return _load_scenario(spec, overrides, teach=_teach)
 
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:

@@ -53,7 +53,7 @@ def row_key(row: dict) -> tuple[str, str, str, str]:
 def run_task(task: EpisodeTask) -> dict:
     """Run one episode and return its row; an exception becomes the row's ``error``."""
     from sim.episode import run_episode, summary
-    from vsplan.scenario import load_scenario
+    from sim.teach import load_scenario
 
     start = time.perf_counter()
     row = {c: None for c in COLUMNS} | {
