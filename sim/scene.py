@@ -21,7 +21,6 @@ axes (the frame the differential IK moves); MuJoCo then integrates the arm's dyn
 
 from __future__ import annotations
 
-import colorsys
 import math
 from dataclasses import dataclass
 from importlib import resources
@@ -31,6 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vsplan.camera import Camera
+from vsplan.colors import marker_colors
 from vsplan.errors import DependencyError, InputError
 from vsplan.poses import Pose
 from vsplan.rotations import look_at, to_quat_wxyz
@@ -86,12 +86,6 @@ class Scene:
     @property
     def points_w(self) -> Array:
         return self.T_wo.transform(self.points_o)
-
-
-def marker_colors(n: int) -> NDArray[np.uint8]:
-    """``n`` fully saturated colours of evenly spaced hues (red first), (n, 3) uint8."""
-    rgb = [colorsys.hsv_to_rgb(k / n, 1.0, 1.0) for k in range(n)]
-    return np.round(np.array(rgb) * 255.0).astype(np.uint8)
 
 
 def mujoco_quat(R_wc: Array) -> Array:

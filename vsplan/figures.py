@@ -1,22 +1,27 @@
-"""Figures (optional extra ``plots``: matplotlib): the paper's Fig. 7 and benchmark summaries.
+"""Figures (optional extra ``plots``: matplotlib): the paper's Fig. 7, runs, benchmark summaries.
 
 :func:`fig7` draws, for a plan, (a) the camera path in 3D, straight against planned, (b) the
 image trajectories of the straight path with the margin box and (c) those of the planned path,
-the desired positions marked "+" as in the paper. :func:`bench_figure` draws a benchmark's
-success rate and median path ratio per controller.
+the desired positions marked "+" as in the paper. :func:`run_figure` draws episode logs
+(``vsplan run --log``), overlaid: the image-plane trajectories, the camera path in 3D with
+camera frustums, the feature error and the twist against time. :func:`bench_figure` draws a
+benchmark's success rate and median path ratio per controller. Points have the colours of
+their markers (:func:`vsplan.colors.marker_colors`), as in videos.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
+from vsplan.colors import marker_colors
 from vsplan.errors import DependencyError
 from vsplan.io import atomic_write
 from vsplan.plan import Plan
 
-__all__ = ["bench_figure", "fig7", "fig7_figure", "require_matplotlib"]
+__all__ = ["bench_figure", "fig7", "fig7_figure", "require_matplotlib", "run_figure", "run_figure_axes"]
 
 
 def require_matplotlib() -> None:
@@ -101,6 +106,162 @@ def fig7_figure(plan: Plan, *, title: str = ""):
         fig.suptitle(title)
     fig.tight_layout()
     return fig
+
+
+#: The line style of each log of a run figure, in order (then again).
+LOG_STYLES = ("-", "--", ":", "-.")
+#: Camera frustums drawn along each camera path.
+FRUSTUMS = 5
+
+
+def _steps(log: dict) -> dict[str, np.ndarray]:
+    """A log's steps as arrays: ``t`` (S,), ``uv`` (S, N, 2) detected (NaN where not),
+    ``uv_desired`` (S, N, 2), ``velocity`` (S, 6), ``position`` (S, 3), ``rotvec`` (S, 3)."""
+    steps = log["steps"]
+    n = len(log["uv_star"])
+    nan = [np.nan, np.nan]
+    return {
+        "t": np.array([s["t"] for s in steps], dtype=float),
+        "uv": np.array(
+            [[p if p is not None else nan for p in s["uv_detected"]] for s in steps], float
+        ).reshape(-1, n, 2),
+        "uv_desired": np.array([s["uv_desired"] for s in steps], dtype=float).reshape(-1, n, 2),
+        "velocity": np.array([s["velocity"] for s in steps], dtype=float).reshape(-1, 6),
+        "position": np.array([s["camera"]["position"] for s in steps], dtype=float).reshape(-1, 3),
+        "rotvec": np.array([s["camera"]["rotvec"] for s in steps], dtype=float).reshape(-1, 3),
+    }
+
+
+def feature_error(log: dict) -> np.ndarray:
+    """``|s - s*|`` [px] (S,) of every step: the norm over all points of the detected features
+    minus the final desired ones (``uv_star``); NaN where a point was not detected."""
+    uv = _steps(log)["uv"]
+    return np.linalg.norm((uv - np.asarray(log["uv_star"], float)).reshape(len(uv), -1), axis=1)
+
+
+def _frustum(camera: dict, position: np.ndarray, rotvec: np.ndarray, depth: float) -> np.ndarray:
+    """The 8 segments (8, 2, 3) of a camera's frustum to ``depth`` [m]: centre to the image's
+    corners and the corners' rectangle."""
+    from vsplan.rotations import exp_so3
+
+    w, h = camera["width"], camera["height"]
+    corners = np.array([[0, 0], [w, 0], [w, h], [0, h]], dtype=float)
+    x = (corners[:, 0] - camera["cx"]) / camera["fx"]
+    y = (corners[:, 1] - camera["cy"]) / camera["fy"]
+    rays = np.column_stack([x, y, np.ones(4)]) * depth
+    world = position + rays @ exp_so3(rotvec).T
+    spokes = [(position, c) for c in world]
+    rim = [(world[k], world[(k + 1) % 4]) for k in range(4)]
+    return np.array(spokes + rim)
+
+
+def run_figure_axes(logs: Sequence[dict], *, title: str = ""):
+    """The matplotlib figure of :func:`run_figure` and its axes ``{"image", "path", "error",
+    "linear", "angular"}``; the lines carry labels (``"<controller> point k"``, ``"<controller>
+    desired point k"``, ``"<controller>"``, ``"<controller> vx"``, ...) for whoever checks them."""
+    plt = _pyplot()
+    from matplotlib.gridspec import GridSpec
+    from matplotlib.lines import Line2D
+
+    first = logs[0]
+    cam = first["camera"]
+    colours = marker_colors(len(first["uv_star"])) / 255.0
+    fig = plt.figure(figsize=(17, 8.5))
+    grid = GridSpec(3, 3, figure=fig, width_ratios=(1.0, 1.0, 1.1))
+    ax = {
+        "image": fig.add_subplot(grid[:, 0]),
+        "path": fig.add_subplot(grid[:, 1], projection="3d"),
+        "error": fig.add_subplot(grid[0, 2]),
+        "linear": fig.add_subplot(grid[1, 2]),
+        "angular": fig.add_subplot(grid[2, 2]),
+    }
+    extent = [np.asarray(first["target_points_world"], float)]
+    for k, log in enumerate(logs):
+        style, who = LOG_STYLES[k % len(LOG_STYLES)], log.get("controller", f"log {k}")
+        tint = f"C{k % 10}"
+        d = _steps(log)
+        for n, colour in enumerate(colours):
+            ax["image"].plot(
+                *d["uv_desired"][:, n].T,
+                style,
+                color=colour,
+                alpha=0.35,
+                lw=1,
+                label=f"{who} desired point {n}",
+            )
+            ax["image"].plot(*d["uv"][:, n].T, style, color=colour, lw=1.6, label=f"{who} point {n}")
+            ax["image"].plot(*d["uv"][0, n], "o", color=colour, ms=6, mfc="none")
+        ax["path"].plot(*d["position"].T, style, color=tint, lw=1.8, label=who)
+        depth = 0.12 * max(float(np.ptp(d["position"], axis=0).max()), 0.1)
+        for i in np.linspace(0, len(d["t"]) - 1, FRUSTUMS).round().astype(int):
+            for a, b in _frustum(cam, d["position"][i], d["rotvec"][i], depth):
+                ax["path"].plot(*np.array([a, b]).T, color=tint, lw=0.8, alpha=0.7)
+                extent.append(np.array([a, b]))
+        extent.append(d["position"])
+        ax["error"].semilogy(d["t"], feature_error(log), style, color=tint, label=who)
+        for j, name in enumerate(("vx", "vy", "vz", "wx", "wy", "wz")):
+            panel = ax["linear"] if j < 3 else ax["angular"]
+            panel.plot(d["t"], d["velocity"][:, j], style, color=f"C{j % 3}", lw=1.2, label=f"{who} {name}")
+    uv_star = np.asarray(first["uv_star"], float)
+    ax["image"].plot(*uv_star.T, "+", color="k", ms=12, mew=1.5, ls="none", label="goal")
+    margin = float(first["margin_px"])
+    w, h = cam["width"], cam["height"]
+    ax["image"].add_patch(plt.Rectangle((0, 0), w, h, fill=False, color="k"))
+    ax["image"].add_patch(
+        plt.Rectangle(
+            (margin, margin), w - 2 * margin, h - 2 * margin, fill=False, color="tab:orange", ls="--"
+        )
+    )
+    pad = 0.06 * max(w, h)
+    ax["image"].set_xlim(-pad, w + pad)
+    ax["image"].set_ylim(h + pad, -pad)
+    ax["image"].set_aspect("equal")
+    ax["image"].set(xlabel="u [px]", ylabel="v [px]", title="image plane: detected (thick), desired (thin)")
+    handles = [Line2D([], [], color=c, lw=2, label=f"point {n}") for n, c in enumerate(colours)]
+    handles += [
+        Line2D([], [], color="k", ls=LOG_STYLES[k % 4], label=log.get("controller", f"log {k}"))
+        for k, log in enumerate(logs)
+    ]
+    handles += [
+        Line2D([], [], color="k", marker="o", mfc="none", ls="none", label="start"),
+        Line2D([], [], color="k", marker="+", ls="none", ms=10, label="goal (desired image)"),
+        Line2D([], [], color="tab:orange", ls="--", label=f"margin ({margin:g} px)"),
+    ]
+    ax["image"].legend(handles=handles, fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=3)
+    points = np.asarray(first["target_points_world"], float)
+    ax["path"].scatter(*points.T, c=colours, s=30, depthshade=False)
+    every = np.vstack([e.reshape(-1, 3) for e in extent])
+    centre, half = every.mean(axis=0), 0.55 * float(np.ptp(every, axis=0).max())
+    ax["path"].set(
+        xlim=(centre[0] - half, centre[0] + half),
+        ylim=(centre[1] - half, centre[1] + half),
+        zlim=(centre[2] - half, centre[2] + half),
+    )
+    ax["path"].set_box_aspect((1, 1, 1))
+    ax["path"].set(
+        xlabel="x [m]", ylabel="y [m]", zlabel="z [m]", title="camera path, frustums, target (equal scales)"
+    )
+    ax["path"].legend(fontsize=8, loc="upper left")
+    ax["error"].set(ylabel="|s - s*| [px]", title="feature error (all points, to the desired image)")
+    ax["error"].legend(fontsize=8)
+    ax["linear"].set(ylabel="v [m/s]")
+    ax["angular"].set(ylabel="w [rad/s]", xlabel="t [s]")
+    for name, labels in (("linear", ("vx", "vy", "vz")), ("angular", ("wx", "wy", "wz"))):
+        ax[name].axhline(0.0, color="0.6", lw=0.6)
+        comps = [Line2D([], [], color=f"C{j}", label=lab) for j, lab in enumerate(labels)]
+        ax[name].legend(handles=comps, fontsize=8, ncol=3, loc="upper right")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig, ax
+
+
+def run_figure(logs: Sequence[dict], path: str | Path, *, title: str = "") -> None:
+    """The episodes of ``logs`` (``vsplan run --log`` documents), overlaid, as a PNG."""
+    plt = _pyplot()
+    fig, _ = run_figure_axes(logs, title=title)
+    _save(fig, path)
+    plt.close(fig)
 
 
 def bench_figure(summary: dict, path: str | Path) -> None:

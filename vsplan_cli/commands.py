@@ -290,14 +290,47 @@ def _bench_figure(summary: dict, path: Path) -> Path | None:
 
 
 def _cmd_figure(args: argparse.Namespace) -> int:
-    from vsplan.figures import fig7, require_matplotlib
+    from vsplan.figures import fig7, require_matplotlib, run_figure
 
     out = check_output_path(args.out, "--out")
     require_matplotlib()
-    scenario = load_scenario(args.scenario)
-    fig7(plan_scenario(scenario), out, title=f"{scenario.name}: {scenario.description}")
+    logs = [_read_log(spec) for spec in args.inputs if _is_log(spec)]
+    if logs:
+        if len(logs) != len(args.inputs):
+            scenario = next(spec for spec in args.inputs if not _is_log(spec))
+            raise InputError(
+                "SCENARIO|LOG.json", scenario, "logs only (a scenario's Fig. 7 is a figure of its own)"
+            )
+        names = ", ".join(f"{log.get('scenario')} {log.get('controller')}" for log in logs)
+        run_figure(logs, out, title=names)
+    else:
+        if len(args.inputs) > 1:
+            raise InputError("SCENARIO", " ".join(args.inputs), "one scenario (or several logs)")
+        scenario = load_scenario(args.inputs[0])
+        fig7(plan_scenario(scenario), out, title=f"{scenario.name}: {scenario.description}")
     print(f"figure written to {out}")
     return EXIT_OK
+
+
+def _is_log(spec: str) -> bool:
+    """Whether ``spec`` names a JSON file that holds a run's steps (a ``vsplan run --log``)."""
+    path = Path(spec)
+    if path.suffix.lower() != ".json" or not path.is_file():
+        return False
+    try:
+        return "steps" in json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError, TypeError):
+        return False
+
+
+def _read_log(spec: str) -> dict:
+    """The log in ``spec``, checked to hold what a run figure draws."""
+    log = json.loads(Path(spec).read_text(encoding="utf-8"))
+    missing = [key for key in ("camera", "uv_star", "margin_px", "target_points_world") if key not in log]
+    if missing or not log["steps"]:
+        what = f"no {missing[0]}" if missing else "no steps"
+        raise InputError("LOG.json", spec, f"a log written by vsplan run --log ({what})")
+    return log
 
 
 def _cmd_snapshot(args: argparse.Namespace) -> int:

@@ -138,9 +138,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--view", required=True, help="initial or desired")
     p.add_argument("--out", required=True, metavar="IMAGE.png", help="the PNG file to write")
     p = sub.add_parser(
-        "figure", help="the paper's Fig. 7 for a scenario: camera paths and image trajectories"
+        "figure",
+        help="the paper's Fig. 7 for a scenario, or the episodes of run logs (image plane, camera "
+        "path, feature error, twist), overlaid",
     )
-    p.add_argument("scenario", metavar="SCENARIO", help="a built-in scenario name or a .toml/.json file")
+    p.add_argument(
+        "inputs", nargs="+", metavar="SCENARIO|LOG.json",
+        help="one scenario (built-in name or .toml/.json file), or logs written by vsplan run --log",
+    )  # fmt: skip
     p.add_argument("--out", required=True, metavar="FIG.png", help="the PNG file to write")
     return parser
 
