@@ -274,7 +274,7 @@ def test_figure_writes_fig7(tmp_path):
     import imageio.v3 as iio
 
     image = iio.imread(out)
-    assert image.shape[:2] == (600, 1800)
+    assert image.shape[0] > 500 and image.shape[1] > 2.5 * image.shape[0]  # three panels
     assert image[..., :3].std() > 10  # not blank
 
 
@@ -295,15 +295,27 @@ def test_fig7_shows_the_paths_of_the_plan():
     K = cam.K
     goal = (K @ (scenario.T_wc_desired.inverse().transform(scenario.target_points_world)).T).T
     goal = goal[:, :2] / goal[:, 2:]
+    from vsplan.colors import marker_colors
+
     for ax, inside in ((straight, False), (planned, True)):
-        curves = [line.get_xydata() for line in ax.get_lines() if len(line.get_xydata()) > 1]
-        pluses = np.array([line.get_xydata()[0] for line in ax.get_lines() if line.get_marker() == "+"])
-        assert len(curves) == 4 and len(pluses) == 4
+        lines = {line.get_label(): line for line in ax.get_lines()}
+        curves = [lines[f"point {k}"].get_xydata() for k in range(4)]
+        pluses = lines["desired"].get_xydata()
+        assert len(pluses) == 4
         np.testing.assert_allclose(pluses, goal, atol=1e-9)
         least = min(np.nanmin([c[:, 0], cam.width - c[:, 0], c[:, 1], cam.height - c[:, 1]]) for c in curves)
         assert bool(least >= m) == inside, least
-        for c in curves:  # every curve starts in the initial image and ends at its "+"
+        starts = [line.get_xydata()[0] for line in ax.get_lines() if line.get_marker() == "o"]
+        for k, c in enumerate(
+            curves
+        ):  # every curve starts at its "o", ends at its "+", in its marker's colour
             assert np.min(np.linalg.norm(pluses - c[-1], axis=1)) < 1e-6
+            np.testing.assert_allclose(starts[k], c[0])
+            np.testing.assert_allclose(lines[f"point {k}"].get_color(), marker_colors(4)[k] / 255.0)
+        (u0, u1), (v1, v0) = ax.get_xlim(), ax.get_ylim()  # v grows downwards
+        every = np.vstack(curves)
+        assert u0 < np.nanmin(every[:, 0]) and np.nanmax(every[:, 0]) < u1  # every curve inside the axes
+        assert v0 < np.nanmin(every[:, 1]) and np.nanmax(every[:, 1]) < v1
         assert ax.get_aspect() == 1.0
     paths = [line for line in ax3d.get_lines() if line.get_label() in ("straight", "planned")]
     for line in paths:
@@ -311,6 +323,8 @@ def test_fig7_shows_the_paths_of_the_plan():
         np.testing.assert_allclose(xyz[0], scenario.T_wc_initial.t, atol=1e-9)
         np.testing.assert_allclose(xyz[-1], scenario.T_wc_desired.t, atol=1e-9)
     assert len(paths) == 2
+    spans = [np.diff(lim)[0] for lim in (ax3d.get_xlim(), ax3d.get_ylim(), ax3d.get_zlim())]
+    np.testing.assert_allclose(spans, spans[0], rtol=1e-9)  # equal scales
 
 
 def test_scenarios_random_writes_reproducible_files(tmp_path):

@@ -45,7 +45,7 @@ def _pyplot():
 
 def _save(fig, path: str | Path) -> None:
     def write(f) -> None:
-        fig.savefig(f, format="png", dpi=120)
+        fig.savefig(f, format="png", dpi=120, bbox_inches="tight")  # no label cut off
 
     atomic_write(path, write)
 
@@ -63,31 +63,46 @@ def fig7_figure(plan: Plan, *, title: str = ""):
     trajectories of the straight and the planned path (one line per point, "+" at the desired
     image, the image border and the margin box)."""
     plt = _pyplot()
+    from matplotlib.lines import Line2D
+
     problem = plan.problem
     cam, s = problem.camera, problem.settings
+    colours = marker_colors(len(problem.points_w)) / 255.0
     sigma = np.linspace(0.0, 1.0, 600)
-    fig = plt.figure(figsize=(15, 5))
+    fig = plt.figure(figsize=(16, 5.6))
     ax = fig.add_subplot(1, 3, 1, projection="3d")
+    seen = [problem.points_w]
     for planned, colour, label in ((False, "0.5", "straight"), (True, "tab:blue", "planned")):
         _, t = plan.poses(sigma, planned)
         ax.plot(*t.T, color=colour, label=label, linewidth=2 if planned else 1.5)
-    ax.scatter(*problem.points_w.T, color="k", s=12, label="target")
-    ax.scatter(*problem.T_wc_initial.t, color="tab:green", s=30, label="initial")
-    ax.scatter(*problem.T_wc_desired.t, color="tab:red", s=30, label="desired")
+        seen.append(t)
+    ax.scatter(*problem.points_w.T, c=colours, s=25, depthshade=False, label="target points")
+    ax.scatter(*problem.T_wc_initial.t, color="tab:green", s=40, label="initial camera")
+    ax.scatter(*problem.T_wc_desired.t, color="tab:red", s=40, label="desired camera")
+    _equal_3d(ax, np.vstack(seen))
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
-    ax.set_title("(a) camera path")
+    ax.set_title("(a) camera path (equal scales)")
     ax.legend(loc="upper left", fontsize=8)
     uv_star, _ = cam.project(problem.points_w, problem.T_wc_desired)
-    for k, (planned, name) in enumerate(((False, "(b) straight path"), (True, "(c) planned path")), start=2):
-        ax = fig.add_subplot(1, 3, k)
+    tracks = {}
+    for planned in (False, True):
         R, t = plan.poses(sigma, planned)
         uv, Z = cam.project_batch(problem.points_w, R, t)
-        uv = np.where((Z > 0)[..., None], uv, np.nan)
-        for n in range(uv.shape[1]):
-            ax.plot(uv[:, n, 0], uv[:, n, 1], linewidth=1.5)
-            ax.plot(*uv_star[n], "k+", markersize=10)
+        tracks[planned] = np.where((Z > 0)[..., None], uv, np.nan)
+    every = np.vstack(
+        [tracks[False].reshape(-1, 2), tracks[True].reshape(-1, 2), [[0, 0], [cam.width, cam.height]]]
+    )
+    lo, hi = np.nanmin(every, axis=0), np.nanmax(every, axis=0)
+    pad = 0.05 * float((hi - lo).max())
+    for k, (planned, name) in enumerate(((False, "(b) straight path"), (True, "(c) planned path")), start=2):
+        ax = fig.add_subplot(1, 3, k)
+        uv = tracks[planned]
+        for n, colour in enumerate(colours):
+            ax.plot(uv[:, n, 0], uv[:, n, 1], color=colour, linewidth=1.6, label=f"point {n}")
+            ax.plot(*uv[0, n], "o", color=colour, mfc="none", ms=7)
+        ax.plot(*uv_star.T, "k+", markersize=11, ls="none", label="desired")
         ax.add_patch(plt.Rectangle((0, 0), cam.width, cam.height, fill=False, color="k"))
         ax.add_patch(
             plt.Rectangle(
@@ -95,17 +110,32 @@ def fig7_figure(plan: Plan, *, title: str = ""):
                 fill=False, color="tab:orange", linestyle="--",
             )
         )  # fmt: skip
-        pad = 0.15 * max(cam.width, cam.height)
-        ax.set_xlim(-pad, cam.width + pad)
-        ax.set_ylim(cam.height + pad, -pad)
+        ax.set_xlim(lo[0] - pad, hi[0] + pad)  # every curve inside, the same in (b) and (c)
+        ax.set_ylim(hi[1] + pad, lo[1] - pad)
         ax.set_aspect("equal")
         ax.set_xlabel("u [px]")
         ax.set_ylabel("v [px]")
         ax.set_title(name)
+    handles = [Line2D([], [], color=c, lw=2, label=f"point {n}") for n, c in enumerate(colours)]
+    handles += [
+        Line2D([], [], color="k", marker="o", mfc="none", ls="none", label="start"),
+        Line2D([], [], color="k", marker="+", ls="none", ms=10, label="desired image"),
+        Line2D([], [], color="k", label="image border"),
+        Line2D([], [], color="tab:orange", ls="--", label=f"margin ({s.margin_u_px:g} px)"),
+    ]
+    ax.legend(handles=handles, fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0))
     if title:
         fig.suptitle(title)
     fig.tight_layout()
     return fig
+
+
+def _equal_3d(ax, points: np.ndarray) -> None:
+    """Limits of the 3D axes ``ax`` as a cube around ``points`` (M, 3): equal scales."""
+    centre, half = points.mean(axis=0), 0.55 * float(np.ptp(points, axis=0).max())
+    ax.set(xlim=(centre[0] - half, centre[0] + half), ylim=(centre[1] - half, centre[1] + half))
+    ax.set_zlim(centre[2] - half, centre[2] + half)
+    ax.set_box_aspect((1, 1, 1))
 
 
 #: The line style of each log of a run figure, in order (then again).
@@ -230,14 +260,7 @@ def run_figure_axes(logs: Sequence[dict], *, title: str = ""):
     ax["image"].legend(handles=handles, fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=3)
     points = np.asarray(first["target_points_world"], float)
     ax["path"].scatter(*points.T, c=colours, s=30, depthshade=False)
-    every = np.vstack([e.reshape(-1, 3) for e in extent])
-    centre, half = every.mean(axis=0), 0.55 * float(np.ptp(every, axis=0).max())
-    ax["path"].set(
-        xlim=(centre[0] - half, centre[0] + half),
-        ylim=(centre[1] - half, centre[1] + half),
-        zlim=(centre[2] - half, centre[2] + half),
-    )
-    ax["path"].set_box_aspect((1, 1, 1))
+    _equal_3d(ax["path"], np.vstack([e.reshape(-1, 3) for e in extent]))
     ax["path"].set(
         xlabel="x [m]", ylabel="y [m]", zlabel="z [m]", title="camera path, frustums, target (equal scales)"
     )
