@@ -168,6 +168,42 @@ class _Overlay:
 GROUND = (92, 92, 92)
 OUTSIDE_SCALE = 0.5
 
+#: The outside view's background where nothing is rendered, the target plate's and the executed
+#: path's colours, and the camera frustum's depth as a fraction of the outside camera's distance.
+SKY = (206, 214, 226)
+PLATE_COLOUR = (226, 212, 170)
+TRAIL_COLOUR = (20, 170, 40)
+FRUSTUM_SCALE = 0.06
+FONT = cv2.FONT_HERSHEY_SIMPLEX
+
+
+def _legend(image: Image, ink: Callable, x: int, y: int, entries: list[tuple[str, tuple, str]]) -> None:
+    """A legend box at ``(x, y)`` (top left): one row per ``(glyph, colour, text)``, glyph one
+    of ``line``, ``circle``, ``plus``, ``frustum``, ``plate``."""
+    cv2.rectangle(image, (x, y), (x + 160, y + 16 * len(entries) + 4), ink((245, 245, 245)), -1)
+    cv2.rectangle(image, (x, y), (x + 160, y + 16 * len(entries) + 4), ink((150, 150, 150)), 1)
+    for row, (glyph, colour, text) in enumerate(entries):
+        cy, c = y + 12 + 16 * row, ink(colour)
+        if glyph == "line":
+            cv2.line(image, (x + 6, cy - 3), (x + 26, cy - 3), c, 2, cv2.LINE_AA)
+        elif glyph == "circle":
+            cv2.circle(image, (x + 16, cy - 3), 6, c, 1, cv2.LINE_AA)
+        elif glyph == "plus":
+            cv2.drawMarker(image, (x + 16, cy - 3), c, cv2.MARKER_CROSS, 12, 1, cv2.LINE_AA)
+        elif glyph == "frustum":
+            cv2.polylines(
+                image,
+                [np.array([[x + 8, cy - 3], [x + 24, cy - 8], [x + 24, cy + 2]])],
+                True,
+                c,
+                1,
+                cv2.LINE_AA,
+            )
+        else:
+            cv2.rectangle(image, (x + 8, cy - 8), (x + 24, cy + 2), c, -1)
+        cv2.putText(image, text, (x + 32, cy + 1), FONT, 0.38, ink(TEXT_COLOUR), 1, cv2.LINE_AA)
+
+
 #: The video's frame rate [1/s]: a frame every ``round(1 / (VIDEO_FPS dt))`` control steps (and
 #: the last step's), so that it plays in real time; the camera's trail has every step.
 VIDEO_FPS = 25.0
@@ -189,7 +225,7 @@ class EpisodeVideo:
         self._drawn = 0  # the trail's positions drawn so far
         self._eye: _Overlay | None = None
         self._outside: _Overlay | None = None
-        self._ground: Image | None = None
+        self._grounds: dict[tuple, Image] = {}
 
     def __call__(self, record: StepRecord, context: EpisodeContext, last: bool = False) -> None:
         self._trail.append(record.T_wc.t.copy())
@@ -205,15 +241,16 @@ class EpisodeVideo:
     def close(self, *, keep: bool = True) -> None:
         self.writer.close(keep=keep)
 
-    def _on_ground(self, image: Image) -> Image:
-        """The detector's frame with its black background painted :data:`GROUND` (the scenery is
-        not rendered: it doubled the renderer's time per frame; the markers' pixels are as
-        detected)."""
-        if self._ground is None or self._ground.shape != image.shape:
-            self._ground = np.empty_like(image)
-            self._ground[:] = GROUND
+    def _on_ground(self, image: Image, colour: tuple[int, int, int] = GROUND) -> Image:
+        """``image`` with its black background (nothing rendered there) painted ``colour``
+        (:data:`GROUND`: the detector's frame leaves out the scenery, whose rendering doubled
+        the time per frame; the markers' pixels are as detected)."""
+        key = (image.shape, colour)
+        if key not in self._grounds:
+            self._grounds[key] = np.empty_like(image)
+            self._grounds[key][:] = colour
         black = cv2.inRange(image, (0, 0, 0), (0, 0, 0))
-        return cv2.copyTo(self._ground, black, image)
+        return cv2.copyTo(self._grounds[key], black, image)
 
     @staticmethod
     def _eye_overlay(context: EpisodeContext) -> _Overlay:
@@ -235,6 +272,13 @@ class EpisodeVideo:
                 cv2.drawMarker(
                     image, (round(u), round(v)), ink((0, 0, 0)), cv2.MARKER_CROSS, 14, 1, cv2.LINE_AA
                 )
+            entries = [("circle", (0, 0, 0), "detected feature")]
+            if desired is not None:
+                entries.append(("line", tuple(int(0.6 * c) for c in colours[0]), "desired path s*(t)"))
+            entries += [("plus", (0, 0, 0), "desired image"), ("line", MARGIN_COLOUR, f"margin {m_u:g} px")]
+            _legend(image, ink, w - 168, 8, entries)
+            definition = "error: max over points |s - s*| to the desired image"
+            cv2.putText(image, definition, (6, h - 24), FONT, 0.4, ink(TEXT_COLOUR), 1, cv2.LINE_AA)
 
         overlay.add(draw)
         return overlay
@@ -243,15 +287,26 @@ class EpisodeVideo:
     def _outside_overlay(context: EpisodeContext) -> _Overlay:
         cam, T = context.scene.outside_camera, context.scene.outside_T_wc
         overlay = _Overlay(cam.height, cam.width)
+        uv_target, _ = cam.project(context.scene.points_w, T)
+        plate = cv2.convexHull(np.round(uv_target * 16).astype(np.int32))
+        paths = []
         if context.plan is not None:
-            straight = cam.project(context.plan.positions(planned=False), T)[0]
-            planned = cam.project(context.plan.positions(planned=True), T)[0]
+            paths = [
+                (cam.project(context.plan.positions(planned=False), T)[0], (120, 120, 120), 1),
+                (cam.project(context.plan.positions(planned=True), T)[0], (30, 80, 230), 2),
+            ]
 
-            def draw(image: Image, ink: Callable) -> None:
-                _draw_path(image, straight, ink((120, 120, 120)))
-                _draw_path(image, planned, ink((30, 80, 230)), 2)
+        def draw(image: Image, ink: Callable) -> None:
+            cv2.fillPoly(image, [plate], ink(PLATE_COLOUR), cv2.LINE_AA, shift=4)  # the target as a plate
+            cv2.polylines(image, [plate], True, ink((60, 60, 60)), 1, cv2.LINE_AA, shift=4)
+            for uv, colour, thickness in paths:
+                _draw_path(image, uv, ink(colour), thickness)
+            entries = [("line", (120, 120, 120), "straight path"), ("line", (30, 80, 230), "planned path")]
+            entries += [("line", TRAIL_COLOUR, "executed path"), ("frustum", TRAIL_COLOUR, "camera")]
+            entries += [("plate", PLATE_COLOUR, "target and its points")]
+            _legend(image, ink, 8, cam.height - 8 - 16 * len(entries), entries)
 
-            overlay.add(draw)
+        overlay.add(draw)
         return overlay
 
     def _eye_panel(self, record: StepRecord, image: Image, context: EpisodeContext) -> Image:
@@ -290,16 +345,20 @@ class EpisodeVideo:
         new = np.array(self._trail[max(self._drawn - 1, 0) :])  # from the last point drawn on
         if len(new) >= 2:
             uv_new = cam.project(new, T)[0]
-            self._outside.add(lambda image, ink: _draw_path(image, uv_new, ink((20, 170, 40)), 2))
+            self._outside.add(lambda image, ink: _draw_path(image, uv_new, ink(TRAIL_COLOUR), 2))
         self._drawn = len(self._trail)
-        frame = self._outside.over(context.render_outside(OUTSIDE_SCALE))
+        frame = self._outside.over(self._on_ground(context.render_outside(OUTSIDE_SCALE), SKY))
         uv_target, _ = cam.project(context.scene.points_w, T)
         for (u, v), rgb in zip(uv_target, context.scene.marker_rgb, strict=True):
             cv2.circle(frame, (round(u), round(v)), 3, tuple(int(c) for c in rgb), -1, cv2.LINE_AA)
-        uv_camera, _ = cam.project(record.T_wc.t[None], T)
-        u, v = uv_camera[0]
-        if np.isfinite(uv_camera).all():
-            cv2.circle(frame, (round(u), round(v)), 6, (20, 170, 40), 2, cv2.LINE_AA)
+        depth = FRUSTUM_SCALE * float(np.linalg.norm(T.t - context.scene.points_w.mean(axis=0)))
+        corners, _ = cam.project(context.scene.camera.frustum(record.T_wc, depth), T)
+        centre, _ = cam.project(record.T_wc.t[None], T)
+        if np.isfinite(corners).all() and np.isfinite(centre).all():
+            pts = np.round(np.vstack([centre, corners]) * 16).astype(np.int32)
+            for k in range(1, 5):
+                cv2.line(frame, tuple(pts[0]), tuple(pts[k]), TRAIL_COLOUR, 1, cv2.LINE_AA, shift=4)
+            cv2.polylines(frame, [pts[1:]], True, TRAIL_COLOUR, 2, cv2.LINE_AA, shift=4)
         cv2.putText(
             frame, "outside view", (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (240, 240, 240), 1, cv2.LINE_AA
         )

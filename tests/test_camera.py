@@ -71,3 +71,11 @@ def test_invalid_camera_names_the_field(kwargs, field):
         Camera(**args)
     assert e.value.field == field
     assert str(e.value).startswith(f"{field} = ")
+
+
+def test_frustum_corners_project_to_the_image_corners_at_their_depth():
+    cam = Camera(640, 480, 800.0, 760.0, 300.5, 250.25, skew=1.5)
+    T_wc = Pose(exp_so3([0.3, -0.2, 1.1]), np.array([0.4, -1.0, 0.7]))
+    uv, Z = cam.project(cam.frustum(T_wc, 0.35), T_wc)
+    np.testing.assert_allclose(uv, [[0, 0], [640, 0], [640, 480], [0, 480]], atol=1e-9)
+    np.testing.assert_allclose(Z, 0.35)

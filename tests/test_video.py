@@ -27,6 +27,9 @@ def test_episode_video_plays_in_real_time_and_has_the_expected_size(tmp_path):
     m = round(scenario.constraints.margin_u_px)
     r, g, b = frames[-1, 256, m].astype(int)  # orange (255, 150, 0), as a 1 px line survives H.264
     assert r - b > 80 and r > g > b, (r, g, b)
+    # the outside view is framed on a sky: nothing black (unrendered) left in it
+    outside = frames[-1, :, 512:].astype(int)
+    assert (outside.max(axis=2) < 20).mean() < 0.01
     assert not list(tmp_path.glob(".*"))  # no temporary file left
 
 

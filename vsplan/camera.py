@@ -115,6 +115,13 @@ class Camera:
         uv[..., 1] = self.fy * y + self.cy
         return uv, Z
 
+    def frustum(self, T_wc: Pose, depth: float) -> Array:
+        """The image's corners ``(0, 0), (W, 0), (W, H), (0, H)`` seen at ``depth`` [m] from
+        the camera at ``T_wc``: world points (4, 3), the far face of its viewing frustum."""
+        corners = np.array([[0.0, 0.0], [self.width, 0.0], [self.width, self.height], [0.0, self.height]])
+        xy = self.xy_from_uv(corners)
+        return T_wc.transform(np.column_stack([xy, np.ones(4)]) * depth)
+
     def margin(self, uv: ArrayLike) -> Array:
         """``min(u, W - u, v, H - v)`` [px] of pixels (..., 2); negative outside the image."""
         uv = np.asarray(uv, dtype=float)

@@ -171,15 +171,13 @@ def feature_error(log: dict) -> np.ndarray:
 
 def _frustum(camera: dict, position: np.ndarray, rotvec: np.ndarray, depth: float) -> np.ndarray:
     """The 8 segments (8, 2, 3) of a camera's frustum to ``depth`` [m]: centre to the image's
-    corners and the corners' rectangle."""
+    corners (:meth:`vsplan.camera.Camera.frustum`) and the corners' rectangle."""
+    from vsplan.camera import Camera
+    from vsplan.poses import Pose
     from vsplan.rotations import exp_so3
 
-    w, h = camera["width"], camera["height"]
-    corners = np.array([[0, 0], [w, 0], [w, h], [0, h]], dtype=float)
-    x = (corners[:, 0] - camera["cx"]) / camera["fx"]
-    y = (corners[:, 1] - camera["cy"]) / camera["fy"]
-    rays = np.column_stack([x, y, np.ones(4)]) * depth
-    world = position + rays @ exp_so3(rotvec).T
+    cam = Camera(**{k: camera[k] for k in ("width", "height", "fx", "fy", "cx", "cy", "skew") if k in camera})
+    world = cam.frustum(Pose(exp_so3(rotvec), position), depth)
     spokes = [(position, c) for c in world]
     rim = [(world[k], world[(k + 1) % 4]) for k in range(4)]
     return np.array(spokes + rim)
