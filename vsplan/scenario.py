@@ -7,8 +7,9 @@ in radians, pixels in px; poses are given in the world frame. Schema (optional k
     description = "..."            # optional, one line
     [camera]                       # width, height [px]; fx, fy, cx, cy, skew (optional) [px]
     [target]                       # points (N >= 4, object frame); position; orientation (optional)
-    [initial]                      # camera pose: position; exactly one orientation form
-    [desired]                      # camera pose: position; exactly one orientation form
+    [initial]                      # camera pose: position; exactly one orientation form;
+                                   # or image = "IMAGE.png" (taught, see TaughtImage)
+    [desired]                      # the same keys as [initial]
     [constraints]                  # all optional, see ConstraintSettings
     [planner]                      # step (optional): gamma of eq. (11)
     [servo]                        # optional, see ServoSettings
