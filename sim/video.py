@@ -1,11 +1,12 @@
 """Episode videos: MP4 through imageio's ffmpeg plugin, in real time (:data:`VIDEO_FPS`).
 
 Left panel, the camera image as the detector saw it (its black background painted grey), with
-the margin box, the desired image
-trajectory of every point (thin, in the point's colour), the final desired features marked "+"
-as in the paper's Fig. 7, the detected points (circles) and a line of text (step, time,
-feature error, least margin). Right panel, an outside view of the scene with the straight path
-(grey), the planned path (blue) and the path the camera actually took (green).
+the margin box, the desired image trajectory of every point (thin, in the point's colour), the
+final desired features marked "+" as in the paper's Fig. 7, the detected points (circles), a
+legend, the error's definition and a line of text (step, time, feature error, least margin).
+Right panel, an outside view of the scene (a sky where nothing is rendered) with the target
+drawn as a plate carrying its points, the straight path (grey), the planned path (blue), the
+path the camera actually took (green), the camera as a frustum, and a legend.
 
 The file is written under a temporary name in the same directory and renamed when complete
 (:class:`VideoWriter`).
