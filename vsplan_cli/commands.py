@@ -294,10 +294,11 @@ def _cmd_figure(args: argparse.Namespace) -> int:
 
     out = check_output_path(args.out, "--out")
     require_matplotlib()
-    logs = [_read_log(spec) for spec in args.inputs if _is_log(spec)]
+    found = [(spec, _log_in(spec)) for spec in args.inputs]
+    logs = [log for _, log in found if log is not None]
     if logs:
-        if len(logs) != len(args.inputs):
-            scenario = next(spec for spec in args.inputs if not _is_log(spec))
+        if len(logs) != len(found):
+            scenario = next(spec for spec, log in found if log is None)
             raise InputError(
                 "SCENARIO|LOG.json", scenario, "logs only (a scenario's Fig. 7 is a figure of its own)"
             )
@@ -312,20 +313,18 @@ def _cmd_figure(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _is_log(spec: str) -> bool:
-    """Whether ``spec`` names a JSON file that holds a run's steps (a ``vsplan run --log``)."""
+def _log_in(spec: str) -> dict | None:
+    """The run log in ``spec`` (a JSON file holding a run's steps, ``vsplan run --log``), checked
+    to hold what a run figure draws; ``None`` when ``spec`` is no log (a scenario)."""
     path = Path(spec)
     if path.suffix.lower() != ".json" or not path.is_file():
-        return False
+        return None
     try:
-        return "steps" in json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError, TypeError):
-        return False
-
-
-def _read_log(spec: str) -> dict:
-    """The log in ``spec``, checked to hold what a run figure draws."""
-    log = json.loads(Path(spec).read_text(encoding="utf-8"))
+        log = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(log, dict) or "steps" not in log:
+        return None
     missing = [key for key in ("camera", "uv_star", "margin_px", "target_points_world") if key not in log]
     if missing or not log["steps"]:
         what = f"no {missing[0]}" if missing else "no steps"
