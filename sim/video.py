@@ -361,6 +361,6 @@ class EpisodeVideo:
                 cv2.line(frame, tuple(pts[0]), tuple(pts[k]), TRAIL_COLOUR, 1, cv2.LINE_AA, shift=4)
             cv2.polylines(frame, [pts[1:]], True, TRAIL_COLOUR, 2, cv2.LINE_AA, shift=4)
         cv2.putText(
-            frame, "outside view", (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (240, 240, 240), 1, cv2.LINE_AA
+            frame, "outside view", (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, TEXT_COLOUR, 1, cv2.LINE_AA
         )
         return frame
