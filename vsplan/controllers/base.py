@@ -33,6 +33,7 @@ __all__ = [
     "model_vertices",
     "online_margins",
     "reachable",
+    "robust_rate_rows",
     "soft_rows",
     "solve_with_cuts",
     "speed_limits",
@@ -169,6 +170,30 @@ def reachable(rows: Array, rhs: Array, limits: Array) -> NDArray[np.bool_]:
     ``sum_j |rows_j| limits_j > rhs``. The others hold for every twist the box allows and are
     left out of the QP (most borders are far from most features)."""
     return np.abs(rows) @ limits > rhs
+
+
+def robust_rate_rows(
+    camera: Camera,
+    models: tuple[Array, Array],
+    A: Array,
+    b: Array,
+    uv: Array,
+    Z: Array,
+    limits: Array,
+    gain: float,
+) -> tuple[Array, Array, Array]:
+    """The conditions ``rate_m v <= gain h`` of every point, border and model of the
+    uncertainty: the border rates of :func:`border_rate_rows` (V D 4N, 6) [px/s per unit twist]
+    against ``gain`` [1/s] times the distances ``h`` of :func:`margin_distances` [px], but for the
+    rows no twist within the box ``limits`` (6,) can violate (:func:`reachable`); returns the rows
+    kept, their right-hand sides and their (point, border) index. ``cbf``'s barrier is
+    ``gain = alpha``; ``vpc``'s first predicted step, ``tau rate v <= h``, is ``gain = 1 / tau``."""
+    rows = border_rate_rows(camera, models, A, uv, Z)
+    h = margin_distances(A, b, uv)
+    copies = len(rows) // len(h)
+    rhs = np.tile(gain * h, copies)
+    keep = reachable(rows, rhs, limits)
+    return rows[keep], rhs[keep], np.tile(np.arange(len(h)), copies)[keep]  # fmt: skip
 
 
 #: A soft row (unit normal) violated by more than this [m/s] at an answer is added as a cut.

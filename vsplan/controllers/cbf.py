@@ -47,11 +47,9 @@ from numpy.typing import NDArray
 from vsplan.controllers.base import (
     ControlInput,
     ControlSetup,
-    border_rate_rows,
-    margin_distances,
     model_vertices,
     online_margins,
-    reachable,
+    robust_rate_rows,
     soft_rows,
     solve_with_cuts,
     speed_limits,
@@ -108,13 +106,10 @@ class CBF:
         border under each of the V models of the stated uncertainty
         (:func:`vsplan.controllers.base.border_rate_rows`; V = 1 without uncertainty), but for
         the rows that no twist within the speed box can violate
-        (:func:`vsplan.controllers.base.reachable`); and each row's (point, border) index."""
-        rows = border_rate_rows(self.setup.camera, self.models, self.A, inp.uv, inp.Z)
-        h = margin_distances(self.A, self.b, inp.uv)  # (4N,) [px]
-        models = len(rows) // len(h)
-        rhs = np.tile(self.settings.alpha * h, models)
-        keep = reachable(rows, rhs, self.ub[:6])
-        return rows[keep], rhs[keep], np.tile(np.arange(len(h)), models)[keep]
+        (:func:`vsplan.controllers.base.robust_rate_rows`); and each row's (point, border) index."""
+        return robust_rate_rows(
+            self.setup.camera, self.models, self.A, self.b, inp.uv, inp.Z, self.ub[:6], self.settings.alpha
+        )
 
     def qp(self, c: Array, G: Array, h: Array) -> QPData:
         """The filter's QP in ``[v, delta]`` with the (soft) rows ``G``, ``h``."""

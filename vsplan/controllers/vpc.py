@@ -51,11 +51,10 @@ from numpy.typing import NDArray
 from vsplan.controllers.base import (
     ControlInput,
     ControlSetup,
-    border_rate_rows,
     margin_distances,
     model_vertices,
     online_margins,
-    reachable,
+    robust_rate_rows,
     soft_rows,
     solve_with_cuts,
     speed_limits,
@@ -218,16 +217,12 @@ class VPC:
         c = np.append(J.T @ e - w.smoothness_weight * self.Dt0 @ self.u_sent, w.slack_weight)
         G, h = soft_rows(*self._image_rows(p, U, d))
         # the first step under every model of the stated uncertainty, to first order in tau
-        rates = self.tau * border_rate_rows(
-            self.setup.camera, self.models, self.A, uv_now, Z_now
-        )  # (V 4n, 6)
-        h_now = margin_distances(self.A, self.b, uv_now)
-        models = len(rates) // len(h_now)
-        h_m = np.tile(h_now, models)
-        keep = reachable(rates, h_m, self.ub[:6])
-        G_m = np.zeros((int(keep.sum()), 6 * steps))
-        G_m[:, :6] = rates[keep]
-        return (H, c, G, h, *soft_rows(G_m, h_m[keep]), np.tile(np.arange(len(h_now)), models)[keep])
+        rates, rhs, group = robust_rate_rows(
+            self.setup.camera, self.models, self.A, self.b, uv_now, Z_now, self.ub[:6], 1.0 / self.tau
+        )  # rate v <= h / tau: the same rows as tau rate v <= h once made unit normals
+        G_m = np.zeros((len(rates), 6 * steps))
+        G_m[:, :6] = rates
+        return (H, c, G, h, *soft_rows(G_m, rhs), group)
 
     def solve(self, p: Prediction, U: Array, d: Array, uv_now: Array, Z_now: Array) -> Array:
         """``[U, delta]`` of one iteration: the horizon's rows always, the models' as cuts."""
