@@ -29,12 +29,14 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from sim.apriltag import tag_image
 from vsplan.camera import Camera
 from vsplan.colors import marker_colors
 from vsplan.errors import DependencyError, InputError
 from vsplan.poses import Pose
 from vsplan.rotations import look_at, to_quat_wxyz
 from vsplan.scenario import Scenario
+from vsplan.target import AprilTag
 
 __all__ = [
     "FLIP",
@@ -82,6 +84,7 @@ class Scene:
     outside_T_wc: Pose  # pose of the outside camera (OpenCV convention)
     outside_camera: Camera  # its intrinsics, for drawing into its image
     substeps: int = 1  # physics steps per control period (1: the kinematic free camera)
+    apriltag: AprilTag | None = None  # the target is this tag (``points_o`` are its corners)
 
     @property
     def points_w(self) -> Array:
@@ -143,18 +146,10 @@ def build_scene(scenario: Scenario) -> Scene:
     target = spec.body("target")
     target.pos = scenario.T_wo.t
     target.quat = to_quat_wxyz(scenario.T_wo.R)
-    for k, (point, colour) in enumerate(zip(scenario.target_points, rgb, strict=True)):
-        spec.add_material(
-            name=f"marker{k}",
-            rgba=[*(MARKER_BRIGHTNESS * colour / 255.0), 1.0],
-            emission=1.0,
-            specular=0.0,
-            shininess=0.0,
-        )
-        target.add_geom(
-            name=f"marker{k}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[radius, 0, 0], pos=point,
-            material=f"marker{k}", contype=0, conaffinity=0,
-        )  # fmt: skip
+    if scenario.apriltag is not None:
+        _add_tag(spec, target, scenario.apriltag)
+    else:
+        _add_markers(spec, target, scenario.target_points, rgb, radius)
 
     _place_backdrop(spec, scenario)
     outside_T_wc = _outside_view(scenario)
@@ -170,7 +165,51 @@ def build_scene(scenario: Scenario) -> Scene:
     model = spec.compile()
     return Scene(
         model, cam, scenario.target_points.copy(), scenario.T_wo, radius, rgb, outside_T_wc, outside_camera,
-        substeps,
+        substeps, scenario.apriltag,
+    )  # fmt: skip
+
+
+def _add_markers(
+    spec: mujoco.MjSpec, target: mujoco.MjsBody, points: Array, rgb: NDArray, radius: float
+) -> None:
+    """One emissive sphere of radius ``radius`` [m] at each of ``points`` (N, 3), of colour ``rgb``."""
+    for k, (point, colour) in enumerate(zip(points, rgb, strict=True)):
+        spec.add_material(
+            name=f"marker{k}",
+            rgba=[*(MARKER_BRIGHTNESS * colour / 255.0), 1.0],
+            emission=1.0,
+            specular=0.0,
+            shininess=0.0,
+        )
+        target.add_geom(
+            name=f"marker{k}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[radius, 0, 0], pos=point,
+            material=f"marker{k}", contype=0, conaffinity=0,
+        )  # fmt: skip
+
+
+#: Texels per cell of a tag's texture: a 36h11 plate is 10 cells, 640 x 640 texels; mipmaps
+#: filter it where a texel is smaller than a pixel.
+TAG_TEXELS_PER_CELL = 64
+#: Grey levels of the tag's black and white: lit (at most 1.3 times, models/scene.xml), white stays below 255.
+TAG_BLACK, TAG_WHITE = 15, 190
+#: Thickness of the tag's plate [m]; its front face is the plane z = 0 of the target frame.
+TAG_PLATE_THICKNESS_M = 0.004
+
+
+def _add_tag(spec: mujoco.MjSpec, target: mujoco.MjsBody, tag: AprilTag) -> None:
+    """The plate carrying ``tag``: a thin box whose front face (``z = 0``, facing ``+z``) shows
+    the tag's texture (:func:`sim.apriltag.tag_image`), top row toward ``+y``."""
+    image = tag_image(tag, TAG_TEXELS_PER_CELL, TAG_BLACK, TAG_WHITE)
+    texture = spec.add_texture(
+        name="apriltag", type=mujoco.mjtTexture.mjTEXTURE_2D, width=image.shape[1], height=image.shape[0],
+        nchannel=3,
+    )  # fmt: skip
+    texture.data = np.repeat(image[:, :, None], 3, axis=2).tobytes()
+    spec.add_material(name="apriltag", textures=["", "apriltag"], emission=1.0, specular=0.0, shininess=0.0)
+    half = 0.5 * tag.plate_size_m
+    target.add_geom(
+        name="apriltag", type=mujoco.mjtGeom.mjGEOM_BOX, size=[half, half, 0.5 * TAG_PLATE_THICKNESS_M],
+        pos=[0.0, 0.0, -0.5 * TAG_PLATE_THICKNESS_M], material="apriltag", contype=0, conaffinity=0,
     )  # fmt: skip
 
 

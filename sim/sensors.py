@@ -2,14 +2,16 @@
 
 - :class:`RenderSensor` renders the eye image offscreen and detects the markers in it with
   OpenCV (:mod:`sim.detect`), in regions of interest around where they were last seen
-  (:class:`~sim.detect.TrackingDetector`: the whole image's answer, found faster). Its
+  (:class:`~sim.detect.TrackingDetector`: the whole image's answer, found faster); an
+  AprilTag's corners in the whole image (:mod:`sim.apriltag`). Its
   centroids are the centres of the spheres' images, so pose estimation undoes that bias with
   ``marker_radius``.
 - :class:`ProjectionSensor` replaces render and detection by the analytic projection of the
   target points at the true pose, a perfect detector: for large studies. It loses a marker by
   the detector's border rule (:func:`sim.detect.border_loss`), from the exact image of its
   sphere: clipped when that image reaches the border pixels, not found outside the image. It
-  does not model markers hiding each other (the detector reports them merged).
+  does not model markers hiding each other (the detector reports them merged). An AprilTag's
+  corners (:mod:`sim.apriltag`) are lost all together when one is lost by that rule.
 - :class:`FaultySensor` adds seeded faults to either: Gaussian pixel noise and lost frames.
 
 A sensor returns a :class:`~sim.detect.Detection` in pixels; pose estimation and tracking are the
@@ -25,13 +27,15 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from sim.apriltag import TagDetector
 from sim.detect import Detection, MarkerDetector, TrackingDetector, border_loss, sphere_image_bounds
 from sim.render import SceneRenderer
 from sim.rigs import Rig
 from sim.scene import Scene
 from vsplan.scenario import SensorSettings
+from vsplan.target import AprilTag
 
-__all__ = ["FaultySensor", "ProjectionSensor", "RenderSensor", "Sensor", "make_sensor"]
+__all__ = ["FaultySensor", "ProjectionSensor", "RenderSensor", "Sensor", "make_sensor", "target_detector"]
 
 Array = NDArray[np.float64]
 
@@ -52,7 +56,7 @@ class RenderSensor:
 
     def __init__(self, scene: Scene, renderer: SceneRenderer, data: mujoco.MjData) -> None:
         self.renderer, self.data = renderer, data
-        self.detector = TrackingDetector(MarkerDetector(scene.marker_rgb))
+        self.detector = target_detector(scene.apriltag, scene.marker_rgb)
         self.marker_radius = scene.marker_radius
         self.size = (scene.camera.width, scene.camera.height)
 
@@ -76,6 +80,14 @@ class RenderSensor:
         return detection
 
 
+def target_detector(tag: AprilTag | None, marker_rgb: NDArray[np.uint8]) -> TagDetector | TrackingDetector:
+    """The detector of a target: ``tag``'s, or (``None``) the markers' of colours ``marker_rgb``
+    (N, 3), tracked in windows. Both have ``detect(image)`` and ``detect_from(read, W, H)``."""
+    if tag is not None:
+        return TagDetector(tag)
+    return TrackingDetector(MarkerDetector(marker_rgb))
+
+
 class ProjectionSensor:
     """The analytic projection of the target points at the true camera pose."""
 
@@ -92,6 +104,10 @@ class ProjectionSensor:
         missing = tuple(
             border_loss(sphere_image_bounds(cam, X_c, self.scene.marker_radius), cam.width, cam.height)
         )
+        tag = self.scene.apriltag
+        if tag is not None and any(missing):  # a tag is found whole or not at all
+            missing = (f"tag {tag.family} id {tag.id} not found: a corner "
+                       f"{next(m for m in missing if m)}",) * len(missing)  # fmt: skip
         found = np.array([m is None for m in missing])
         with np.errstate(divide="ignore", invalid="ignore"):
             uv = cam.uv_from_xy(X_c[:, :2] / X_c[:, 2:])

@@ -2,7 +2,8 @@
 
 A scenario's ``[initial]`` or ``[desired]`` may be ``image = "IMAGE.png"`` instead of a camera
 pose (the path relative to the scenario file): the target's markers are detected in the image
-(:class:`sim.detect.MarkerDetector`, the colours the scene gives the points) and the pose of
+(:class:`sim.detect.MarkerDetector`, the colours the scene gives the points; an AprilTag's
+corners by :class:`sim.apriltag.TagDetector`) and the pose of
 the target in the camera estimated from them with the scenario's camera
 (:func:`sim.pose_estimation.estimate_pose`, the global solvers, the markers' image bias undone),
 so the camera pose is ``T_wc = T_wo T_co^-1``. An image that cannot be read, is not the
@@ -18,9 +19,9 @@ from typing import Any
 
 import cv2
 
-from sim.detect import MarkerDetector
 from sim.pose_estimation import estimate_pose
 from sim.scene import marker_colors
+from sim.sensors import target_detector
 from vsplan import scenario as _scenario
 from vsplan.errors import InputError, SensingError
 from vsplan.poses import Pose
@@ -43,7 +44,8 @@ def pose_from_image(view: TaughtImage) -> Pose:
             where,
             f"an image of the camera's {cam.width} x {cam.height} px, not {width} x {height}",
         )
-    detection = MarkerDetector(marker_colors(len(view.points_o))).detect(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
+    detector = target_detector(view.apriltag, marker_colors(len(view.points_o)))
+    detection = detector.detect(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
     for k, reason in enumerate(detection.missing):
         if reason is not None:
             raise InputError(

@@ -152,7 +152,7 @@ def test_missing_file(tmp_path):
 def test_unknown_builtin_name():
     with pytest.raises(
         InputError,
-        match=r"SCENARIO = 'nope': expected a scenario file or a built-in scenario name \(arm_elbow_limit, arm_joint_limit, arm_roll170, arm_tabletop, near_margin, oblique, paper",
+        match=r"SCENARIO = 'nope': expected a scenario file or a built-in scenario name \(apriltag, arm_elbow_limit, arm_joint_limit, arm_roll170, arm_tabletop, near_margin, oblique, paper",
     ):
         load_scenario("nope")
 

@@ -6,7 +6,8 @@ in radians, pixels in px; poses are given in the world frame. Schema (optional k
     name = "paper"                 # optional, default: the file stem
     description = "..."            # optional, one line
     [camera]                       # width, height [px]; fx, fy, cx, cy, skew (optional) [px]
-    [target]                       # points (N >= 4, object frame); position; orientation (optional)
+    [target]                       # points (N >= 4, object frame) or apriltag = {family, id,
+                                   # size_m} (see vsplan.target); position; orientation (optional)
     [initial]                      # camera pose: position; exactly one orientation form;
                                    # or image = "IMAGE.png" (taught, see TaughtImage)
     [desired]                      # the same keys as [initial]
@@ -51,6 +52,7 @@ from vsplan.robot.panda import ROBOT_MODELS
 from vsplan.robot.settings import DEFAULT_JOINT_MARGIN_RAD, FREE_CAMERA, ROBOT_KEYS, RobotSettings
 from vsplan.rotations import exp_so3, from_quat_wxyz, from_rpy, look_at
 from vsplan.straight import check_step_count
+from vsplan.target import TAG_FAMILIES, AprilTag
 
 __all__ = [
     "SENSOR_TYPES",
@@ -235,6 +237,7 @@ class Scenario:
     robot: RobotSettings = FREE_CAMERA  # [robot]: the free camera, or an arm carrying it
     cbf: CBFSettings = dataclasses.field(default_factory=CBFSettings)  # [cbf]: the barrier filter
     vpc: VPCSettings = dataclasses.field(default_factory=VPCSettings)  # [vpc]: the predictive controller
+    apriltag: AprilTag | None = None  # [target] apriltag: the target is a tag, its corners the points
 
     @property
     def target_points_world(self) -> Array:
@@ -243,12 +246,16 @@ class Scenario:
 
     @property
     def marker_radius_m(self) -> float:
-        """Radius of the marker spheres [m] (the sensor setting, or 2 % of the target size)."""
-        return _marker_radius(self.sensor, self.target_points)
+        """Radius of the marker spheres [m] (the sensor setting, or 2 % of the target size); 0
+        for a tag, whose corners are points."""
+        return _marker_radius(self.sensor, self.target_points, self.apriltag)
 
 
-def _marker_radius(sensor: SensorSettings, points: Array) -> float:
-    """``sensor.marker_radius_m``, or 2 % of the largest distance between two of ``points``."""
+def _marker_radius(sensor: SensorSettings, points: Array, tag: AprilTag | None) -> float:
+    """``sensor.marker_radius_m``, or 2 % of the largest distance between two of ``points``; 0
+    for a tag."""
+    if tag is not None:
+        return 0.0
     if sensor.marker_radius_m is not None:
         return sensor.marker_radius_m
     d = points[:, None, :] - points[None, :, :]
@@ -266,6 +273,7 @@ class TaughtImage:
     points_o: Array  # (N, 3) [m] the target's points, object frame
     T_wo: Pose
     marker_radius_m: float
+    apriltag: AprilTag | None = None  # the target is this tag (its corners are ``points_o``)
 
 
 #: Estimates the camera pose ``T_wc`` of a :class:`TaughtImage` (raises :class:`InputError`).
@@ -278,7 +286,7 @@ _ORIENTATIONS = ("rotvec", "rpy", "quat_wxyz", "look_at")
 #: The keys each table may hold (an unknown key is an error naming the closest known one).
 TABLE_KEYS: dict[str, tuple[str, ...]] = {
     "camera": ("width", "height", "fx", "fy", "cx", "cy", "skew"),
-    "target": ("points", "position", *_ORIENTATIONS[:3]),
+    "target": ("points", "apriltag", "position", *_ORIENTATIONS[:3]),
     "initial": ("position", *_ORIENTATIONS, "up", "image"),
     "desired": ("position", *_ORIENTATIONS, "up", "image"),
     "constraints": (
@@ -701,6 +709,12 @@ def _check_views(s: Scenario) -> None:
                 T_wc.t.tolist(),
                 f"a camera inside the workspace box {c.workspace_min.tolist()} .. {c.workspace_max.tolist()}",
             )
+        if s.apriltag is not None and s.T_wo.inverse().transform(T_wc.t[None])[0, 2] <= 0.0:
+            raise InputError(
+                f"{name}.position",
+                T_wc.t.tolist(),
+                "a camera in front of the AprilTag (z > 0 in the target frame: the tag faces +z)",
+            )
         uv, Z = s.camera.project(points, T_wc)
         for k in range(len(points)):
             if Z[k] < c.depth_min_m:
@@ -799,6 +813,32 @@ def _check_points(points: Array, field: str) -> None:
                 raise InputError(f"{field}[{i}]", points[i].tolist(), f"a point distinct from point {j}")
 
 
+def _target_points(target: _Table) -> tuple[AprilTag | None, Array]:
+    """``[target]``'s tag (or ``None``) and its points: ``points`` or ``apriltag``'s corners."""
+    if target.has("points") == target.has("apriltag"):
+        raise InputError(
+            target.field("points"),
+            "both points and apriltag" if target.has("points") else None,
+            "exactly one of points (a list of points) and apriltag (a tag)",
+            missing=not target.has("points"),
+        )
+    if target.has("points"):
+        points = target.points("points")
+        _check_points(points, target.field("points"))
+        return None, points
+    tag = _apriltag(_Table(target.data["apriltag"], target.field("apriltag"), ("family", "id", "size_m")))
+    return tag, tag.corners_o()
+
+
+def _apriltag(table: _Table) -> AprilTag:
+    family = check_choice(table.field("family"), table.string("family", "36h11"), tuple(TAG_FAMILIES))
+    expected = f"a tag id of family {family}: an integer 0 .. {TAG_FAMILIES[family].count - 1}"
+    tag_id = table.integer("id", expected=expected, minimum=0)
+    if tag_id >= TAG_FAMILIES[family].count:
+        raise InputError(table.field("id"), tag_id, expected)
+    return AprilTag(family, tag_id, _positive(table, "size_m", ..., "m"))
+
+
 def scenario_from_dict(data: Any, *, name: str, source: str, teach: Teacher | None = None) -> Scenario:
     """Parse and validate a scenario from a mapping (a parsed TOML or JSON document); a view
     given as an image is taught by ``teach`` (see :class:`TaughtImage`)."""
@@ -806,16 +846,20 @@ def scenario_from_dict(data: Any, *, name: str, source: str, teach: Teacher | No
         top = _Table(data, "", TOP_LEVEL_KEYS)
         camera = _camera(top.subtable("camera", required=True))
         target = top.subtable("target", required=True)
-        points = target.points("points")
-        _check_points(points, target.field("points"))
+        tag, points = _target_points(target)
         T_wo = _pose(target, camera=False)
         sensor = _sensor(top.subtable("sensor", required=False))
+        if tag is not None and sensor.marker_radius_m is not None:
+            raise InputError(
+                "sensor.marker_radius_m", sensor.marker_radius_m, "no marker radius: the target is a tag"
+            )
         views = {}
         for view in ("initial", "desired"):
             table = top.subtable(view, required=True)
 
             def taught(path: Path, field: str = table.field("image")) -> TaughtImage:
-                return TaughtImage(field, path, camera, points, T_wo, _marker_radius(sensor, points))
+                radius = _marker_radius(sensor, points, tag)
+                return TaughtImage(field, path, camera, points, T_wo, radius, tag)
 
             views[view] = _view(table, source, teach, taught)
         T_wc_initial, T_wc_desired = views["initial"], views["desired"]
@@ -846,6 +890,7 @@ def scenario_from_dict(data: Any, *, name: str, source: str, teach: Teacher | No
             robot=robot,
             cbf=cbf,
             vpc=vpc,
+            apriltag=tag,
         )
         _check_views(scenario)
         return _with_arm_configuration(scenario)
@@ -949,6 +994,8 @@ def _toml_value(value: Any) -> str:
         return json.dumps(value)  # a TOML basic string
     if isinstance(value, list | tuple | np.ndarray):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, Mapping):  # an inline table, e.g. [target] apriltag
+        return "{" + ", ".join(f"{k} = {_toml_value(v)}" for k, v in value.items()) + "}"
     raise TypeError(f"cannot write {type(value).__name__} to TOML")
 
 
