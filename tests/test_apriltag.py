@@ -262,7 +262,7 @@ def test_planned_with_a_tag_converges_and_keeps_every_corner_inside(tag_episode)
 
 def test_views_taught_from_tag_images(tmp_path):
     """`apriltag` with both views given as the images `vsplan snapshot` writes: the poses
-    estimated from the tag's corners are the scenario's to a few mm and mrad."""
+    estimated from the tag's corners are the scenario's to a fraction of a mm and mrad."""
     scenario = load_scenario("apriltag")
     for view in ("initial", "desired"):
         write_png(tmp_path / f"{view}.png", render_view(scenario, view))
@@ -273,7 +273,7 @@ def test_views_taught_from_tag_images(tmp_path):
     views = '[initial]\nimage = "initial.png"\n\n[desired]\nimage = "desired.png"\n\n'
     path.write_text(f"{head}{views}[constraints]{tail}")
     taught = teach_load(path)
-    for view, mm, mrad in (("initial", 2.0, 2.0), ("desired", 5.0, 3.0)):
+    for view, mm, mrad in (("initial", 0.5, 0.2), ("desired", 1.5, 1.0)):  # measured 0.08/0.01, 0.32/0.27
         true, estimated = getattr(scenario, f"T_wc_{view}"), getattr(taught, f"T_wc_{view}")
         assert np.linalg.norm(estimated.t - true.t) < mm * 1e-3, view
         assert rotation_angle(true.R.T @ estimated.R) < mrad * 1e-3, view
