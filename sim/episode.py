@@ -537,6 +537,14 @@ def _joint_margin(result: EpisodeResult) -> float | None:
     return float(mount.arm.limit_margin(np.array([r.q for r in result.steps])).min())
 
 
+def _peak_acceleration(positions: Array, dt: float) -> float | None:
+    """The largest acceleration [m/s^2] of the camera centre ``positions`` (n, 3), one per
+    control period ``dt`` (second differences)."""
+    if len(positions) < 3:
+        return None
+    return float(np.linalg.norm(np.diff(positions, n=2, axis=0), axis=1).max() / dt**2)
+
+
 def summary(result: EpisodeResult) -> dict:
     """The figures of an episode, as printed by ``vsplan run --json`` (``None`` where an episode
     of zero steps, one whose teaching failed, has no value)."""
@@ -570,6 +578,7 @@ def summary(result: EpisodeResult) -> dict:
         "bridged_features": int(bridged.sum()),
         "margin_px": s.constraints.margin_px,
         "path_length_m": float(np.linalg.norm(np.diff(positions, axis=0), axis=1).sum()),
+        "peak_acceleration_m_s2": _peak_acceleration(positions, s.servo.dt),
         "straight_line_length_m": float(np.linalg.norm(s.T_wc_desired.t - s.T_wc_initial.t)),
         "trajectory_duration_s": result.trajectory_duration_s,
         "min_joint_margin_rad": _joint_margin(result),

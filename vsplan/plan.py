@@ -18,7 +18,10 @@ from numpy.typing import ArrayLike, NDArray
 from vsplan.poses import Pose
 from vsplan.problem import PlanningProblem
 
-__all__ = ["Plan", "Waypoint", "dense_samples", "path_length", "plan_to_dict", "samples_of_image", "summary"]
+__all__ = [
+    "Plan", "Waypoint", "dense_samples", "max_turn_deg", "path_length", "plan_to_dict", "samples_of_image",
+    "summary",
+]  # fmt: skip
 
 Array = NDArray[np.float64]
 
@@ -133,6 +136,22 @@ def path_length(positions: Array) -> float:
     return float(np.linalg.norm(np.diff(positions, axis=0), axis=1).sum())
 
 
+#: Segments shorter than this [m] are left out of the turning angle (a camera turning on the
+#: spot has segments of nothing but rounding).
+TURN_MIN_SEGMENT_M = 1e-6
+
+
+def max_turn_deg(positions: Array) -> float:
+    """The largest angle [deg] between consecutive segments of the polyline ``positions`` (M, 3)
+    (0 for a straight line; segments shorter than :data:`TURN_MIN_SEGMENT_M` left out)."""
+    d = np.diff(positions, axis=0)
+    length = np.linalg.norm(d, axis=1)
+    u = d[length > TURN_MIN_SEGMENT_M] / length[length > TURN_MIN_SEGMENT_M, None]
+    if len(u) < 2:
+        return 0.0
+    return float(np.degrees(np.arccos(np.clip((u[1:] * u[:-1]).sum(axis=1), -1.0, 1.0))).max())
+
+
 def summary(plan: Plan) -> dict:
     """The figures of a plan, as printed by ``vsplan plan --json``."""
     sig = plan.sigmas
@@ -150,6 +169,8 @@ def summary(plan: Plan) -> dict:
         "planning_margin_px": plan.problem.settings.planning_margin_px,
         "uncertainty_margin_px": _largest_extra(plan),
         "path_length_m": {"straight": path_length(straight), "planned": path_length(planned)},
+        "max_turn_deg": {"straight": max_turn_deg(straight), "planned": max_turn_deg(planned)},
+        "method": plan.problem.method,
         "qp_solves": len(us),
         "qp_solve_us": {
             "median": float(np.median(us)) if len(us) else None,

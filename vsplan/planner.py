@@ -27,6 +27,10 @@ With an arm carrying the camera (``problem.mount``, ``plan_joints``), the plan t
 configuration per waypoint and moves the waypoints where the joints would leave their range
 (:mod:`vsplan.robot.planning`).
 
+With ``problem.method == "path"`` (``[planner] method``), steps 2 and 3 are the whole-path QP of
+:mod:`vsplan.path_qp` instead: every interior centre at once, smooth, with the dense check's
+violating samples added as rows until none violates.
+
 A waypoint with no feasible position raises :class:`~vsplan.errors.InfeasibleError` naming the
 waypoint and the constraint groups that cannot hold together.
 """
@@ -43,6 +47,7 @@ from numpy.typing import NDArray
 from vsplan.constraints import Constraint, LinearRows, stack_rows
 from vsplan.dense_check import segment_violations
 from vsplan.errors import InfeasibleError
+from vsplan.path_qp import smooth_positions
 from vsplan.plan import Plan
 from vsplan.problem import PlanningProblem
 from vsplan.qp import KKT_TOL, ProjectionQP, closest_violation, project_batch
@@ -55,6 +60,9 @@ Array = NDArray[np.float64]
 
 #: A waypoint violates a row when its residual exceeds this [m].
 VIOLATION_TOL = 1e-9
+#: A row of the paper's projection within this [m] of its bound is guessed active in the
+#: whole-path QP.
+ACTIVE_GUESS_TOL = 1e-7
 MAX_REFINEMENT_ROUNDS = 40
 
 
@@ -73,6 +81,10 @@ def plan(problem: PlanningProblem) -> Plan:
     n_steps = len(sig)
     t_straight = straight.position(sig)
     R = straight.rotation(sig)
+    if problem.method == "path":
+        sig, R, t_straight, t_planned, inserted = _smooth(problem, full, qp, sig, R, t_straight, solve_us)
+        corrected = np.linalg.norm(t_planned - t_straight, axis=1) > VIOLATION_TOL
+        return _finish(start, full, sig, R, t_straight, t_planned, corrected, inserted, solve_us)
     t_planned, corrected = _correct(problem, qp, sig, R, t_straight, np.arange(n_steps), solve_us)
     inserted = np.zeros(n_steps, dtype=bool)
 
@@ -98,12 +110,74 @@ def plan(problem: PlanningProblem) -> Plan:
             groups=tuple(c.group for c in problem.constraints()),
         )
 
+    return _finish(start, full, sig, R, t_straight, t_planned, corrected, inserted, solve_us)
+
+
+def _finish(
+    start: float,
+    full: PlanningProblem,
+    sig: Array,
+    R: Array,
+    t_straight: Array,
+    t_planned: Array,
+    corrected: Array,
+    inserted: Array,
+    solve_us: list[float],
+) -> Plan:
+    """The plan of these waypoints (with the arm's configurations when it plans them)."""
     for a in (sig, R, t_straight, t_planned, corrected, inserted):
         a.setflags(write=False)  # the plan's waypoints share them
     out = Plan(full, sig, R, t_straight, t_planned, corrected, inserted, tuple(solve_us), 0.0)
     if full.mount is not None and full.plan_joints:
         out = plan_configurations(out)
     return replace(out, plan_time_ms=(time.perf_counter() - start) * 1e3)
+
+
+def _smooth(
+    problem: PlanningProblem,
+    full: PlanningProblem,
+    qp: ProjectionQP,
+    sig: Array,
+    R: Array,
+    t_straight: Array,
+    solve_us: list[float],
+) -> tuple[Array, Array, Array, Array, Array]:
+    """The waypoints ``sig``, ``R``, ``t_straight``, their centres of the whole-path QP
+    (:mod:`vsplan.path_qp`) and which were inserted, with the dense check's worst samples
+    inserted as waypoints until none violates. An end of the path may sit inside the planning
+    margin (the views need only the margin): a waypoint near an end is allowed the straight
+    path's excess over each of its rows there, times a weight falling linearly from 1 at the end
+    to 0 at the smoothing length from it, so that the smooth path reaches the end instead of
+    jumping to it in the last segment."""
+    t_projected, _ = _correct(problem, qp, sig, R, t_straight, np.arange(len(sig)), [])  # or names one
+    inner = stack_rows(problem.constraints(sig[1:-1]), R[1:-1], binding=True)
+    active = inner.residual(t_projected[1:-1]) > -ACTIVE_GUESS_TOL  # the projection's active rows
+    inserted = np.zeros(len(sig), dtype=bool)
+    for _ in range(MAX_REFINEMENT_ROUNDS):
+        straight_rows = stack_rows(problem.constraints(sig[1:-1]), R[1:-1], binding=True)
+        near = np.maximum(0.0, 1.0 - np.minimum(sig[1:-1], 1.0 - sig[1:-1]) / problem.smoothing)
+        allowance = near[:, None] * np.maximum(straight_rows.residual(t_straight[1:-1]), 0.0)  # (M - 2, q)
+        begin = time.perf_counter()
+        t, active = smooth_positions(problem, sig, R, t_straight, problem.smoothing, active, allowance)
+        solve_us.append((time.perf_counter() - begin) * 1e6)
+        new_sig = segment_violations(problem, sig, R, t, None if problem is full else full)
+        if len(new_sig) == 0:
+            return sig, R, t_straight, t, inserted
+        R_new, t_new = problem.straight.rotation(new_sig), problem.straight.position(new_sig)
+        order = np.argsort(np.concatenate([sig, new_sig]), kind="stable")
+        sig = np.concatenate([sig, new_sig])[order]
+        R = np.concatenate([R, R_new])[order]
+        t_straight = np.concatenate([t_straight, t_new])[order]
+        inserted = np.concatenate([inserted, np.ones(len(new_sig), dtype=bool)])[order]
+        guess = np.concatenate([active, np.zeros((len(new_sig), active.shape[1]), dtype=bool)])
+        j = order[1:-1]  # the new interior waypoints: old ones (1 .. M - 2) and inserted (M ..)
+        active = guess[np.where(j < len(order) - len(new_sig), j - 1, j - 2)]
+    raise InfeasibleError(
+        f"visibility between waypoints could not be ensured after {MAX_REFINEMENT_ROUNDS} "
+        "refinements of the whole-path QP; try a smaller planner.step",
+        waypoint=None,
+        groups=tuple(c.group for c in problem.constraints()),
+    )
 
 
 def _label(sig: Array, s: float) -> str:

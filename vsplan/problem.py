@@ -17,7 +17,7 @@ from vsplan.constraints import (
 )
 from vsplan.poses import Pose
 from vsplan.robot.mount import ArmMount
-from vsplan.scenario import ConstraintSettings, Scenario
+from vsplan.scenario import DEFAULT_SMOOTHING, ConstraintSettings, Scenario
 from vsplan.straight import StraightPath
 
 __all__ = ["MarginProfile", "PlanningProblem"]
@@ -67,6 +67,8 @@ class PlanningProblem:
     mount: ArmMount | None = None
     q_initial: Array | None = None
     plan_joints: bool = True
+    method: str = "waypoint"  # [planner] method: "waypoint" (the paper) or "path" (vsplan.path_qp)
+    smoothing: float = DEFAULT_SMOOTHING  # [planner] smoothing: the whole-path QP's length [progress]
 
     @classmethod
     def from_scenario(
@@ -87,6 +89,8 @@ class PlanningProblem:
             mount=scenario.robot.mount,
             q_initial=scenario.robot.q_initial,
             plan_joints=scenario.robot.plan_joints,
+            method=scenario.planner_method,
+            smoothing=scenario.smoothing,
         )
 
     @cached_property

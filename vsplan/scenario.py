@@ -12,7 +12,8 @@ in radians, pixels in px; poses are given in the world frame. Schema (optional k
                                    # or image = "IMAGE.png" (taught, see TaughtImage)
     [desired]                      # the same keys as [initial]
     [constraints]                  # all optional, see ConstraintSettings
-    [planner]                      # step (optional): gamma of eq. (11)
+    [planner]                      # step (optional): gamma of eq. (11); method, smoothing,
+                                   # replan_period_s (optional)
     [servo]                        # optional, see ServoSettings
     [sensor]                       # optional, see SensorSettings
     [robot]                        # optional: an arm carrying the camera, see vsplan.robot.settings
@@ -75,6 +76,10 @@ PLANNING_MARGIN_OFFSET_PX = 2.0
 DEFAULT_MARGIN_PX = 20.0
 DEFAULT_DEPTH_MIN_M = 0.05
 DEFAULT_STEP = 0.01
+#: ``[planner] method``: the paper's waypoint-by-waypoint projection, or the whole-path QP.
+PLANNER_METHODS = ("waypoint", "path")
+#: Default ``[planner] smoothing`` of the whole-path QP [progress] (see vsplan.path_qp).
+DEFAULT_SMOOTHING = 0.05
 #: Default relative uncertainties of the controller's calibration and depths, see ConstraintSettings.
 DEFAULT_CALIBRATION_UNCERTAINTY = 0.05
 DEFAULT_DEPTH_UNCERTAINTY = 0.10
@@ -234,6 +239,8 @@ class Scenario:
     servo: ServoSettings = ServoSettings()
     sensor: SensorSettings = SensorSettings()
     replan_period_s: float | None = None  # [planner]: replan every so often in the loop; None: never
+    planner_method: str = "waypoint"  # [planner] method: "waypoint" (the paper) or "path" (one QP)
+    smoothing: float = DEFAULT_SMOOTHING  # [planner] smoothing: the whole-path QP's length [progress]
     robot: RobotSettings = FREE_CAMERA  # [robot]: the free camera, or an arm carrying it
     cbf: CBFSettings = dataclasses.field(default_factory=CBFSettings)  # [cbf]: the barrier filter
     vpc: VPCSettings = dataclasses.field(default_factory=VPCSettings)  # [vpc]: the predictive controller
@@ -294,7 +301,7 @@ TABLE_KEYS: dict[str, tuple[str, ...]] = {
         "planning_margin_v_px", "calibration_uncertainty", "depth_uncertainty", "depth_min_m",
         "workspace_min", "workspace_max",
     ),
-    "planner": ("step", "replan_period_s"),
+    "planner": ("step", "replan_period_s", "method", "smoothing"),
     "servo": tuple(f.name for f in fields(ServoSettings)),
     "sensor": tuple(f.name for f in fields(SensorSettings)),
     "robot": ROBOT_KEYS,
@@ -869,6 +876,10 @@ def scenario_from_dict(data: Any, *, name: str, source: str, teach: Teacher | No
         replan = None
         if planner.has("replan_period_s"):
             replan = _positive(planner, "replan_period_s", 1.0, "s")
+        method = check_choice(planner.field("method"), planner.string("method", "waypoint"), PLANNER_METHODS)
+        smoothing = planner.number(
+            "smoothing", DEFAULT_SMOOTHING, check=lambda x: 0.0 < x <= 1.0, expected="a progress in (0, 1]"
+        )
         servo = _servo(top.subtable("servo", required=False))
         robot = _robot(top.subtable("robot", required=False))
         cbf = _cbf(top.subtable("cbf", required=False))
@@ -887,6 +898,8 @@ def scenario_from_dict(data: Any, *, name: str, source: str, teach: Teacher | No
             servo=servo,
             sensor=sensor,
             replan_period_s=replan,
+            planner_method=method,
+            smoothing=smoothing,
             robot=robot,
             cbf=cbf,
             vpc=vpc,

@@ -90,7 +90,8 @@ def _count(value: int, option: str) -> int:
 
 def _cmd_plan(args: argparse.Namespace) -> int:
     out = check_output_path(args.out, "--out") if args.out else None
-    scenario = load_scenario(args.scenario)
+    overrides = {} if args.method is None else {"planner.method": args.method}
+    scenario = load_scenario(args.scenario, overrides)
     result = plan_scenario(scenario)
     figures = {"scenario": scenario.name, **summary(result)}
     if out is not None:
@@ -122,7 +123,10 @@ def _print_plan_summary(f: dict) -> None:
         f"  min margin  straight {_px(m['straight'])}   planned {_px(m['planned'])}   "
         f"(margin {f['margin_px']:g} px, planning margin {f['planning_margin_px']:g} px{for_uncertainty})"
     )
-    print(f"  path length straight {length['straight']:.3f} m   planned {length['planned']:.3f} m")
+    print(
+        f"  path length straight {length['straight']:.3f} m   planned {length['planned']:.3f} m   "
+        f"(method {f['method']}; largest turn between segments {f['max_turn_deg']['planned']:.2f} deg)"
+    )
     if f["qp_solves"]:
         print(
             f"  {f['qp_solves']} QP solves, median {us['median']:.1f} us, max {us['max']:.1f} us; "
@@ -265,14 +269,20 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return EXIT_ERROR if errors else EXIT_OK
 
 
-def _sweep(text: str) -> tuple[str, tuple]:
-    """``sensor.noise_px=0,0.5,1`` -> ``("sensor.noise_px", (0, 0.5, 1))`` (values read as TOML)."""
-    field, _, values = text.partition("=")
+def _sweep_value(text: str) -> object:
+    """A sweep value read as TOML (``0.5``, ``true``, ``"path"``), or else the bare word as a string."""
     try:
-        parsed = tuple(tomllib.loads(f"v = {v.strip()}")["v"] for v in values.split(","))
+        return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
-        parsed = ()
-    if not field or not values or not parsed:
+        return text if text.replace("_", "").isalnum() else None
+
+
+def _sweep(text: str) -> tuple[str, tuple]:
+    """``sensor.noise_px=0,0.5,1`` -> ``("sensor.noise_px", (0, 0.5, 1))``; ``planner.method=waypoint,path``
+    -> ``("planner.method", ("waypoint", "path"))`` (values read as TOML, bare words as strings)."""
+    field, _, values = text.partition("=")
+    parsed = tuple(_sweep_value(v.strip()) for v in values.split(","))
+    if not field or not values or not parsed or any(v is None for v in parsed):
         raise InputError("--sweep", text, "FIELD=V1,V2,... e.g. sensor.noise_px=0,0.5,1,2")
     return field.strip(), parsed
 

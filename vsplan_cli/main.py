@@ -77,6 +77,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", metavar="SCENARIO", help="a built-in scenario name or a .toml/.json file")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--out", metavar="PLAN.json", help="write the plan (waypoints, camera, target) to a file")
+    p.add_argument(
+        "--method",
+        metavar="METHOD",
+        help="waypoint (the paper: each waypoint projected on its own) or path (one smooth QP over the "
+        "whole path); default: the scenario's [planner] method",
+    )
     p = sub.add_parser(
         "run",
         help="run a closed-loop episode in MuJoCo (rendered images, OpenCV detection)",

@@ -17,8 +17,9 @@ __all__ = ["episodes_csv", "summary_markdown", "write_outputs"]
 def _table(controllers: dict) -> list[str]:
     lines = [
         "| controller | episodes | success rate | median min margin [px] | worst min margin [px] "
-        "| median path ratio | median steps | control [ms], median / max | outcomes |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| median path ratio | median steps | median peak acceleration [m/s^2] | control [ms], median / max "
+        "| outcomes |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, c in controllers.items():
         outcomes = ", ".join(f"{k} {v}" for k, v in c["statuses"].items())
@@ -26,8 +27,8 @@ def _table(controllers: dict) -> list[str]:
         timing = f"{_fmt(ms.get('median'), 2)} / {_fmt(ms.get('max'), 2)}"
         cells = [
             name, str(c["episodes"]), f"{100 * c['success_rate']:.0f} %", _fmt(margin["median"], 1),
-            _fmt(margin["worst"], 1), _fmt(c["median_path_ratio"], 3), _fmt(c["median_steps"], 0), timing,
-            outcomes,
+            _fmt(margin["worst"], 1), _fmt(c["median_path_ratio"], 3), _fmt(c["median_steps"], 0),
+            _fmt(c.get("median_peak_acceleration_m_s2"), 2), timing, outcomes,
         ]  # fmt: skip
         lines.append("| " + " | ".join(cells) + " |")
     return lines

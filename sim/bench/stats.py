@@ -41,6 +41,9 @@ def _per_controller(rows: Sequence[dict], order: Sequence[str]) -> dict:
             # path ratio of the episodes that reached the goal (a lost one stops part of the way)
             "median_path_ratio": _median(r["path_ratio"] for r in mine if r["status"] == "converged"),
             "median_steps": _median(r["steps"] for r in mine),
+            "median_peak_acceleration_m_s2": _median(
+                r.get("peak_acceleration_m_s2") for r in mine if r["status"] == "converged"
+            ),
             "median_final_feature_error_px": _median(
                 r["final_feature_error_px"] for r in mine if r["success"]
             ),

@@ -9,7 +9,8 @@ projection of the target) kept the margin at every step; ``min_margin_px`` is th
 margin, ``min_margin_detected_px`` the least margin of the measured features (noise included).
 ``control_ms_median`` and ``control_ms_max`` are the controller's own computation per control
 step [ms] (:class:`vsplan.controllers.base.Controller`), ``slack_steps`` the periods in which
-``cbf`` or ``vpc`` needed their slack.
+``cbf`` or ``vpc`` needed their slack, ``peak_acceleration_m_s2`` the largest acceleration of the
+camera centre (second differences of its positions per control period).
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ COLUMNS = (
     "final_feature_error_px", "path_ratio", "max_depth_m", "steps", "wall_time_s", "error",
     "min_margin_detected_px", "final_position_error_m", "final_rotation_error_rad", "path_length_m",
     "straight_line_length_m", "min_joint_margin_rad", "source", "control_ms_median", "control_ms_max",
-    "slack_steps",
+    "slack_steps", "peak_acceleration_m_s2",
 )  # fmt: skip
 
 
@@ -108,6 +109,7 @@ def run_task(task: EpisodeTask) -> dict:
         control_ms_median=(s["control_law_ms"] or {}).get("median"),
         control_ms_max=(s["control_law_ms"] or {}).get("max"),
         slack_steps=s["controller_stats"].get("slack_steps"),
+        peak_acceleration_m_s2=s["peak_acceleration_m_s2"],
     )
     return row
 

@@ -1,0 +1,230 @@
+"""The whole-path plan (``[planner] method = "path"``): all waypoint positions in one sparse QP.
+
+The paper projects each waypoint on its own (:mod:`vsplan.planner`), so the planned path has
+corners where the active constraints change. Here the interior waypoint centres ``t_i`` (the two
+ends are the given poses) are chosen together, for the waypoints' rotations of the straight
+path, minimizing
+
+    sum_i w_i |t_i - t_hat_i|^2  +  l^4 sum_i w_i |t''_i|^2
+
+with ``t_hat_i`` the straight path, ``t''_i`` the second derivative of the centre in the progress
+``sigma`` (finite differences on the waypoints' ``sigma``, unequal spacing allowed), ``w_i`` the
+progress each waypoint stands for (so the sums approximate integrals over ``sigma`` and do not
+depend on the step), and ``l`` the smoothing length (``[planner] smoothing``, in units of
+progress: a detour spreads over about ``l`` of the path instead of ending in a corner). Subject
+to every waypoint's binding rows (visibility with the planning margin, depth, workspace: the
+same rows as the paper's projection). The dense check between waypoints
+(:func:`vsplan.dense_check.segment_violations`) runs after each solve; as in the paper's
+method, the straight pose at the worst sample of each violating segment becomes a new waypoint
+(here a new variable of the QP, smoothed with the others), until no sample violates.
+
+Solved by a primal-dual active-set method from the paper's projection's active rows
+(:func:`solve_active_set`: ``H`` is factored once, each iteration solves the active rows' Schur
+complement), its answer verified by the KKT conditions; where it does not settle or fails them,
+ProxSuite's sparse ProxQP decides. A waypoint with no feasible position is named by the paper's
+projection (the rows of single waypoints are the only ones in the QP, so they are the only ones
+that can conflict).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import proxsuite
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from numpy.typing import NDArray
+
+from vsplan.constraints import stack_rows
+from vsplan.errors import SolverError
+from vsplan.problem import PlanningProblem
+
+__all__ = ["PathQP", "path_qp", "smooth_positions", "solve_active_set", "solve_proxqp"]
+
+Array = NDArray[np.float64]
+
+#: ProxQP's tolerance [m]: the rows hold to this; the planner's violation tolerance is 1e-9 m.
+EPS_ABS = 1e-10
+MAX_ITER = 10_000
+#: Rows are met to this [m] by the answer, else it is refused; multipliers are >= -ROW_TOL.
+ROW_TOL = 1e-9
+#: A row within this [m] of its bound counts as active in ProxQP's answer (the next guess).
+ACTIVE_TOL = 1e-9
+#: The primal-dual active-set method: iterations before ProxQP decides, and how far below zero
+#: an active row's multiplier, or above zero an inactive row's residual [m], may be before the
+#: row changes sides (without it, degenerate rows were seen to cycle).
+MAX_ACTIVE_SET_ITER = 2000
+SETTLE_TOL = 1e-12
+#: Steps of iterative refinement of each equality-constrained solve (its Schur complement can
+#: be ill-conditioned where rows of neighbouring waypoints are nearly dependent).
+REFINE_STEPS = 2
+
+
+def _second_difference(sig: Array) -> sp.csr_matrix:
+    """The matrix (M - 2, M) of the second derivative in ``sigma`` at the interior waypoints."""
+    h = np.diff(sig)
+    lo, hi = h[:-1], h[1:]
+    m = len(sig) - 2
+    rows = np.repeat(np.arange(m), 3)
+    cols = (np.arange(m)[:, None] + np.arange(3)).ravel()
+    vals = np.column_stack([2.0 / (lo * (lo + hi)), -2.0 / (lo * hi), 2.0 / (hi * (lo + hi))]).ravel()
+    return sp.csr_matrix((vals, (rows, cols)), shape=(m, len(sig)))
+
+
+def smooth_positions(
+    problem: PlanningProblem,
+    sig: Array,
+    R: Array,
+    t_hat: Array,
+    smoothing: float,
+    guess: NDArray[np.bool_] | None = None,
+    allowance: Array | None = None,
+) -> tuple[Array, NDArray[np.bool_]]:
+    """The waypoint centres (M, 3) [m] of the whole-path QP (module docstring) for waypoints at
+    progress ``sig`` (M,) with rotations ``R`` (M, 3, 3) and straight centres ``t_hat`` (M, 3)
+    (the ends stay there), and which rows (M - 2, q) of the interior waypoints are active at the
+    answer; ``guess``: rows guessed active (M - 2, q); ``allowance`` (M - 2, q) [m]: what each
+    row may exceed its bound by (default none). Raises :class:`SolverError` when no solver solves
+    it."""
+    qp = path_qp(problem, sig, R, t_hat, smoothing, allowance)
+    q = qp.C.shape[0] // max(len(sig) - 2, 1)
+    if len(sig) <= 2:
+        return t_hat.copy(), np.zeros((0, q), dtype=bool)
+    answer = solve_active_set(qp, None if guess is None else guess.ravel())
+    if answer is not None:
+        x, active = answer
+    else:
+        x = solve_proxqp(qp)
+        active = qp.C @ x - qp.u > -ACTIVE_TOL
+    out = t_hat.copy()
+    out[1:-1] = x.reshape(-1, 3)
+    return out, active.reshape(len(sig) - 2, q)
+
+
+@dataclass(frozen=True, eq=False)
+class PathQP:
+    """``min 1/2 x^T H x + g^T x`` subject to ``C x <= u``, ``x`` the interior centres (3 (M - 2),),
+    each row acting on the centre of one waypoint, ``group`` (rows,)."""
+
+    H: sp.csc_matrix
+    g: Array
+    C: sp.csr_matrix
+    u: Array
+    group: NDArray[np.int64]
+
+    def objective(self, x: Array) -> float:
+        return float(0.5 * x @ (self.H @ x) + self.g @ x)
+
+
+def path_qp(
+    problem: PlanningProblem,
+    sig: Array,
+    R: Array,
+    t_hat: Array,
+    smoothing: float,
+    allowance: Array | None = None,
+) -> PathQP:
+    """The whole-path QP of :func:`smooth_positions`."""
+    M = len(sig)
+    rows = stack_rows(problem.constraints(sig[1:-1]), R[1:-1], binding=True)  # (M - 2, q, 3)
+    q = rows.G.shape[1]
+    n = 3 * max(M - 2, 0)
+    if M <= 2:
+        empty = sp.csc_matrix((0, 0))
+        return PathQP(empty, np.zeros(0), empty.tocsr(), np.zeros(0), np.zeros(0, dtype=np.int64))
+    w = np.gradient(sig)  # the progress each waypoint stands for
+    D = sp.kron(_second_difference(sig), sp.identity(3), format="csr")  # (n, 3M)
+    inner = np.arange(3, 3 * M - 3)
+    ends = np.r_[0:3, 3 * M - 3 : 3 * M]
+    D_in, D_end = D[:, inner], D[:, ends]
+    Wd = sp.diags(np.repeat(w[1:-1], 3) * smoothing**4)
+    Wc = sp.diags(np.repeat(w[1:-1], 3))
+    x_end = t_hat[[0, -1]].ravel()
+    H = sp.csc_matrix(2.0 * (Wc + D_in.T @ Wd @ D_in))
+    g = -2.0 * (Wc @ t_hat[1:-1].ravel()) + 2.0 * (D_in.T @ (Wd @ (D_end @ x_end)))
+    C_rows = np.repeat(np.arange((M - 2) * q), 3)
+    C_cols = (3 * np.repeat(np.arange(M - 2), q)[:, None] + np.arange(3)).ravel()
+    C = sp.csr_matrix((rows.G.reshape(-1), (C_rows, C_cols)), shape=((M - 2) * q, n))
+    u = (rows.h if allowance is None else rows.h + allowance).reshape(-1)
+    return PathQP(H, g, C, u, np.repeat(np.arange(M - 2), q))
+
+
+def solve_active_set(qp: PathQP, guess: NDArray[np.bool_] | None) -> tuple[Array, NDArray[np.bool_]] | None:
+    """``qp`` by the primal-dual active-set method, from the rows ``guess`` (default: the most
+    violated row of each waypoint at the unconstrained minimum): each iteration solves the
+    equality-constrained QP of the active rows, keeps the active rows whose multiplier is
+    positive and adds the most violated row of each waypoint, until that set repeats. ``H`` is
+    factored once, and ``H^-1 C_k^T`` and the Schur complement ``C_k H^-1 C_k^T`` are kept for
+    the rows ``k`` ever active (a few more each iteration), so an iteration costs a dense solve
+    of the active rows. ``None`` when it does not settle in :data:`MAX_ACTIVE_SET_ITER`
+    iterations or the answer fails the KKT conditions (then ProxQP decides)."""
+    H, g, C, u, group = qp.H, qp.g, qp.C, qp.u, qp.group
+    factor = spla.splu(H)
+    x0 = -factor.solve(g)
+    r0 = C @ x0 - u
+    active = _worst_per_group(r0, group, 0.0) if guess is None else guess.copy()
+    known = np.zeros(0, dtype=np.int64)  # the rows whose columns H^-1 C_k^T are kept
+    HinvCt = np.zeros((len(g), 0))
+    for _ in range(MAX_ACTIVE_SET_ITER):
+        fresh = np.setdiff1d(np.flatnonzero(active), known)
+        if len(fresh):
+            known = np.concatenate([known, fresh])
+            HinvCt = np.hstack([HinvCt, factor.solve(C[fresh].T.toarray())])
+            S = C[known] @ HinvCt
+        where = np.flatnonzero(active[known])  # the active rows among the known ones
+        lam = np.zeros(len(u))
+        x = x0
+        if len(where):
+            S_A, rows_A = S[np.ix_(where, where)], known[where]
+            try:
+                lam_A = np.linalg.solve(S_A, r0[rows_A])
+                x = x0 - HinvCt[:, where] @ lam_A
+                for _ in range(REFINE_STEPS):  # iterative refinement: the active rows exactly met
+                    delta = np.linalg.solve(S_A, C[rows_A] @ x - u[rows_A])
+                    lam_A, x = lam_A + delta, x - HinvCt[:, where] @ delta
+            except np.linalg.LinAlgError:
+                return None
+            lam[rows_A] = lam_A
+        r = C @ x - u
+        new = active & (lam > -SETTLE_TOL)  # keep the rows of positive multipliers
+        new |= _worst_per_group(np.where(active, -np.inf, r), group, SETTLE_TOL)  # add violated ones
+        if np.array_equal(new, active):
+            if r.max(initial=-np.inf) <= ROW_TOL and lam.min(initial=0.0) >= -ROW_TOL:
+                return x, active
+            return None
+        active = new
+    return None
+
+
+def _worst_per_group(r: Array, group: NDArray[np.int64], tol: float) -> NDArray[np.bool_]:
+    """The row of largest residual ``r`` of each group, where it exceeds ``tol``: rows added to
+    the active set one per waypoint at a time (several rows of one waypoint added at once can be
+    dependent, its 3 coordinates bound by 4 rows, and the Schur complement singular)."""
+    order = np.lexsort((-r, group))  # by group, largest residual first
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = group[order[1:]] != group[order[:-1]]
+    out = np.zeros(len(r), dtype=bool)
+    pick = order[first]
+    out[pick[r[pick] > tol]] = True
+    return out
+
+
+def solve_proxqp(path: PathQP) -> Array:
+    """ProxSuite's sparse ProxQP on ``path``."""
+    H, g, C, u = path.H, path.g, path.C.tocsc(), path.u
+    n, offset = H.shape[0], C.shape[0]
+    qp = proxsuite.proxqp.sparse.QP(n, 0, offset)
+    qp.settings.eps_abs = EPS_ABS
+    qp.settings.eps_rel = 0.0
+    qp.settings.max_iter = MAX_ITER
+    qp.settings.verbose = False
+    qp.init(H, g, None, None, C, np.full(offset, -1e20), u)
+    qp.solve()
+    status = qp.results.info.status
+    x = np.asarray(qp.results.x)
+    worst = float((C @ x - u).max(initial=-np.inf))
+    solved = status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED and np.all(np.isfinite(x))
+    if not solved or worst > ROW_TOL:
+        raise SolverError(f"ProxQP did not solve the whole-path QP ({status.name}, worst row {worst:.3g} m)")
+    return x
