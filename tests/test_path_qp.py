@@ -38,7 +38,9 @@ def test_the_active_set_answer_is_proxsuites(paper):
     """The active-set solver and ProxSuite's sparse ProxQP (an independent solver) agree on
     `paper`'s whole-path QP: the same centres to 1e-7 m, the same objective, every row met."""
     *_, qp = paper_qp(paper)
-    x, active = solve_active_set(qp, None)
+    answer = solve_active_set(qp, None)
+    assert answer.solved
+    x, active = answer.x, answer.active
     x_ref = solve_proxqp(qp)
     assert np.abs(x - x_ref).max() < 1e-7
     assert qp.objective(x) == pytest.approx(qp.objective(x_ref), rel=1e-12)
@@ -53,8 +55,9 @@ def test_no_active_row_gives_the_straight_path(paper):
     loose = replace(problem.settings, planning_margin_u_px=0.0, planning_margin_v_px=0.0, margin_u_px=0.0)
     loose = replace(loose, margin_v_px=0.0)
     problem = replace(problem, settings=loose, points_w=problem.points_w[1:], method="path")  # point 0 leaves
-    x, active = solve_active_set(path_qp(problem, sig, R, t, 0.05), None)
-    assert not active.any()
+    answer = solve_active_set(path_qp(problem, sig, R, t, 0.05), None)
+    x, active = answer.x, answer.active
+    assert answer.solved and not active.any()
     assert np.abs(x - t[1:-1].ravel()).max() < 1e-9
 
 
@@ -140,3 +143,12 @@ def test_the_cli_method_option_and_a_sweep_of_methods(capsys):
     assert _sweep("sensor.noise_px=0,0.5") == ("sensor.noise_px", (0, 0.5))
     with pytest.raises(InputError, match="--sweep"):
         _sweep("sensor.noise_px=0,a b")
+
+
+def test_proxqp_warm_started_from_the_active_set_gives_the_cold_answer(paper):
+    """Where the active-set method cycles, ProxQP finishes from its last iterate: warm-started
+    from an iterate it reaches the answer of a cold start."""
+    *_, qp = paper_qp(paper)
+    answer = solve_active_set(qp, None)
+    rough = replace(answer, x=answer.x + 1e-3, solved=False)  # an iterate off the answer
+    assert np.abs(solve_proxqp(qp, rough) - solve_proxqp(qp)).max() < 1e-7

@@ -37,10 +37,11 @@ import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
 from vsplan.constraints import stack_rows
+from vsplan.dense_qp import WARM_MU_IN
 from vsplan.errors import SolverError
 from vsplan.problem import PlanningProblem
 
-__all__ = ["PathQP", "path_qp", "smooth_positions", "solve_active_set", "solve_proxqp"]
+__all__ = ["ActiveSetAnswer", "PathQP", "path_qp", "smooth_positions", "solve_active_set", "solve_proxqp"]
 
 Array = NDArray[np.float64]
 
@@ -92,10 +93,10 @@ def smooth_positions(
     if len(sig) <= 2:
         return t_hat.copy(), np.zeros((0, q), dtype=bool)
     answer = solve_active_set(qp, None if guess is None else guess.ravel())
-    if answer is not None:
-        x, active = answer
+    if answer.solved:
+        x, active = answer.x, answer.active
     else:
-        x = solve_proxqp(qp)
+        x = solve_proxqp(qp, answer)
         active = qp.C @ x - qp.u > -ACTIVE_TOL
     out = t_hat.copy()
     out[1:-1] = x.reshape(-1, 3)
@@ -150,15 +151,28 @@ def path_qp(
     return PathQP(H, g, C, u, np.repeat(np.arange(M - 2), q))
 
 
-def solve_active_set(qp: PathQP, guess: NDArray[np.bool_] | None) -> tuple[Array, NDArray[np.bool_]] | None:
+@dataclass(frozen=True, eq=False)
+class ActiveSetAnswer:
+    """What :func:`solve_active_set` ended with: the iterate ``x``, the multipliers ``lam`` of
+    every row and the ``active`` rows; ``solved`` when it meets the KKT conditions."""
+
+    x: Array
+    lam: Array
+    active: NDArray[np.bool_]
+    solved: bool
+
+
+def solve_active_set(qp: PathQP, guess: NDArray[np.bool_] | None) -> ActiveSetAnswer:
     """``qp`` by the primal-dual active-set method, from the rows ``guess`` (default: the most
     violated row of each waypoint at the unconstrained minimum): each iteration solves the
     equality-constrained QP of the active rows, keeps the active rows whose multiplier is
     positive and adds the most violated row of each waypoint, until that set repeats. ``H`` is
     factored once, and ``H^-1 C_k^T`` and the Schur complement ``C_k H^-1 C_k^T`` are kept for
     the rows ``k`` ever active (a few more each iteration), so an iteration costs a dense solve
-    of the active rows. ``None`` when it does not settle in :data:`MAX_ACTIVE_SET_ITER`
-    iterations or the answer fails the KKT conditions (then ProxQP decides)."""
+    of the active rows. Not ``solved`` when an active set comes back (the method cycles, which
+    degenerate rows were seen to make it do), it does not settle in :data:`MAX_ACTIVE_SET_ITER`
+    iterations, or the answer fails the KKT conditions: then ProxQP decides, warm-started from
+    its last iterate."""
     H, g, C, u, group = qp.H, qp.g, qp.C, qp.u, qp.group
     factor = spla.splu(H)
     x0 = -factor.solve(g)
@@ -166,6 +180,8 @@ def solve_active_set(qp: PathQP, guess: NDArray[np.bool_] | None) -> tuple[Array
     active = _worst_per_group(r0, group, 0.0) if guess is None else guess.copy()
     known = np.zeros(0, dtype=np.int64)  # the rows whose columns H^-1 C_k^T are kept
     HinvCt = np.zeros((len(g), 0))
+    seen: set[bytes] = set()
+    x, lam = x0, np.zeros(len(u))
     for _ in range(MAX_ACTIVE_SET_ITER):
         fresh = np.setdiff1d(np.flatnonzero(active), known)
         if len(fresh):
@@ -173,8 +189,7 @@ def solve_active_set(qp: PathQP, guess: NDArray[np.bool_] | None) -> tuple[Array
             HinvCt = np.hstack([HinvCt, factor.solve(C[fresh].T.toarray())])
             S = C[known] @ HinvCt
         where = np.flatnonzero(active[known])  # the active rows among the known ones
-        lam = np.zeros(len(u))
-        x = x0
+        lam, x = np.zeros(len(u)), x0
         if len(where):
             S_A, rows_A = S[np.ix_(where, where)], known[where]
             try:
@@ -184,17 +199,20 @@ def solve_active_set(qp: PathQP, guess: NDArray[np.bool_] | None) -> tuple[Array
                     delta = np.linalg.solve(S_A, C[rows_A] @ x - u[rows_A])
                     lam_A, x = lam_A + delta, x - HinvCt[:, where] @ delta
             except np.linalg.LinAlgError:
-                return None
+                return ActiveSetAnswer(x0, np.zeros(len(u)), active, False)
             lam[rows_A] = lam_A
         r = C @ x - u
         new = active & (lam > -SETTLE_TOL)  # keep the rows of positive multipliers
         new |= _worst_per_group(np.where(active, -np.inf, r), group, SETTLE_TOL)  # add violated ones
         if np.array_equal(new, active):
-            if r.max(initial=-np.inf) <= ROW_TOL and lam.min(initial=0.0) >= -ROW_TOL:
-                return x, active
-            return None
+            ok = r.max(initial=-np.inf) <= ROW_TOL and lam.min(initial=0.0) >= -ROW_TOL
+            return ActiveSetAnswer(x, lam, active, ok)
+        key = np.flatnonzero(new).tobytes()
+        if key in seen:
+            break
+        seen.add(key)
         active = new
-    return None
+    return ActiveSetAnswer(x, np.maximum(lam, 0.0), active, False)
 
 
 def _worst_per_group(r: Array, group: NDArray[np.int64], tol: float) -> NDArray[np.bool_]:
@@ -210,8 +228,9 @@ def _worst_per_group(r: Array, group: NDArray[np.int64], tol: float) -> NDArray[
     return out
 
 
-def solve_proxqp(path: PathQP) -> Array:
-    """ProxSuite's sparse ProxQP on ``path``."""
+def solve_proxqp(path: PathQP, start: ActiveSetAnswer | None = None) -> Array:
+    """ProxSuite's sparse ProxQP on ``path``, warm-started from ``start`` (its iterate and
+    multipliers) when given."""
     H, g, C, u = path.H, path.g, path.C.tocsc(), path.u
     n, offset = H.shape[0], C.shape[0]
     qp = proxsuite.proxqp.sparse.QP(n, 0, offset)
@@ -219,8 +238,14 @@ def solve_proxqp(path: PathQP) -> Array:
     qp.settings.eps_rel = 0.0
     qp.settings.max_iter = MAX_ITER
     qp.settings.verbose = False
+    if start is not None:
+        qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START
+        qp.settings.default_mu_in = WARM_MU_IN
     qp.init(H, g, None, None, C, np.full(offset, -1e20), u)
-    qp.solve()
+    if start is not None:
+        qp.solve(start.x, np.zeros(0), start.lam)
+    else:
+        qp.solve()
     status = qp.results.info.status
     x = np.asarray(qp.results.x)
     worst = float((C @ x - u).max(initial=-np.inf))
