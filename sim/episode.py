@@ -55,7 +55,7 @@ from vsplan.camera import Camera
 from vsplan.controllers import CONTROLLERS as CONTROLLER_SPECS
 from vsplan.controllers import controller_spec
 from vsplan.controllers.base import ControlInput, ControlSetup
-from vsplan.errors import InfeasibleError, SensingError, check_choice
+from vsplan.errors import InfeasibleError, SensingError, SolverError, check_choice
 from vsplan.plan import Plan
 from vsplan.planner import plan as make_plan
 from vsplan.poses import Pose
@@ -433,7 +433,7 @@ class _Loop:
                 replace(problem, camera=self.cam), TrackingModel.from_scenario(s), uv_start=tracked.uv,
                 uv_end=self.uv_star, start_s=t, duration_s=trajectory.duration,
             )  # fmt: skip
-        except InfeasibleError:
+        except (InfeasibleError, SolverError):  # no path, or (method path) no solver solved it
             self.replan_failures += 1  # the current trajectory is kept
         else:
             self.trajectory = FeatureTrajectory(
