@@ -265,9 +265,9 @@ def run_episode(
                 plan = plan_with_uncertainty(problem, model, uv_start=uv_0, uv_end=uv_star)
             else:  # the straight path is not corrected: no margins (or joints) to keep
                 plan = make_plan(replace(problem, plan_joints=False))
-            trajectory = FeatureTrajectory.from_plan(
-                plan, planned=spec.plan == "visibility", camera=cam,
-                waypoint_period_s=servo.waypoint_period_s, uv_start=uv_0, uv_end=uv_star,
+            trajectory = FeatureTrajectory.timed(
+                plan, planned=spec.plan == "visibility", camera=cam, servo=servo, uv_start=uv_0,
+                uv_end=uv_star,
             )  # fmt: skip
         duration = trajectory.duration if trajectory else 0.0
         max_steps = servo.max_steps or math.ceil((duration + SETTLE_TIME_S) / servo.dt)
@@ -431,13 +431,13 @@ class _Loop:
         try:
             p = plan_with_uncertainty(
                 replace(problem, camera=self.cam), TrackingModel.from_scenario(s), uv_start=tracked.uv,
-                uv_end=self.uv_star, start_s=t, duration_s=trajectory.duration,
+                uv_end=self.uv_star, start_s=t, duration_s=trajectory.duration, law=trajectory.law,
             )  # fmt: skip
         except (InfeasibleError, SolverError):  # no path, or (method path) no solver solved it
             self.replan_failures += 1  # the current trajectory is kept
         else:
             self.trajectory = FeatureTrajectory(
-                p, True, self.cam, trajectory.duration, tracked.uv, self.uv_star, t
+                p, True, self.cam, trajectory.duration, tracked.uv, self.uv_star, t, trajectory.law
             )
         self.replan_ms.append((time.perf_counter() - start) * 1e3)
 

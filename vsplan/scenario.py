@@ -76,6 +76,8 @@ PLANNING_MARGIN_OFFSET_PX = 2.0
 DEFAULT_MARGIN_PX = 20.0
 DEFAULT_DEPTH_MIN_M = 0.05
 DEFAULT_STEP = 0.01
+#: ``[servo] timing``: the time law of a planned trajectory (see vsplan.servo.timing).
+TIMINGS = ("waypoints", "limits")
 #: ``[planner] method``: the paper's waypoint-by-waypoint projection, or the whole-path QP.
 PLANNER_METHODS = ("waypoint", "path")
 #: Default ``[planner] smoothing`` of the whole-path QP [progress] (see vsplan.path_qp).
@@ -150,8 +152,14 @@ class ServoSettings:
             estimate), at the ``desired`` ones (depth from the plan), or their ``mean``.
         max_linear_speed, max_angular_speed: saturation of the twist [m/s], [rad/s]; the
             whole twist is scaled down, keeping its direction.
-        waypoint_period_s: time between two waypoints of eq. (11) [s]: the trajectory lasts
-            ``(||P_0|| / gamma) * waypoint_period_s`` (see :mod:`vsplan.servo.trajectory`).
+        waypoint_period_s: time between two waypoints of eq. (11) [s]: with ``timing =
+            "waypoints"`` the trajectory lasts ``(||P_0|| / gamma) * waypoint_period_s`` (see
+            :mod:`vsplan.servo.trajectory`).
+        timing: the time law of a planned trajectory: ``waypoints`` (the quintic over the
+            duration above) or ``limits`` (as fast as the speed limits and the accelerations
+            below allow on the path, from rest to rest; :mod:`vsplan.servo.timing`).
+        max_linear_acceleration, max_angular_acceleration: the camera's acceleration limits
+            [m/s^2], [rad/s^2] of the ``limits`` time law.
         feature_filter_gain: the trajectory-tracking controllers (``planned``, ``straight``)
             use features filtered with the commanded motion, corrected by this fraction of the
             detection each period (:class:`vsplan.servo.FeatureObserver`); 1 uses the detections
@@ -179,6 +187,9 @@ class ServoSettings:
     max_linear_speed: float = 0.5
     max_angular_speed: float = 1.0
     waypoint_period_s: float = 0.04
+    timing: str = "waypoints"
+    max_linear_acceleration: float = 1.0
+    max_angular_acceleration: float = 2.0
     feature_filter_gain: float = 0.1
     calibration_error: float = 0.0
     depth_error: float = 0.0
@@ -622,6 +633,13 @@ def _servo(table: _Table | None) -> ServoSettings:
         max_linear_speed=_positive(table, "max_linear_speed", d.max_linear_speed, "m/s"),
         max_angular_speed=_positive(table, "max_angular_speed", d.max_angular_speed, "rad/s"),
         waypoint_period_s=_positive(table, "waypoint_period_s", d.waypoint_period_s, "s"),
+        timing=check_choice(table.field("timing"), table.string("timing", d.timing), TIMINGS),
+        max_linear_acceleration=_positive(
+            table, "max_linear_acceleration", d.max_linear_acceleration, "m/s^2"
+        ),
+        max_angular_acceleration=_positive(
+            table, "max_angular_acceleration", d.max_angular_acceleration, "rad/s^2"
+        ),
         feature_filter_gain=table.number(
             "feature_filter_gain",
             d.feature_filter_gain,

@@ -54,9 +54,10 @@ from vsplan.camera import Camera
 from vsplan.plan import Plan
 from vsplan.planner import plan
 from vsplan.problem import MarginProfile, PlanningProblem
-from vsplan.scenario import Scenario
+from vsplan.scenario import Scenario, ServoSettings
 from vsplan.servo import FeatureTrajectory, point_interaction
 from vsplan.servo.interaction import image_velocity_t
+from vsplan.servo.timing import TimeLaw
 
 __all__ = [
     "TrackingBound",
@@ -92,6 +93,7 @@ class TrackingModel:
     noise_px: float = 0.0
     teaching_frames: int = 1
     observer_gain: float = 1.0
+    servo: ServoSettings | None = None  # its time law (timing and limits); None: waypoints
 
     @classmethod
     def from_scenario(cls, scenario: Scenario) -> TrackingModel | None:
@@ -108,6 +110,7 @@ class TrackingModel:
             sensor.noise_px,
             sensor.teaching_frames,
             servo.feature_filter_gain,
+            servo,
         )
 
     @property
@@ -224,6 +227,7 @@ def plan_with_uncertainty(
     uv_end: Array | None = None,
     start_s: float = 0.0,
     duration_s: float | None = None,
+    law: TimeLaw | None = None,
 ) -> Plan:
     """Plan ``problem`` with the margins that ``model``'s uncertainties call for.
 
@@ -231,7 +235,8 @@ def plan_with_uncertainty(
     images, when known (their offsets from the projection then count, see the module docstring);
     without them, the projections. ``start_s``, ``duration_s``: the timing of the trajectory
     that will track the plan (see :class:`~vsplan.servo.FeatureTrajectory`; default: from the
-    start, over the plan's own duration). Plans until the plan keeps the margins derived from
+    start, over the plan's own duration and time law; ``law``, the episode's time law, with
+    ``duration_s``). Plans until the plan keeps the margins derived from
     itself, each round with the larger of all margins derived so far (after ``MAX_ROUNDS``
     plans, the last one); the plan's ``plan_time_ms`` is the time of all rounds. Without a model
     (a scenario that sets its planning margin), the plain plan.
@@ -244,11 +249,11 @@ def plan_with_uncertainty(
         uv, _ = p.problem.camera.project_batch(p.problem.points_w, *p.poses(np.array([0.0, 1.0])))
         ends = (uv[0] if uv_start is None else uv_start, uv[1] if uv_end is None else uv_end)
         if duration_s is None:
-            return FeatureTrajectory.from_plan(
-                p, planned=True, camera=p.problem.camera, waypoint_period_s=model.waypoint_period_s,
-                uv_start=ends[0], uv_end=ends[1],
-            )  # fmt: skip
-        return FeatureTrajectory(p, True, p.problem.camera, duration_s, *map(np.asarray, ends), start_s)
+            servo = model.servo or ServoSettings(waypoint_period_s=model.waypoint_period_s)
+            return FeatureTrajectory.timed(
+                p, planned=True, camera=p.problem.camera, servo=servo, uv_start=ends[0], uv_end=ends[1]
+            )
+        return FeatureTrajectory(p, True, p.problem.camera, duration_s, *map(np.asarray, ends), start_s, law)
 
     current = plan(replace(problem, margin_profile=None))
     profile: MarginProfile | None = None

@@ -28,6 +28,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from vsplan.camera import Camera
 from vsplan.plan import Plan
+from vsplan.scenario import ServoSettings
+from vsplan.servo.timing import TimeLaw, limits_time_law
 
 __all__ = ["FeatureTrajectory", "quintic"]
 
@@ -51,8 +53,9 @@ class FeatureTrajectory:
 
     A plan made during the episode (replanning) starts at ``start_s`` [s], from the features
     measured then, and keeps the episode's time scaling: its progress is the remaining share of
-    the quintic, ``(q(t/T) - q(start/T)) / (1 - q(start/T))``, so that the path's speed goes on
-    as it was and the trajectory still ends, at rest, at ``T = duration``.
+    the quintic, ``(q(t/T) - q(start/T)) / (1 - q(start/T))`` (or of the episode's time law
+    ``law``, :mod:`vsplan.servo.timing`), so that the path's speed goes on as it was and the
+    trajectory still ends, at rest, at ``T = duration``.
     """
 
     plan: Plan
@@ -62,6 +65,30 @@ class FeatureTrajectory:
     uv_start: Array
     uv_end: Array
     start_s: float = 0.0
+    law: TimeLaw | None = None  # the time law of the episode; None: the quintic over duration
+
+    @classmethod
+    def timed(
+        cls,
+        plan: Plan,
+        *,
+        planned: bool,
+        camera: Camera,
+        servo: ServoSettings,
+        uv_start: Array,
+        uv_end: Array,
+    ) -> FeatureTrajectory:
+        """The trajectory of ``plan`` with the time law ``servo.timing`` (:mod:`vsplan.servo.timing`)."""
+        if servo.timing == "waypoints":
+            return cls.from_plan(
+                plan, planned=planned, camera=camera, waypoint_period_s=servo.waypoint_period_s,
+                uv_start=uv_start, uv_end=uv_end,
+            )  # fmt: skip
+        law = limits_time_law(
+            plan, servo.max_linear_speed, servo.max_angular_speed, servo.max_linear_acceleration,
+            servo.max_angular_acceleration, planned,
+        )  # fmt: skip
+        return cls(plan, planned, camera, law.duration, np.asarray(uv_start), np.asarray(uv_end), 0.0, law)
 
     @classmethod
     def from_plan(
@@ -82,14 +109,21 @@ class FeatureTrajectory:
         t = np.asarray(t, dtype=float)
         if self.duration <= 0.0:
             return np.ones_like(t), np.zeros_like(t)
-        q, dq = quintic(np.maximum(t, self.start_s) / self.duration)
+        q, dq = self._base(np.maximum(t, self.start_s))
         q0, rest = self._q_start
-        return (q - q0) / rest, dq / self.duration / rest
+        return (q - q0) / rest, dq / rest
+
+    def _base(self, t: Array) -> tuple[Array, Array]:
+        """The episode's progress and its rate [1/s] at ``t``: the time law, or the quintic."""
+        if self.law is not None:
+            return self.law.progress(t)
+        q, dq = quintic(t / self.duration)
+        return q, dq / self.duration
 
     @cached_property
     def _q_start(self) -> tuple[float, float]:
-        """The quintic at ``start_s`` and the share of it that remains (for every control step)."""
-        q0 = float(quintic(self.start_s / self.duration)[0])
+        """The progress at ``start_s`` and the share of it that remains (for every control step)."""
+        q0 = float(self._base(np.array([self.start_s]))[0][0])
         return q0, max(1.0 - q0, 1e-12)
 
     def _projection(self, sigma: ArrayLike) -> tuple[Array, Array]:

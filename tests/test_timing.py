@@ -1,0 +1,119 @@
+"""The limits time law (``[servo] timing = "limits"``): the analytic case, the limits it keeps,
+and episodes that follow it."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from sim.episode import run_episode, summary
+from vsplan.errors import InputError
+from vsplan.planner import plan
+from vsplan.poses import Pose
+from vsplan.problem import PlanningProblem
+from vsplan.rotations import exp_so3
+from vsplan.scenario import load_scenario
+from vsplan.servo import FeatureTrajectory
+from vsplan.servo.timing import TIME_LAW_SHARE, limits_time_law
+from vsplan.uncertainty import plan_scenario
+
+
+def backward(paper, length):
+    """`paper`'s initial view moved back along its optical axis by ``length`` [m], rotation
+    kept: a straight translation that no constraint bends (the image only shrinks)."""
+    T0 = paper.T_wc_initial
+    T1 = Pose(T0.R, T0.t + T0.R @ np.array([0.0, 0.0, -length]))
+    return plan(PlanningProblem.from_scenario(paper, T_wc_initial=T0, T_wc_desired=T1))
+
+
+@pytest.mark.parametrize("length", [0.05, 0.3, 1.0])
+def test_a_straight_translation_takes_the_bang_coast_bang_time(length):
+    """Accelerate at a_max to the speed share of v_max, coast, brake (or, short, accelerate
+    and brake at once): T = L / v + v / a, or 2 sqrt(L / a) when L < v^2 / a."""
+    p = backward(load_scenario("paper"), length)
+    assert not p.corrected.any()  # straight, nothing bent
+    v, a = TIME_LAW_SHARE * 0.5, 1.0
+    expected = length / v + v / a if length >= v * v / a else 2.0 * np.sqrt(length / a)
+    law = limits_time_law(p, 0.5, 1.0, a, 2.0)
+    assert law.duration == pytest.approx(expected, rel=0.01)
+
+
+def test_the_law_keeps_the_limits_and_starts_and_ends_at_rest():
+    """On `paper`'s smooth plan: sampled every ms, the camera's speed stays within the share
+    of the speed limits and its accelerations (finite differences of the positions) within
+    the acceleration limits (over a control period), to 1 %; progress rises from 0 to 1, at
+    rest at both ends."""
+    paper = load_scenario("paper")
+    p = plan_scenario(replace(paper, planner_method="path"))
+    v_max, w_max, a_max, alpha_max = 0.5, 1.0, 1.0, 2.0
+    law = limits_time_law(p, v_max, w_max, a_max, alpha_max)
+    t = np.linspace(0.0, law.duration, int(law.duration / 1e-3) + 1)
+    sigma, rate = law.progress(t)
+    assert sigma[0] == 0.0 and sigma[-1] == pytest.approx(1.0) and np.all(np.diff(sigma) >= -1e-12)
+    assert rate[0] == 0.0 and rate[-1] == pytest.approx(0.0, abs=1e-9)
+    _, c = p.poses(sigma)
+    dt = t[1] - t[0]
+    speed = np.linalg.norm(np.diff(c, axis=0), axis=1) / dt
+    # within 1 %: the limits hold at the grid points, the path's slope changes between them
+    assert speed.max() <= TIME_LAW_SHARE * v_max * 1.01
+    # accelerations over a control period (10 ms; over 1 ms a polyline's corners show, 0.8 deg)
+    _, c_10 = p.poses(law.progress(t[::10])[0])
+    accel = np.linalg.norm(np.diff(c_10, n=2, axis=0), axis=1) / (10 * dt) ** 2
+    assert accel.max() <= a_max * 1.01
+    theta = p.problem.straight.angle(np.array([0.0]), np.array([1.0]))[0]
+    assert (theta * rate).max() <= TIME_LAW_SHARE * w_max * 1.01
+    assert speed.max() > 0.9 * TIME_LAW_SHARE * v_max or accel.max() > 0.9 * a_max  # a limit binds
+    traj = FeatureTrajectory.timed(
+        p, planned=True, camera=paper.camera, servo=replace(paper.servo, timing="limits"),
+        uv_start=np.zeros((4, 2)), uv_end=np.zeros((4, 2)),
+    )  # fmt: skip
+    assert traj.duration == law.duration
+    assert traj.progress(np.array([law.duration]))[0][0] == pytest.approx(1.0)
+
+
+def test_corners_slow_the_papers_path_down():
+    """The paper's path has corners (a large c''): the same limits take it longer than the
+    smooth path."""
+    paper = load_scenario("paper")
+    waypoint, path = (plan_scenario(replace(paper, planner_method=m)) for m in ("waypoint", "path"))
+    slow, fast = (limits_time_law(p, 0.5, 1.0, 1.0, 2.0).duration for p in (waypoint, path))
+    assert slow > fast
+
+
+def test_an_episode_on_the_limits_law_is_shorter_and_keeps_the_margin():
+    """`paper`, projection sensor: the smooth path on the limits law converges in about 60 %
+    of the steps of the waypoints timing (623 against 1008), keeping 20 px."""
+    paper = load_scenario("paper")
+    fast = replace(paper, planner_method="path", servo=replace(paper.servo, timing="limits"))
+    f = summary(run_episode(fast, "planned", sensor="projection"))
+    slow = summary(run_episode(paper, "planned", sensor="projection"))
+    assert f["status"] == slow["status"] == "converged"
+    assert f["min_margin_px"]["true"] >= 20.0
+    assert f["steps"] < 0.7 * slow["steps"]
+    assert f["trajectory_duration_s"] == pytest.approx(plan_and_law_duration(fast), rel=1e-9)
+
+
+def plan_and_law_duration(scenario):
+    p = plan_scenario(scenario)
+    s = scenario.servo
+    return limits_time_law(p, s.max_linear_speed, s.max_angular_speed, s.max_linear_acceleration,
+                           s.max_angular_acceleration).duration  # fmt: skip
+
+
+def test_bad_timing_settings_are_named():
+    with pytest.raises(InputError, match=r"servo\.timing = 'fast': expected one of waypoints, limits"):
+        load_scenario("paper", {"servo.timing": "fast"})
+    with pytest.raises(InputError, match=r"servo\.max_linear_acceleration = 0: expected a positive number"):
+        load_scenario("paper", {"servo.max_linear_acceleration": 0})
+
+
+def test_a_rotation_only_path_is_timed_by_the_angular_limits():
+    """A turn on the spot about the optical axis by 1 rad: the angular speed share and the
+    angular acceleration decide, T = theta / w + w / alpha."""
+    paper = load_scenario("paper")
+    T0 = paper.T_wc_initial @ Pose(np.eye(3), np.array([0.0, 0.0, -1.0]))  # back 1 m: a small image
+    T1 = T0 @ Pose(exp_so3(np.array([0.0, 0.0, 1.0])), np.zeros(3))
+    p = plan(PlanningProblem.from_scenario(paper, T_wc_initial=T0, T_wc_desired=T1))
+    assert not p.corrected.any() and np.ptp(p.planned_positions, axis=0).max() < 1e-12
+    w, alpha = TIME_LAW_SHARE * 1.0, 2.0
+    assert limits_time_law(p, 0.5, 1.0, 1.0, alpha).duration == pytest.approx(1.0 / w + w / alpha, rel=0.01)

@@ -1,0 +1,126 @@
+"""Time laws of a planned path: when the trajectory is where (``[servo] timing``).
+
+- ``"waypoints"`` (the default): the quintic ``sigma(t) = q(t / T)`` with ``T = (||P_0|| /
+  gamma) waypoint_period_s`` (:mod:`vsplan.servo.trajectory`): each step of eq. (11) is given
+  ``waypoint_period_s`` on average, whatever the path.
+- ``"limits"`` (:func:`limits_time_law`): as fast as the camera's limits allow on this path,
+  from rest to rest. The speed of the camera centre ``|c'(sigma)| sigma_dot`` stays within
+  ``TIME_LAW_SHARE`` of ``max_linear_speed`` and its rotation rate ``theta sigma_dot`` (the
+  rotation turns at the constant rate ``theta`` in progress, the geodesic) within that share of
+  ``max_angular_speed`` (the rest of the twist's saturation is the feedback's, which corrects
+  the tracking error); the accelerations stay within ``max_linear_acceleration`` and
+  ``max_angular_acceleration``: ``|c''| sigma_dot^2 + |c'| |sigma_ddot| <= a_max`` (a bound of
+  ``|c'' sigma_dot^2 + c' sigma_ddot|``) and ``theta |sigma_ddot| <= alpha_max``.
+
+The limits law is the time-optimal one on a grid of progress (the classic velocity-profile
+construction): the largest ``sigma_dot(sigma)`` under the speed limits and the curvature bound
+``sqrt(a_max / |c''|)``, lowered by a forward pass from rest at the start (the most the
+acceleration allows from each grid point to the next, ``sigma_dot^2`` growing by at most
+``2 d_sigma sigma_ddot_max``) and a backward pass to rest at the end; between grid points
+``sigma_ddot`` is constant, so ``dt = 2 d_sigma / (sigma_dot_k + sigma_dot_k+1)``. ``c'`` is the
+slope of the planned polyline, ``c''`` the change of slope between neighbouring segments over
+the progress between their midpoints: a corner of the paper's path is a large ``c''`` that the
+camera must slow down for, a smooth path (``[planner] method = "path"``) is not.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from vsplan.plan import Plan
+
+__all__ = ["TIME_LAW_SHARE", "TimeLaw", "limits_time_law"]
+
+Array = NDArray[np.float64]
+
+#: The share of the speed limits the planned trajectory may use (the rest is the feedback's).
+TIME_LAW_SHARE = 0.8
+#: Grid points of progress per waypoint segment, and at least this many in all.
+GRID_PER_SEGMENT = 4
+MIN_GRID = 2000
+
+
+@dataclass(frozen=True, eq=False)
+class TimeLaw:
+    """Progress against time: at times ``t`` (K,) [s] (from 0 to :attr:`duration`, increasing)
+    the progress ``sigma`` (K,) (0 to 1) and its rate ``sigma_dot`` (K,) [1/s]; constant
+    ``sigma_ddot`` between grid points."""
+
+    t: Array
+    sigma: Array
+    sigma_dot: Array
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1])
+
+    def progress(self, t: ArrayLike) -> tuple[Array, Array]:
+        """``sigma(t)`` and ``d sigma / dt`` [1/s] at times ``t`` (...) [s] (clipped to [0, T])."""
+        t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
+        k = np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, len(self.t) - 2)
+        dt = self.t[k + 1] - self.t[k]
+        change = self.sigma_dot[k + 1] - self.sigma_dot[k]
+        accel = np.where(dt > 0.0, change / np.where(dt > 0.0, dt, 1.0), 0.0)
+        s = t - self.t[k]
+        return self.sigma[k] + self.sigma_dot[k] * s + 0.5 * accel * s * s, self.sigma_dot[k] + accel * s
+
+
+def limits_time_law(
+    plan: Plan,
+    max_linear_speed: float,
+    max_angular_speed: float,
+    max_linear_acceleration: float,
+    max_angular_acceleration: float,
+    planned: bool = True,
+) -> TimeLaw:
+    """The fastest time law of ``plan``'s planned (or straight) path under the limits [m/s,
+    rad/s, m/s^2, rad/s^2] (see the module docstring)."""
+    sig_wp, c = plan.sigmas, plan.positions(planned)
+    theta = float(plan.problem.straight.angle(np.array([0.0]), np.array([1.0]))[0])
+    n = max(MIN_GRID, GRID_PER_SEGMENT * (len(sig_wp) - 1))
+    grid = np.unique(np.concatenate([np.linspace(0.0, 1.0, n + 1), sig_wp]))
+    d1, d2 = _derivatives(sig_wp, c, grid)
+    speed_rate, curvature = np.linalg.norm(d1, axis=1), np.linalg.norm(d2, axis=1)
+    v, w = TIME_LAW_SHARE * max_linear_speed, TIME_LAW_SHARE * max_angular_speed
+    with np.errstate(divide="ignore"):
+        limit = np.minimum.reduce([
+            v / speed_rate, np.full(len(grid), w / theta if theta > 0.0 else np.inf),
+            np.sqrt(max_linear_acceleration / curvature),
+        ])  # fmt: skip
+    limit = np.minimum(limit, 1e6)  # a camera that does not move: still a finite rate
+
+    def most_accel(k: int, rate: float) -> float:  # the largest |sigma_ddot| at grid point k
+        room = max(max_linear_acceleration - curvature[k] * rate * rate, 0.0)
+        a = room / speed_rate[k] if speed_rate[k] > 0.0 else np.inf
+        return min(a, max_angular_acceleration / theta if theta > 0.0 else np.inf, 1e12)
+
+    ds = np.diff(grid)
+    x = np.minimum(limit, np.inf) ** 2  # sigma_dot^2
+    x[0] = x[-1] = 0.0  # from rest, to rest
+    for k in range(len(grid) - 1):  # forward: what can be reached from rest
+        x[k + 1] = min(x[k + 1], x[k] + 2.0 * ds[k] * most_accel(k, np.sqrt(x[k])))
+    for k in range(len(grid) - 1, 0, -1):  # backward: what can still stop at the end
+        x[k - 1] = min(x[k - 1], x[k] + 2.0 * ds[k - 1] * most_accel(k, np.sqrt(x[k])))
+    rate = np.sqrt(np.maximum(x, 0.0))
+    dt = 2.0 * ds / np.maximum(rate[:-1] + rate[1:], 1e-12)
+    return TimeLaw(np.concatenate([[0.0], np.cumsum(dt)]), grid, rate)
+
+
+def _derivatives(sig: Array, c: Array, at: Array) -> tuple[Array, Array]:
+    """``dc/dsigma`` and ``d2c/dsigma2`` (S, 3) of the polyline ``c`` (M, 3) through progress
+    ``sig`` (M,) at progress ``at`` (S,): the slope of the segment there, and the change of
+    slope between neighbouring segments over the progress between their midpoints (linear
+    between waypoints)."""
+    if len(sig) < 2:
+        return np.zeros((len(at), 3)), np.zeros((len(at), 3))
+    h = np.diff(sig)
+    slope = np.diff(c, axis=0) / h[:, None]  # (M - 1, 3)
+    seg = np.clip(np.searchsorted(sig, at, side="right") - 1, 0, len(h) - 1)
+    bend = np.zeros((len(sig), 3))  # at the waypoints
+    if len(sig) > 2:
+        bend[1:-1] = np.diff(slope, axis=0) / (0.5 * (h[:-1] + h[1:]))[:, None]
+    lam = np.clip((at - sig[seg]) / h[seg], 0.0, 1.0)[:, None]
+    return slope[seg], (1.0 - lam) * bend[seg] + lam * bend[seg + 1]
