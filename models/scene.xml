@@ -18,6 +18,9 @@
     headlight is off). Lighting scales a marker's colour by at most 1.3 here, and the builder
     gives markers colours of at most 0.7 (sim/scene.py), so no channel saturates: every pixel of
     a marker has exactly its hue, which the detector knows (shading changes only brightness).
+  - An AprilTag target (sim/scene.py) replaces the spheres by a thin plate whose front face
+    carries the tag's texture, emissive as the markers and grey (at most 190 of 255), so that
+    the same light never saturates its white either.
 -->
 <mujoco model="vsplan">
   <compiler angle="radian"/>

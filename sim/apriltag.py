@@ -10,7 +10,9 @@ in :mod:`vsplan.target`'s order (``cv2.aruco``'s: the printed tag's top-left, to
 bottom-right, bottom-left), in OpenCV's pixel convention (the centre of pixel (row i, column j) at
 (j, i)). The tag is found whole or not at all: when it is not found (out of view, too small or
 too oblique, partly hidden or clipped by the border) all four corners are reported missing with
-the reason, never guessed; so is a tag seen twice (an id not unique in the image).
+the reason, never guessed; so is a tag seen twice (an id not unique in the image). In the loop
+it is searched in a window around its predicted corners, and the whole image when that does
+not decide (:class:`TagDetector`).
 """
 
 from __future__ import annotations
@@ -50,8 +52,21 @@ def tag_image(tag: AprilTag, texels_per_cell: int, black: int = 0, white: int = 
     return np.where(image > 127, white, black).astype(np.uint8)
 
 
+#: The tracker's window around the tag's predicted corners reaches this many of its cells (the
+#: white border cell, and room for the plate's outline) plus the predicted motion plus
+#: :data:`WINDOW_PAD_PX` beyond them; a tag found closer than :data:`WINDOW_INNER_CELLS` cells to
+#: a window edge inside the image is searched again in the whole image.
+WINDOW_CELLS = 3.0
+WINDOW_PAD_PX = 8.0
+WINDOW_INNER_CELLS = 1.5
+
+
 class TagDetector:
-    """Detects ``tag`` (the one id of its family) in RGB images (see the module docstring)."""
+    """Detects ``tag`` (the one id of its family) in RGB images (see the module docstring).
+
+    As a tracker (:meth:`detect_from`) it searches a window around where the last two frames
+    put the corners (constant image velocity), and the whole image at the first frame, after a
+    loss, and whenever the tag is not found in the window or comes near its edge."""
 
     def __init__(self, tag: AprilTag) -> None:
         self.tag = tag
@@ -60,6 +75,8 @@ class TagDetector:
         params.minMarkerDistanceRate = MIN_MARKER_DISTANCE_RATE
         self._detector = cv2.aruco.ArucoDetector(_dictionary(tag), params)
         self.frames = self.full_searches = 0
+        self.last: Detection | None = None
+        self.before: Detection | None = None
 
     def detect(self, image: NDArray[np.uint8]) -> Detection:
         """The tag's corners in ``image`` (H, W, 3) uint8 RGB (or (H, W) grey)."""
@@ -72,22 +89,62 @@ class TagDetector:
         mine = _distinct([c for c, i in zip(corners, found, strict=True) if i == self.tag.id])
         if len(mine) != 1:
             where = "not found" if not mine else f"seen {len(mine)} times"
-            reason = f"tag {self.tag.family} id {self.tag.id} {where}"
-            return Detection(np.full((4, 2), np.nan), np.zeros(4), (reason,) * 4)
-        uv = mine[0]
-        refined = refine_corners(grey, uv, self.tag.cells)
-        if refined is None:
-            reason = f"tag {self.tag.family} id {self.tag.id} found, but its edges could not be fitted"
-            return Detection(np.full((4, 2), np.nan), np.zeros(4), (reason,) * 4)
-        uv = refined
+            return self._missing(f"tag {self.tag.family} id {self.tag.id} {where}")
+        uv = refine_corners(grey, mine[0], self.tag.cells)
+        if uv is None:
+            return self._missing(
+                f"tag {self.tag.family} id {self.tag.id} found, but its edges could not be fitted"
+            )
         return Detection(uv, np.full(4, quad_area(uv)), (None,) * 4)
 
+    @staticmethod
+    def _missing(reason: str) -> Detection:
+        return Detection(np.full((4, 2), np.nan), np.zeros(4), (reason,) * 4)
+
     def detect_from(self, read: Callable, width: int, height: int) -> Detection:
-        """The tag in the image read whole through ``read(None)`` (the sensors' interface, see
-        :meth:`sim.detect.TrackingDetector.detect_from`)."""
+        """The tag in an image ``width`` x ``height`` read through ``read(windows)`` (the sensors'
+        interface, see :meth:`sim.detect.TrackingDetector.detect_from`): in the tracker's window
+        when it decides, else in the whole image."""
         self.frames += 1
-        self.full_searches += 1
-        return self.detect(read(None))
+        window = self.window(width, height)
+        detection = None
+        if window is not None:
+            found = self.detect(read(window[None])[0])
+            if found.all_found and self._clear(found.uv, window, width, height):
+                detection = Detection(found.uv + window[:2], found.area_px, found.missing)
+        if detection is None:
+            detection = self.detect(read(None))
+            self.full_searches += 1
+        self.before, self.last = self.last, detection
+        return detection
+
+    def window(self, width: int, height: int) -> NDArray[np.int64] | None:
+        """The window ``[x0, y0, x1, y1]`` around the tag's predicted corners, or ``None`` when
+        the last frame did not find it."""
+        last = self.last
+        if last is None or not last.all_found:
+            return None
+        moving = self.before is not None and self.before.all_found
+        motion = last.uv - self.before.uv if moving else np.zeros((4, 2))
+        uv = last.uv + motion
+        cell = np.sqrt(last.area_px[0]) / self.tag.cells
+        reach = WINDOW_CELLS * cell + np.abs(motion).max() + WINDOW_PAD_PX
+        lo = np.clip(np.floor(uv.min(axis=0) - reach), 0, [width, height])
+        hi = np.clip(np.ceil(uv.max(axis=0) + reach) + 1, 0, [width, height])
+        if np.any(hi - lo < 8):
+            return None
+        return np.array([lo[0], lo[1], hi[0], hi[1]], dtype=np.int64)
+
+    def _clear(self, uv: Array, window: NDArray[np.int64], width: int, height: int) -> bool:
+        """Whether the corners ``uv`` (window coordinates) keep :data:`WINDOW_INNER_CELLS` cells
+        from every edge of ``window`` that is not the image's."""
+        x0, y0, x1, y1 = window.tolist()
+        room = WINDOW_INNER_CELLS * np.sqrt(quad_area(uv)) / self.tag.cells
+        lo, hi = uv.min(axis=0), uv.max(axis=0)
+        return bool(
+            (x0 == 0 or lo[0] >= room) and (y0 == 0 or lo[1] >= room)
+            and (x1 == width or hi[0] <= x1 - x0 - 1 - room) and (y1 == height or hi[1] <= y1 - y0 - 1 - room)
+        )  # fmt: skip
 
 
 #: Edge refinement: along the middle EDGE_SPAN of each edge (away from the corners), EDGE_SAMPLES

@@ -11,6 +11,10 @@ coordinates where OpenCV's sit at integers (``tests/test_render.py`` checks this
 The offscreen buffer (default 640x480) is set to the image size. MuJoCo cannot render a skewed
 pixel grid, so a scenario with ``skew != 0`` is refused.
 
+Targets: one emissive sphere per target point, or for an AprilTag (``[target] apriltag``) a
+4 mm plate whose front face (the target frame's plane ``z = 0``, facing ``+z``) shows the tag
+drawn by OpenCV in a white border, top row toward ``+y`` (:mod:`vsplan.target`).
+
 Rigs: the free camera is the mocap body ``camera_rig`` of ``models/scene.xml`` and the model's
 time step is the control period. An arm scenario (``[robot] model``) instead attaches the arm of
 ``models/<model>.xml`` at ``T_wb`` (names prefixed ``arm/``) and mounts the eye camera on its

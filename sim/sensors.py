@@ -3,7 +3,7 @@
 - :class:`RenderSensor` renders the eye image offscreen and detects the markers in it with
   OpenCV (:mod:`sim.detect`), in regions of interest around where they were last seen
   (:class:`~sim.detect.TrackingDetector`: the whole image's answer, found faster); an
-  AprilTag's corners in the whole image (:mod:`sim.apriltag`). Its
+  AprilTag's corners likewise in a window around them (:class:`sim.apriltag.TagDetector`). Its
   centroids are the centres of the spheres' images, so pose estimation undoes that bias with
   ``marker_radius``.
 - :class:`ProjectionSensor` replaces render and detection by the analytic projection of the

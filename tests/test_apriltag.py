@@ -278,3 +278,37 @@ def test_views_taught_from_tag_images(tmp_path):
         assert np.linalg.norm(estimated.t - true.t) < mm * 1e-3, view
         assert rotation_angle(true.R.T @ estimated.R) < mrad * 1e-3, view
         assert np.linalg.norm(estimated.t - true.t) > 1e-7  # estimated, not copied
+
+
+def test_the_tracker_window_gives_the_whole_images_corners():
+    """Along `apriltag`'s planned path (60 rendered frames, then a jump back to the start): the
+    corners found in the tracker's window are those of the whole image to 0.01 px (ArUco's start
+    differs a little in a crop, the edge fit does not), and the whole image is searched only at
+    the first frame and after the jump, where the window no longer holds the tag."""
+    from sim.detect import window_pixels
+    from sim.render import SceneRenderer
+    from vsplan.uncertainty import plan_scenario
+
+    scenario = load_scenario("apriltag")
+    scene = build_scene(scenario)
+    data = mujoco.MjData(scene.model)
+    rig = make_rig(scene, data, scenario)
+    R, t = plan_scenario(scenario).poses(np.linspace(0.0, 1.0, 60))
+    poses = [Pose(R[k], t[k]) for k in range(60)] + [scenario.T_wc_initial]
+    tracker, whole = TagDetector(scenario.apriltag), TagDetector(scenario.apriltag)
+    searches = []
+    with SceneRenderer(scene) as renderer:
+        for T_wc in poses:
+            rig.place(T_wc)
+            renderer.draw_eye(data)
+            image = renderer.read()
+            before = tracker.full_searches
+            tracked = tracker.detect_from(
+                lambda w, image=image: image if w is None else window_pixels(image, w), 512, 512
+            )
+            searches.append(tracker.full_searches - before)
+            expected = whole.detect(image)
+            assert tracked.all_found and expected.all_found
+            assert np.abs(tracked.uv - expected.uv).max() < 0.01
+    assert searches[0] == 1 and searches[-1] == 1  # the first frame, and the jump
+    assert sum(searches[1:-1]) == 0  # the window decided in every frame in between

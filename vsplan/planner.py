@@ -27,9 +27,9 @@ With an arm carrying the camera (``problem.mount``, ``plan_joints``), the plan t
 configuration per waypoint and moves the waypoints where the joints would leave their range
 (:mod:`vsplan.robot.planning`).
 
-With ``problem.method == "path"`` (``[planner] method``), steps 2 and 3 are the whole-path QP of
-:mod:`vsplan.path_qp` instead: every interior centre at once, smooth, with the dense check's
-violating samples added as rows until none violates.
+With ``problem.method == "path"`` (``[planner] method``), step 2 is the whole-path QP of
+:mod:`vsplan.path_qp` instead (every interior centre at once, smooth), and in step 3 the dense
+check's worst samples become new variables of that QP, solved again until none violates.
 
 A waypoint with no feasible position raises :class:`~vsplan.errors.InfeasibleError` naming the
 waypoint and the constraint groups that cannot hold together.
