@@ -337,6 +337,7 @@ class _Loop:
         self.replan_ms: list[float] = []
         self.replan_failures = 0
         self.next_replan = scenario.replan_period_s
+        self._table: tuple | None = None  # the trajectory tabulated per control period (_desired)
 
     def run(
         self, max_steps: int, duration: float, on_step: Callable[[StepRecord, bool], None]
@@ -354,10 +355,7 @@ class _Loop:
             if due and tracked.lost is None:
                 self._replan(t, tracked)
             self._posture(t)
-            if self.trajectory is not None:
-                uv_s, duv_s, Z_s = self.trajectory.at(t)
-            else:
-                uv_s, duv_s, Z_s = self.uv_star, None, self.Z_star
+            uv_s, duv_s, Z_s = self._desired(k, t)
             if tracked.lost is not None:
                 status, message, command = tracked.status, f"{tracked.lost} at step {k}", np.zeros(6)
             else:
@@ -396,6 +394,20 @@ class _Loop:
             self.rig.move(applied, servo.dt)
             clock.lap("simulate")
         return "max_steps", f"not converged after {max_steps} steps"
+
+    def _desired(self, k: int, t: float) -> tuple[Array, Array | None, Array]:
+        """``uv_star``, ``d uv_star / dt`` and ``Z_star`` at step ``k`` (time ``t``): from a table of
+        the trajectory sampled at every control period to its end, made at once when the
+        trajectory is (re)made (one batch instead of a projection per step)."""
+        if self.trajectory is None:
+            return self.uv_star, None, self.Z_star
+        if self._table is None or self._table[0] is not self.trajectory:
+            dt = self.scenario.servo.dt
+            n = max(math.ceil((self.trajectory.duration - t) / dt) + 2, 1)
+            self._table = (self.trajectory, k, *self.trajectory.sample(t + dt * np.arange(n)))
+        _, k0, uv, duv, Z = self._table
+        j = min(k - k0, len(uv) - 1)  # after the end the last sample holds: s* at rest
+        return uv[j], duv[j], Z[j]
 
     def _posture(self, t: float) -> None:
         """Draw an arm's redundant joint toward the plan's configuration at the current progress."""
