@@ -20,8 +20,9 @@ method, the straight pose at the worst sample of each violating segment becomes 
 
 Solved by a primal-dual active-set method from the paper's projection's active rows
 (:func:`solve_active_set`: ``H`` is factored once, each iteration solves the active rows' Schur
-complement), its answer verified by the KKT conditions; where it does not settle or fails them,
-ProxSuite's sparse ProxQP decides. A waypoint with no feasible position is named by the paper's
+complement), its answer verified by the KKT conditions; where it cycles (an active set comes
+back), does not settle or fails them, ProxSuite's sparse ProxQP decides, warm-started from its
+last iterate. A waypoint with no feasible position is named by the paper's
 projection (the rows of single waypoints are the only ones in the QP, so they are the only ones
 that can conflict).
 """
