@@ -37,7 +37,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
-from vsplan.constraints import stack_rows
+from vsplan.constraints import LinearRows, stack_rows
 from vsplan.dense_qp import WARM_MU_IN
 from vsplan.errors import SolverError
 from vsplan.problem import PlanningProblem
@@ -81,15 +81,15 @@ def smooth_positions(
     t_hat: Array,
     smoothing: float,
     guess: NDArray[np.bool_] | None = None,
-    allowance: Array | None = None,
+    rows: LinearRows | None = None,
 ) -> tuple[Array, NDArray[np.bool_]]:
     """The waypoint centres (M, 3) [m] of the whole-path QP (module docstring) for waypoints at
     progress ``sig`` (M,) with rotations ``R`` (M, 3, 3) and straight centres ``t_hat`` (M, 3)
     (the ends stay there), and which rows (M - 2, q) of the interior waypoints are active at the
-    answer; ``guess``: rows guessed active (M - 2, q); ``allowance`` (M - 2, q) [m]: what each
-    row may exceed its bound by (default none). Raises :class:`SolverError` when no solver solves
-    it."""
-    qp = path_qp(problem, sig, R, t_hat, smoothing, allowance)
+    answer; ``guess``: rows guessed active (M - 2, q); ``rows``: the interior waypoints' rows
+    (M - 2, q, 3), default their binding rows (:func:`path_qp`). Raises :class:`SolverError`
+    when no solver solves it."""
+    qp = path_qp(problem, sig, R, t_hat, smoothing, rows)
     q = qp.C.shape[0] // max(len(sig) - 2, 1)
     if len(sig) <= 2:
         return t_hat.copy(), np.zeros((0, q), dtype=bool)
@@ -125,11 +125,13 @@ def path_qp(
     R: Array,
     t_hat: Array,
     smoothing: float,
-    allowance: Array | None = None,
+    rows: LinearRows | None = None,
 ) -> PathQP:
-    """The whole-path QP of :func:`smooth_positions`."""
+    """The whole-path QP of :func:`smooth_positions` on ``rows`` (M - 2, q, 3) of the interior
+    waypoints, default their binding rows for their rotations ``R[1:-1]``."""
     M = len(sig)
-    rows = stack_rows(problem.constraints(sig[1:-1]), R[1:-1], binding=True)  # (M - 2, q, 3)
+    if rows is None:
+        rows = stack_rows(problem.constraints(sig[1:-1]), R[1:-1], binding=True)
     q = rows.G.shape[1]
     n = 3 * max(M - 2, 0)
     if M <= 2:
@@ -148,7 +150,7 @@ def path_qp(
     C_rows = np.repeat(np.arange((M - 2) * q), 3)
     C_cols = (3 * np.repeat(np.arange(M - 2), q)[:, None] + np.arange(3)).ravel()
     C = sp.csr_matrix((rows.G.reshape(-1), (C_rows, C_cols)), shape=((M - 2) * q, n))
-    u = (rows.h if allowance is None else rows.h + allowance).reshape(-1)
+    u = rows.h.reshape(-1)
     return PathQP(H, g, C, u, np.repeat(np.arange(M - 2), q))
 
 

@@ -150,15 +150,17 @@ def _smooth(
     to 0 at the smoothing length from it, so that the smooth path reaches the end instead of
     jumping to it in the last segment."""
     t_projected, _ = _correct(problem, qp, sig, R, t_straight, np.arange(len(sig)), [])  # or names one
-    inner = stack_rows(problem.constraints(sig[1:-1]), R[1:-1], binding=True)
-    active = inner.residual(t_projected[1:-1]) > -ACTIVE_GUESS_TOL  # the projection's active rows
+    active = None  # the first round: the projection's active rows
     inserted = np.zeros(len(sig), dtype=bool)
     for _ in range(MAX_REFINEMENT_ROUNDS):
-        straight_rows = stack_rows(problem.constraints(sig[1:-1]), R[1:-1], binding=True)
+        rows = stack_rows(problem.constraints(sig[1:-1]), R[1:-1], binding=True)  # (M - 2, q, 3)
+        if active is None:
+            active = rows.residual(t_projected[1:-1]) > -ACTIVE_GUESS_TOL
         near = np.maximum(0.0, 1.0 - np.minimum(sig[1:-1], 1.0 - sig[1:-1]) / problem.smoothing)
-        allowance = near[:, None] * np.maximum(straight_rows.residual(t_straight[1:-1]), 0.0)  # (M - 2, q)
+        allowance = near[:, None] * np.maximum(rows.residual(t_straight[1:-1]), 0.0)  # (M - 2, q)
+        relaxed = LinearRows(rows.G, rows.h + allowance)
         begin = time.perf_counter()
-        t, active = smooth_positions(problem, sig, R, t_straight, problem.smoothing, active, allowance)
+        t, active = smooth_positions(problem, sig, R, t_straight, problem.smoothing, active, relaxed)
         solve_us.append((time.perf_counter() - begin) * 1e6)
         new_sig = segment_violations(problem, sig, R, t, None if problem is full else full)
         if len(new_sig) == 0:

@@ -98,7 +98,7 @@ def limits_time_law(
         return min(a, max_angular_acceleration / theta if theta > 0.0 else np.inf, 1e12)
 
     ds = np.diff(grid)
-    x = np.minimum(limit, np.inf) ** 2  # sigma_dot^2
+    x = limit**2  # sigma_dot^2
     x[0] = x[-1] = 0.0  # from rest, to rest
     for k in range(len(grid) - 1):  # forward: what can be reached from rest
         x[k + 1] = min(x[k + 1], x[k] + 2.0 * ds[k] * most_accel(k, np.sqrt(x[k])))
