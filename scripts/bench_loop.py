@@ -4,6 +4,10 @@ logging (with the video, when one is written) and simulation; beside it the floo
 scene (a camera and four spheres, same image size, no multisampling, the same OpenGL backend;
 :func:`sim.render.floor_frame_ms`) measured in the same run, before every episode; and their ratio.
 
+The floor is the fastest of three fresh contexts (the median frame of each): on this project's
+machine a context's frames are either all about 1.05 ms or all about 1.6 ms (seen in one
+process, one after the other), and the slow mode would flatter the ratio.
+
     python scripts/bench_loop.py [SCENARIO] [--controller planned] [--repeat 3] [--video]
 
 ``--video`` writes each episode's video (to a temporary directory) as ``vsplan run --video``.
@@ -41,7 +45,7 @@ def main() -> None:
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for k in range(args.repeat):
-            floor = float(np.median(floor_frame_ms(cam.width, cam.height)))
+            floor = min(float(np.median(floor_frame_ms(cam.width, cam.height))) for _ in range(3))
             video = Path(tmp) / f"episode{k}.mp4" if args.video else None
             result = record_episode(scenario, args.controller, video=video)
             n = len(result.steps)

@@ -46,7 +46,7 @@ from numpy.typing import NDArray
 
 from sim.actuation import Actuator
 from sim.pose_estimation import estimate_pose
-from sim.render import SceneRenderer
+from sim.render import SceneRenderer, render_state
 from sim.rigs import Rig, make_rig
 from sim.scene import Scene, build_scene
 from sim.sensors import Sensor, make_sensor
@@ -274,6 +274,7 @@ def run_episode(
         context = EpisodeContext(
             scene, scenario, controller, kind, plan, trajectory, uv_star, max_steps,
             lambda scale=1.0: renderer.outside(data, scale), lambda: renderer.eye_frame(data),
+            lambda: render_state(scene.model, data),
         )  # fmt: skip
         loop = _Loop(scenario, scene, cam, controller, trajectory, uv_star, T_co_star, T_co_0, eye, rig)
         try:
@@ -507,8 +508,9 @@ class EpisodeContext:
     trajectory: FeatureTrajectory | None
     uv_star: Array
     max_steps: int
-    render_outside: Callable[..., NDArray[np.uint8]]  # (scale=1.0): SceneRenderer.outside
+    render_outside: Callable[..., NDArray[np.uint8]]  # (scale=1.0): SceneRenderer.outside, at scale
     render_eye: Callable[[], NDArray[np.uint8]]  # the detector's frame now: SceneRenderer.eye_frame
+    state: Callable[[], NDArray[np.float64]]  # what images depend on, now: sim.render.render_state
 
 
 def _least(values: Array) -> float | None:

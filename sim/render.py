@@ -15,6 +15,10 @@ is made (Mesa reads it then); it changes nothing in the images.
 
 Images are RGB (H, W, 3) uint8, rows top to bottom (OpenGL reads them bottom to top).
 
+Renderers in several threads: each has its own context, current in the thread that made it (a
+video's frames are drawn by a thread of their own from a copy of the state, :data:`RENDER_STATE`:
+the same model and state give the same pixels in any context, tested).
+
 Interrupts: the GL contexts are driven through PyOpenGL's ctypes bindings, and ctypes turns an
 exception raised while it converts arguments, a ``KeyboardInterrupt`` included, into
 ``ctypes.ArgumentError`` (seen once in five CI runs, as a traceback instead of ``vsplan:
@@ -26,6 +30,7 @@ from __future__ import annotations
 
 import importlib
 import os
+import threading
 import time
 
 import cv2
@@ -37,7 +42,9 @@ from sim.scene import EYE, OUTSIDE, RIG_GROUP, SCENERY_GROUP, Scene
 from vsplan.errors import DependencyError, InputError
 from vsplan.io import deferred_interrupts
 
-__all__ = ["SceneRenderer", "floor_frame_ms", "gl_backend"]
+__all__ = [
+    "RENDER_STATE", "SceneRenderer", "floor_frame_ms", "gl_backend", "render_state", "set_render_state",
+]  # fmt: skip
 
 #: MUJOCO_GL values and the MuJoCo module of each context class.
 GL_BACKENDS = {"egl": "mujoco.egl", "osmesa": "mujoco.osmesa", "glfw": "mujoco.glfw"}
@@ -79,8 +86,8 @@ class SceneRenderer:
     (1.55 against 2.96 ms and 1.72 against 2.47 ms, in two runs).
     Renderers are used from the thread that made them."""
 
-    #: The GL context current in this process (rendering happens in one thread).
-    _current_gl: object | None = None
+    #: The GL context current in each thread (a renderer is used by the thread that made it).
+    _current = threading.local()
 
     def __init__(self, scene: Scene) -> None:
         model = scene.model
@@ -106,10 +113,10 @@ class SceneRenderer:
         self._held: tuple | None = None  # what the buffer holds: the eye frame of this state
 
     def _make_current(self) -> None:
-        if SceneRenderer._current_gl is not self._gl:
+        if getattr(SceneRenderer._current, "gl", None) is not self._gl:
             with deferred_interrupts():
                 self._gl.make_current()
-                SceneRenderer._current_gl = self._gl
+                SceneRenderer._current.gl = self._gl
 
     @staticmethod
     def _fixed_camera(camera_id: int) -> mujoco.MjvCamera:
@@ -125,15 +132,15 @@ class SceneRenderer:
 
     def outside(self, data: mujoco.MjData, scale: float = 1.0) -> NDArray[np.uint8]:
         """The image of the outside camera (the rig is visible), drawn at ``scale`` of the image
-        size and resized to it (0.5: a quarter of the pixels to rasterize, for videos)."""
+        size: (round(scale H), round(scale W), 3); 0.5 gives a quarter of the pixels to
+        rasterize, for videos, which resize it."""
         w, h = max(1, round(scale * self._width)), max(1, round(scale * self._height))
-        rect = mujoco.MjrRect(0, 0, w, h)
-        self._draw(data, self._outside, self._outside_option, rect)
+        self._draw(data, self._outside, self._outside_option, mujoco.MjrRect(0, 0, w, h))
         if (w, h) == (self._width, self._height):
             return self.read()
         small = np.empty((h, w, 3), dtype=np.uint8)
-        mujoco.mjr_readPixels(small, None, rect, self._context)
-        return cv2.resize(cv2.flip(small, 0), (self._width, self._height), interpolation=cv2.INTER_LINEAR)
+        mujoco.mjr_readPixels(small, None, mujoco.MjrRect(0, 0, w, h), self._context)
+        return cv2.flip(small, 0)
 
     def draw_eye(self, data: mujoco.MjData) -> None:
         """Draw the detector's frame of the eye camera (no scenery), to be read with :meth:`read`
@@ -194,13 +201,32 @@ class SceneRenderer:
             self._context.free()
             self._context = None
             self._gl.free()
-            SceneRenderer._current_gl = None
+            SceneRenderer._current.gl = None
 
     def __enter__(self) -> SceneRenderer:
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+#: What a rendered image depends on: the joints and the mocap bodies (the free camera's rig).
+RENDER_STATE = int(
+    mujoco.mjtState.mjSTATE_QPOS | mujoco.mjtState.mjSTATE_MOCAP_POS | mujoco.mjtState.mjSTATE_MOCAP_QUAT
+)
+
+
+def render_state(model: mujoco.MjModel, data: mujoco.MjData) -> NDArray[np.float64]:
+    """The state of ``data`` that images depend on (:data:`RENDER_STATE`), a new vector."""
+    state = np.empty(mujoco.mj_stateSize(model, RENDER_STATE))
+    mujoco.mj_getState(model, data, state, RENDER_STATE)
+    return state
+
+
+def set_render_state(model: mujoco.MjModel, data: mujoco.MjData, state: NDArray[np.float64]) -> None:
+    """Put ``state`` (from :func:`render_state`) into ``data`` and compute the poses from it."""
+    mujoco.mj_setState(model, data, state, RENDER_STATE)
+    mujoco.mj_forward(model, data)
 
 
 #: The floor a control step is measured against: a camera and four spheres, MuJoCo's defaults
@@ -227,7 +253,7 @@ def floor_frame_ms(width: int, height: int, frames: int = 300) -> NDArray[np.flo
     with deferred_interrupts():
         gl = _gl_context(width, height)
         gl.make_current()
-        SceneRenderer._current_gl = gl
+        SceneRenderer._current.gl = gl
         context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
     try:
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, context)
@@ -246,5 +272,5 @@ def floor_frame_ms(width: int, height: int, frames: int = 300) -> NDArray[np.flo
         with deferred_interrupts():
             context.free()
             gl.free()
-            SceneRenderer._current_gl = None
+            SceneRenderer._current.gl = None
     return 1e3 * np.array(times)

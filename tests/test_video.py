@@ -1,10 +1,19 @@
 import dataclasses
+import pickle
+import threading
 
 import imageio.v3 as iio
+import mujoco
 import numpy as np
+import pytest
 
 from sim.record import record_episode
-from sim.video import VideoWriter
+from sim.render import SceneRenderer, render_state, set_render_state
+from sim.rigs import make_rig
+from sim.scene import build_scene
+from sim.video import VideoWriter, _Worker
+from sim.video_drawing import VideoFrame, VideoInputs
+from vsplan.errors import OutputError
 from vsplan.scenario import ServoSettings, load_scenario
 
 
@@ -67,3 +76,46 @@ def test_outputs_get_normal_file_permissions(tmp_path):
         os.umask(umask)
     assert (tmp_path / "a.json").stat().st_mode & 0o777 == 0o644
     assert (tmp_path / "b.mp4").stat().st_mode & 0o777 == 0o644
+
+
+@pytest.mark.parametrize("name", ["paper", "arm_roll170"])
+def test_a_scene_built_again_from_the_state_renders_the_detectors_pixels(name):
+    """The video worker's premise: the scenario's scene built a second time, given the render
+    state (joints, mocap) of the loop's data, renders in another context and thread exactly the
+    eye frame the loop rendered, after the camera (or arm) moved."""
+    scenario = load_scenario(name)
+    scene = build_scene(scenario)
+    data = mujoco.MjData(scene.model)
+    rig = make_rig(scene, data, scenario)
+    rig.place(scenario.T_wc_initial)
+    for _ in range(5):
+        rig.move(np.array([0.05, -0.02, 0.1, 0.2, -0.1, 0.3]), scenario.servo.dt)
+    with SceneRenderer(scene) as renderer:
+        loop_image = renderer.eye_frame(data)
+    state = render_state(scene.model, data)
+    images = {}
+
+    def worker() -> None:
+        again = build_scene(pickle.loads(pickle.dumps(scenario)))
+        copy = mujoco.MjData(again.model)
+        set_render_state(again.model, copy, state)
+        with SceneRenderer(again) as renderer:
+            images["eye"] = renderer.eye_frame(copy)
+
+    thread = threading.Thread(target=worker)
+    thread.start()
+    thread.join()
+    assert (loop_image > 0).any()  # the target is in view
+    np.testing.assert_array_equal(images["eye"], loop_image)
+
+
+def test_a_failing_worker_is_an_output_error_with_its_reason_and_leaves_no_file(tmp_path):
+    scenario = load_scenario("paper")
+    path = tmp_path / "v.mp4"
+    worker = _Worker(path)
+    inputs = VideoInputs(scenario, "ibvs", np.zeros((4, 2)), None, None, None)
+    worker.start(25.0, inputs)
+    worker.send(VideoFrame(0.0, scenario.T_wc_initial, np.zeros((4, 2)), np.zeros(3), np.zeros((1, 3))))
+    with pytest.raises(OutputError, match=r"could not write .*v\.mp4: TypeError: state size"):
+        worker.close(keep=True)
+    assert list(tmp_path.iterdir()) == []

@@ -99,7 +99,7 @@ class OutputError(VsplanError):
     """An output file could not be written; ``path`` is the file, the message says why."""
 
     def __init__(self, path: str, reason: str) -> None:
-        self.path = path
+        self.path, self.reason = path, reason
         super().__init__(f"could not write {path}: {reason}")
 
 
