@@ -119,3 +119,19 @@ def test_a_failing_worker_is_an_output_error_with_its_reason_and_leaves_no_file(
     with pytest.raises(OutputError, match=r"could not write .*v\.mp4: TypeError: state size"):
         worker.close(keep=True)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_video_worker_leaves_the_loops_cpu_to_the_loop():
+    """The worker runs on every allowed CPU but one (the loop's, when it started): one fewer
+    than allowed when there are several, all of them when there is one."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    code = "import json, os; from sim.video_worker import _leave_the_loops_cpu as f; f(); "
+    code += "print(json.dumps(sorted(os.sched_getaffinity(0))))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    allowed = os.sched_getaffinity(0)
+    got = set(json.loads(out))
+    assert got <= allowed and len(got) == max(len(allowed) - 1, 1)
