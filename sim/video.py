@@ -113,7 +113,9 @@ class _Worker:
                 self._log.close()
                 reason = f"the video worker could not start ({e.strerror or e})"
                 raise OutputError(str(path), reason) from None
-        self._queue: queue.Queue[bytes | None] = queue.Queue()
+        # SimpleQueue: its put is one C call, which an interrupt cannot leave half done (a
+        # Queue's Python-level lock could stay held and hang the clean-up)
+        self._queue: queue.SimpleQueue[bytes | None] = queue.SimpleQueue()
         self._broken = False  # the pipe broke: the worker stopped
         self._closed = False
         self._feeder = threading.Thread(target=self._feed, name="video-feeder", daemon=True)
@@ -147,12 +149,11 @@ class _Worker:
     def close(self, *, keep: bool) -> None:
         if self._closed:
             return
-        self._closed = True
-        try:
+        try:  # the clean-up below runs however this ends
+            self._closed = True
             if keep:
                 self._queue.put(pickle.dumps(None))  # the end mark: finish the file
                 self._queue.put(None)
-                self._feeder.join()
                 code = self._process.wait()  # interruptible: then discarded below
                 with deferred_interrupts():
                     if code != 0:

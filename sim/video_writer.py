@@ -98,12 +98,14 @@ class VideoWriter:
         self.frames += 1
 
     def close(self, *, keep: bool = True) -> None:
-        """Finish the file and rename it to ``path`` (or discard it if not ``keep``); once."""
-        if self._closed:
-            return
-        self._closed = True
-        process, self._process = self._process, None
+        """Finish the file and rename it to ``path`` (or discard it if not ``keep``); once. The
+        whole of it with interrupts held: one between marking it closed and the clean-up would
+        leave ffmpeg and its file (seen in the video worker, which is stopped by SIGTERM)."""
         with deferred_interrupts():
+            if self._closed:
+                return
+            self._closed = True
+            process, self._process = self._process, None
             try:
                 if not keep:
                     if process is not None:
