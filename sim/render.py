@@ -75,6 +75,15 @@ def _gl_context(width: int, height: int):
         ) from None
 
 
+#: Windows of the detector's frame are drawn one by one, each through its part of the camera's
+#: frustum, in a buffer of this side [px], when there are at most :data:`MAX_WINDOW_DRAWS` and
+#: each fits: llvmpipe's cost of a frame grows faster than its pixels (an empty 512 x 512 frame
+#: 0.44 ms, 256 x 256 0.05 ms, in one run), and four windows drawn alone took 0.34 ms against
+#: 0.64 ms for the whole frame read in the same windows (``paper``, this project's machine).
+WINDOW_BUFFER_PX = 128
+MAX_WINDOW_DRAWS = 6
+
+
 class SceneRenderer:
     """Renders the eye camera and the outside camera of ``scene``; close it (or use ``with``).
 
@@ -111,6 +120,75 @@ class SceneRenderer:
         self._outside = self._fixed_camera(int(model.camera(OUTSIDE).id))
         self._upside_down = np.empty((self._height, self._width, 3), dtype=np.uint8)
         self._held: tuple | None = None  # what the buffer holds: the eye frame of this state
+        self._windows = self._window_context(model)  # None: images this small are drawn whole
+
+    def _window_context(self, model: mujoco.MjModel) -> mujoco.MjrContext | None:
+        """A second MuJoCo context in the same OpenGL context whose offscreen buffer is
+        :data:`WINDOW_BUFFER_PX` square (MuJoCo sizes it from the model's ``offwidth`` and
+        ``offheight``, set for the call and put back)."""
+        if max(self._width, self._height) <= 2 * WINDOW_BUFFER_PX:
+            return None
+        size = model.vis.global_
+        full = size.offwidth, size.offheight
+        size.offwidth = size.offheight = WINDOW_BUFFER_PX
+        try:
+            with deferred_interrupts():
+                context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
+        finally:
+            size.offwidth, size.offheight = full
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._context)
+        return context
+
+    def eye_windows(
+        self, data: mujoco.MjData, windows: NDArray[np.int64]
+    ) -> tuple[list[NDArray[np.uint8]], float, float] | None:
+        """The detector's frame (no scenery) in ``windows`` (K, 4) ``[x0, y0, x1, y1]`` only
+        (image coordinates, ``x1``, ``y1`` excluded), one array each, each window drawn alone
+        through its part of the camera's frustum (an off-axis frustum whose pixels are the
+        window's pixels of the whole frame), and the seconds spent drawing and reading. The
+        same pixels as the whole frame's up to one grey level of shading (the interpolation
+        runs on other numbers), the same coverage (tested). ``None`` when there are more than
+        :data:`MAX_WINDOW_DRAWS` windows or one is larger than :data:`WINDOW_BUFFER_PX`
+        (:meth:`draw_eye` and :meth:`read` then)."""
+        sizes = np.asarray(windows)[:, 2:] - np.asarray(windows)[:, :2]
+        if self._windows is None or len(windows) > MAX_WINDOW_DRAWS or sizes.max() > WINDOW_BUFFER_PX:
+            return None
+        start = time.perf_counter()
+        self._update(data, self._eye, self._eye_option)
+        cameras = list(self._scene.camera)
+        if any(c.orthographic for c in cameras):
+            return None
+        whole = [(c.frustum_center, c.frustum_width, c.frustum_bottom, c.frustum_top) for c in cameras]
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._windows)
+        crops, reading = [], 0.0
+        try:
+            for x0, y0, x1, y1 in np.asarray(windows).tolist():
+                for camera, frustum in zip(cameras, whole, strict=True):
+                    self._window_frustum(camera, frustum, x0, y0, x1, y1)
+                rect = mujoco.MjrRect(0, 0, x1 - x0, y1 - y0)
+                mujoco.mjr_render(rect, self._scene, self._windows)
+                begin = time.perf_counter()
+                upside_down = np.empty((y1 - y0, x1 - x0, 3), dtype=np.uint8)
+                mujoco.mjr_readPixels(upside_down, None, rect, self._windows)
+                crops.append(upside_down[::-1])
+                reading += time.perf_counter() - begin
+        finally:
+            mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._context)
+        return crops, time.perf_counter() - start - reading, reading
+
+    def _window_frustum(
+        self, camera: mujoco.MjvGLCamera, whole: tuple[float, ...], x0: int, y0: int, x1: int, y1: int
+    ) -> None:
+        """Set ``camera``'s frustum (near-plane units) to the pixels ``[x0, x1) x [y0, y1)`` of
+        the ``whole`` one ``(centre, half-width, bottom, top)`` (half-width 0: from the aspect)."""
+        centre, half, bottom, top = whole
+        if half == 0.0:
+            half = 0.5 * (top - bottom) * self._width / self._height
+        left, width, height = centre - half, 2.0 * half, top - bottom
+        u0, u1 = left + width * x0 / self._width, left + width * x1 / self._width
+        camera.frustum_center, camera.frustum_width = 0.5 * (u0 + u1), 0.5 * (u1 - u0)
+        camera.frustum_top = top - height * y0 / self._height
+        camera.frustum_bottom = top - height * y1 / self._height
 
     def _make_current(self) -> None:
         if getattr(SceneRenderer._current, "gl", None) is not self._gl:
@@ -184,20 +262,27 @@ class SceneRenderer:
         option: mujoco.MjvOption,
         rect: mujoco.MjrRect | None = None,
     ) -> None:
+        self._update(data, camera, option)
+        self._held = None
+        mujoco.mjr_render(rect or self._rect, self._scene, self._context)
+
+    def _update(self, data: mujoco.MjData, camera: mujoco.MjvCamera, option: mujoco.MjvOption) -> None:
+        """The abstract scene of ``data`` seen by ``camera``, in this renderer's GL context."""
         if self._context is None:
             raise RuntimeError("the renderer is closed")
         self._make_current()
-        self._held = None
         mujoco.mjv_updateScene(
             self._model, data, option, None, camera, mujoco.mjtCatBit.mjCAT_ALL.value, self._scene
         )
-        mujoco.mjr_render(rect or self._rect, self._scene, self._context)
 
     def close(self) -> None:
         if self._context is None:
             return
         with deferred_interrupts():
             self._make_current()
+            if self._windows is not None:
+                self._windows.free()
+                self._windows = None
             self._context.free()
             self._context = None
             self._gl.free()

@@ -48,9 +48,11 @@ class Sensor(Protocol):
 
 
 class RenderSensor:
-    """Render + OpenCV detection (the default): the detector's frame
-    (:meth:`sim.render.SceneRenderer.draw_eye`), read back in the tracker's windows only (the
-    whole frame when they do not decide)."""
+    """Render + OpenCV detection (the default): the detector's frame in the tracker's windows
+    only, each drawn alone when they are few and small
+    (:meth:`sim.render.SceneRenderer.eye_windows`), else drawn whole
+    (:meth:`~sim.render.SceneRenderer.draw_eye`) and read in the windows; drawn and read whole
+    when the windows do not decide."""
 
     name = "render"
 
@@ -61,22 +63,32 @@ class RenderSensor:
         self.size = (scene.camera.width, scene.camera.height)
 
     def measure(self, timings: dict[str, float]) -> Detection:
-        start = time.perf_counter()
-        self.renderer.draw_eye(self.data)
-        drawn = time.perf_counter()
-        reading = 0.0
+        renderer, data = self.renderer, self.data
+        drawn = False
 
         def read(windows: NDArray[np.int64] | None):
-            nonlocal reading
+            nonlocal drawn
+            if windows is not None and not drawn:  # the windows alone, when they are few and small
+                got = renderer.eye_windows(data, windows)
+                if got is not None:
+                    crops, drawing, reading = got
+                    timings["render"] += drawing
+                    timings["readback"] += reading
+                    return crops
+            if not drawn:
+                begin = time.perf_counter()
+                renderer.draw_eye(data)
+                timings["render"] += time.perf_counter() - begin
+                drawn = True
             begin = time.perf_counter()
-            pixels = self.renderer.read(windows)
-            reading += time.perf_counter() - begin
+            pixels = renderer.read(windows)
+            timings["readback"] += time.perf_counter() - begin
             return pixels
 
+        start = time.perf_counter()
+        before = timings["render"] + timings["readback"]
         detection = self.detector.detect_from(read, *self.size)
-        timings["render"] += drawn - start
-        timings["readback"] += reading
-        timings["detect"] += time.perf_counter() - drawn - reading
+        timings["detect"] += time.perf_counter() - start - (timings["render"] + timings["readback"] - before)
         return detection
 
 

@@ -8,6 +8,7 @@ import pytest
 from sim.episode import run_episode, summary
 from sim.record import record_episode
 from sim.render import SceneRenderer
+from sim.sensors import RenderSensor
 from vsplan.errors import SensingError
 from vsplan.scenario import load_scenario
 from vsplan.uncertainty import plan_scenario
@@ -83,12 +84,15 @@ def test_classic_ibvs_converges_on_paper(scenario):
 def test_features_come_from_the_image(scenario, monkeypatch):
     """Paint over one marker in the rendered image after 50 steps: the loop must lose it (after
     bridging it for ``max_lost_frames`` frames)."""
-    draw, read = SceneRenderer.draw_eye, SceneRenderer.read
-    count = {"n": 0}
+    read, alone = SceneRenderer.read, SceneRenderer.eye_windows
+    count = {"n": 0}  # frames measured: the teaching images, then one per step
 
-    def draw_eye(self, data):
-        count["n"] += 1
-        draw(self, data)
+    def counted(measure):
+        def wrapped(self, timings):
+            count["n"] += 1
+            return measure(self, timings)
+
+        return wrapped
 
     def painted(image):
         image = image.copy()
@@ -96,14 +100,25 @@ def test_features_come_from_the_image(scenario, monkeypatch):
         image[red] = 160
         return image
 
+    def later(pixels):
+        return count["n"] > 2 * scenario.sensor.teaching_frames + 50  # the teaching images, then 50 steps
+
     def read_painted(self, windows=None):  # the windows the tracker reads, or the whole image
         pixels = read(self, windows)
-        if count["n"] <= 2 * scenario.sensor.teaching_frames + 50:  # the teaching images, then 50 steps
+        if not later(pixels):
             return pixels
         return painted(pixels) if windows is None else [painted(p) for p in pixels]
 
-    monkeypatch.setattr(SceneRenderer, "draw_eye", draw_eye)
+    def alone_painted(self, data, windows):  # the windows drawn alone
+        got = alone(self, data, windows)
+        if got is None or not later(got):
+            return got
+        crops, drawing, reading = got
+        return [painted(c) for c in crops], drawing, reading
+
+    monkeypatch.setattr(RenderSensor, "measure", counted(RenderSensor.measure))
     monkeypatch.setattr(SceneRenderer, "read", read_painted)
+    monkeypatch.setattr(SceneRenderer, "eye_windows", alone_painted)
     result = run_episode(scenario, "planned")
     frames = scenario.sensor.max_lost_frames
     assert result.status == "feature_lost"

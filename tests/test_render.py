@@ -167,3 +167,48 @@ def test_eye_images_give_the_same_detections_in_windows_and_without_the_scenery(
             lost += not expected.all_found
     assert lost >= 1  # the marker clipped at the end
     assert tracking.full_searches <= lost + 2, (tracking.full_searches, lost)
+
+
+def test_windows_drawn_alone_have_the_whole_frames_pixels_and_detections():
+    """Along `straight` on `paper`: each tracker window drawn alone through its part of the
+    frustum covers exactly the whole frame's pixels there (values within one grey level of
+    shading), and the detector finds the same features in it; too many or too large windows
+    are not drawn alone."""
+    scenario = load_scenario("paper")
+    path = [r.T_wc for r in run_episode(scenario, "straight", sensor="projection").steps]
+    scene = build_scene(scenario)
+    data = mujoco.MjData(scene.model)
+    rig = FreeCameraRig(scene, data)
+    detector = MarkerDetector(scene.marker_rgb)
+    tracking = TrackingDetector(MarkerDetector(scene.marker_rgb))
+    w, h = scene.camera.width, scene.camera.height
+    compared = 0
+    with SceneRenderer(scene) as renderer:
+        for T_wc in path[::5]:
+            rig.place(T_wc)
+            renderer.draw_eye(data)
+            windows = tracking.windows(w, h)
+            tracking.detect_from(renderer.read, w, h)
+            if windows is None:
+                continue
+            got = renderer.eye_windows(data, windows)
+            if got is None:
+                continue
+            alone, drawing, reading = got
+            assert drawing > 0.0 and reading > 0.0
+            renderer.draw_eye(data)
+            whole = renderer.read(windows)
+            for a, b in zip(alone, whole, strict=True):
+                np.testing.assert_array_equal(a.max(axis=2) > 0, b.max(axis=2) > 0)
+                assert np.abs(a.astype(int) - b.astype(int)).max() <= 1
+            d_alone = detector.detect_in(alone, windows, w, h)
+            d_whole = detector.detect_in(whole, windows, w, h)
+            assert (d_alone is None) == (d_whole is None)
+            if d_whole is not None:
+                np.testing.assert_array_equal(d_alone.uv, d_whole.uv)
+                assert d_alone.missing == d_whole.missing
+            compared += 1
+        assert compared >= 20
+        too_many = np.array([[10 * k, 0, 10 * k + 5, 5] for k in range(7)])
+        assert renderer.eye_windows(data, too_many) is None
+        assert renderer.eye_windows(data, np.array([[0, 0, 200, 50]])) is None
