@@ -15,9 +15,9 @@ is made (Mesa reads it then); it changes nothing in the images.
 
 Images are RGB (H, W, 3) uint8, rows top to bottom (OpenGL reads them bottom to top).
 
-Renderers in several threads: each has its own context, current in the thread that made it (a
-video's frames are drawn by a thread of their own from a copy of the state, :data:`RENDER_STATE`:
-the same model and state give the same pixels in any context, tested).
+Renderers in several threads or processes: each has its own context, current in the thread that
+made it (a video's frames are drawn by a worker process from a copy of the state,
+:data:`RENDER_STATE`: the same model and state give the same pixels in any context, tested).
 
 Interrupts: the GL contexts are driven through PyOpenGL's ctypes bindings, and ctypes turns an
 exception raised while it converts arguments, a ``KeyboardInterrupt`` included, into
@@ -148,10 +148,12 @@ class SceneRenderer:
         window's pixels of the whole frame), and the seconds spent drawing and reading. The
         same pixels as the whole frame's up to one grey level of shading (the interpolation
         runs on other numbers), the same coverage (tested). ``None`` when there are more than
-        :data:`MAX_WINDOW_DRAWS` windows or one is larger than :data:`WINDOW_BUFFER_PX`
-        (:meth:`draw_eye` and :meth:`read` then)."""
+        :data:`MAX_WINDOW_DRAWS` windows, one is larger than :data:`WINDOW_BUFFER_PX` or one is
+        empty (:meth:`draw_eye` and :meth:`read` then)."""
         sizes = np.asarray(windows)[:, 2:] - np.asarray(windows)[:, :2]
-        if self._windows is None or len(windows) > MAX_WINDOW_DRAWS or sizes.max() > WINDOW_BUFFER_PX:
+        if self._windows is None or len(windows) > MAX_WINDOW_DRAWS or len(windows) == 0:
+            return None
+        if sizes.max() > WINDOW_BUFFER_PX or sizes.min() <= 0:
             return None
         start = time.perf_counter()
         self._update(data, self._eye, self._eye_option)

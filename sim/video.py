@@ -47,9 +47,12 @@ class EpisodeVideo:
     only copies the state the images depend on and the step (:class:`VideoFrame`, pickled to
     the worker's stdin by a thread) and goes on. The worker builds the same scene from the
     scenario, sets the state and renders (the same model and state give the same pixels in any
-    context, tested), so the eye panel is the image the detector saw. A thread of this process
-    sharing the loop's GIL and Mesa's locks slowed the loop's own parts by 45 %; a process on the
-    other core, by the contention of the core alone (about 30 %, measured with a busy process).
+    context, tested), so the eye panel is the detector's frame drawn whole (the windows the
+    sensor draws alone are within one grey level of it). It runs on the CPUs but the loop's.
+    Measured on ``paper`` (``scripts/bench_loop.py --video``): drawn in the loop, a frame took
+    6.6 ms; a thread of this process, sharing the loop's GIL and Mesa's locks, slowed the loop's
+    own parts by 45 %; the worker, by the contention of the other core (a busy process there
+    slowed them by 39 %).
 
     The worker runs in its own session (a Ctrl-C on the terminal reaches only vsplan) and writes
     the file atomically (:class:`VideoWriter`): ``close()`` waits for it and raises an

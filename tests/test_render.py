@@ -212,3 +212,4 @@ def test_windows_drawn_alone_have_the_whole_frames_pixels_and_detections():
         too_many = np.array([[10 * k, 0, 10 * k + 5, 5] for k in range(7)])
         assert renderer.eye_windows(data, too_many) is None
         assert renderer.eye_windows(data, np.array([[0, 0, 200, 50]])) is None
+        assert renderer.eye_windows(data, np.array([[0, 0, 0, 50]])) is None  # empty
