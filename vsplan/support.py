@@ -12,7 +12,10 @@ support point only if ``g_0 . (M_k - M_v) <= phi |M_k - M_v|`` for the support p
 ``g_0`` (``g . (M_k - M_v)`` changes by at most ``phi |M_k - M_v|``). :func:`support_points`
 keeps the points that pass this test on ``ARCS`` arcs covering the path, for the five
 directions: every row's largest residual, and the nearest depth, are those of a kept point, at
-every pose of the path, exactly (up to rounding). The planner then works with the kept points
+every pose of the path, exactly (up to rounding). The test runs on the vertices of the target's
+convex hull only (of its plane or line when it is flat): a linear function's least value over
+the points is a vertex's, so the other points never decide a row; for 256 random points in a
+box, about a fifth are vertices. The planner then works with the kept points
 only (:mod:`vsplan.planner`, :mod:`vsplan.dense_check`), whatever the number of points of the
 target: 4 to 256 points cost it about the same.
 """
@@ -21,10 +24,11 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial import ConvexHull, QhullError
 
 from vsplan.problem import PlanningProblem
 
-__all__ = ["ARCS", "margin_change", "support_points"]
+__all__ = ["ARCS", "hull_vertices", "margin_change", "support_points"]
 
 Array = NDArray[np.float64]
 
@@ -37,10 +41,11 @@ SMALL_TARGET = 8
 def support_points(problem: PlanningProblem) -> NDArray[np.int_]:
     """Indices (sorted) of the points of ``problem`` that can be a support point of a border or
     of the depth along the path (see the module docstring)."""
-    M = problem.points_w
-    n = len(M)
+    n = len(problem.points_w)
     if n <= SMALL_TARGET:
         return np.arange(n)
+    hull = hull_vertices(problem.points_w)
+    M = problem.points_w[hull]
     edges = np.linspace(0.0, 1.0, ARCS + 1)
     sig = edges[:-1]
     R = problem.straight.rotation(sig)  # (K, 3, 3)
@@ -63,7 +68,23 @@ def support_points(problem: PlanningProblem) -> NDArray[np.int_]:
     diameter = 2.0 * np.sqrt(((M - M.mean(axis=0)) ** 2).sum(axis=1).max())  # >= any |M_k - M_v|
     r, k = np.nonzero(gap <= phi[:, None] * diameter + eps)  # the test with |M_k - M_v| <= diameter
     dist = np.linalg.norm(M[k] - M[v[r]], axis=1)  # then exactly, on those pairs only
-    return np.unique(k[gap[r, k] - phi[r] * dist <= eps])
+    return np.sort(hull[np.unique(k[gap[r, k] - phi[r] * dist <= eps])])
+
+
+def hull_vertices(M: Array) -> NDArray[np.int_]:
+    """Indices of the vertices of the convex hull of the points ``M`` (N, 3) [m]: of the plane
+    or the line they span when they are flat (a singular value of the centred points below
+    1e-12 of the largest); all points when Qhull cannot build the hull."""
+    centred = M - M.mean(axis=0)
+    _, sv, vt = np.linalg.svd(centred, full_matrices=False)
+    rank = int(np.count_nonzero(sv > 1e-12 * max(float(sv[0]), np.finfo(float).tiny)))
+    if rank <= 1:  # a line (or one point): its two ends
+        along = centred @ vt[0]
+        return np.unique([int(np.argmin(along)), int(np.argmax(along))])
+    try:
+        return np.sort(ConvexHull(centred @ vt[:rank].T).vertices)
+    except QhullError:
+        return np.arange(len(M))
 
 
 def margin_change(problem: PlanningProblem, sig_a: Array, sig_b: Array) -> Array:
