@@ -8,7 +8,7 @@ import pytest
 from vsplan.constraints import stack_residuals
 from vsplan.problem import PlanningProblem
 from vsplan.scenario import load_scenario
-from vsplan.support import SMALL_TARGET, support_points
+from vsplan.support import SMALL_TARGET, hull_vertices, support_points
 from vsplan.uncertainty import TrackingModel, plan_with_uncertainty
 
 
@@ -59,3 +59,26 @@ def test_small_targets_are_kept_whole():
     problem = PlanningProblem.from_scenario(load_scenario("paper"))
     assert len(problem.points_w) <= SMALL_TARGET
     np.testing.assert_array_equal(support_points(problem), np.arange(len(problem.points_w)))
+
+
+def test_hull_vertices_of_a_cube_a_square_and_a_line_and_the_extremes_of_random_points():
+    """The cube's 8 corners and not its inside, a flat square's 4 corners (the plane's hull), a
+    line's two ends; for random points, the least value of random linear functions is always a
+    vertex's (the property the support test relies on)."""
+    rng = np.random.default_rng(0)
+    corners = np.array([[x, y, z] for x in (0.0, 1.0) for y in (0.0, 1.0) for z in (0.0, 1.0)])
+    cube = np.vstack([corners, 0.1 + 0.8 * rng.random((30, 3))])
+    assert hull_vertices(cube).tolist() == list(range(8))
+    square = np.vstack(
+        [[[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], np.c_[rng.random((20, 2)) * 0.8 + 0.1, np.zeros(20)]]
+    )
+    assert hull_vertices(square).tolist() == [0, 1, 2, 3]
+    line = np.outer(rng.random(12), [1.0, 2.0, -1.0])
+    assert sorted(hull_vertices(line).tolist()) == sorted(
+        {int(np.argmin(line[:, 0])), int(np.argmax(line[:, 0]))}
+    )
+    M = rng.normal(size=(256, 3))
+    vertices = set(hull_vertices(M).tolist())
+    assert len(vertices) < 128
+    g = rng.normal(size=(2000, 3))
+    assert set(np.argmin(g @ M.T, axis=1).tolist()) <= vertices
