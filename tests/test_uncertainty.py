@@ -14,7 +14,7 @@ from vsplan.plan import dense_samples, path_poses
 from vsplan.planner import plan
 from vsplan.poses import Pose, exp_se3
 from vsplan.problem import MarginProfile, PlanningProblem
-from vsplan.scenario import load_scenario
+from vsplan.scenario import ServoSettings, load_scenario
 from vsplan.servo import FeatureTrajectory, point_interaction
 from vsplan.servo.interaction import image_velocity
 from vsplan.uncertainty import (
@@ -28,6 +28,11 @@ from vsplan.uncertainty import (
 )
 
 CAM = Camera(640, 480, 600.0, 560.0, 330.0, 235.0, 1.5)
+
+
+#: The loop of the hand-built models: gain 4 /s, 10 ms period, 40 ms per waypoint, no feature
+#: filter (observer gain 1).
+SERVO = ServoSettings(gain=4.0, dt=0.01, waypoint_period_s=0.04, feature_filter_gain=1.0)
 
 
 def _uv(camera, points_w, T_wc):
@@ -53,7 +58,7 @@ def test_the_worst_case_covers_sampled_cameras_and_depths():
     depth bound, drawn at random and at the corners: |f| never exceeds the worst case, which
     one of them nearly reaches."""
     rng = np.random.default_rng(1)
-    d_c, d_z = 0.05, TrackingModel(4.0, 0.01, 0.04, 0.05, 0.1).depth_error_bound
+    d_c, d_z = 0.05, TrackingModel(SERVO, 0.05, 0.1).depth_error_bound
     for _ in range(10):
         T_wc = Pose(random_rotation(rng), rng.normal(size=3))
         points_w = T_wc.transform(rng.uniform(-0.4, 0.4, size=(4, 3)) + np.array([0.0, 0.0, 2.0]))
@@ -110,13 +115,11 @@ def test_no_uncertainty_and_no_offset_give_no_margin():
     traj = FeatureTrajectory.from_plan(
         p, planned=True, camera=p.problem.camera, waypoint_period_s=0.04, uv_start=uv[0], uv_end=uv[1]
     )
-    prof = margin_profile(traj, TrackingModel(4.0, 0.01, 0.04, 0.0, 0.0))
+    prof = margin_profile(traj, TrackingModel(SERVO, 0.0, 0.0))
     assert prof.largest.max() < 1e-3  # the feed-forward twist moves the features exactly
-    with_noise = margin_profile(
-        traj, TrackingModel(4.0, 0.01, 0.04, 0.0, 0.0, noise_px=1.0, teaching_frames=25)
-    )
+    with_noise = margin_profile(traj, TrackingModel(SERVO, 0.0, 0.0, noise_px=1.0, teaching_frames=25))
     np.testing.assert_allclose(with_noise.extra, prof.extra + 3.0 * (0.2 + np.sqrt(0.02)), atol=1e-12)
-    uncertain = margin_profile(traj, TrackingModel(4.0, 0.01, 0.04, 0.05, 0.1))
+    uncertain = margin_profile(traj, TrackingModel(SERVO, 0.05, 0.1))
     assert uncertain.largest.min() > 1.0  # features move fast on paper: px of tracking error
     assert np.all(uncertain.extra[0] == 0.0)  # at rest at the start; at the end, decayed
     assert np.all(uncertain.extra[-1] < 0.1 * uncertain.largest)
@@ -153,7 +156,7 @@ def test_plan_with_uncertainty_keeps_the_margins_derived_from_itself():
     p = plan_with_uncertainty(PlanningProblem.from_scenario(scenario), model)
     uv, _ = p.problem.camera.project_batch(p.problem.points_w, *p.poses(np.array([0.0, 1.0])))
     traj = FeatureTrajectory.from_plan(
-        p, planned=True, camera=p.problem.camera, waypoint_period_s=model.waypoint_period_s,
+        p, planned=True, camera=p.problem.camera, waypoint_period_s=model.servo.waypoint_period_s,
         uv_start=uv[0], uv_end=uv[1],
     )  # fmt: skip
     derived = margin_profile(traj, model)
@@ -208,7 +211,7 @@ def test_s_star_itself_keeps_the_planning_margin_with_offsets_from_the_measured_
     model = TrackingModel.from_scenario(scenario)
     p = plan_with_uncertainty(problem, model, uv_start=uv_start, uv_end=uv_end)
     traj = FeatureTrajectory.from_plan(
-        p, planned=True, camera=problem.camera, waypoint_period_s=model.waypoint_period_s,
+        p, planned=True, camera=problem.camera, waypoint_period_s=model.servo.waypoint_period_s,
         uv_start=uv_start, uv_end=uv_end,
     )  # fmt: skip
     tb = tracking_bound(traj, model)
@@ -226,7 +229,7 @@ def test_s_star_itself_keeps_the_planning_margin_with_offsets_from_the_measured_
     # without the offsets in the margins the same trajectory would come closer
     plain = plan_with_uncertainty(problem, model)
     loose = FeatureTrajectory.from_plan(
-        plain, planned=True, camera=problem.camera, waypoint_period_s=model.waypoint_period_s,
+        plain, planned=True, camera=problem.camera, waypoint_period_s=model.servo.waypoint_period_s,
         uv_start=uv_start, uv_end=uv_end,
     )  # fmt: skip
     uv_l, _, _ = loose.sample(tb.t)

@@ -95,20 +95,12 @@ def plan(problem: PlanningProblem) -> Plan:
         R_new, t_new_straight = straight.rotation(new_sig), straight.position(new_sig)
         labels = [f"between {_label(sig, s)}" for s in new_sig]
         t_new, c_new = _correct(problem, qp, new_sig, R_new, t_new_straight, labels, solve_us, interior=True)
-        order = np.argsort(np.concatenate([sig, new_sig]), kind="stable")
-        sig = np.concatenate([sig, new_sig])[order]
-        R = np.concatenate([R, R_new])[order]
-        t_straight = np.concatenate([t_straight, t_new_straight])[order]
-        t_planned = np.concatenate([t_planned, t_new])[order]
-        corrected = np.concatenate([corrected, c_new])[order]
-        inserted = np.concatenate([inserted, np.ones(len(new_sig), dtype=bool)])[order]
+        _, (sig, R, t_straight, t_planned, corrected, inserted) = _inserted(
+            (sig, new_sig), (R, R_new), (t_straight, t_new_straight), (t_planned, t_new), (corrected, c_new),
+            (inserted, np.ones(len(new_sig), dtype=bool)),
+        )  # fmt: skip
     else:
-        raise InfeasibleError(
-            f"visibility between waypoints could not be ensured after {MAX_REFINEMENT_ROUNDS} "
-            "refinements; try a smaller planner.step",
-            waypoint=None,
-            groups=tuple(c.group for c in problem.constraints()),
-        )
+        raise _not_refined(problem, "")
 
     return _finish(start, full, sig, R, t_straight, t_planned, corrected, inserted, solve_us)
 
@@ -166,17 +158,28 @@ def _smooth(
         if len(new_sig) == 0:
             return sig, R, t_straight, t, inserted
         R_new, t_new = problem.straight.rotation(new_sig), problem.straight.position(new_sig)
-        order = np.argsort(np.concatenate([sig, new_sig]), kind="stable")
-        sig = np.concatenate([sig, new_sig])[order]
-        R = np.concatenate([R, R_new])[order]
-        t_straight = np.concatenate([t_straight, t_new])[order]
-        inserted = np.concatenate([inserted, np.ones(len(new_sig), dtype=bool)])[order]
+        order, (sig, R, t_straight, inserted) = _inserted(
+            (sig, new_sig), (R, R_new), (t_straight, t_new), (inserted, np.ones(len(new_sig), dtype=bool))
+        )
         guess = np.concatenate([active, np.zeros((len(new_sig), active.shape[1]), dtype=bool)])
         j = order[1:-1]  # the new interior waypoints: old ones (1 .. M - 2) and inserted (M ..)
         active = guess[np.where(j < len(order) - len(new_sig), j - 1, j - 2)]
-    raise InfeasibleError(
+    raise _not_refined(problem, " of the whole-path QP")
+
+
+def _inserted(*columns: tuple[Array, Array]) -> tuple[NDArray[np.intp], tuple[Array, ...]]:
+    """Waypoints inserted in order of progress: ``columns`` are pairs (the waypoints' values,
+    the new ones'), the first pair the progresses; the order that sorts old and new together,
+    and each column sorted by it."""
+    order = np.argsort(np.concatenate(columns[0]), kind="stable")
+    return order, tuple(np.concatenate(pair)[order] for pair in columns)
+
+
+def _not_refined(problem: PlanningProblem, what: str) -> InfeasibleError:
+    """The error when the dense check still finds violations after the last refinement."""
+    return InfeasibleError(
         f"visibility between waypoints could not be ensured after {MAX_REFINEMENT_ROUNDS} "
-        "refinements of the whole-path QP; try a smaller planner.step",
+        f"refinements{what}; try a smaller planner.step",
         waypoint=None,
         groups=tuple(c.group for c in problem.constraints()),
     )

@@ -82,36 +82,38 @@ SETTLED_PX = 0.05
 
 @dataclass(frozen=True)
 class TrackingModel:
-    """What the bound needs to know of the closed loop: the controller's gain ``lambda_``
-    [1/s], its period ``dt`` [s], the trajectory's timing, and the stated uncertainties."""
+    """What the bound needs to know of the closed loop: the servo settings (the controller's
+    gain ``lambda_`` [1/s], its period ``dt`` [s], the feature filter's gain and the
+    trajectory's time law) and the stated uncertainties."""
 
-    gain: float
-    dt: float
-    waypoint_period_s: float
+    servo: ServoSettings
     calibration_uncertainty: float
     depth_uncertainty: float
     noise_px: float = 0.0
     teaching_frames: int = 1
-    observer_gain: float = 1.0
-    servo: ServoSettings | None = None  # its time law (timing and limits); None: waypoints
 
     @classmethod
     def from_scenario(cls, scenario: Scenario) -> TrackingModel | None:
         """The scenario's model; ``None`` when it sets a planning margin itself (kept as given)."""
-        c, servo, sensor = scenario.constraints, scenario.servo, scenario.sensor
+        c, sensor = scenario.constraints, scenario.sensor
         if c.planning_margin_given:
             return None
         return cls(
-            servo.gain,
-            servo.dt,
-            servo.waypoint_period_s,
-            c.calibration_uncertainty,
-            c.depth_uncertainty,
-            sensor.noise_px,
+            scenario.servo, c.calibration_uncertainty, c.depth_uncertainty, sensor.noise_px,
             sensor.teaching_frames,
-            servo.feature_filter_gain,
-            servo,
-        )
+        )  # fmt: skip
+
+    @property
+    def gain(self) -> float:
+        return self.servo.gain
+
+    @property
+    def dt(self) -> float:
+        return self.servo.dt
+
+    @property
+    def observer_gain(self) -> float:
+        return self.servo.feature_filter_gain
 
     @property
     def depth_error_bound(self) -> float:
@@ -249,9 +251,8 @@ def plan_with_uncertainty(
         uv, _ = p.problem.camera.project_batch(p.problem.points_w, *p.poses(np.array([0.0, 1.0])))
         ends = (uv[0] if uv_start is None else uv_start, uv[1] if uv_end is None else uv_end)
         if duration_s is None:
-            servo = model.servo or ServoSettings(waypoint_period_s=model.waypoint_period_s)
             return FeatureTrajectory.timed(
-                p, planned=True, camera=p.problem.camera, servo=servo, uv_start=ends[0], uv_end=ends[1]
+                p, planned=True, camera=p.problem.camera, servo=model.servo, uv_start=ends[0], uv_end=ends[1]
             )
         return FeatureTrajectory(p, True, p.problem.camera, duration_s, *map(np.asarray, ends), start_s, law)
 
