@@ -227,7 +227,7 @@ def run_episode(
 
     ``sensor`` overrides the scenario's ``[sensor] type``. ``on_step(record, context, last)`` is
     called after every measured step (videos use it; ``last`` on the episode's final step, the
-    camera still where it was measured: ``context.render_eye()`` shows it). Ctrl-C (or SIGTERM
+    camera still where it was measured: ``context.state()`` is what images depend on then). Ctrl-C (or SIGTERM
     turned into ``KeyboardInterrupt``) raises :class:`EpisodeInterrupted` with the steps done so
     far.
     """
@@ -273,7 +273,6 @@ def run_episode(
         max_steps = servo.max_steps or math.ceil((duration + SETTLE_TIME_S) / servo.dt)
         context = EpisodeContext(
             scene, scenario, controller, kind, plan, trajectory, uv_star, max_steps,
-            lambda scale=1.0: renderer.outside(data, scale), lambda: renderer.eye_frame(data),
             lambda: render_state(scene.model, data),
         )  # fmt: skip
         loop = _Loop(scenario, scene, cam, controller, trajectory, uv_star, T_co_star, T_co_0, eye, rig)
@@ -508,8 +507,6 @@ class EpisodeContext:
     trajectory: FeatureTrajectory | None
     uv_star: Array
     max_steps: int
-    render_outside: Callable[..., NDArray[np.uint8]]  # (scale=1.0): SceneRenderer.outside, at scale
-    render_eye: Callable[[], NDArray[np.uint8]]  # the detector's frame now: SceneRenderer.eye_frame
     state: Callable[[], NDArray[np.float64]]  # what images depend on, now: sim.render.render_state
 
 

@@ -119,7 +119,6 @@ class SceneRenderer:
         self._eye = self._fixed_camera(int(model.camera(EYE).id))
         self._outside = self._fixed_camera(int(model.camera(OUTSIDE).id))
         self._upside_down = np.empty((self._height, self._width, 3), dtype=np.uint8)
-        self._held: tuple | None = None  # what the buffer holds: the eye frame of this state
         self._windows = self._window_context(model)  # None: images this small are drawn whole
 
     def _window_context(self, model: mujoco.MjModel) -> mujoco.MjrContext | None:
@@ -226,18 +225,11 @@ class SceneRenderer:
         """Draw the detector's frame of the eye camera (no scenery), to be read with :meth:`read`
         before anything else is drawn."""
         self._draw(data, self._eye, self._eye_option)
-        self._held = self._state(data)
 
     def eye_frame(self, data: mujoco.MjData) -> NDArray[np.uint8]:
-        """The detector's frame (no scenery) of ``data``'s state, whole: read from the buffer when
-        it still holds it (the sensor drew it this step), else drawn."""
-        if self._held is None or self._held != self._state(data):
-            self.draw_eye(data)
+        """The detector's frame (no scenery) of ``data``'s state, drawn and read whole."""
+        self.draw_eye(data)
         return self.read()
-
-    @staticmethod
-    def _state(data: mujoco.MjData) -> tuple:
-        return float(data.time), data.cam_xpos.tobytes(), data.cam_xmat.tobytes()
 
     def read(self, windows: NDArray[np.int64] | None = None) -> NDArray[np.uint8] | list[NDArray[np.uint8]]:
         """The frame last drawn: the whole image (H, W, 3), or only the pixels of ``windows``
@@ -265,7 +257,6 @@ class SceneRenderer:
         rect: mujoco.MjrRect | None = None,
     ) -> None:
         self._update(data, camera, option)
-        self._held = None
         mujoco.mjr_render(rect or self._rect, self._scene, self._context)
 
     def _update(self, data: mujoco.MjData, camera: mujoco.MjvCamera, option: mujoco.MjvOption) -> None:
