@@ -29,10 +29,12 @@ that can conflict).
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 import proxsuite
+import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
@@ -194,15 +196,15 @@ def solve_active_set(qp: PathQP, guess: NDArray[np.bool_] | None) -> ActiveSetAn
         where = np.flatnonzero(active[known])  # the active rows among the known ones
         lam, x = np.zeros(len(u)), x0
         if len(where):
-            S_A, rows_A = S[np.ix_(where, where)], known[where]
-            try:
-                lam_A = np.linalg.solve(S_A, r0[rows_A])
-                x = x0 - HinvCt[:, where] @ lam_A
-                for _ in range(REFINE_STEPS):  # iterative refinement: the active rows exactly met
-                    delta = np.linalg.solve(S_A, C[rows_A] @ x - u[rows_A])
-                    lam_A, x = lam_A + delta, x - HinvCt[:, where] @ delta
-            except np.linalg.LinAlgError:
+            rows_A, HinvCt_A = known[where], HinvCt[:, where]
+            lu = _lu(S[np.ix_(where, where)])  # factored once for the solve and its refinement
+            if lu is None:
                 return ActiveSetAnswer(x0, np.zeros(len(u)), active, False)
+            lam_A = sla.lu_solve(lu, r0[rows_A])
+            x = x0 - HinvCt_A @ lam_A
+            for _ in range(REFINE_STEPS):  # iterative refinement: the active rows exactly met
+                delta = sla.lu_solve(lu, C[rows_A] @ x - u[rows_A])
+                lam_A, x = lam_A + delta, x - HinvCt_A @ delta
             lam[rows_A] = lam_A
         r = C @ x - u
         new = active & (lam > -SETTLE_TOL)  # keep the rows of positive multipliers
@@ -216,6 +218,17 @@ def solve_active_set(qp: PathQP, guess: NDArray[np.bool_] | None) -> ActiveSetAn
         seen.add(key)
         active = new
     return ActiveSetAnswer(x, np.maximum(lam, 0.0), active, False)
+
+
+def _lu(S: Array) -> tuple[Array, NDArray[np.int32]] | None:
+    """The LU factors of ``S`` (LAPACK's ``getrf``, as ``np.linalg.solve``), ``None`` when it is
+    singular."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", sla.LinAlgWarning)
+        lu, piv = sla.lu_factor(S, check_finite=False)
+    if not np.all(np.diag(lu)):
+        return None
+    return lu, piv
 
 
 def _worst_per_group(r: Array, group: NDArray[np.int64], tol: float) -> NDArray[np.bool_]:
