@@ -172,12 +172,13 @@ def solve_active_set(qp: PathQP, guess: NDArray[np.bool_] | None) -> ActiveSetAn
     violated row of each waypoint at the unconstrained minimum): each iteration solves the
     equality-constrained QP of the active rows, keeps the active rows whose multiplier is
     positive and adds the most violated row of each waypoint, until that set repeats. ``H`` is
-    factored once, and ``H^-1 C_k^T`` and the Schur complement ``C_k H^-1 C_k^T`` are kept for
-    the rows ``k`` ever active (a few more each iteration), so an iteration costs a dense solve
-    of the active rows. Not ``solved`` when an active set comes back (the method cycles, which
-    degenerate rows were seen to make it do), it does not settle in :data:`MAX_ACTIVE_SET_ITER`
-    iterations, or the answer fails the KKT conditions: then ProxQP decides, warm-started from
-    its last iterate."""
+    factored once, ``H^-1 C_k^T`` is kept for the rows ``k`` ever active and their Schur
+    complement ``C_k H^-1 C_k^T`` formed again when rows join them, so an iteration costs one
+    dense LU of the active rows' block (most of the time: 1.2 of 2.1 s on ``rotation180``),
+    used for the solve and its refinement. Not ``solved`` when an active set comes back (the
+    method cycles, which degenerate rows were seen to make it do), it does not settle in
+    :data:`MAX_ACTIVE_SET_ITER` iterations, or the answer fails the KKT conditions: then ProxQP
+    decides, warm-started from its last iterate."""
     H, g, C, u, group = qp.H, qp.g, qp.C, qp.u, qp.group
     factor = spla.splu(H)
     x0 = -factor.solve(g)
