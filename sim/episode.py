@@ -556,6 +556,16 @@ def _peak_acceleration(positions: Array, dt: float) -> float | None:
     return float(np.linalg.norm(np.diff(positions, n=2, axis=0), axis=1).max() / dt**2)
 
 
+def _workspace_excess(s: Scenario, positions: Array) -> float | None:
+    """The farthest [m] the camera centre ``positions`` (n, 3) went outside the scenario's
+    workspace box (0 inside it), or ``None`` without a box."""
+    lo, hi = s.constraints.workspace_min, s.constraints.workspace_max
+    if lo is None or len(positions) == 0:
+        return None
+    out = np.maximum(lo - positions, 0.0) + np.maximum(positions - hi, 0.0)
+    return float(np.linalg.norm(out, axis=1).max())
+
+
 def summary(result: EpisodeResult) -> dict:
     """The figures of an episode, as printed by ``vsplan run --json`` (``None`` where an episode
     of zero steps, one whose teaching failed, has no value)."""
@@ -590,6 +600,7 @@ def summary(result: EpisodeResult) -> dict:
         "margin_px": s.constraints.margin_px,
         "path_length_m": float(np.linalg.norm(np.diff(positions, axis=0), axis=1).sum()),
         "peak_acceleration_m_s2": _peak_acceleration(positions, s.servo.dt),
+        "workspace_excess_m": _workspace_excess(s, positions),
         "straight_line_length_m": float(np.linalg.norm(s.T_wc_desired.t - s.T_wc_initial.t)),
         "trajectory_duration_s": result.trajectory_duration_s,
         "min_joint_margin_rad": _joint_margin(result),

@@ -117,3 +117,22 @@ def test_a_rotation_only_path_is_timed_by_the_angular_limits():
     assert not p.corrected.any() and np.ptp(p.planned_positions, axis=0).max() < 1e-12
     w, alpha = TIME_LAW_SHARE * 1.0, 2.0
     assert limits_time_law(p, 0.5, 1.0, 1.0, alpha).duration == pytest.approx(1.0 / w + w / alpha, rel=0.01)
+
+
+def test_a_turned_rotation_is_timed_at_its_own_rate():
+    """``rail_roll``'s plan turns the camera (``[planner] rotation = "adapt"``): the rotation
+    rate between keys varies, and the law keeps the angular speed and acceleration limits on the
+    rotation as planned, measured by the angle between the rotations 1 ms apart."""
+    p = plan_scenario(load_scenario("rail_roll"))
+    assert p.problem.adapted_rotation is not None
+    v_max, w_max, a_max, alpha_max = 0.5, 0.2, 1.0, 0.5  # slow turns: the rotation limits bind
+    law = limits_time_law(p, v_max, w_max, a_max, alpha_max)
+    t = np.linspace(0.0, law.duration, int(law.duration / 1e-3) + 1)
+    R, _ = p.poses(law.progress(t)[0])
+    turn = np.arccos(np.clip((np.trace(np.swapaxes(R[:-1], 1, 2) @ R[1:], axis1=1, axis2=2) - 1) / 2, -1, 1))
+    w = turn / (t[1] - t[0])
+    assert w.max() <= TIME_LAW_SHARE * w_max * 1.01
+    assert w.max() > 0.9 * TIME_LAW_SHARE * w_max  # it binds
+    # the geodesic's constant rate would be the wrong law: the turned rotation is faster in places
+    theta = p.problem.straight.angle(np.array([0.0]), np.array([1.0]))[0]
+    assert p.rotation_path().rate(law.sigma).max() > 1.05 * theta

@@ -135,7 +135,7 @@ def test_the_planner_keeps_a_margin_profile_at_waypoints_and_between_them():
     seg, lam = dense_samples(problem, p.sigmas, p.positions())
     where = np.concatenate([p.sigmas[1:-1], p.sigmas[seg] + lam * (p.sigmas[seg + 1] - p.sigmas[seg])])
     inside = (where > 0.05) & (where < 0.95)  # the ends may sit between margin and planning margin
-    R, t = path_poses(problem, p.sigmas, p.positions(), where[inside])
+    R, t = path_poses(problem.rotation_path, p.sigmas, p.positions(), where[inside])
     uv, _ = cam.project_batch(problem.points_w, R, t)
     need = problem.margin_profile.at(where[inside])
     u_margin = np.minimum(uv[..., 0], cam.width - uv[..., 0]).min(axis=1)

@@ -1,7 +1,8 @@
 """The planner's dense check between waypoints: where a segment of the path violates a row.
 
-Between two waypoints ``a`` and ``b`` the camera centre moves on the segment and the rotation on
-the geodesic (:mod:`vsplan.plan`). Each segment is sampled so that no point of the problem moves
+Between two waypoints ``a`` and ``b`` the camera centre moves on the segment and the rotation
+follows the path's (``problem.rotation_path``: the geodesic, or the turned rotation, see
+:mod:`vsplan.plan`). Each segment is sampled so that no point of the problem moves
 more than ``PX_PER_SAMPLE`` in the image between samples (:func:`vsplan.plan.samples_of_image`);
 a sample violates a row when its residual exceeds the interpolation of that row's residuals at
 the two ends (clipped at zero: zero between feasible waypoints; the ends of the path may sit
@@ -15,7 +16,7 @@ most by
 
     D = l + rho (theta + eps)     per unit of the segment's parameter,
 
-with ``l = |t_b - t_a|``, ``theta`` the rotation angle of the segment, ``rho = max(|M_k - t_a|,
+with ``l = |t_b - t_a|``, ``theta`` the angle the rotation turns along the segment, ``rho = max(|M_k - t_a|,
 |M_k - t_b|)`` (the distance to a point is convex along a line, so ``|X_c| <= rho``), and
 ``eps`` the change of ``n`` that margins varying along the path cause (``|d n| <= |d alpha| /
 |alpha|``, ``|alpha| >= f``: the margins' total variation over the segment divided by the focal
@@ -87,7 +88,7 @@ def segment_violations(
         else:  # every row at every sample
             r_wp = _residual(c_wp, R_wp, t_wp)
             i = np.arange(len(seg))
-            res = _residual(c_s, problem.straight.rotation(samples.s), samples.t)
+            res = _residual(c_s, problem.rotation_path.rotation(samples.s), samples.t)
             e = (res - samples.allowed(i, r_wp[seg], r_wp[seg + 1])).max(axis=1, initial=-np.inf)
         np.maximum.at(excess, i, e)
     lower = _tolerance_bound(problem, Z, reach)[seg]
@@ -144,7 +145,7 @@ def _point_rows(
     q, n = c_s.rows_per_point, len(c_s.points_w)
     near = (r_a + r_b).reshape(-1, q, n).max(axis=1) + reach >= 0.0
     i, k = _pairs(np.bincount(samples.seg, minlength=len(r_a)), near)
-    X_c = problem.straight.camera_points(samples.s[i], samples.t[i], c_s.points_w[k])
+    X_c = problem.rotation_path.camera_points(samples.s[i], samples.t[i], c_s.points_w[k])
     res = _at(c_s, i).residual_camera(X_c[:, None, :])  # (P, q)
     cols = np.arange(q) * n + k[:, None]  # the rows of point k
     j = samples.seg[i][:, None]
@@ -197,7 +198,7 @@ def _reach(
     """The bound ``D`` (J, N) [m] of the module docstring of segments from ``sig_a``, ``t_a`` to
     ``sig_b``, ``t_b`` (J,), (J, 3), from the distances (J, N) [m] of the points to both ends."""
     length = np.linalg.norm(t_b - t_a, axis=1)
-    turn = problem.straight.angle(sig_a, sig_b) + margin_change(problem, sig_a, sig_b)
+    turn = problem.rotation_path.angle(sig_a, sig_b) + margin_change(problem, sig_a, sig_b)
     return length[:, None] + np.maximum(dist_a, dist_b) * turn[:, None]
 
 
@@ -226,7 +227,7 @@ def _tolerance(problem: PlanningProblem, s: Array, t: Array) -> Array:
     """The tolerance [m] (S,) at samples of progress ``s`` (S,) and centres ``t`` (S, 3):
     ``SEGMENT_TOL_PX`` at the depth of the nearest point."""
     n = len(problem.points_w)
-    X_c = problem.straight.camera_points(
+    X_c = problem.rotation_path.camera_points(
         np.repeat(s, n), np.repeat(t, n, axis=0), np.tile(problem.points_w, (len(s), 1))
     )
     Z = X_c[:, 2].reshape(len(s), n)

@@ -2,8 +2,10 @@
 
 A path is a sequence of waypoints at increasing progress ``sigma`` in [0, 1] (see
 :mod:`vsplan.straight`). Between two waypoints the camera centre moves on the segment joining
-them and the rotation follows the geodesic of the straight path, ``R(sigma)``; the planner keeps
-every rotation of the straight path and only moves camera centres (eq. 12). The same
+them and the rotation follows the path's rotation ``R(sigma)``: the geodesic of the straight
+path, whose rotations the paper's planner keeps, moving only camera centres (eq. 12), or, with
+``[planner] rotation = "adapt"``, the rotation the planner turned (``problem.rotation_path``,
+:mod:`vsplan.rotation_path`). The straight path always keeps the geodesic. The same
 interpolation serves the dense visibility check, the figures below and the closed loop.
 """
 
@@ -17,6 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from vsplan.poses import Pose
 from vsplan.problem import PlanningProblem
+from vsplan.rotation_path import RotationPath
 
 __all__ = [
     "Plan", "Waypoint", "dense_samples", "max_turn_deg", "path_length", "plan_to_dict", "samples_of_image",
@@ -50,7 +53,8 @@ class Waypoint:
 class Plan:
     """A planned path and the figures of its computation.
 
-    The waypoints as arrays: progress ``sigmas`` (M,), camera rotations ``rotations`` (M, 3, 3),
+    The waypoints as arrays: progress ``sigmas`` (M,), planned camera rotations ``rotations``
+    (M, 3, 3) (those of the straight path are the geodesic's, :attr:`straight_rotations`),
     centres on the straight path and on the planned one (M, 3) [m], and which were ``corrected``
     (M,) by the QP or ``inserted`` (M,) by the dense check; :attr:`waypoints` gives them as
     :class:`Waypoint` records. With an arm (``problem.mount``) and joint-aware planning,
@@ -69,11 +73,19 @@ class Plan:
     configurations: Array | None = None  # (M, n) [rad]: the arm's joints at each waypoint
 
     @cached_property
+    def straight_rotations(self) -> Array:
+        """The rotations (M, 3, 3) of the straight path's waypoints: the geodesic's."""
+        if self.problem.adapted_rotation is None:
+            return self.rotations
+        return self.problem.straight.rotation(self.sigmas)
+
+    @cached_property
     def waypoints(self) -> tuple[Waypoint, ...]:
         """The waypoints as records (the poses share the plan's read-only arrays)."""
-        R, t_s, t_p = self.rotations, self.straight_positions, self.planned_positions
+        R, R_s = self.rotations, self.straight_rotations
+        t_s, t_p = self.straight_positions, self.planned_positions
         return tuple(
-            Waypoint(i, float(self.sigmas[i]), Pose(R[i], t_s[i]), Pose(R[i], t_p[i]),
+            Waypoint(i, float(self.sigmas[i]), Pose(R_s[i], t_s[i]), Pose(R[i], t_p[i]),
                      bool(self.corrected[i]), bool(self.inserted[i]))
             for i in range(len(self.sigmas))
         )  # fmt: skip
@@ -84,7 +96,11 @@ class Plan:
 
     def poses(self, sigma: ArrayLike, planned: bool = True) -> tuple[Array, Array]:
         """Camera rotations (..., 3, 3) and centres (..., 3) on the path at progress ``sigma``."""
-        return path_poses(self.problem, self.sigmas, self.positions(planned), sigma)
+        return path_poses(self.rotation_path(planned), self.sigmas, self.positions(planned), sigma)
+
+    def rotation_path(self, planned: bool = True) -> RotationPath:
+        """The rotation along the planned path (or the straight path's geodesic)."""
+        return self.problem.rotation_path if planned else self.problem.straight
 
     def pose(self, sigma: float, planned: bool = True) -> Pose:
         R, t = self.poses(sigma, planned)
@@ -92,15 +108,18 @@ class Plan:
 
 
 def path_poses(
-    problem: PlanningProblem, sigmas: Array, positions: Array, sigma: ArrayLike
+    rotation: RotationPath, sigmas: Array, positions: Array, sigma: ArrayLike
 ) -> tuple[Array, Array]:
-    """Poses at progress ``sigma`` on the path through ``positions`` (M, 3) at ``sigmas`` (M,)."""
+    """Poses at progress ``sigma`` on the path through ``positions`` (M, 3) at ``sigmas`` (M,)
+    with the rotation ``rotation`` (a problem's ``rotation_path``)."""
     sigma = np.clip(np.asarray(sigma, dtype=float), 0.0, 1.0)
     t = np.stack([np.interp(sigma, sigmas, positions[:, k]) for k in range(3)], axis=-1)
-    return problem.straight.rotation(sigma), t
+    return rotation.rotation(sigma), t
 
 
-def dense_samples(problem: PlanningProblem, sigmas: Array, positions: Array) -> tuple[Array, Array]:
+def dense_samples(
+    problem: PlanningProblem, sigmas: Array, positions: Array, rotation: RotationPath | None = None
+) -> tuple[Array, Array]:
     """Sample points strictly inside each segment: segment index (S,) and fraction ``lam`` (S,).
 
     A segment gets enough samples that no image point moves more than ``PX_PER_SAMPLE`` between
@@ -108,7 +127,7 @@ def dense_samples(problem: PlanningProblem, sigmas: Array, positions: Array) -> 
     """
     if len(sigmas) < 2:
         return np.zeros(0, dtype=int), np.zeros(0)
-    R, t = path_poses(problem, sigmas, positions, sigmas)
+    R, t = path_poses(rotation or problem.rotation_path, sigmas, positions, sigmas)
     uv, _ = problem.camera.project_batch(problem.points_w, R, t)
     return samples_of_image(uv)
 
@@ -123,11 +142,15 @@ def samples_of_image(uv: Array) -> tuple[Array, Array]:
     return seg, lam
 
 
-def path_min_margin(problem: PlanningProblem, sigmas: Array, positions: Array) -> float:
-    """Least margin [px] of any point on the path: at the waypoints and densely between them."""
-    seg, lam = dense_samples(problem, sigmas, positions)
+def path_min_margin(
+    problem: PlanningProblem, sigmas: Array, positions: Array, rotation: RotationPath | None = None
+) -> float:
+    """Least margin [px] of any point on the path: at the waypoints and densely between them
+    (the rotation: ``problem.rotation_path`` unless given)."""
+    rotation = rotation or problem.rotation_path
+    seg, lam = dense_samples(problem, sigmas, positions, rotation)
     s = np.concatenate([sigmas, sigmas[seg] + lam * (sigmas[seg + 1] - sigmas[seg])])
-    R, t = path_poses(problem, sigmas, positions, s)
+    R, t = path_poses(rotation, sigmas, positions, s)
     return float(problem.camera.margins_batch(problem.points_w, R, t).min())
 
 
@@ -162,7 +185,7 @@ def summary(plan: Plan) -> dict:
         "corrected": int(plan.corrected.sum()),
         "inserted": int(plan.inserted.sum()),
         "min_margin_px": {
-            "straight": path_min_margin(plan.problem, sig, straight),
+            "straight": path_min_margin(plan.problem, sig, straight, plan.rotation_path(planned=False)),
             "planned": path_min_margin(plan.problem, sig, planned),
         },
         "margin_px": plan.problem.settings.margin_px,
@@ -171,6 +194,8 @@ def summary(plan: Plan) -> dict:
         "path_length_m": {"straight": path_length(straight), "planned": path_length(planned)},
         "max_turn_deg": {"straight": max_turn_deg(straight), "planned": max_turn_deg(planned)},
         "method": plan.problem.method,
+        "rotation": plan.problem.rotation,
+        "turned_deg": _turned_deg(plan),
         "qp_solves": len(us),
         "qp_solve_us": {
             "median": float(np.median(us)) if len(us) else None,
@@ -179,6 +204,15 @@ def summary(plan: Plan) -> dict:
         "min_joint_margin_rad": _joint_margin(plan),
         "plan_time_ms": plan.plan_time_ms,
     }
+
+
+def _turned_deg(plan: Plan) -> float:
+    """The largest angle [deg] between a planned waypoint's rotation and the geodesic's there."""
+    if plan.problem.adapted_rotation is None:
+        return 0.0
+    R = np.swapaxes(plan.straight_rotations, -1, -2) @ plan.rotations
+    cos = np.clip((np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
+    return float(np.degrees(np.arccos(cos)).max())
 
 
 def _joint_margin(plan: Plan) -> float | None:
@@ -214,6 +248,13 @@ def plan_to_dict(plan: Plan) -> dict:
     if s.workspace_min is not None:
         out["workspace"] = {"min": s.workspace_min.tolist(), "max": s.workspace_max.tolist()}
     out["step"] = plan.problem.step
+    out["rotation"] = plan.problem.rotation
+    turned = plan.problem.adapted_rotation
+    if turned is not None:  # the path's rotation: geodesic between these keys (vsplan.rotation_path)
+        out["rotation_keys"] = [
+            {"sigma": float(s_k), "rotvec": Pose(R_k, np.zeros(3)).rotvec.tolist()}
+            for s_k, R_k in zip(turned.sigma, turned.R, strict=True)
+        ]
     mount = plan.problem.mount
     if mount is not None:
         out["robot"] = {

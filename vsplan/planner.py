@@ -31,26 +31,32 @@ With ``problem.method == "path"`` (``[planner] method``), step 2 is the whole-pa
 :mod:`vsplan.path_qp` instead (every interior centre at once, smooth), and in step 3 the dense
 check's worst samples become new variables of that QP, solved again until none violates.
 
+With ``problem.rotation == "adapt"`` (``[planner] rotation``), before step 2 the camera is
+turned toward the target at the waypoints that have no feasible position for the geodesic
+rotation (:mod:`vsplan.adapt`); every step then uses that rotation (``problem.rotation_path``),
+and the plan's problem holds it.
+
 A waypoint with no feasible position raises :class:`~vsplan.errors.InfeasibleError` naming the
 waypoint and the constraint groups that cannot hold together.
 """
 
 from __future__ import annotations
 
-import itertools
 import time
 from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
 
-from vsplan.constraints import Constraint, LinearRows, stack_rows
+from vsplan.adapt import adapt_rotation
+from vsplan.constraints import LinearRows, stack_rows
 from vsplan.dense_check import segment_violations
 from vsplan.errors import InfeasibleError
+from vsplan.infeasible import GEODESIC_HINT, HINT, infeasible_waypoint
 from vsplan.path_qp import smooth_positions
 from vsplan.plan import Plan
 from vsplan.problem import PlanningProblem
-from vsplan.qp import KKT_TOL, ProjectionQP, closest_violation, project_batch
+from vsplan.qp import ProjectionQP, project_batch
 from vsplan.robot.planning import plan_configurations
 from vsplan.support import support_points
 
@@ -64,23 +70,49 @@ VIOLATION_TOL = 1e-9
 #: whole-path QP.
 ACTIVE_GUESS_TOL = 1e-7
 MAX_REFINEMENT_ROUNDS = 40
+#: Plans made again when the dense check finds a waypoint with no centre for the turned rotation.
+MAX_TURN_RETRIES = 5
 
 
 def plan(problem: PlanningProblem) -> Plan:
     """Plan the path of ``problem`` (see the module docstring)."""
     start = time.perf_counter()
+    sig = problem.straight.sigmas(problem.step)
+    if problem.rotation != "adapt":
+        return _plan(start, problem, sig)
+    also = np.zeros(0)  # progresses between waypoints that the dense check found without a centre
+    for _ in range(MAX_TURN_RETRIES):
+        turned = adapt_rotation(problem, sig, also)
+        try:
+            return _plan(start, problem if turned is None else replace(problem, adapted_rotation=turned), sig)
+        except _NoCentreError as e:
+            also, last = np.union1d(also, e.sigma), e.error
+    raise last
+
+
+class _NoCentreError(Exception):
+    """A waypoint inserted by the dense check has no feasible centre for the turned rotation:
+    the rotation is turned there as well and the path planned again."""
+
+    def __init__(self, sigma: float, error: InfeasibleError) -> None:
+        super().__init__(str(error))
+        self.sigma, self.error = sigma, error
+
+
+def _plan(start: float, problem: PlanningProblem, sig: Array) -> Plan:
+    """:func:`plan` with the rotation of ``problem.rotation_path`` and the waypoints ``sig``."""
+    straight = problem.straight
+    n_steps = len(sig)
+    t_straight = straight.position(sig)
     full = problem
     keep = support_points(problem)
     if len(keep) < len(problem.points_w):  # the same rows bind, with fewer points
         problem = replace(problem, points_w=problem.points_w[keep])
-    straight = problem.straight
+    rotation = problem.rotation_path
     qp = ProjectionQP()
     solve_us: list[float] = []
 
-    sig = straight.sigmas(problem.step)
-    n_steps = len(sig)
-    t_straight = straight.position(sig)
-    R = straight.rotation(sig)
+    R = rotation.rotation(sig)
     if problem.method == "path":
         sig, R, t_straight, t_planned, inserted = _smooth(problem, full, qp, sig, R, t_straight, solve_us)
         corrected = np.linalg.norm(t_planned - t_straight, axis=1) > VIOLATION_TOL
@@ -92,7 +124,7 @@ def plan(problem: PlanningProblem) -> Plan:
         new_sig = segment_violations(problem, sig, R, t_planned, None if problem is full else full)
         if len(new_sig) == 0:
             break
-        R_new, t_new_straight = straight.rotation(new_sig), straight.position(new_sig)
+        R_new, t_new_straight = rotation.rotation(new_sig), straight.position(new_sig)
         labels = [f"between {_label(sig, s)}" for s in new_sig]
         t_new, c_new = _correct(problem, qp, new_sig, R_new, t_new_straight, labels, solve_us, interior=True)
         _, (sig, R, t_straight, t_planned, corrected, inserted) = _inserted(
@@ -157,7 +189,11 @@ def _smooth(
         new_sig = segment_violations(problem, sig, R, t, None if problem is full else full)
         if len(new_sig) == 0:
             return sig, R, t_straight, t, inserted
-        R_new, t_new = problem.straight.rotation(new_sig), problem.straight.position(new_sig)
+        R_new, t_new = problem.rotation_path.rotation(new_sig), problem.straight.position(new_sig)
+        labels = [f"between {_label(sig, s)}" for s in new_sig]
+        _correct(
+            problem, qp, new_sig, R_new, t_new, labels, [], interior=True
+        )  # or names one without a centre
         order, (sig, R, t_straight, inserted) = _inserted(
             (sig, new_sig), (R, R_new), (t_straight, t_new), (inserted, np.ones(len(new_sig), dtype=bool))
         )
@@ -221,48 +257,25 @@ def _correct(
             answer = qp.solve(t_hat[i], rows_i)
         except InfeasibleError:
             label = labels[i] if isinstance(labels[i], str) else f"waypoint {labels[i]}"
-            raise _infeasible(
+            error = infeasible_waypoint(
                 problem.constraints(sig[i]),
                 R[i],
                 label,
                 int(labels[i]) if not isinstance(labels[i], str) else None,
                 len(sig),
                 float(sig[i]),
-            ) from None
+                **_rotation_hint(problem),
+            )
+            if interior and problem.rotation == "adapt":
+                raise _NoCentreError(float(sig[i]), error) from None
+            raise error from None
         t[i] = answer.t
         solve_us.append(answer.solve_us)
     return t, corrected
 
 
-def _infeasible(
-    constraints: tuple[Constraint, ...],
-    R: Array,
-    label: str,
-    index: int | None,
-    count: int,
-    sigma: float,
-) -> InfeasibleError:
-    """The error for a waypoint with no feasible position, naming the groups at fault."""
-    groups = _conflicting_groups(constraints, R)
-    where = f"{label} of {count}" if index is not None else label
-    return InfeasibleError(
-        f"no feasible camera position at {where} (progress {sigma:.3f}): the "
-        f"{' and '.join(groups)} constraints cannot hold together; "
-        "widen the workspace box, lower the margins or change the poses",
-        waypoint=index,
-        groups=groups,
-    )
-
-
-def _conflicting_groups(constraints: tuple[Constraint, ...], R: Array) -> tuple[str, ...]:
-    """The smallest set of constraint groups (one, then two, ...) with no feasible position."""
-    by_group: dict[str, list[Constraint]] = {}
-    for c in constraints:
-        by_group.setdefault(c.group, []).append(c)
-    names = list(by_group)
-    for k in range(1, len(names) + 1):
-        for combo in itertools.combinations(names, k):
-            rows = stack_rows([c for g in combo for c in by_group[g]], R, binding=True)
-            if closest_violation(rows) > KKT_TOL:
-                return combo
-    return tuple(names)
+def _rotation_hint(problem: PlanningProblem) -> dict[str, str]:
+    """What an infeasible waypoint's error says of the rotation, and what to try."""
+    if problem.rotation == "geodesic":
+        return {"hint": GEODESIC_HINT, "rotation": ""}
+    return {"hint": HINT, "rotation": " with the camera turned toward the target"}

@@ -17,6 +17,7 @@ from vsplan.constraints import (
 )
 from vsplan.poses import Pose
 from vsplan.robot.mount import ArmMount
+from vsplan.rotation_path import KeyedRotation, RotationPath
 from vsplan.scenario import DEFAULT_SMOOTHING, ConstraintSettings, Scenario
 from vsplan.straight import StraightPath
 
@@ -54,6 +55,9 @@ class PlanningProblem:
     vary along the path to the planning margins (:mod:`vsplan.uncertainty` derives them).
     ``mount``: an arm carrying the camera, starting at the configuration ``q_initial``; with
     ``plan_joints`` the plan keeps its joints inside their range (:mod:`vsplan.robot.planning`).
+    ``rotation = "adapt"`` lets the planner turn the camera where the geodesic rotation has no
+    feasible position (:mod:`vsplan.adapt`); the plan's problem then holds the turned rotation
+    (``adapted_rotation``), which :attr:`rotation_path` gives to everything that follows the path.
     """
 
     camera: Camera
@@ -69,6 +73,8 @@ class PlanningProblem:
     plan_joints: bool = True
     method: str = "waypoint"  # [planner] method: "waypoint" (the paper) or "path" (vsplan.path_qp)
     smoothing: float = DEFAULT_SMOOTHING  # [planner] smoothing: the whole-path QP's length [progress]
+    rotation: str = "geodesic"  # [planner] rotation: "geodesic" (the paper) or "adapt" (vsplan.adapt)
+    adapted_rotation: KeyedRotation | None = None  # the rotation the planner turned (vsplan.adapt)
 
     @classmethod
     def from_scenario(
@@ -91,11 +97,18 @@ class PlanningProblem:
             plan_joints=scenario.robot.plan_joints,
             method=scenario.planner_method,
             smoothing=scenario.smoothing,
+            rotation=scenario.planner_rotation,
         )
 
     @cached_property
     def straight(self) -> StraightPath:
         return StraightPath(self.T_wc_initial, self.T_wc_desired)
+
+    @property
+    def rotation_path(self) -> RotationPath:
+        """The camera's rotation along the planned path: the straight path's geodesic, or the
+        rotation the planner turned where the geodesic had no feasible position."""
+        return self.adapted_rotation if self.adapted_rotation is not None else self.straight
 
     def constraints(self, sigma: ArrayLike | None = None, *, planning: bool = True) -> tuple[Constraint, ...]:
         """All constraints, with the planning margin (default) or the hard margin.

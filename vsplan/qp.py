@@ -49,7 +49,10 @@ from proxsuite import proxqp
 from vsplan.constraints.base import LinearRows
 from vsplan.errors import InfeasibleError, SolverError
 
-__all__ = ["KKT_TOL", "Projection", "ProjectionQP", "closest_violation", "kkt_residuals", "project_batch"]
+__all__ = [
+    "KKT_TOL", "Projection", "ProjectionQP", "closest_violation", "kkt_residuals", "least_violating",
+    "project_batch",
+]  # fmt: skip
 
 Array = NDArray[np.float64]
 
@@ -208,7 +211,13 @@ class ProjectionQP:
 
 
 def closest_violation(rows: LinearRows) -> float:
-    """``max(G t - h)`` [m] at the point that least violates the rows; > 0 iff infeasible.
+    """``max(G t - h)`` [m] at the point that least violates the rows; > 0 iff infeasible
+    (:func:`least_violating`)."""
+    return least_violating(rows)[1]
+
+
+def least_violating(rows: LinearRows) -> tuple[Array, float]:
+    """The point ``t`` (3,) [m] that least violates the rows, and ``max(G t - h)`` [m] there.
 
     The point minimizes ``||(G t - h)_+||^2``, found as the always feasible QP
     ``min ||w||^2  s.t.  G t - h <= w`` in ``(t, w)``; a point with no violation exists iff
@@ -230,7 +239,8 @@ def closest_violation(rows: LinearRows) -> float:
     qp.solve()
     if qp.results.info.status != _SOLVED:
         raise SolverError(f"ProxQP returned {qp.results.info.status.name} on the least-violation problem")
-    return float(rows.residual(qp.results.x[:3]).max())
+    t = qp.results.x[:3].copy()
+    return t, float(rows.residual(t).max())
 
 
 @cache

@@ -13,7 +13,7 @@ in radians, pixels in px; poses are given in the world frame. Schema (optional k
     [desired]                      # the same keys as [initial]
     [constraints]                  # all optional, see ConstraintSettings
     [planner]                      # step (optional): gamma of eq. (11); method, smoothing,
-                                   # replan_period_s (optional)
+                                   # rotation, replan_period_s (optional)
     [servo]                        # optional, see ServoSettings
     [sensor]                       # optional, see SensorSettings
     [robot]                        # optional: an arm carrying the camera, see vsplan.robot.settings
@@ -80,6 +80,9 @@ DEFAULT_STEP = 0.01
 TIMINGS = ("waypoints", "limits")
 #: ``[planner] method``: the paper's waypoint-by-waypoint projection, or the whole-path QP.
 PLANNER_METHODS = ("waypoint", "path")
+#: ``[planner] rotation``: the straight path's geodesic (the paper), or turned where a waypoint
+#: has no feasible position for it (see vsplan.adapt).
+PLANNER_ROTATIONS = ("geodesic", "adapt")
 #: Default ``[planner] smoothing`` of the whole-path QP [progress] (see vsplan.path_qp).
 DEFAULT_SMOOTHING = 0.05
 #: Default relative uncertainties of the controller's calibration and depths, see ConstraintSettings.
@@ -252,6 +255,7 @@ class Scenario:
     replan_period_s: float | None = None  # [planner]: replan every so often in the loop; None: never
     planner_method: str = "waypoint"  # [planner] method: "waypoint" (the paper) or "path" (one QP)
     smoothing: float = DEFAULT_SMOOTHING  # [planner] smoothing: the whole-path QP's length [progress]
+    planner_rotation: str = "geodesic"  # [planner] rotation: "geodesic" (the paper) or "adapt"
     robot: RobotSettings = FREE_CAMERA  # [robot]: the free camera, or an arm carrying it
     cbf: CBFSettings = dataclasses.field(default_factory=CBFSettings)  # [cbf]: the barrier filter
     vpc: VPCSettings = dataclasses.field(default_factory=VPCSettings)  # [vpc]: the predictive controller
@@ -312,7 +316,7 @@ TABLE_KEYS: dict[str, tuple[str, ...]] = {
         "planning_margin_v_px", "calibration_uncertainty", "depth_uncertainty", "depth_min_m",
         "workspace_min", "workspace_max",
     ),
-    "planner": ("step", "replan_period_s", "method", "smoothing"),
+    "planner": ("step", "replan_period_s", "method", "smoothing", "rotation"),
     "servo": tuple(f.name for f in fields(ServoSettings)),
     "sensor": tuple(f.name for f in fields(SensorSettings)),
     "robot": ROBOT_KEYS,
@@ -898,6 +902,9 @@ def scenario_from_dict(data: Any, *, name: str, source: str, teach: Teacher | No
         smoothing = planner.number(
             "smoothing", DEFAULT_SMOOTHING, check=lambda x: 0.0 < x <= 1.0, expected="a progress in (0, 1]"
         )
+        rotation = check_choice(
+            planner.field("rotation"), planner.string("rotation", "geodesic"), PLANNER_ROTATIONS
+        )
         servo = _servo(top.subtable("servo", required=False))
         robot = _robot(top.subtable("robot", required=False))
         cbf = _cbf(top.subtable("cbf", required=False))
@@ -918,6 +925,7 @@ def scenario_from_dict(data: Any, *, name: str, source: str, teach: Teacher | No
             replan_period_s=replan,
             planner_method=method,
             smoothing=smoothing,
+            planner_rotation=rotation,
             robot=robot,
             cbf=cbf,
             vpc=vpc,

@@ -125,6 +125,15 @@ class StraightPath:
         d = np.asarray(sigma_b, dtype=float) - np.asarray(sigma_a, dtype=float)
         return np.abs(d) * self._rodrigues[0]
 
+    @property
+    def knots(self) -> Array:
+        """The progresses where the rotation rate may change: the ends only."""
+        return np.array([0.0, 1.0])
+
+    def rate(self, sigma: ArrayLike) -> Array:
+        """``d theta / d sigma`` (...) [rad]: the geodesic turns at the constant rate ``theta_0``."""
+        return np.full(np.shape(sigma), self._rodrigues[0])
+
     def position(self, sigma: ArrayLike) -> Array:
         """Camera centres (..., 3) [m] on the straight line at progress ``sigma`` (...)."""
         s = np.asarray(sigma, dtype=float)[..., None]

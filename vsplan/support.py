@@ -4,8 +4,9 @@ For a fixed camera rotation, all visibility rows of one border share the world n
 ``g_b = R_wc alpha_b / |alpha_b|`` and differ only in their offset ``g_b . M_k``; the depth rows
 share ``r3`` (the optical axis) and differ in ``r3 . M_k``. The largest residual of a border
 (and the nearest depth) at *any* camera position is therefore that of the point with the least
-offset, the support point of the target in the direction ``g_b``. Along the straight path the
-directions turn with the rotation (``theta_0`` per unit of progress) and with margins that vary
+offset, the support point of the target in the direction ``g_b``. Along the path the
+directions turn with the rotation (``problem.rotation_path``: ``theta_0`` per unit of progress
+on the geodesic) and with margins that vary
 along the path (``|d alpha| / |alpha|``, at most the margin's change over the focal length). Over
 an arc of directions that start at ``g_0`` and turn by at most ``phi``, a point ``k`` can be a
 support point only if ``g_0 . (M_k - M_v) <= phi |M_k - M_v|`` for the support point ``v`` at
@@ -48,12 +49,12 @@ def support_points(problem: PlanningProblem) -> NDArray[np.int_]:
     M = problem.points_w[hull]
     edges = np.linspace(0.0, 1.0, ARCS + 1)
     sig = edges[:-1]
-    R = problem.straight.rotation(sig)  # (K, 3, 3)
+    R = problem.rotation_path.rotation(sig)  # (K, 3, 3)
     visibility = problem.constraints(sig)[0]
     a = visibility.alphas()
     a = a / np.linalg.norm(a, axis=-1, keepdims=True)
     directions = np.concatenate([a @ np.swapaxes(R, -1, -2), R[:, None, :, 2]], axis=1)  # (K, 5, 3)
-    turn = problem.straight.angle(edges[:-1], edges[1:])  # (K,)
+    turn = problem.rotation_path.angle(edges[:-1], edges[1:])  # (K,)
     phi = np.concatenate(
         [
             np.repeat((turn + margin_change(problem, edges[:-1], edges[1:]))[:, None], 4, axis=1),

@@ -90,7 +90,8 @@ def _count(value: int, option: str) -> int:
 
 def _cmd_plan(args: argparse.Namespace) -> int:
     out = check_output_path(args.out, "--out") if args.out else None
-    overrides = {} if args.method is None else {"planner.method": args.method}
+    chosen = {"planner.method": args.method, "planner.rotation": args.rotation}
+    overrides = {k: v for k, v in chosen.items() if v is not None}
     scenario = load_scenario(args.scenario, overrides)
     result = plan_scenario(scenario)
     figures = {"scenario": scenario.name, **summary(result)}
@@ -127,6 +128,8 @@ def _print_plan_summary(f: dict) -> None:
         f"  path length straight {length['straight']:.3f} m   planned {length['planned']:.3f} m   "
         f"(method {f['method']}; largest turn between segments {f['max_turn_deg']['planned']:.2f} deg)"
     )
+    if f["rotation"] == "adapt":
+        print(f"  rotation adapt: the camera turned from the geodesic by up to {f['turned_deg']:.2f} deg")
     if f["qp_solves"]:
         print(
             f"  {f['qp_solves']} QP solves, median {us['median']:.1f} us, max {us['max']:.1f} us; "

@@ -83,6 +83,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="waypoint (the paper: each waypoint projected on its own) or path (one smooth QP over the "
         "whole path); default: the scenario's [planner] method",
     )
+    p.add_argument(
+        "--rotation",
+        metavar="ROTATION",
+        help="geodesic (the paper: the straight path's rotation kept) or adapt (the camera turned "
+        "toward the target where no position sees every feature); default: the scenario's "
+        "[planner] rotation",
+    )
     p = sub.add_parser(
         "run",
         help="run a closed-loop episode in MuJoCo (rendered images, OpenCV detection)",

@@ -27,7 +27,7 @@ COLUMNS = (
     "final_feature_error_px", "path_ratio", "max_depth_m", "steps", "wall_time_s", "error",
     "min_margin_detected_px", "final_position_error_m", "final_rotation_error_rad", "path_length_m",
     "straight_line_length_m", "min_joint_margin_rad", "source", "control_ms_median", "control_ms_max",
-    "slack_steps", "peak_acceleration_m_s2",
+    "slack_steps", "peak_acceleration_m_s2", "workspace_excess_m",
 )  # fmt: skip
 
 
@@ -110,6 +110,7 @@ def run_task(task: EpisodeTask) -> dict:
         control_ms_max=(s["control_law_ms"] or {}).get("max"),
         slack_steps=s["controller_stats"].get("slack_steps"),
         peak_acceleration_m_s2=s["peak_acceleration_m_s2"],
+        workspace_excess_m=s["workspace_excess_m"],
     )
     return row
 

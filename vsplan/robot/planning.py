@@ -83,7 +83,7 @@ def _with_configurations(plan: Plan, goal: Array | None) -> Plan:
         order = np.argsort(np.concatenate([sig, new_sig]), kind="stable")
         grow = len(new_sig)
         sig = np.concatenate([sig, new_sig])[order]
-        R = np.concatenate([R, problem.straight.rotation(new_sig)])[order]
+        R = np.concatenate([R, problem.rotation_path.rotation(new_sig)])[order]
         t_s = np.concatenate([t_s, problem.straight.position(new_sig)])[order]
         t = np.concatenate([t, problem.straight.position(new_sig)])[order]
         q = np.concatenate([q, np.zeros((grow, q.shape[1]))])[order]

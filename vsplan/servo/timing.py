@@ -5,12 +5,13 @@
   ``waypoint_period_s`` on average, whatever the path.
 - ``"limits"`` (:func:`limits_time_law`): as fast as the camera's limits allow on this path,
   from rest to rest. The speed of the camera centre ``|c'(sigma)| sigma_dot`` stays within
-  ``TIME_LAW_SHARE`` of ``max_linear_speed`` and its rotation rate ``theta sigma_dot`` (the
-  rotation turns at the constant rate ``theta`` in progress, the geodesic) within that share of
-  ``max_angular_speed`` (the rest of the twist's saturation is the feedback's, which corrects
-  the tracking error); the accelerations stay within ``max_linear_acceleration`` and
-  ``max_angular_acceleration``: ``|c''| sigma_dot^2 + |c'| |sigma_ddot| <= a_max`` (a bound of
-  ``|c'' sigma_dot^2 + c' sigma_ddot|``) and ``theta |sigma_ddot| <= alpha_max``.
+  ``TIME_LAW_SHARE`` of ``max_linear_speed`` and its rotation rate ``theta' sigma_dot`` (the
+  geodesic turns at the constant rate ``theta' = theta_0`` in progress, a turned rotation at its
+  rate between keys, :mod:`vsplan.rotation_path`) within that share of ``max_angular_speed``
+  (the rest of the twist's saturation is the feedback's, which corrects the tracking error);
+  the accelerations stay within ``max_linear_acceleration`` and ``max_angular_acceleration``:
+  ``|c''| sigma_dot^2 + |c'| |sigma_ddot| <= a_max`` (a bound of ``|c'' sigma_dot^2 + c'
+  sigma_ddot|``) and ``theta' |sigma_ddot| <= alpha_max``.
 
 The limits law is the time-optimal one on a grid of progress (the classic velocity-profile
 construction): the largest ``sigma_dot(sigma)`` under the speed limits and the curvature bound
@@ -31,6 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vsplan.plan import Plan
+from vsplan.rotation_path import RotationPath
 
 __all__ = ["TIME_LAW_SHARE", "TimeLaw", "limits_time_law"]
 
@@ -79,15 +81,16 @@ def limits_time_law(
     """The fastest time law of ``plan``'s planned (or straight) path under the limits [m/s,
     rad/s, m/s^2, rad/s^2] (see the module docstring)."""
     sig_wp, c = plan.sigmas, plan.positions(planned)
-    theta = float(plan.problem.straight.angle(np.array([0.0]), np.array([1.0]))[0])
     n = max(MIN_GRID, GRID_PER_SEGMENT * (len(sig_wp) - 1))
-    grid = np.unique(np.concatenate([np.linspace(0.0, 1.0, n + 1), sig_wp]))
+    rotation = plan.rotation_path(planned)
+    grid = np.unique(np.concatenate([np.linspace(0.0, 1.0, n + 1), sig_wp, rotation.knots]))
+    theta = _rotation_rate(rotation, grid)
     d1, d2 = _derivatives(sig_wp, c, grid)
     speed_rate, curvature = np.linalg.norm(d1, axis=1), np.linalg.norm(d2, axis=1)
     v, w = TIME_LAW_SHARE * max_linear_speed, TIME_LAW_SHARE * max_angular_speed
     with np.errstate(divide="ignore"):
         limit = np.minimum.reduce([
-            v / speed_rate, np.full(len(grid), w / theta if theta > 0.0 else np.inf),
+            v / speed_rate, w / theta,
             np.sqrt(max_linear_acceleration / curvature),
         ])  # fmt: skip
     limit = np.minimum(limit, 1e6)  # a camera that does not move: still a finite rate
@@ -95,7 +98,7 @@ def limits_time_law(
     def most_accel(k: int, rate: float) -> float:  # the largest |sigma_ddot| at grid point k
         room = max(max_linear_acceleration - curvature[k] * rate * rate, 0.0)
         a = room / speed_rate[k] if speed_rate[k] > 0.0 else np.inf
-        return min(a, max_angular_acceleration / theta if theta > 0.0 else np.inf, 1e12)
+        return min(a, max_angular_acceleration / theta[k] if theta[k] > 0.0 else np.inf, 1e12)
 
     ds = np.diff(grid)
     x = limit**2  # sigma_dot^2
@@ -107,6 +110,17 @@ def limits_time_law(
     rate = np.sqrt(np.maximum(x, 0.0))
     dt = 2.0 * ds / np.maximum(rate[:-1] + rate[1:], 1e-12)
     return TimeLaw(np.concatenate([[0.0], np.cumsum(dt)]), grid, rate)
+
+
+def _rotation_rate(rotation: RotationPath, grid: Array) -> Array:
+    """The rotation rate [rad per unit of progress] (S,) that limits each grid point (S,): the
+    larger of the rates of its two intervals (the rate changes only at the rotation's knots,
+    which are grid points, so it is constant over each interval)."""
+    mid = rotation.rate(0.5 * (grid[:-1] + grid[1:]))
+    out = rotation.rate(grid)
+    out[1:] = np.maximum(out[1:], mid)
+    out[:-1] = np.maximum(out[:-1], mid)
+    return out
 
 
 def _derivatives(sig: Array, c: Array, at: Array) -> tuple[Array, Array]:
