@@ -2,6 +2,7 @@
 projection (``waypoint``) and the whole-path QP (``path``, :mod:`vsplan.path_qp`).
 
     python scripts/bench_planner.py [--n 100] [--seed 1] [--robot free] [--smoothing 0.05]
+                                    [--rotation geodesic|adapt]
 
 Per method: how many scenarios plan, the planned path's length over the straight line's, the
 largest turn between consecutive segments [deg], the least margin along the path (dense) [px],
@@ -33,6 +34,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--robot", default="free")
     parser.add_argument("--smoothing", type=float, default=0.05)
+    parser.add_argument("--rotation", default="geodesic", choices=("geodesic", "adapt"))
     args = parser.parse_args()
     print(f"machine: {describe_machine()}")
     rows: dict[str, list[dict]] = {m: [] for m in METHODS}
@@ -42,7 +44,10 @@ def main() -> None:
         scenario = scenario_from_dict(data, name=data["name"], source=data["name"])
         for method in METHODS:
             try:
-                f = summary(plan_scenario(replace(scenario, planner_method=method, smoothing=args.smoothing)))
+                chosen = replace(
+                    scenario, planner_method=method, smoothing=args.smoothing, planner_rotation=args.rotation
+                )
+                f = summary(plan_scenario(chosen))
             except VsplanError as e:
                 failed[method].append(f"{scenario.name}: {type(e).__name__}: {e}")
                 continue
@@ -55,7 +60,10 @@ def main() -> None:
                     "ms": f["plan_time_ms"],
                 }
             )
-    print(f"{args.n} random scenarios (seed {args.seed}, {args.robot}), smoothing {args.smoothing}")
+    print(
+        f"{args.n} random scenarios (seed {args.seed}, {args.robot}), smoothing {args.smoothing}, "
+        f"rotation {args.rotation}"
+    )
     heads = ("path ratio", "largest turn", "min margin", "plan [ms]")
     print(f"{'method':>9} {'planned':>8} " + " ".join(f"{h:>18}" for h in heads))
     print(f"{'':>9} {'':>8} " + " ".join(f"{h:>18}" for h in ("median / worst",) * 3 + ("median / max",)))

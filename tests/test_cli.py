@@ -95,6 +95,35 @@ def test_plan_out_writes_the_plan_file(tmp_path, capsys):
     assert not list(tmp_path.glob(".*tmp"))  # no temporary file left behind
 
 
+def test_a_turned_plan_file_holds_the_rotation_it_turned(tmp_path, capsys):
+    """``rail_roll`` plans with ``rotation = "adapt"``: the file's rotation keys give back, by
+    the geodesic between neighbouring keys, every planned waypoint's rotation; the straight
+    waypoints keep the geodesic."""
+    from vsplan.rotation_path import KeyedRotation
+    from vsplan.rotations import exp_so3, rotation_angle
+
+    out = tmp_path / "plan.json"
+    assert main(["plan", "rail_roll", "--out", str(out)]) == 0
+    assert "rotation adapt: the camera turned from the geodesic by up to" in capsys.readouterr().out
+    plan = json.loads(out.read_text())
+    assert plan["rotation"] == "adapt" and plan["summary"]["turned_deg"] > 1.0
+    keys = plan["rotation_keys"]
+    assert keys[0]["sigma"] == 0.0 and keys[-1]["sigma"] == 1.0
+    sig, rotvecs = np.array([k["sigma"] for k in keys]), np.array([k["rotvec"] for k in keys])
+    turned = KeyedRotation(sig, exp_so3(rotvecs))
+    scenario = load_scenario("rail_roll")
+    worst = 0.0
+    for w in plan["waypoints"]:
+        R = exp_so3(np.array(w["planned"]["rotvec"]))
+        worst = max(worst, rotation_angle(R.T @ turned.rotation(w["sigma"])))
+        assert np.all(np.array(w["planned"]["position"]) >= scenario.constraints.workspace_min - 1e-9)
+    assert worst < 1e-9
+    T0, T1 = scenario.T_wc_initial, scenario.T_wc_desired
+    mid = plan["waypoints"][len(plan["waypoints"]) // 2]
+    geodesic = T0.R @ exp_so3(mid["sigma"] * Pose(T0.R.T @ T1.R, np.zeros(3)).rotvec)
+    assert rotation_angle(exp_so3(np.array(mid["straight"]["rotvec"])).T @ geodesic) < 1e-9
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [

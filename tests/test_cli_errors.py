@@ -41,6 +41,7 @@ CASES = [
     ("max_steps", changed(["servo"], {"max_steps": 0}), "{path}: servo.max_steps = 0: expected an integer number of steps >= 1"),
     ("drop rate", changed(["sensor"], {"drop_rate": 1.0}), "{path}: sensor.drop_rate = 1.0: expected a probability in [0, 1)"),
     ("calibration", changed(["servo"], {"calibration_error": 0.9}), "{path}: servo.calibration_error = 0.9: expected a fraction in (-0.5, 0.5)"),
+    ("rotation", changed(["planner"], {"rotation": "free"}), "{path}: planner.rotation = 'free': expected one of geodesic, adapt"),
 ]  # fmt: skip
 
 
@@ -66,6 +67,8 @@ def test_bad_scenario_gives_one_line_and_exit_2(tmp_path, capsys, name, data, me
         (["bench", "--resume", "{dir}/nothing"], "--resume = '{dir}/nothing': expected a benchmark directory"),
         (["bench", "paper", "--out", "{dir}/no/such"], "--out = '{dir}/no/such': expected a directory in an existing directory"),
         (["plan", "paper", "--out", "{dir}/no/plan.json"], "--out = '{dir}/no/plan.json': expected a file in an existing directory"),
+        (["plan", "paper", "--rotation", "sideways"], "builtin:paper: planner.rotation = 'sideways': expected one of geodesic, adapt"),
+        (["plan", "rail_turn", "--rotation", "geodesic"], 'no feasible camera position at waypoint 40 of 237 (progress 0.170): the visibility and workspace constraints cannot hold together; widen the workspace box, lower the margins or change the poses, or let the planner turn the camera ([planner] rotation = "adapt")'),
         # unwritable outputs are refused before any work starts
         (["plan", "paper", "--out", "/proc/plan.json"], "--out = '/proc/plan.json': expected a file in a writable directory (/proc: "),
         (["figure", "paper", "--out", "/proc/fig.png"], "--out = '/proc/fig.png': expected a file in a writable directory (/proc: "),

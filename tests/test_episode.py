@@ -10,6 +10,7 @@ from sim.record import record_episode
 from sim.render import SceneRenderer
 from sim.sensors import RenderSensor
 from vsplan.errors import SensingError
+from vsplan.rotations import rotation_angle
 from vsplan.scenario import load_scenario
 from vsplan.uncertainty import plan_scenario
 
@@ -215,3 +216,32 @@ def test_planned_keeps_the_true_margin_at_every_step_on_random_scenarios(tmp_pat
     for path, (status, margins) in zip(paths, outcomes, strict=True):
         assert status == "converged", path.name
         assert len(margins) > 100 and margins.min() >= 20.0, (path.name, margins.min())
+
+
+def test_on_a_rail_the_turned_plan_is_tracked_and_ibvs_leaves_the_rail():
+    """``rail_turn``: the camera's centre may leave the straight chord by 1 cm. The plan turns
+    the camera (``[planner] rotation = "adapt"``) and the loop tracks that rotation: every true
+    feature 20 px inside and the centre within 5 mm of the box (the tracking error); IBVS also
+    converges, by a detour that leaves the rail by tens of centimetres."""
+    scenario = load_scenario("rail_turn")
+    result = run_episode(scenario, "planned")
+    s = summary(result)
+    assert s["status"] == "converged"
+    assert s["min_margin_px"]["true"] >= 20.0
+    assert s["workspace_excess_m"] < 0.005
+    p = result.plan
+    assert p is not None and p.problem.adapted_rotation is not None
+    # the camera's rotation followed the turned plan, not the geodesic: where the camera passed
+    # the waypoint of the largest turn, it is closer to the planned rotation than to the geodesic's
+    i = int(np.argmax(summary_turns(p)))
+    k = int(np.argmin([np.linalg.norm(r.T_wc.t - p.planned_positions[i]) for r in result.steps]))
+    R_cam = result.steps[k].T_wc.R
+    assert rotation_angle(R_cam.T @ p.rotations[i]) < 0.5 * rotation_angle(R_cam.T @ p.straight_rotations[i])
+    ibvs = summary(run_episode(scenario, "ibvs"))
+    assert ibvs["status"] == "converged" and ibvs["workspace_excess_m"] > 0.1
+
+
+def summary_turns(p):
+    """The angle [rad] between each planned waypoint's rotation and the geodesic's."""
+    R = np.swapaxes(p.straight_rotations, -1, -2) @ p.rotations
+    return np.arccos(np.clip((np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0))

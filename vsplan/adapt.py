@@ -76,6 +76,8 @@ ACCEPT = 0.5
 MAX_ROUNDS = 20
 #: A waypoint's rows count as violated above this residual [m] (the planner's test).
 VIOLATION_TOL = 1e-9
+#: Without a guess, :func:`feasibility_depth` solves every this many problems first.
+SEED_EVERY = 8
 #: :func:`feasibility_depth` reports at most this depth [m] (the LP is bounded below by it).
 DEPTH_CAP_M = 10.0
 
@@ -119,7 +121,7 @@ def adapt_rotation(problem: PlanningProblem, sig: Array, also: Array = _NONE) ->
 
 def _infeasible(problem: PlanningProblem, sig: Array, R: Array) -> NDArray[np.intp]:
     """The interior progresses of ``sig`` (increasing) with no feasible centre for their
-    rotations ``R``."""
+    rotations ``R`` (of those whose straight centre violates a row: a positive depth)."""
     t_hat = problem.straight.position(sig)
     rows = stack_rows(problem.constraints(sig), R, binding=True)
     violated = rows.residual(t_hat).max(axis=-1, initial=-np.inf) > VIOLATION_TOL
@@ -127,10 +129,8 @@ def _infeasible(problem: PlanningProblem, sig: Array, R: Array) -> NDArray[np.in
     todo = np.flatnonzero(violated)
     if len(todo) == 0:
         return todo
-    _, verified = project_batch(t_hat[todo], LinearRows(rows.G[todo], rows.h[todo]))
-    doubt = todo[~verified]  # infeasible, or numerically delicate: the exact depth decides
-    depth, _ = feasibility_depth(normalized_rows(rows.G[doubt], rows.h[doubt]))
-    return doubt[depth > KKT_TOL]
+    depth, _ = feasibility_depth(normalized_rows(rows.G[todo], rows.h[todo]))  # exact
+    return todo[depth > KKT_TOL]
 
 
 def smallest_turns(problem: PlanningProblem, sig: Array, R: Array) -> tuple[Array, NDArray[np.bool_]]:
@@ -204,7 +204,9 @@ def feasibility_depth(
     its optimum at a vertex, 4 active constraints ``S``: ``x = A_S^-1 b_S``. A vertex that is
     feasible with multipliers ``lambda = -A_S^-T e_s >= 0`` is optimal (the KKT conditions), so
     a ``guess`` (..., 4) (the active sets of a neighbouring problem) is verified that way; the
-    others (all, without a guess) are solved at every vertex, the least feasible ``s`` kept.
+    others are solved at every vertex, the least feasible ``s`` kept. Without a guess, every
+    ``SEED_EVERY``-th problem of the batch is solved first and guesses its followers' (a batch
+    in order of progress, whose neighbours mostly share their active rows).
     Exact for few rows (the planner's binding rows: 5, or 11 with a box)."""
     G, h = np.asarray(rows.G, dtype=float), np.asarray(rows.h, dtype=float)
     batch, m = h.shape[:-1], h.shape[-1]
@@ -212,24 +214,34 @@ def feasibility_depth(
     cap = np.broadcast_to(np.array([0.0, 0.0, 0.0, -1.0]), (*batch, 1, 4))
     A = np.concatenate([A, cap], axis=-2).reshape(-1, m + 1, 4)  # (P, m + 1, 4)
     b = np.concatenate([h, np.full((*batch, 1), DEPTH_CAP_M)], axis=-1).reshape(-1, m + 1)
+    if guess is None and len(b) > SEED_EVERY:  # neighbours in the batch share active sets
+        seeds = np.arange(0, len(b), SEED_EVERY)
+        _, seeded = _solve_lp(A[seeds], b[seeds], None)
+        guess = seeded[np.arange(len(b)) // SEED_EVERY]
+    depth, active = _solve_lp(A, b, None if guess is None else np.asarray(guess).reshape(-1, 4))
+    return depth.reshape(batch), active.reshape(*batch, 4)
+
+
+def _solve_lp(A: Array, b: Array, guess: NDArray[np.intp] | None) -> tuple[Array, NDArray[np.intp]]:
+    """:func:`feasibility_depth` of ``A x <= b`` (P, n, 4), (P, n) in ``x = (t, s)``: the guessed
+    active sets (P, 4) verified, every vertex of the others."""
     depth, active = np.full(len(b), np.inf), np.zeros((len(b), 4), dtype=np.intp)
     todo = np.arange(len(b))
     if guess is not None:
-        S = np.asarray(guess).reshape(-1, 4)
-        x, ok = _vertices(A, b, S[:, None, :])
-        M_T = np.swapaxes(np.take_along_axis(A, S[..., None], axis=1), -1, -2)  # (P, 4, 4)
+        x, ok = _vertices(A, b, guess[:, None, :])
+        M_T = np.swapaxes(np.take_along_axis(A, guess[..., None], axis=1), -1, -2)  # (P, 4, 4)
         regular = np.abs(np.linalg.det(M_T)) > 1e-10
         lam = np.linalg.solve(np.where(regular[:, None, None], M_T, np.eye(4)), -np.eye(4)[3])
         ok = ok[:, 0] & regular & (lam >= -KKT_TOL).all(axis=-1)
-        depth[ok], active[ok] = x[ok, 0, 3], S[ok]
+        depth[ok], active[ok] = x[ok, 0, 3], guess[ok]
         todo = np.flatnonzero(~ok)
     if len(todo):
-        S = _quadruples(m + 1)
+        S = _quadruples(A.shape[1])
         x, ok = _vertices(A[todo], b[todo], S[None])
         s = np.where(ok, x[..., 3], np.inf)
         best = np.argmin(s, axis=-1)
         depth[todo], active[todo] = s[np.arange(len(todo)), best], S[best]
-    return depth.reshape(batch), active.reshape(*batch, 4)
+    return depth, active
 
 
 def _vertices(A: Array, b: Array, S: NDArray[np.intp]) -> tuple[Array, NDArray[np.bool_]]:

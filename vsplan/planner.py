@@ -31,10 +31,12 @@ With ``problem.method == "path"`` (``[planner] method``), step 2 is the whole-pa
 :mod:`vsplan.path_qp` instead (every interior centre at once, smooth), and in step 3 the dense
 check's worst samples become new variables of that QP, solved again until none violates.
 
-With ``problem.rotation == "adapt"`` (``[planner] rotation``), before step 2 the camera is
-turned toward the target at the waypoints that have no feasible position for the geodesic
-rotation (:mod:`vsplan.adapt`); every step then uses that rotation (``problem.rotation_path``),
-and the plan's problem holds it.
+With ``problem.rotation == "adapt"`` (``[planner] rotation``), where step 2 or 3 finds a
+waypoint with no feasible position for the geodesic rotation, the camera is turned toward the
+target at every waypoint that has none (:mod:`vsplan.adapt`) and the path is planned again
+with that rotation (``problem.rotation_path``; the plan's problem holds it), until every
+waypoint, and every waypoint the dense check inserts, has one. A geodesic that is feasible
+costs nothing more.
 
 A waypoint with no feasible position raises :class:`~vsplan.errors.InfeasibleError` naming the
 waypoint and the constraint groups that cannot hold together.
@@ -80,19 +82,20 @@ def plan(problem: PlanningProblem) -> Plan:
     sig = problem.straight.sigmas(problem.step)
     if problem.rotation != "adapt":
         return _plan(start, problem, sig)
-    also = np.zeros(0)  # progresses between waypoints that the dense check found without a centre
-    for _ in range(MAX_TURN_RETRIES):
-        turned = adapt_rotation(problem, sig, also)
+    also, turned = np.zeros(0), None  # progresses where a plan found no centre for its rotation
+    for _ in range(MAX_TURN_RETRIES):  # the geodesic first: the camera is turned only if it fails
         try:
             return _plan(start, problem if turned is None else replace(problem, adapted_rotation=turned), sig)
         except _NoCentreError as e:
             also, last = np.union1d(also, e.sigma), e.error
+        turned = adapt_rotation(problem, sig, also)
     raise last
 
 
 class _NoCentreError(Exception):
-    """A waypoint inserted by the dense check has no feasible centre for the turned rotation:
-    the rotation is turned there as well and the path planned again."""
+    """With ``rotation = "adapt"``, a waypoint (of eq. 11 or inserted by the dense check) has no
+    feasible centre for the path's rotation: the rotation is turned there and the path planned
+    again."""
 
     def __init__(self, sigma: float, error: InfeasibleError) -> None:
         super().__init__(str(error))
@@ -266,7 +269,7 @@ def _correct(
                 float(sig[i]),
                 **_rotation_hint(problem),
             )
-            if interior and problem.rotation == "adapt":
+            if problem.rotation == "adapt":
                 raise _NoCentreError(float(sig[i]), error) from None
             raise error from None
         t[i] = answer.t
