@@ -50,7 +50,7 @@ from numpy.typing import NDArray
 from vsplan.constraints import LinearRows, normalized_rows, stack_rows
 from vsplan.infeasible import HINT, infeasible_waypoint
 from vsplan.problem import PlanningProblem
-from vsplan.qp import KKT_TOL, project_batch
+from vsplan.qp import KKT_TOL, VIOLATION_TOL, project_batch
 from vsplan.rotation_path import KeyedRotation
 from vsplan.rotations import exp_so3
 
@@ -74,18 +74,13 @@ CUTS = 3
 ACCEPT = 0.5
 #: Rounds of turning waypoints that the previous keys left infeasible.
 MAX_ROUNDS = 20
-#: A waypoint's rows count as violated above this residual [m] (the planner's test).
-VIOLATION_TOL = 1e-9
 #: Without a guess, :func:`feasibility_depth` solves every this many problems first.
 SEED_EVERY = 8
 #: :func:`feasibility_depth` reports at most this depth [m] (the LP is bounded below by it).
 DEPTH_CAP_M = 10.0
 
 
-_NONE = np.zeros(0)
-
-
-def adapt_rotation(problem: PlanningProblem, sig: Array, also: Array = _NONE) -> KeyedRotation | None:
+def adapt_rotation(problem: PlanningProblem, sig: Array, also: Array | None = None) -> KeyedRotation | None:
     """The rotation of the path with the waypoints at progress ``sig`` (M,) (first 0, last 1)
     turned where no centre is feasible (see the module docstring), or ``None`` when the geodesic
     leaves every waypoint a feasible centre. Each round checks the waypoints, the progresses
@@ -95,7 +90,7 @@ def adapt_rotation(problem: PlanningProblem, sig: Array, also: Array = _NONE) ->
     path = problem.straight
     for round_ in range(MAX_ROUNDS + 1):
         k = np.array(sorted(keys))
-        check = np.union1d(np.union1d(sig, also), 0.5 * (k[:-1] + k[1:]))
+        check = np.union1d(np.union1d(sig, () if also is None else also), 0.5 * (k[:-1] + k[1:]))
         R = path.rotation(check)
         bad = _infeasible(problem, check, R)
         if len(bad) == 0:

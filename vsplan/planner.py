@@ -58,7 +58,7 @@ from vsplan.infeasible import GEODESIC_HINT, HINT, infeasible_waypoint
 from vsplan.path_qp import smooth_positions
 from vsplan.plan import Plan
 from vsplan.problem import PlanningProblem
-from vsplan.qp import ProjectionQP, project_batch
+from vsplan.qp import VIOLATION_TOL, ProjectionQP, project_batch
 from vsplan.robot.planning import plan_configurations
 from vsplan.support import support_points
 
@@ -66,8 +66,6 @@ __all__ = ["plan"]
 
 Array = NDArray[np.float64]
 
-#: A waypoint violates a row when its residual exceeds this [m].
-VIOLATION_TOL = 1e-9
 #: A row of the paper's projection within this [m] of its bound is guessed active in the
 #: whole-path QP.
 ACTIVE_GUESS_TOL = 1e-7

@@ -50,14 +50,16 @@ from vsplan.constraints.base import LinearRows
 from vsplan.errors import InfeasibleError, SolverError
 
 __all__ = [
-    "KKT_TOL", "Projection", "ProjectionQP", "closest_violation", "kkt_residuals", "least_violating",
-    "project_batch",
+    "KKT_TOL", "VIOLATION_TOL", "Projection", "ProjectionQP", "closest_violation", "kkt_residuals",
+    "least_violating", "project_batch",
 ]  # fmt: skip
 
 Array = NDArray[np.float64]
 
 #: Tolerance [m] of the KKT check on an answer (rows have unit norm).
 KKT_TOL = 1e-8
+#: A position violates a row when its residual exceeds this [m] (the planners' test).
+VIOLATION_TOL = 1e-9
 _NO_LOWER = -1e20
 _SOLVED = proxqp.QPSolverOutput.PROXQP_SOLVED
 _CLOSEST = proxqp.QPSolverOutput.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE

@@ -39,14 +39,13 @@ from vsplan.dense_qp import DenseQP
 from vsplan.errors import InfeasibleError, SolverError
 from vsplan.plan import Plan
 from vsplan.problem import PlanningProblem
+from vsplan.qp import VIOLATION_TOL
 from vsplan.robot.ik import inverse_kinematics, joint_aware_step, reach_pose, reach_pose_in_range
 
 __all__ = ["plan_configurations"]
 
 Array = NDArray[np.float64]
 
-#: A position violates a row when its residual exceeds this [m] (as in the planner).
-VIOLATION_TOL = 1e-9
 MAX_REFINEMENT_ROUNDS = 40
 
 
