@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from sim.episode import run_episode, summary
-from vsplan.errors import InputError
-from vsplan.path_qp import path_qp, solve_active_set, solve_proxqp
+from vsplan.errors import InputError, SolverError
+from vsplan.path_qp import path_qp, smooth_positions, solve_active_set, solve_proxqp
 from vsplan.plan import max_turn_deg, path_min_margin
 from vsplan.plan import summary as plan_summary
 from vsplan.planner import plan
@@ -46,6 +46,30 @@ def test_the_active_set_answer_is_proxsuites(paper):
     assert qp.objective(x) == pytest.approx(qp.objective(x_ref), rel=1e-12)
     assert (qp.C @ x - qp.u).max() <= 1e-9
     assert 50 < active.sum() < len(active)  # a real contact, not all rows
+
+
+def test_a_warm_start_that_misleads_proxqp_is_solved_cold(paper, monkeypatch):
+    """Where the active-set method stops far off and ProxQP, warm-started there, fails (seen
+    with dependent rows on a thin rail), ProxQP solved cold gives the answer."""
+    import vsplan.path_qp as path_module
+
+    problem, sig, R, t, qp = paper_qp(paper)
+    reference, _ = smooth_positions(problem, sig, R, t, 0.05)
+    n, rows = qp.H.shape[0], len(qp.u)
+    lost = path_module.ActiveSetAnswer(np.full(n, 7.0), np.zeros(rows), np.zeros(rows, dtype=bool), False)
+    monkeypatch.setattr(path_module, "solve_active_set", lambda *_: lost)
+    starts = []
+
+    def proxqp(path, start=None):
+        starts.append(start)
+        if start is not None:
+            raise SolverError("ProxQP did not solve the whole-path QP (PROXQP_PRIMAL_INFEASIBLE)")
+        return solve_proxqp(path)
+
+    monkeypatch.setattr(path_module, "solve_proxqp", proxqp)
+    out, _ = smooth_positions(problem, sig, R, t, 0.05)
+    assert starts == [lost, None]  # warm from the lost iterate, then cold
+    assert np.abs(out - reference).max() < 1e-7
 
 
 def test_no_active_row_gives_the_straight_path(paper):

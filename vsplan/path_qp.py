@@ -99,7 +99,10 @@ def smooth_positions(
     if answer.solved:
         x, active = answer.x, answer.active
     else:
-        x = solve_proxqp(qp, answer)
+        try:
+            x = solve_proxqp(qp, answer)
+        except SolverError:  # a start far off (the method stopped at dependent rows) misled ProxQP
+            x = solve_proxqp(qp)
         active = qp.C @ x - qp.u > -ACTIVE_TOL
     out = t_hat.copy()
     out[1:-1] = x.reshape(-1, 3)
@@ -178,7 +181,10 @@ def solve_active_set(qp: PathQP, guess: NDArray[np.bool_] | None) -> ActiveSetAn
     used for the solve and its refinement. Not ``solved`` when an active set comes back (the
     method cycles, which degenerate rows were seen to make it do), it does not settle in
     :data:`MAX_ACTIVE_SET_ITER` iterations, or the answer fails the KKT conditions: then ProxQP
-    decides, warm-started from its last iterate."""
+    decides, warm-started from its last iterate, or cold where that start makes it fail (a
+    waypoint's dependent active rows, two box faces and two borders at one vertex, left the
+    method's last iterate far off, and ProxQP warm-started there reported the feasible QP
+    primal infeasible)."""
     H, g, C, u, group = qp.H, qp.g, qp.C, qp.u, qp.group
     factor = spla.splu(H)
     x0 = -factor.solve(g)
