@@ -385,7 +385,31 @@ def test_scenarios_random_for_the_arm(tmp_path):
         np.testing.assert_allclose(mount.camera_pose(q).t, scenario.T_wc_initial.t, atol=1e-9)
     bad = run("scenarios", "--random", "2", "--robot", "ur5", "--out", str(out))
     assert bad.returncode == 2
-    assert bad.stderr.startswith("vsplan: error: --robot = 'ur5': expected one of free, panda")
+    assert bad.stderr.startswith("vsplan: error: --robot = 'ur5': expected one of free, rail, panda")
+
+
+def test_scenarios_random_on_a_rail(tmp_path):
+    """Random rails: a 2 cm box around the chord between the views, rotation adapt; every one
+    plans inside its box and 20 px inside the image, reproducibly."""
+    from vsplan.uncertainty import plan_scenario
+
+    out = tmp_path / "rail"
+    done = run("scenarios", "--random", "3", "--seed", "5", "--robot", "rail", "--out", str(out))
+    assert done.returncode == 0
+    files = sorted(out.iterdir())
+    assert [p.name for p in files] == [f"random_rail_s5_00{k}.toml" for k in range(3)]
+    for path in files:
+        scenario = load_scenario(path)
+        c = scenario.constraints
+        assert scenario.planner_rotation == "adapt"
+        lo = np.minimum(scenario.T_wc_initial.t, scenario.T_wc_desired.t)
+        np.testing.assert_allclose(c.workspace_min, lo - 0.01, atol=1e-4)
+        assert np.all(np.delete(c.workspace_max - c.workspace_min, 0) <= 0.0201)  # thin across
+        p = plan_scenario(scenario)
+        assert np.all(p.planned_positions >= c.workspace_min - 1e-9)
+        assert np.all(p.planned_positions <= c.workspace_max + 1e-9)
+        R, t = p.poses(np.linspace(0.0, 1.0, 5001))
+        assert scenario.camera.margins_batch(scenario.target_points_world, R, t).min() >= c.margin_px
 
 
 @pytest.mark.parametrize("view", ["initial", "desired"])

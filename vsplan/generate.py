@@ -18,6 +18,12 @@ from 0.28 to 0.5 m, up to 35 degrees off the vertical, with the same three categ
 1.5 to 3.0 rad, one view 40 to 55 degrees off, distances in a ratio of 1.5 to 1.9); both views
 must be reachable with the joints ``joint_margin_rad`` inside their limits (the loader checks it).
 
+With ``robot="rail"`` the free camera rides a rail: both views on a line parallel to x at 1.2 to
+2.0 m from the target (for a 1000 px focal length), 1.0 to 2.5 m apart, aimed within 10 cm of
+the target's centre, the desired view rolled by up to 2 rad; a workspace box keeps the camera
+centre within 1 cm of the chord and ``[planner] rotation = "adapt"`` lets the planner turn the
+camera where the paper's geodesic has no feasible position (:mod:`vsplan.adapt`).
+
 Every scenario is valid by construction, checked by the same loader as any file (every point in
 front of both cameras and inside the margin), and its markers are clear of each other in both
 images (a detector could not tell merged markers apart).
@@ -117,6 +123,40 @@ def _draw(rng: np.random.Generator, category: str) -> dict:
     }
 
 
+#: Random rails: distance of the rail from the target [m] (for a 1000 px focal length, scaled),
+#: its length [m] and the desired view's roll about its optical axis [rad].
+RAIL_DISTANCE = (1.2, 2.0)
+RAIL_LENGTH = (1.0, 2.5)
+RAIL_ROLL = 2.0
+#: How far the camera centre may leave a random rail's chord [m] (the workspace box).
+RAIL_HALF_WIDTH = 0.01
+
+
+def _draw_rail(rng: np.random.Generator) -> dict:
+    fx = float(np.round(rng.uniform(800.0, 1200.0), 1))
+    camera = {"width": 512, "height": 512, "fx": fx, "fy": fx, "cx": 256.0, "cy": 256.0}
+    points = _target(rng)
+    centre = points.mean(axis=0) @ exp_so3([np.pi / 2, 0.0, 0.0]).T
+    y = centre[1] - rng.uniform(*RAIL_DISTANCE) * fx / 1000.0
+    x0 = centre[0] + rng.uniform(-0.3, 0.3)
+    x1 = x0 + rng.choice([-1.0, 1.0]) * rng.uniform(*RAIL_LENGTH)
+    ends = [np.array([x, y, centre[2]]) for x in (x0, x1)]
+    rolls = (rng.uniform(-0.3, 0.3), rng.uniform(-RAIL_ROLL, RAIL_ROLL))
+    views = []
+    for position, roll in zip(ends, rolls, strict=True):
+        R = look_at(position, centre + rng.uniform(-0.1, 0.1, 3)) @ exp_so3([0.0, 0.0, roll])
+        views.append({"position": np.round(position, 4).tolist(), "rotvec": np.round(log_so3(R), 6).tolist()})
+    lo, hi = np.minimum(*ends) - RAIL_HALF_WIDTH, np.maximum(*ends) + RAIL_HALF_WIDTH
+    return {
+        "camera": camera,
+        "target": {"points": points.tolist(), "position": [0.0, 0.0, 0.0], "rotvec": [np.pi / 2, 0.0, 0.0]},
+        "initial": views[0],
+        "desired": views[1],
+        "constraints": {"workspace_min": np.round(lo, 4).tolist(), "workspace_max": np.round(hi, 4).tolist()},
+        "planner": {"rotation": "adapt"},
+    }
+
+
 def _arm_target(rng: np.random.Generator) -> Array:
     """4 to 6 points at least 0.06 m apart in a 0.24 x 0.24 m square, planar or with raised points."""
     n = int(rng.integers(4, 7))
@@ -175,12 +215,17 @@ def _clear(s: Scenario) -> bool:
 
 def random_scenario(seed: int, index: int, robot: str = "free") -> dict:
     """Scenario ``index`` of ``seed`` as a mapping (the contents of a scenario file), for the
-    free camera or eye-in-hand on ``robot``."""
+    free camera, a camera on a rail (``robot="rail"``) or eye-in-hand on ``robot``."""
     rng = np.random.default_rng([seed, index])
-    category = CATEGORIES[index % len(CATEGORIES)]
+    category = "rail" if robot == "rail" else CATEGORIES[index % len(CATEGORIES)]
     name = f"random_s{seed}_{index:03d}" if robot == "free" else f"random_{robot}_s{seed}_{index:03d}"
     for _ in range(MAX_TRIES):
-        data = _draw(rng, category) if robot == "free" else _draw_arm(rng, category, robot)
+        if robot == "free":
+            data = _draw(rng, category)
+        elif robot == "rail":
+            data = _draw_rail(rng)
+        else:
+            data = _draw_arm(rng, category, robot)
         try:
             scenario = scenario_from_dict(data, name=name, source=name)
         except InputError:

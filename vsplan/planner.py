@@ -81,12 +81,13 @@ def plan(problem: PlanningProblem) -> Plan:
     if problem.rotation != "adapt":
         return _plan(start, problem, sig)
     also, turned = np.zeros(0), None  # progresses where a plan found no centre for its rotation
-    for _ in range(MAX_TURN_RETRIES):  # the geodesic first: the camera is turned only if it fails
+    for attempt in range(MAX_TURN_RETRIES):  # the geodesic first: the camera turned only if it fails
+        if attempt:
+            turned = adapt_rotation(problem, sig, also)
         try:
             return _plan(start, problem if turned is None else replace(problem, adapted_rotation=turned), sig)
         except _NoCentreError as e:
             also, last = np.union1d(also, e.sigma), e.error
-        turned = adapt_rotation(problem, sig, also)
     raise last
 
 
@@ -192,9 +193,7 @@ def _smooth(
             return sig, R, t_straight, t, inserted
         R_new, t_new = problem.rotation_path.rotation(new_sig), problem.straight.position(new_sig)
         labels = [f"between {_label(sig, s)}" for s in new_sig]
-        _correct(
-            problem, qp, new_sig, R_new, t_new, labels, [], interior=True
-        )  # or names one without a centre
+        _correct(problem, qp, new_sig, R_new, t_new, labels, [], interior=True)  # each has a centre
         order, (sig, R, t_straight, inserted) = _inserted(
             (sig, new_sig), (R, R_new), (t_straight, t_new), (inserted, np.ones(len(new_sig), dtype=bool))
         )
