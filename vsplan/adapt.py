@@ -23,9 +23,9 @@ parallel to the gradient, the first-order condition of the least turn. Where ``o
 on a kink of ``f`` (its active rows change there) the steps alternate between the two pieces,
 so each step keeps the ``CUTS`` latest linearizations and goes to the least-norm point of
 them all (:func:`vsplan.qp.project_batch`, exact): the kink. The answer is the least turn over
-all iterates that keeps at least ``ACCEPT`` of the slack. It turns the optical
-axis toward the target where that is enough, and also rolls the camera about it where the
-target's image does not fit otherwise. The slack keeps the turned waypoints off the edge of
+all iterates that keeps at least ``ACCEPT`` of the slack. Its direction is free (a turn that
+only centres the target was seen to leave no centre where the least turn, in another
+direction, did: ``rail_roll``). The slack keeps the turned waypoints off the edge of
 feasibility, so that the segments between them are feasible too (the dense check verifies it).
 
 The turned rotation becomes a key of the path's rotation
