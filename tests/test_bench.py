@@ -113,6 +113,24 @@ def test_bench_random_writes_three_consistent_files(tmp_path):
     assert (out / "summary.png").stat().st_size > 1000
 
 
+def test_the_report_says_how_far_the_camera_left_the_rail():
+    """``rail_turn`` has a workspace box: the summary gives each controller's farthest excursion
+    out of it, the table a column for it (absent without a box, as on ``paper``)."""
+    from sim.bench.reports import summary_markdown
+    from sim.bench.stats import summarize
+
+    tasks = [EpisodeTask(s, c, "projection") for s in ("rail_turn", "paper") for c in ("planned", "ibvs")]
+    rows = run_tasks(tasks, workers=2)
+    rail = summarize([r for r in rows if r["scenario"] == "rail_turn"], ("planned", "ibvs"))
+    excess = {c: rail["controllers"][c]["max_workspace_excess_m"] for c in ("planned", "ibvs")}
+    assert excess["planned"] < 0.005 < 0.1 < excess["ibvs"]
+    md = summary_markdown(rail)
+    assert "farthest outside the box [m]" in md and f"| {excess['ibvs']:.3f} |" in md
+    paper = summarize([r for r in rows if r["scenario"] == "paper"], ("planned", "ibvs"))
+    assert paper["controllers"]["planned"]["max_workspace_excess_m"] is None
+    assert "outside the box" not in summary_markdown(paper)
+
+
 def test_dask_cluster_gives_the_same_episodes(tmp_path):
     distributed = pytest.importorskip("distributed")
     args = ["paper", "rotation180", "--controllers", "planned,ibvs"]

@@ -15,11 +15,15 @@ __all__ = ["episodes_csv", "summary_markdown", "write_outputs"]
 
 
 def _table(controllers: dict) -> list[str]:
+    """One row per controller; the column of how far the camera left the workspace box only
+    where a scenario has a box."""
+    boxed = any(c.get("max_workspace_excess_m") is not None for c in controllers.values())
+    box_head, box_rule = (" farthest outside the box [m] |", "---|") if boxed else ("", "")
     lines = [
         "| controller | episodes | success rate | median min margin [px] | worst min margin [px] "
         "| median path ratio | median steps | median peak acceleration [m/s^2] | control [ms], median / max "
-        "| outcomes |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        f"|{box_head} outcomes |",
+        "|---|---|---|---|---|---|---|---|---|" + box_rule + "---|",
     ]
     for name, c in controllers.items():
         outcomes = ", ".join(f"{k} {v}" for k, v in c["statuses"].items())
@@ -28,7 +32,8 @@ def _table(controllers: dict) -> list[str]:
         cells = [
             name, str(c["episodes"]), f"{100 * c['success_rate']:.0f} %", _fmt(margin["median"], 1),
             _fmt(margin["worst"], 1), _fmt(c["median_path_ratio"], 3), _fmt(c["median_steps"], 0),
-            _fmt(c.get("median_peak_acceleration_m_s2"), 2), timing, outcomes,
+            _fmt(c.get("median_peak_acceleration_m_s2"), 2), timing,
+            *([_fmt(c.get("max_workspace_excess_m"), 3)] if boxed else []), outcomes,
         ]  # fmt: skip
         lines.append("| " + " | ".join(cells) + " |")
     return lines

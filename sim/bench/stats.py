@@ -51,6 +51,10 @@ def _per_controller(rows: Sequence[dict], order: Sequence[str]) -> dict:
                 "median": _median(r.get("control_ms_median") for r in mine),
                 "max": max((r["control_ms_max"] for r in mine if r.get("control_ms_max")), default=None),
             },
+            # how far the camera left a workspace box (None: no scenario with a box)
+            "max_workspace_excess_m": max(
+                (x for r in mine if (x := r.get("workspace_excess_m")) is not None), default=None
+            ),
             "statuses": dict(sorted(statuses.items())),
             "errors": statuses.get("error", 0),
         }
@@ -60,7 +64,8 @@ def _per_controller(rows: Sequence[dict], order: Sequence[str]) -> dict:
 def summarize(rows: Sequence[dict], order: Sequence[str], **info) -> dict:
     """Per controller (in ``order``): episodes, success rate, min margin (median, worst), median
     path ratio, median steps, the controller's time per step (median of the episodes' medians,
-    the largest of any step) [ms], outcomes; and the same per level of a sweep."""
+    the largest of any step) [ms], the farthest the camera left a workspace box [m], outcomes;
+    and the same per level of a sweep."""
     rows = sorted_rows(rows)
     out = {
         "sensor": ",".join(sorted({r["sensor"] for r in rows})),
