@@ -137,26 +137,24 @@ def smallest_turns(problem: PlanningProblem, sig: Array, R: Array) -> tuple[Arra
     sig3 = np.repeat(sig, 3)
     active, cuts = None, []
     best, best_size = np.zeros_like(omega), np.full(len(sig), np.inf)
-    for _ in range(MAX_SQP_ITER):
+    converged = False
+    for iteration in range(MAX_SQP_ITER + 1):
         f, active = _depth(problem, sig, R, omega[:, None, :], active)
+        size = np.linalg.norm(omega, axis=1)
+        better = (f <= ACCEPT * target) & (size < best_size)  # the least turn that keeps the slack
+        best[better], best_size[better] = omega[better], size[better]
+        if converged or iteration == MAX_SQP_ITER:
+            break
         f_probe, _ = _depth(
             problem, sig3, R, omega[:, None, :] + FD_STEP_RAD * np.eye(3), np.repeat(active, 3, axis=0)
         )
         g = (f_probe.reshape(-1, 3) - f[:, None]) / FD_STEP_RAD
-        better = (f <= ACCEPT * target) & (np.linalg.norm(omega, axis=1) < best_size)
-        best[better], best_size[better] = omega[better], np.linalg.norm(omega[better], axis=1)
-        cuts = [
-            _cut(g, (g * omega).sum(axis=1) + target - f),
-            *cuts[: CUTS - 1],
-        ]  # g . w <= g . omega + target - f
+        cut = _cut(g, (g * omega).sum(axis=1) + target - f)  # g . w <= g . omega + target - f
+        cuts = [cut, *cuts[: CUTS - 1]]
         step = _least_norm(cuts) - omega
-        size = np.linalg.norm(step, axis=1)
-        omega = omega + step * np.minimum(1.0, TRUST_RAD / np.maximum(size, 1e-300))[:, None]
-        if np.all((size < STEP_TOL_RAD) & (f <= target + KKT_TOL)):
-            break
-    f, _ = _depth(problem, sig, R, omega[:, None, :], active)
-    last = (f <= ACCEPT * target) & (np.linalg.norm(omega, axis=1) < best_size)
-    best[last], best_size[last] = omega[last], 0.0
+        step_size = np.linalg.norm(step, axis=1)
+        omega = omega + step * np.minimum(1.0, TRUST_RAD / np.maximum(step_size, 1e-300))[:, None]
+        converged = bool(np.all((step_size < STEP_TOL_RAD) & (f <= target + KKT_TOL)))
     return best, np.isfinite(best_size)
 
 

@@ -20,9 +20,10 @@ must be reachable with the joints ``joint_margin_rad`` inside their limits (the 
 
 With ``robot="rail"`` the free camera rides a rail: both views on a line parallel to x at 1.2 to
 2.0 m from the target (for a 1000 px focal length), 1.0 to 2.5 m apart, aimed within 10 cm of
-the target's centre, the desired view rolled by up to 2 rad; a workspace box keeps the camera
-centre within 1 cm of the chord and ``[planner] rotation = "adapt"`` lets the planner turn the
-camera where the paper's geodesic has no feasible position (:mod:`vsplan.adapt`).
+the target's centre, the initial view rolled by up to 0.3 rad and the desired one by up to 2
+rad; a workspace box keeps the camera centre within 1 cm of the chord, and ``[planner]
+rotation = "adapt"`` lets the planner turn the camera where the paper's geodesic has no
+feasible position (:mod:`vsplan.adapt`).
 
 Every scenario is valid by construction, checked by the same loader as any file (every point in
 front of both cameras and inside the margin), and its markers are clear of each other in both
@@ -109,15 +110,22 @@ def _view(rng: np.random.Generator, centre: Array, angle: float, distance: float
     return {"position": np.round(position, 4).tolist(), "rotvec": np.round(log_so3(R), 6).tolist()}
 
 
-def _draw(rng: np.random.Generator, category: str) -> dict:
+def _camera_and_target(rng: np.random.Generator) -> tuple[float, dict, Array]:
+    """The free camera's scenes: a focal length of 800 to 1200 px [px], the file's ``camera``
+    and ``target`` tables, and the target's centre in the world [m] (it faces -y)."""
     fx = float(np.round(rng.uniform(800.0, 1200.0), 1))
     camera = {"width": 512, "height": 512, "fx": fx, "fy": fx, "cx": 256.0, "cy": 256.0}
     points = _target(rng)
     centre = points.mean(axis=0) @ exp_so3([np.pi / 2, 0.0, 0.0]).T
+    target = {"points": points.tolist(), "position": [0.0, 0.0, 0.0], "rotvec": [np.pi / 2, 0.0, 0.0]}
+    return fx, {"camera": camera, "target": target}, centre
+
+
+def _draw(rng: np.random.Generator, category: str) -> dict:
+    fx, scene, centre = _camera_and_target(rng)
     angles, distances, rolls = _views(rng, category, FREE_VIEWS, fx / 1000.0)
     return {
-        "camera": camera,
-        "target": {"points": points.tolist(), "position": [0.0, 0.0, 0.0], "rotvec": [np.pi / 2, 0.0, 0.0]},
+        **scene,
         "initial": _view(rng, centre, angles[0], distances[0], rolls[0]),
         "desired": _view(rng, centre, angles[1], distances[1], rolls[1]),
     }
@@ -133,10 +141,7 @@ RAIL_HALF_WIDTH = 0.01
 
 
 def _draw_rail(rng: np.random.Generator) -> dict:
-    fx = float(np.round(rng.uniform(800.0, 1200.0), 1))
-    camera = {"width": 512, "height": 512, "fx": fx, "fy": fx, "cx": 256.0, "cy": 256.0}
-    points = _target(rng)
-    centre = points.mean(axis=0) @ exp_so3([np.pi / 2, 0.0, 0.0]).T
+    fx, scene, centre = _camera_and_target(rng)
     y = centre[1] - rng.uniform(*RAIL_DISTANCE) * fx / 1000.0
     x0 = centre[0] + rng.uniform(-0.3, 0.3)
     x1 = x0 + rng.choice([-1.0, 1.0]) * rng.uniform(*RAIL_LENGTH)
@@ -148,8 +153,7 @@ def _draw_rail(rng: np.random.Generator) -> dict:
         views.append({"position": np.round(position, 4).tolist(), "rotvec": np.round(log_so3(R), 6).tolist()})
     lo, hi = np.minimum(*ends) - RAIL_HALF_WIDTH, np.maximum(*ends) + RAIL_HALF_WIDTH
     return {
-        "camera": camera,
-        "target": {"points": points.tolist(), "position": [0.0, 0.0, 0.0], "rotvec": [np.pi / 2, 0.0, 0.0]},
+        **scene,
         "initial": views[0],
         "desired": views[1],
         "constraints": {"workspace_min": np.round(lo, 4).tolist(), "workspace_max": np.round(hi, 4).tolist()},

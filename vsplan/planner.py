@@ -82,8 +82,8 @@ def plan(problem: PlanningProblem) -> Plan:
         return _plan(start, problem, sig)
     also, turned = np.zeros(0), None  # progresses where a plan found no centre for its rotation
     for attempt in range(MAX_TURN_RETRIES):  # the geodesic first: the camera turned only if it fails
-        if attempt:
-            turned = adapt_rotation(problem, sig, also)
+        if attempt and (turned := adapt_rotation(problem, sig, also)) is None:
+            break  # the waypoint has a centre by the exact test, but not by the plan's: no turn
         try:
             return _plan(start, problem if turned is None else replace(problem, adapted_rotation=turned), sig)
         except _NoCentreError as e:
