@@ -44,7 +44,10 @@ from vsplan.dense_qp import WARM_MU_IN
 from vsplan.errors import SolverError
 from vsplan.problem import PlanningProblem
 
-__all__ = ["ActiveSetAnswer", "PathQP", "path_qp", "smooth_positions", "solve_active_set", "solve_proxqp"]
+__all__ = [
+    "ActiveSetAnswer", "PathQP", "path_qp", "second_difference", "smooth_positions", "solve_active_set",
+    "solve_proxqp",
+]  # fmt: skip
 
 Array = NDArray[np.float64]
 
@@ -65,7 +68,7 @@ SETTLE_TOL = 1e-12
 REFINE_STEPS = 2
 
 
-def _second_difference(sig: Array) -> sp.csr_matrix:
+def second_difference(sig: Array) -> sp.csr_matrix:
     """The matrix (M - 2, M) of the second derivative in ``sigma`` at the interior waypoints."""
     h = np.diff(sig)
     lo, hi = h[:-1], h[1:]
@@ -143,7 +146,7 @@ def path_qp(
         empty = sp.csc_matrix((0, 0))
         return PathQP(empty, np.zeros(0), empty.tocsr(), np.zeros(0), np.zeros(0, dtype=np.int64))
     w = np.gradient(sig)  # the progress each waypoint stands for
-    D = sp.kron(_second_difference(sig), sp.identity(3), format="csr")  # (n, 3M)
+    D = sp.kron(second_difference(sig), sp.identity(3), format="csr")  # (n, 3M)
     inner = np.arange(3, 3 * M - 3)
     ends = np.r_[0:3, 3 * M - 3 : 3 * M]
     D_in, D_end = D[:, inner], D[:, ends]

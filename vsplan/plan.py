@@ -58,7 +58,8 @@ class Plan:
     centres on the straight path and on the planned one (M, 3) [m], and which were ``corrected``
     (M,) by the QP or ``inserted`` (M,) by the dense check; :attr:`waypoints` gives them as
     :class:`Waypoint` records. With an arm (``problem.mount``) and joint-aware planning,
-    ``configurations`` (M, n) holds the arm's joints at each waypoint.
+    ``configurations`` (M, n) holds the arm's joints at each waypoint; ``joint_space``: the
+    path was planned in the joints, its rotation theirs (:mod:`vsplan.robot.joint_path`).
     """
 
     problem: PlanningProblem
@@ -71,6 +72,7 @@ class Plan:
     qp_solve_us: tuple[float, ...]
     plan_time_ms: float
     configurations: Array | None = None  # (M, n) [rad]: the arm's joints at each waypoint
+    joint_space: bool = False  # planned in the arm's joint space (vsplan.robot.joint_path)
 
     @cached_property
     def straight_rotations(self) -> Array:
@@ -202,6 +204,7 @@ def summary(plan: Plan) -> dict:
             "max": float(us.max()) if len(us) else None,
         },
         "min_joint_margin_rad": _joint_margin(plan),
+        "joint_space": plan.joint_space,
         "plan_time_ms": plan.plan_time_ms,
     }
 

@@ -75,6 +75,9 @@ class PlanningProblem:
     smoothing: float = DEFAULT_SMOOTHING  # [planner] smoothing: the whole-path QP's length [progress]
     rotation: str = "geodesic"  # [planner] rotation: "geodesic" (the paper) or "adapt" (vsplan.adapt)
     adapted_rotation: KeyedRotation | None = None  # the rotation the planner turned (vsplan.adapt)
+    #: The arm's joint-space path of an earlier plan of this problem (its progress (M,) and
+    #: configurations (M, n)): the planner starts there (vsplan.robot.joint_path).
+    joint_seed: tuple[Array, Array] | None = None
 
     @classmethod
     def from_scenario(

@@ -264,7 +264,8 @@ def plan_with_uncertainty(
             break
         extra = derived.extra if profile is None else np.maximum(derived.extra, profile.at(derived.sigma))
         profile = MarginProfile(derived.sigma, extra)
-        current = plan(replace(problem, margin_profile=profile))
+        seed = (current.sigmas, current.configurations) if current.joint_space else None
+        current = plan(replace(problem, margin_profile=profile, joint_seed=seed))
     return replace(current, plan_time_ms=(time.perf_counter() - start) * 1e3)
 
 

@@ -19,6 +19,10 @@ configuration):
    The last waypoint (the desired pose) is reached exactly or the plan is infeasible.
 3. Where a position moved, the dense check between waypoints runs on the new path
    (:func:`vsplan.dense_check.segment_violations`) and inserts waypoints as in the planner.
+4. Where that has no solution (a waypoint whose rotation no configuration in range realizes
+   with the features in the margin: the wrist would have to roll the long way, or a joint binds
+   near the edge of the workspace), the whole path is planned in joint space instead
+   (:mod:`vsplan.robot.joint_path`), the camera turning as the joints let it.
 
 Between two waypoints the arm's joints move by the small difference of their configurations,
 and stay inside the joint range, which is convex (the closed loop's differential IK realizes
@@ -41,6 +45,7 @@ from vsplan.plan import Plan
 from vsplan.problem import PlanningProblem
 from vsplan.qp import VIOLATION_TOL
 from vsplan.robot.ik import inverse_kinematics, joint_aware_step, reach_pose, reach_pose_in_range
+from vsplan.robot.joint_path import JointPath, joint_space_path
 
 __all__ = ["plan_configurations"]
 
@@ -56,14 +61,48 @@ def plan_configurations(plan: Plan) -> Plan:
     The configurations are sought for each candidate end configuration in turn (the desired
     view's configuration reached from the initial one by least joint motion, the nearest to the
     initial one of several IK solutions, the nearest to the arm's neutral configuration, then
-    none: least joint motion only); the first that gets through is kept."""
-    errors = []
+    none: least joint motion only); the first that gets through is kept. Where none does, the
+    path is planned in joint space (:mod:`vsplan.robot.joint_path`: the camera's rotation as
+    the joints give it), toward each candidate in the same order; if that fails too, the error
+    of the waypoint-by-waypoint planning that got farthest is raised. With ``problem.joint_seed``
+    (an earlier plan of the same problem, with other margins, was planned in joint space) the
+    joint-space path is sought first, from that one."""
+    seed = plan.problem.joint_seed
+    if seed is not None:  # an earlier plan of the problem needed the joint space: start there
+        try:
+            return _from_joint_path(plan, joint_space_path(plan.problem, seed[1][-1], start=seed))
+        except (InfeasibleError, SolverError):
+            pass
+    errors, goals = [], []
     for goal in _goals(plan.problem):
+        goals.append(goal)
         try:
             return _with_configurations(plan, goal)
         except (InfeasibleError, SolverError) as e:
             errors.append(e)
+    for goal in goals:
+        if goal is not None:
+            try:
+                return _from_joint_path(plan, joint_space_path(plan.problem, goal))
+            except (InfeasibleError, SolverError):
+                continue
     raise max(errors, key=lambda e: getattr(e, "waypoint", None) or -1)
+
+
+def _from_joint_path(plan: Plan, path: JointPath) -> Plan:
+    """``plan`` replaced by the joint-space path ``path``: its waypoints, configurations and
+    rotation (the plan's problem holds it, as for a turned rotation)."""
+    problem = replace(plan.problem, adapted_rotation=path.rotation)
+    t_s = problem.straight.position(path.sigma)
+    corrected = np.linalg.norm(path.t - t_s, axis=1) > VIOLATION_TOL
+    columns = (path.sigma, path.R, t_s, path.t, corrected, path.inserted, path.q)
+    for a in columns:
+        a.setflags(write=False)
+    sig, R, t_s, t, corrected, inserted, q = columns
+    return replace(
+        plan, problem=problem, sigmas=sig, rotations=R, straight_positions=t_s, planned_positions=t,
+        corrected=corrected, inserted=inserted, configurations=q, joint_space=True,
+    )  # fmt: skip
 
 
 def _with_configurations(plan: Plan, goal: Array | None) -> Plan:

@@ -20,14 +20,14 @@ whatever the error of the pose estimates the plan was made from ("teach by showi
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vsplan.camera import Camera
-from vsplan.plan import Plan
+from vsplan.plan import Plan, path_length
 from vsplan.scenario import ServoSettings
 from vsplan.servo.timing import TimeLaw, limits_time_law
 
@@ -78,12 +78,17 @@ class FeatureTrajectory:
         uv_start: Array,
         uv_end: Array,
     ) -> FeatureTrajectory:
-        """The trajectory of ``plan`` with the time law ``servo.timing`` (:mod:`vsplan.servo.timing`)."""
+        """The trajectory of ``plan`` with the time law ``servo.timing`` (:mod:`vsplan.servo.timing`).
+
+        With ``"waypoints"``, the paper's duration, or longer where the quintic's peak speed
+        along the path would exceed ``SPEED_SHARE`` of the servo's linear or angular speed limit
+        (a path that turns much more than the geodesic, as the arm's joint-space paths can)."""
         if servo.timing == "waypoints":
-            return cls.from_plan(
+            out = cls.from_plan(
                 plan, planned=planned, camera=camera, waypoint_period_s=servo.waypoint_period_s,
                 uv_start=uv_start, uv_end=uv_end,
             )  # fmt: skip
+            return replace(out, duration=max(out.duration, _speed_floor(plan, planned, servo)))
         law = limits_time_law(
             plan, servo.max_linear_speed, servo.max_angular_speed, servo.max_linear_acceleration,
             servo.max_angular_acceleration, planned,
@@ -169,3 +174,17 @@ class FeatureTrajectory:
         offset_start, offset_end = self._offsets
         s = sigma[:, None, None]
         return uv + (1.0 - s) * offset_start + s * offset_end
+
+
+#: The peak speed of the quintic time scaling over its mean.
+QUINTIC_PEAK = 1.875
+#: The share of the servo's speed limits the ``"waypoints"`` time law may ask for at its peak.
+SPEED_SHARE = 0.95
+
+
+def _speed_floor(plan: Plan, planned: bool, servo: ServoSettings) -> float:
+    """The least duration [s] at which the quintic's peak speeds along ``plan`` stay within
+    ``SPEED_SHARE`` of ``servo``'s limits (path length and rotation angle over the speeds)."""
+    length = path_length(plan.positions(planned))
+    angle = float(plan.rotation_path(planned).angle(0.0, 1.0))
+    return QUINTIC_PEAK * max(length / servo.max_linear_speed, angle / servo.max_angular_speed) / SPEED_SHARE

@@ -1,0 +1,80 @@
+"""vsplan.robot.joint_path: the rows' joint gradients against finite differences, and a plan in
+joint space where every waypoint keeping its rotation has no configuration (the wrist must roll
+the long way), checked densely by projecting the target from the planned poses."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from vsplan.generate import random_scenario
+from vsplan.planner import plan
+from vsplan.poses import Pose
+from vsplan.problem import PlanningProblem
+from vsplan.robot.ik import pose_error
+from vsplan.robot.joint_path import _allowed, _linearized
+from vsplan.robot.planning import _goals, _with_configurations
+from vsplan.scenario import scenario_from_dict
+
+
+def _problem(index: int) -> PlanningProblem:
+    data = random_scenario(1, index, "panda")
+    return PlanningProblem.from_scenario(scenario_from_dict(data, name=data["name"], source=data["name"]))
+
+
+@pytest.fixture(scope="module")
+def wrist() -> PlanningProblem:
+    """random_panda_s1_010: the arm starts with joint 7 at its lower limit, the desired view's
+    configurations have it at +1.9 rad; the geodesic rolls the camera the other way."""
+    return _problem(10)
+
+
+def test_row_gradients_match_finite_differences(wrist):
+    rng = np.random.default_rng(3)
+    mount = wrist.mount
+    sig = np.array([0.0, 0.3, 0.7, 1.0])
+    q = rng.uniform(mount.q_lower, mount.q_upper, size=(4, 7))
+    allowed = _allowed(wrist, sig)
+    lin = _linearized(wrist, sig, q, allowed)
+    h = 1e-6
+    for j in range(7):
+        dq = np.zeros_like(q)
+        dq[:, j] = h
+        plus = _linearized(wrist, sig, q + dq, allowed).r
+        minus = _linearized(wrist, sig, q - dq, allowed).r
+        np.testing.assert_allclose(lin.dr[..., j], (plus - minus) / (2 * h), atol=1e-7)
+
+
+def test_joint_space_plan_where_keeping_every_rotation_has_no_configuration(wrist):
+    mount = wrist.mount
+    free = plan(replace(wrist, plan_joints=False))
+    for goal in _goals(wrist):  # the waypoint-by-waypoint planning fails with every end
+        with pytest.raises(Exception, match="no arm configuration"):
+            _with_configurations(free, goal)
+    arm = plan(wrist)
+    assert arm.joint_space
+    q = arm.configurations
+    assert mount.arm.limit_margin(q).min() >= mount.joint_margin_rad - 1e-9
+    np.testing.assert_array_equal(q[0], wrist.q_initial)
+    assert max(pose_error(mount, q[-1], wrist.T_wc_desired)) < 1e-8
+    for q_k, R, t in zip(q, arm.rotations, arm.planned_positions, strict=True):
+        assert max(pose_error(mount, q_k, Pose(R, t))) < 1e-6
+    # The wrist rolls the long way: joint 7 travels more than half a turn, the camera turns
+    # more than the geodesic's angle between the views.
+    assert np.ptp(q[:, 6]) > np.pi
+    geodesic = float(np.linalg.norm((wrist.T_wc_initial.inverse() @ wrist.T_wc_desired).rotvec))
+    assert arm.rotation_path().angle(0.0, 1.0) > geodesic + 1.0
+    # Densely, every point stays the planning margin inside the image (the ends only the margin).
+    s = np.linspace(0.0, 1.0, 4001)
+    R, t = arm.poses(s)
+    uv, Z = wrist.camera.project_batch(wrist.points_w, R, t)
+    margin = wrist.camera.margin(uv).min(axis=-1)
+    assert Z.min() > wrist.settings.depth_min_m
+    assert margin.min() >= wrist.settings.margin_px
+    inner = (s > wrist.smoothing) & (s < 1.0 - wrist.smoothing)
+    planning = min(wrist.settings.planning_margin_u_px, wrist.settings.planning_margin_v_px)
+    assert margin[inner].min() >= planning - 1e-6
+    # Between waypoints the joints move by small steps (the arm's IK follows the camera path).
+    assert np.abs(np.diff(q, axis=0)).max() < 0.3
