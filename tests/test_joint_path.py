@@ -78,3 +78,23 @@ def test_joint_space_plan_where_keeping_every_rotation_has_no_configuration(wris
     assert margin[inner].min() >= planning - 1e-6
     # Between waypoints the joints move by small steps (the arm's IK follows the camera path).
     assert np.abs(np.diff(q, axis=0)).max() < 0.3
+
+
+def test_closed_loop_follows_a_joint_space_plan(wrist, tmp_path):
+    """The arm, servoed on the rendered image, rolls the wrist the long way with the plan and
+    converges, every true feature 20 px inside and every joint inside its limits; followed with
+    the free plan (joints ignored), the arm stops at a joint limit and the episode fails."""
+    from sim.episode import run_episode, summary
+    from vsplan.scenario import load_scenario, scenario_to_toml
+
+    path = tmp_path / "wrist.toml"
+    path.write_text(scenario_to_toml(random_scenario(1, 10, "panda")))
+    scenario = load_scenario(path)
+    f = summary(run_episode(scenario, "planned"))
+    assert f["status"] == "converged"
+    assert f["min_margin_px"]["true"] >= 20.0
+    assert f["min_joint_margin_rad"] >= 0.0
+    blind = replace(scenario, robot=replace(scenario.robot, plan_joints=False))
+    free = summary(run_episode(blind, "planned"))
+    assert free["status"] != "converged"
+    assert free["min_joint_margin_rad"] < 0.03  # stopped at a limit by the IK (0.02 rad inside)

@@ -7,7 +7,8 @@ Control period (``dt``), for a camera twist ``v`` (camera frame, OpenCV axes, [m
    (:func:`mink.build_ik`) with a :class:`mink.FrameTask` on the camera frame (the site
    ``eye_site``) whose target is the reference's camera pose moved by ``exp(v dt)``, a light
    :class:`mink.PostureTask` for the redundant joint (toward the plan's configuration at the
-   current progress when the plan has configurations; otherwise toward the reference itself,
+   current progress when the plan has configurations, a share ``POSTURE_GAIN`` of the way per
+   period; otherwise toward the reference itself,
    which only damps the joint motion: a posture the camera's goal does not share would leave a
    steady error), and the limits
    :class:`mink.ConfigurationLimit` (the joint range, ``IK_LIMIT_MARGIN_RAD`` inside, approached
@@ -53,6 +54,14 @@ Array = NDArray[np.float64]
 IK_LIMIT_MARGIN_RAD, IK_LIMIT_GAIN = 0.02, 0.5
 #: Weights of the camera frame task (position [1/m], orientation [1/rad]) and of the posture task.
 POSITION_COST, ORIENTATION_COST, POSTURE_COST = 1.0, 0.3, 1e-3
+#: The share of the posture error the IK removes per control period (mink's task gain; a time
+#: constant of 45 ms at 10 ms). With mink's default 1, the whole error in one period, the
+#: self-motion toward a joint-space plan's configurations (random_panda_s1_010, the wrist rolled
+#: the long way) shook the arm at the goal into a growing oscillation (tracking error 20-45 px,
+#: joint 1 at 1.2 rad/s) until a feature left the image; 0.5 still left it oscillating (0.25 px
+#: after 27 s); with 0.05 the redundant joints lagged the plan on random_panda_s1_022 until the
+#: IK stopped a joint at its limit and a feature was lost. 0.2 converges on both.
+POSTURE_GAIN = 0.2
 #: Levenberg-Marquardt damping of the differential IK.
 IK_DAMPING = 1e-8
 #: KKT tolerance of the differential-IK step (relative; see :mod:`vsplan.dense_qp`).
@@ -77,7 +86,7 @@ class ArmRig:
         self.frame_task = mink.FrameTask(
             EYE_SITE, "site", position_cost=POSITION_COST, orientation_cost=ORIENTATION_COST
         )
-        self.posture_task = mink.PostureTask(self.model, cost=POSTURE_COST)
+        self.posture_task = mink.PostureTask(self.model, cost=POSTURE_COST, gain=POSTURE_GAIN)
         self.limits = [
             mink.ConfigurationLimit(self.model, IK_LIMIT_GAIN, IK_LIMIT_MARGIN_RAD),
             mink.VelocityLimit(self.model, dict(zip(names, arm.dq_max, strict=True))),
