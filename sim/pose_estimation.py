@@ -45,7 +45,11 @@ _GLOBAL_METHODS = (cv2.SOLVEPNP_SQPNP, cv2.SOLVEPNP_EPNP, cv2.SOLVEPNP_AP3P)
 
 
 def _best_pose(points_o: Array, uv: Array, K: Array) -> Pose:
-    """The candidate pose with the least reprojection error after Levenberg-Marquardt."""
+    """The candidate pose with the least reprojection error after Levenberg-Marquardt, of those
+    that put every point in front of the camera: a pose and its point reflection through the
+    camera centre (every depth negated) project the points to the same pixels, and OpenCV's
+    solvers can return the reflection (random_panda_s1_026's initial view, a planar target 0.26 m
+    away: the reflection's error was the least, by 2e-11 px^2; tests/test_pose_estimation.py)."""
     best, best_error = None, np.inf
     for method in _GLOBAL_METHODS:
         try:
@@ -56,10 +60,13 @@ def _best_pose(points_o: Array, uv: Array, K: Array) -> Pose:
             if not (np.all(np.isfinite(rvec)) and np.all(np.isfinite(tvec))):
                 continue
             rvec, tvec = cv2.solvePnPRefineLM(points_o, uv, K, None, rvec.copy(), tvec.copy())
+            pose = Pose(exp_so3(rvec.reshape(3)), tvec.reshape(3))
+            if np.any(pose.transform(points_o.reshape(-1, 3))[:, 2] <= 0.0):
+                continue
             projected, _ = cv2.projectPoints(points_o, rvec, tvec, K, None)
             error = float(np.square(projected - uv).sum())
             if error < best_error:
-                best, best_error = Pose(exp_so3(rvec.reshape(3)), tvec.reshape(3)), error
+                best, best_error = pose, error
     if best is None:
         raise SensingError("solvePnP found no pose for the detected markers")
     return best

@@ -83,3 +83,25 @@ def test_estimate_pose_falls_back_to_opencv_when_the_refinement_gives_up(monkeyp
     np.testing.assert_allclose(fallback.R, fast.R, atol=1e-5)
     cold, _ = estimate_pose(CAMERA, POINTS, uv)  # teaching: the global solvers, no guess
     np.testing.assert_allclose(cold.t, fast.t, atol=1e-5)
+
+
+def test_the_point_reflection_of_a_planar_pose_is_never_chosen(monkeypatch):
+    """A planar target's pose and its reflection through the camera centre (depths negated, a
+    rotation again) project to the same pixels; offered first, the reflection is refused."""
+    planar = np.array(
+        [[0.0158, -0.0599, 0.0], [0.0204, 0.0073, 0.0], [-0.0615, 0.1131, 0.0], [0.0948, 0.0306, 0.0]]
+    )
+    T_co = Pose(exp_so3([0.2, -0.1, 0.4]), np.array([0.02, -0.01, 0.26]))
+    r1, r2 = T_co.R[:, 0], T_co.R[:, 1]
+    mirror = Pose(np.column_stack([-r1, -r2, np.cross(r1, r2)]), -T_co.t)
+    assert np.all(mirror.transform(planar)[:, 2] < 0.0)
+    uv = CAMERA.project_camera(T_co.transform(planar))[0]
+    np.testing.assert_allclose(CAMERA.project_camera(mirror.transform(planar))[0], uv, atol=1e-9)
+    candidates = (
+        [log_so3(P.R).reshape(3, 1) for P in (mirror, T_co)],
+        [P.t.reshape(3, 1) for P in (mirror, T_co)],
+    )
+    monkeypatch.setattr(cv2, "solvePnPGeneric", lambda *a, **k: (2, *candidates, None))
+    best = sim.pose_estimation._best_pose(planar.reshape(-1, 1, 3), uv.reshape(-1, 1, 2), CAMERA.K)
+    np.testing.assert_allclose(best.t, T_co.t, atol=1e-6)
+    np.testing.assert_allclose(best.R, T_co.R, atol=1e-6)
