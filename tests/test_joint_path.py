@@ -26,8 +26,8 @@ def _problem(index: int) -> PlanningProblem:
 
 @pytest.fixture(scope="module")
 def wrist() -> PlanningProblem:
-    """random_panda_s1_010: the arm starts with joint 7 at its lower limit, the desired view's
-    configurations have it at +1.9 rad; the geodesic rolls the camera the other way."""
+    """random_panda_s1_010: the arm starts with joint 7 at its lower limit, and the geodesic
+    (0.68 rad) turns the camera the way that limit stops."""
     return _problem(10)
 
 

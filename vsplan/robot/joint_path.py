@@ -51,6 +51,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from vsplan.constraints import stack_residuals
 from vsplan.dense_check import segment_violations
 from vsplan.dense_qp import DenseQP, QPData
 from vsplan.errors import InfeasibleError
@@ -198,11 +199,7 @@ def _allowed(problem: PlanningProblem, sig: Array) -> Array:
     excess, weighted from 1 at the end to 0 at ``problem.smoothing`` from it; else ``-ROW_BUFFER``."""
     straight = problem.straight
     R, t = straight.rotation(sig), straight.position(sig)
-    X = (problem.points_w[None] - t[:, None]) @ R
-    parts = []
-    for c in problem.constraints(sig):
-        parts.append(c.residual_camera(X) if hasattr(c, "residual_camera") else c.rows(R).residual(t))
-    excess = np.maximum(np.concatenate(parts, axis=1), 0.0)
+    excess = np.maximum(stack_residuals(problem.constraints(sig), R, t), 0.0)
     near = np.maximum(0.0, 1.0 - np.minimum(sig, 1.0 - sig) / max(problem.smoothing, 1e-9))
     return near[:, None] * excess - ROW_BUFFER
 
