@@ -171,3 +171,33 @@ def test_a_trajectory_replanned_midway_starts_at_the_measured_features_and_keeps
     np.testing.assert_allclose(later.at(10.0)[0], uv[1], atol=1e-9)  # to the desired image, at T
     assert later.progress(2.0)[0] == 0.0  # before its start: at its start
     np.testing.assert_allclose(whole.progress(start)[0], q0)
+
+
+def test_waypoints_time_law_is_stretched_only_past_the_speed_limits(paper_trajectory):
+    """The paper's duration where its peak angular speed is within the servo's limit; a rotation
+    that turns 6 rad more is given the time its peak angular speed needs (0.95 of the limit),
+    measured by finite differences of the trajectory's rotation."""
+    import itertools
+    from dataclasses import replace
+
+    from vsplan.rotation_path import KeyedRotation
+    from vsplan.rotations import exp_so3, log_so3
+
+    scenario, p, _, uv_start, uv_end = paper_trajectory
+    servo = scenario.servo
+    kw = dict(planned=True, camera=scenario.camera, servo=servo, uv_start=uv_start, uv_end=uv_end)
+    paper = FeatureTrajectory.timed(p, **kw)
+    steps = np.linalg.norm(p.problem.straight.P0) / scenario.step
+    assert paper.duration == pytest.approx(steps * servo.waypoint_period_s)
+    # The same path with the camera rolled a full turn and back about its axis on the way.
+    sig = np.linspace(0.0, 1.0, 41)
+    R = p.problem.straight.rotation(sig) @ exp_so3(np.outer(np.sin(np.pi * sig) * 3.0, [0.0, 0.0, 1.0]))
+    rolled = replace(p, problem=replace(p.problem, adapted_rotation=KeyedRotation(sig, R)))
+    traj = FeatureTrajectory.timed(rolled, **kw)
+    assert traj.duration > 1.15 * paper.duration
+    t = np.linspace(0.0, traj.duration, 20001)
+    s, _ = traj.progress(t)
+    R_t = rolled.rotation_path().rotation(s)
+    w = np.array([np.linalg.norm(log_so3(a.T @ b)) for a, b in itertools.pairwise(R_t)]) / np.diff(t)
+    assert w.max() <= 0.95 * servo.max_angular_speed * (1 + 1e-3)
+    assert w.max() >= 0.9 * servo.max_angular_speed

@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vsplan.camera import Camera
-from vsplan.plan import Plan, path_length
+from vsplan.plan import Plan
 from vsplan.scenario import ServoSettings
 from vsplan.servo.timing import TimeLaw, limits_time_law
 
@@ -80,9 +80,9 @@ class FeatureTrajectory:
     ) -> FeatureTrajectory:
         """The trajectory of ``plan`` with the time law ``servo.timing`` (:mod:`vsplan.servo.timing`).
 
-        With ``"waypoints"``, the paper's duration, or longer where the quintic's peak speed
-        along the path would exceed ``SPEED_SHARE`` of the servo's linear or angular speed limit
-        (a path that turns much more than the geodesic, as the arm's joint-space paths can)."""
+        With ``"waypoints"``, the paper's duration, or longer where the quintic's peak angular
+        speed along the path would exceed ``SPEED_SHARE`` of the servo's limit (a path that
+        turns much more than the geodesic, as the arm's joint-space paths can)."""
         if servo.timing == "waypoints":
             out = cls.from_plan(
                 plan, planned=planned, camera=camera, waypoint_period_s=servo.waypoint_period_s,
@@ -176,15 +176,20 @@ class FeatureTrajectory:
         return uv + (1.0 - s) * offset_start + s * offset_end
 
 
-#: The peak speed of the quintic time scaling over its mean.
-QUINTIC_PEAK = 1.875
 #: The share of the servo's speed limits the ``"waypoints"`` time law may ask for at its peak.
 SPEED_SHARE = 0.95
+#: Samples of the quintic's normalized time at which :func:`_speed_floor` takes the peak.
+FLOOR_SAMPLES = 4001
 
 
 def _speed_floor(plan: Plan, planned: bool, servo: ServoSettings) -> float:
-    """The least duration [s] at which the quintic's peak speeds along ``plan`` stay within
-    ``SPEED_SHARE`` of ``servo``'s limits (path length and rotation angle over the speeds)."""
-    length = path_length(plan.positions(planned))
-    angle = float(plan.rotation_path(planned).angle(0.0, 1.0))
-    return QUINTIC_PEAK * max(length / servo.max_linear_speed, angle / servo.max_angular_speed) / SPEED_SHARE
+    """The least duration [s] at which the quintic's angular speed along ``plan`` stays within
+    ``SPEED_SHARE`` of ``servo``'s limit: over a duration ``T`` the camera turns at
+    ``rate(q(tau)) q'(tau) / T`` (``rate = d theta / d sigma``, the rotation path's), so ``T`` is
+    the peak of the numerator over the limit. (The centre's speed is the paper's timing's own:
+    ``gamma`` per ``waypoint_period_s`` on average; the rotation's is not, where the path turns
+    more than the geodesic.)"""
+    tau = np.linspace(0.0, 1.0, FLOOR_SAMPLES)
+    sigma, dq = quintic(tau)
+    peak = (plan.rotation_path(planned).rate(sigma) * dq).max()
+    return float(peak) / (SPEED_SHARE * servo.max_angular_speed)
