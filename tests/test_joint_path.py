@@ -9,6 +9,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from vsplan.errors import InfeasibleError
 from vsplan.generate import random_scenario
 from vsplan.planner import plan
 from vsplan.poses import Pose
@@ -51,7 +52,7 @@ def test_joint_space_plan_where_keeping_every_rotation_has_no_configuration(wris
     mount = wrist.mount
     free = plan(replace(wrist, plan_joints=False))
     for goal in _goals(wrist):  # the waypoint-by-waypoint planning fails with every end
-        with pytest.raises(Exception, match="no arm configuration"):
+        with pytest.raises(InfeasibleError, match="no arm configuration"):
             _with_configurations(free, goal)
     arm = plan(wrist)
     assert arm.joint_space

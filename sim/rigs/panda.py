@@ -58,7 +58,7 @@ POSITION_COST, ORIENTATION_COST, POSTURE_COST = 1.0, 0.3, 1e-3
 #: constant of 45 ms at 10 ms). With mink's default 1, the whole error in one period, the
 #: self-motion toward a joint-space plan's configurations (random_panda_s1_010, the wrist rolled
 #: the long way) shook the arm at the goal into a growing oscillation (tracking error 20-45 px,
-#: joint 1 at 1.2 rad/s) until a feature left the image; 0.5 still left it oscillating (0.25 px
+#: joint 1 at 1.2 rad/s) until a feature left the image; with 0.5 it had not converged (0.25 px
 #: after 27 s); with 0.05 the redundant joints lagged the plan on random_panda_s1_022 until the
 #: IK stopped a joint at its limit and a feature was lost. 0.2 converges on both.
 POSTURE_GAIN = 0.2

@@ -81,7 +81,7 @@ STEP_TOL = 1e-7
 ITERATIONS = 300
 #: A feasible iterate is kept once a step lowers the merit by less than this fraction.
 SETTLE = 1e-2
-#: Levenberg-Marquardt damping of the joint steps [m^2 / rad^2] (it vanishes at the answer).
+#: Damping of the joint steps [m^2 / rad^2], against an exactly singular cost (negligible else).
 DAMPING = 1e-9
 MAX_REFINEMENT_ROUNDS = 20
 #: The first grid: a waypoint per this much of the largest joint's travel [rad] (8 to 40).
@@ -204,8 +204,11 @@ def _allowed(problem: PlanningProblem, sig: Array) -> Array:
     return near[:, None] * excess - ROW_BUFFER
 
 
-def _merit(problem: PlanningProblem, sig: Array, q: Array, lin: _Linear, D: sp.csr_matrix, w: Array) -> float:
-    t_hat = problem.straight.position(sig)
+def _merit(
+    problem: PlanningProblem, t_hat: Array, q: Array, lin: _Linear, D: sp.csr_matrix, w: Array
+) -> float:
+    """The exact-penalty merit at ``q``: the cost, plus ``SLACK_PENALTY`` times every waypoint's
+    largest violation [m] and the last camera pose's error [m + rad]."""
     T = problem.T_wc_desired
     e_end = np.linalg.norm(lin.p[-1] - T.t) + np.linalg.norm(log_so3(T.R @ lin.R[-1].T))
     smooth = D @ q
@@ -229,7 +232,7 @@ def _sqp(problem: PlanningProblem, sig: Array, q: Array, solver: DenseQP, settle
     t_hat = problem.straight.position(sig)
     trust = TRUST
     lin = _linearized(problem, sig, q, allowed)
-    now = _merit(problem, sig, q, lin, D, w)
+    now = _merit(problem, t_hat, q, lin, D, w)
     for _ in range(ITERATIONS):
         dq = _step(problem, q, lin, D, w, t_hat, trust, solver)
         feasible = lin.r.max() <= ROW_BUFFER
@@ -239,7 +242,7 @@ def _sqp(problem: PlanningProblem, sig: Array, q: Array, solver: DenseQP, settle
         while True:
             trial = q + alpha * dq
             trial_lin = _linearized(problem, sig, trial, allowed)
-            value = _merit(problem, sig, trial, trial_lin, D, w)
+            value = _merit(problem, t_hat, trial, trial_lin, D, w)
             if value < now or np.abs(alpha * dq).max() < STEP_TOL:
                 break
             alpha *= 0.5
@@ -255,9 +258,9 @@ def _sqp(problem: PlanningProblem, sig: Array, q: Array, solver: DenseQP, settle
         if settled:
             return q
         trust = min(TRUST, max(2.0 * alpha * np.abs(dq).max(), MIN_TRUST))  # what the model predicted well
-    worst = int(np.argmax(lin.r.max(axis=1)))
     if lin.r.max() <= ROW_BUFFER:
         return q
+    worst = int(np.argmax(lin.r.max(axis=1)))
     raise InfeasibleError(
         f"the joint-space path left waypoint {worst} of {M} (progress {sig[worst]:.3f}) "
         f"{lin.r[worst].max():.3g} m outside its rows",
