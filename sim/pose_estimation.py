@@ -9,13 +9,15 @@ With a guess (in the loop: the previous frame's pose moved by the twist sent sin
 is refined from it by Gauss-Newton on the reprojection error [px] (the interaction matrix of
 the points is the Jacobian of their pixels in the camera's twist; :func:`refine_pose`). Measured
 along ``paper`` (rendered): the steps shrink about 1000-fold each (median 2e-3, 3e-6, 3e-9 m or
-rad), so stopping after the first step below :data:`REFINE_STEP_TOL` (two steps, at most three)
-leaves the pose within about 1e-8 of the optimum (4e-7 with 0.5 px of pixel noise, where the
-steps shrink more slowly), closer than OpenCV's Levenberg-Marquardt stops (9e-7 m from it in
-``paper``, 3e-6 with that noise even with a tolerance of 1e-15). It is not faster: measured
-alone, 180 us against 150 us for OpenCV's LM with the rotation-vector conversions around it
-(one step would take about half). A guess from which it does not converge in
-:data:`MAX_REFINE_STEPS` steps is refined by ``SOLVEPNP_ITERATIVE`` instead.
+rad; the second at most 5e-5), as Gauss-Newton's do near a small-residual optimum. So a frame
+takes one step (:data:`ACCEPT_STEP`): the estimate is then within about the next step's size of
+the least-squares pose (median 3e-6, as close as OpenCV's Levenberg-Marquardt stops: 9e-7 m from
+it in ``paper``, 3e-6 with 0.5 px of pixel noise even with a tolerance of 1e-15), a thousandth
+of how far the pixels move it from frame to frame, and the next frame starts from it. A step
+larger than :data:`ACCEPT_STEP` (a guess far off) is followed by more, until one is below it;
+:func:`refine_pose` with ``tol = REFINE_STEP_TOL`` runs to the optimum (within about 1e-8,
+tested). A guess from which it does not converge in :data:`MAX_REFINE_STEPS` steps is refined
+by ``SOLVEPNP_ITERATIVE`` instead.
 
 Without one (teaching), the first pose is the best, by reprojection error after refinement, of
 the solutions of ``SOLVEPNP_SQPNP``, ``SOLVEPNP_EPNP`` and both of ``SOLVEPNP_AP3P``: a nearly
@@ -32,6 +34,7 @@ from numpy.typing import ArrayLike, NDArray
 from sim.detect import sphere_centre_uv
 from vsplan.camera import Camera
 from vsplan.errors import SensingError
+from vsplan.linalg import solve
 from vsplan.poses import Pose, after_camera_motion
 from vsplan.rotations import exp_so3, log_so3
 from vsplan.servo import point_interaction
@@ -72,18 +75,24 @@ def _best_pose(points_o: Array, uv: Array, K: Array) -> Pose:
     return best
 
 
-#: Gauss-Newton steps of :func:`refine_pose` at most, and the step [m, rad] that ends it.
+#: Gauss-Newton steps of :func:`refine_pose` at most; the step [m, rad] that ends a frame's
+#: refinement (the next would be about its square: see the module docstring), and the one that
+#: ends it at the optimum.
 MAX_REFINE_STEPS = 5
+ACCEPT_STEP = 5e-3
 REFINE_STEP_TOL = 1e-5
 
 
-def refine_pose(camera: Camera, points_o: Array, uv: Array, T_co: Pose) -> Pose | None:
+def refine_pose(
+    camera: Camera, points_o: Array, uv: Array, T_co: Pose, tol: float = ACCEPT_STEP
+) -> Pose | None:
     """``T_co`` refined to the least squared reprojection error of ``points_o`` (N, 3) [m] onto
     the pixels ``uv`` (N, 2) with ``camera``, by Gauss-Newton from the guess: each step solves
     ``J xi = uv - uv(T)`` in the least-squares sense (``J = K2 L``, ``L`` the points'
     interaction matrix: their pixels move by ``J xi`` when the camera moves by the twist
     ``xi``) and moves the camera by it, ``T_co <- exp(xi)^-1 T_co``
-    (:func:`vsplan.poses.after_camera_motion`), until a step is below :data:`REFINE_STEP_TOL`.
+    (:func:`vsplan.poses.after_camera_motion`), until a step is below ``tol`` [m, rad] (a frame's
+    refinement, :data:`ACCEPT_STEP`; :data:`REFINE_STEP_TOL` for the optimum).
     ``None`` when it does not converge in :data:`MAX_REFINE_STEPS` steps or a point is behind
     the camera."""
     K2 = np.array([[camera.fx, camera.skew], [0.0, camera.fy]])
@@ -97,13 +106,13 @@ def refine_pose(camera: Camera, points_o: Array, uv: Array, T_co: Pose) -> Pose 
         xy = X[:, :2] / Z[:, None]
         J = (K2 @ point_interaction(xy, Z).reshape(n, 2, 6)).reshape(2 * n, 6)
         try:  # the normal equations: J has full rank for 4 points in general position
-            xi = np.linalg.solve(J.T @ J, J.T @ (uv - xy @ K2.T - centre).ravel())
+            xi = solve(J.T @ J, J.T @ (uv - xy @ K2.T - centre).ravel())
         except np.linalg.LinAlgError:
             return None
         if not np.all(np.isfinite(xi)):
             return None
         T_co = after_camera_motion(T_co, xi)
-        if np.abs(xi).max() < REFINE_STEP_TOL:
+        if np.abs(xi).max() < tol:
             return T_co
     return None
 

@@ -44,6 +44,7 @@ from vsplan.io import deferred_interrupts
 
 __all__ = [
     "RENDER_STATE", "SceneRenderer", "floor_frame_ms", "gl_backend", "render_state", "set_render_state",
+    "window_draws",
 ]  # fmt: skip
 
 #: MUJOCO_GL values and the MuJoCo module of each context class.
@@ -75,11 +76,14 @@ def _gl_context(width: int, height: int):
         ) from None
 
 
-#: Windows of the detector's frame are drawn one by one, each through its part of the camera's
-#: frustum, in a buffer of this side [px], when there are at most :data:`MAX_WINDOW_DRAWS` and
-#: each fits: llvmpipe's cost of a frame grows faster than its pixels (an empty 512 x 512 frame
-#: 0.44 ms, 256 x 256 0.05 ms, in one run), and four windows drawn alone took 0.34 ms against
-#: 0.64 ms for the whole frame read in the same windows (``paper``, this project's machine).
+#: Windows of the detector's frame are drawn through their part of the camera's frustum, in a
+#: buffer of this side [px], when they need at most :data:`MAX_WINDOW_DRAWS` draws and each fits:
+#: llvmpipe's cost of a frame grows faster than its pixels (an empty 512 x 512 frame 0.44 ms,
+#: 256 x 256 0.05 ms, in one run), and four windows drawn alone took 0.34 ms against 0.64 ms for
+#: the whole frame read in the same windows (``paper``, this project's machine). A draw costs
+#: about the same at any size up to the buffer's (a 22 x 22 window 50 us, 128 x 128 45 us; its
+#: read-back 6 and 26 us, in one run), so windows whose bounding box fits the buffer are drawn
+#: together (:func:`window_draws`) and cut from it.
 WINDOW_BUFFER_PX = 128
 MAX_WINDOW_DRAWS = 6
 
@@ -142,17 +146,23 @@ class SceneRenderer:
         self, data: mujoco.MjData, windows: NDArray[np.int64]
     ) -> tuple[list[NDArray[np.uint8]], float, float] | None:
         """The detector's frame (no scenery) in ``windows`` (K, 4) ``[x0, y0, x1, y1]`` only
-        (image coordinates, ``x1``, ``y1`` excluded), one array each, each window drawn alone
-        through its part of the camera's frustum (an off-axis frustum whose pixels are the
-        window's pixels of the whole frame), and the seconds spent drawing and reading. The
-        same pixels as the whole frame's up to one grey level of shading (the interpolation
-        runs on other numbers), the same coverage (tested). ``None`` when there are more than
-        :data:`MAX_WINDOW_DRAWS` windows, one is larger than :data:`WINDOW_BUFFER_PX` or one is
-        empty (:meth:`draw_eye` and :meth:`read` then)."""
-        sizes = np.asarray(windows)[:, 2:] - np.asarray(windows)[:, :2]
-        if self._windows is None or len(windows) > MAX_WINDOW_DRAWS or len(windows) == 0:
+        (image coordinates, ``x1``, ``y1`` excluded), one array each, and the seconds spent
+        drawing and reading. The windows are drawn in groups (:func:`window_draws`), each group's
+        bounding box alone through its part of the camera's frustum (an off-axis frustum whose
+        pixels are the box's pixels of the whole frame). The same pixels as the whole frame's up
+        to one grey level of shading (the interpolation runs on other numbers), the same coverage
+        (tested). ``None`` when they need more than :data:`MAX_WINDOW_DRAWS` draws, one is larger
+        than :data:`WINDOW_BUFFER_PX` or one is empty (:meth:`draw_eye` and :meth:`read` then)."""
+        boxes = np.asarray(windows).tolist()
+        if self._windows is None or len(boxes) == 0:
             return None
-        if sizes.max() > WINDOW_BUFFER_PX or sizes.min() <= 0:
+        if any(
+            not (0 < x1 - x0 <= WINDOW_BUFFER_PX and 0 < y1 - y0 <= WINDOW_BUFFER_PX)
+            for x0, y0, x1, y1 in boxes
+        ):
+            return None
+        draws = window_draws(boxes, WINDOW_BUFFER_PX)
+        if len(draws) > MAX_WINDOW_DRAWS:
             return None
         start = time.perf_counter()
         self._update(data, self._eye, self._eye_option)
@@ -161,9 +171,10 @@ class SceneRenderer:
             return None
         whole = [(c.frustum_center, c.frustum_width, c.frustum_bottom, c.frustum_top) for c in cameras]
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._windows)
-        crops, reading = [], 0.0
+        crops: list[NDArray[np.uint8]] = [None] * len(boxes)  # type: ignore[list-item]
+        reading = 0.0
         try:
-            for x0, y0, x1, y1 in np.asarray(windows).tolist():
+            for (x0, y0, x1, y1), members in draws:
                 for camera, frustum in zip(cameras, whole, strict=True):
                     self._window_frustum(camera, frustum, x0, y0, x1, y1)
                 rect = mujoco.MjrRect(0, 0, x1 - x0, y1 - y0)
@@ -171,7 +182,10 @@ class SceneRenderer:
                 begin = time.perf_counter()
                 upside_down = np.empty((y1 - y0, x1 - x0, 3), dtype=np.uint8)
                 mujoco.mjr_readPixels(upside_down, None, rect, self._windows)
-                crops.append(upside_down[::-1])
+                drawn = upside_down[::-1]
+                for i in members:
+                    a0, b0, a1, b1 = boxes[i]
+                    crops[i] = drawn[b0 - y0 : b1 - y0, a0 - x0 : a1 - x0]
                 reading += time.perf_counter() - begin
         finally:
             mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._context)
@@ -292,6 +306,23 @@ class SceneRenderer:
 RENDER_STATE = int(
     mujoco.mjtState.mjSTATE_QPOS | mujoco.mjtState.mjSTATE_MOCAP_POS | mujoco.mjtState.mjSTATE_MOCAP_QUAT
 )
+
+
+def window_draws(boxes: list[list[int]], size: int) -> list[tuple[list[int], list[int]]]:
+    """Groups of the windows ``boxes`` ``[x0, y0, x1, y1]`` drawn together: each window joins the
+    first group whose bounding box, with it, stays within ``size`` x ``size`` [px] (first fit,
+    in order). Each group as its bounding box and the indices of its windows."""
+    draws: list[tuple[list[int], list[int]]] = []
+    for i, (x0, y0, x1, y1) in enumerate(boxes):
+        for box, members in draws:
+            u0, v0, u1, v1 = min(box[0], x0), min(box[1], y0), max(box[2], x1), max(box[3], y1)
+            if u1 - u0 <= size and v1 - v0 <= size:
+                box[:] = u0, v0, u1, v1
+                members.append(i)
+                break
+        else:
+            draws.append(([x0, y0, x1, y1], [i]))
+    return draws
 
 
 def render_state(model: mujoco.MjModel, data: mujoco.MjData) -> NDArray[np.float64]:

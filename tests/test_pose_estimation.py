@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import sim.pose_estimation
-from sim.pose_estimation import estimate_pose, refine_pose
+from sim.pose_estimation import REFINE_STEP_TOL, estimate_pose, refine_pose
 from vsplan.camera import Camera
 from vsplan.poses import Pose, exp_se3
 from vsplan.rotations import exp_so3, log_so3, look_at
@@ -55,13 +55,33 @@ def test_refinement_from_a_frame_away_reaches_the_least_squares_pose(noise):
     for T_co in views(rng, 50):
         uv = pixels(T_co, noise, rng)
         guess = exp_se3(np.concatenate([rng.normal(size=3) * 2e-3, rng.normal(size=3) * 5e-3])) @ T_co
-        refined = refine_pose(CAMERA, POINTS, uv, guess)
+        refined = refine_pose(CAMERA, POINTS, uv, guess, REFINE_STEP_TOL)
         assert refined is not None
         reference = T_co if noise == 0.0 else opencv_optimum(uv, T_co)
         tol = 1e-8 if noise == 0.0 else 1e-5
         np.testing.assert_allclose(refined.t, reference.t, atol=tol)
         np.testing.assert_allclose(refined.R, reference.R, atol=tol)
         assert squared_error(refined, uv) <= squared_error(reference, uv) + 1e-12
+
+
+@pytest.mark.parametrize("noise", [0.0, 0.5])
+def test_a_frames_refinement_lands_near_the_least_squares_pose(noise):
+    """The loop's refinement (steps until one is below ``ACCEPT_STEP``, 5e-3) from a frame away:
+    within 2e-4 m or rad of the least-squares pose (Gauss-Newton's next step would be about the
+    square of the last), its squared reprojection error at most 0.005 px^2 above the optimum's
+    (summed over the 5 points), and without noise closer to the true pose than the guess by a
+    factor of 20."""
+    rng = np.random.default_rng(3)
+    for T_co in views(rng, 100):
+        uv = pixels(T_co, noise, rng)
+        guess = exp_se3(np.concatenate([rng.normal(size=3) * 2e-3, rng.normal(size=3) * 5e-3])) @ T_co
+        refined = refine_pose(CAMERA, POINTS, uv, guess)
+        optimum = T_co if noise == 0.0 else opencv_optimum(uv, T_co)
+        distance = max(np.abs(refined.t - optimum.t).max(), np.abs(refined.R - optimum.R).max())
+        assert distance < 2e-4
+        assert squared_error(refined, uv) <= squared_error(optimum, uv) + 0.005
+        if noise == 0.0:
+            assert distance * 20 < max(np.abs(guess.t - T_co.t).max(), np.abs(guess.R - T_co.R).max())
 
 
 def test_a_guess_behind_the_camera_is_not_refined():

@@ -8,7 +8,7 @@ import pytest
 
 from sim.detect import MarkerDetector, TrackingDetector, sphere_image_bounds, sphere_image_centre
 from sim.episode import TIMED, run_episode
-from sim.render import SceneRenderer
+from sim.render import WINDOW_BUFFER_PX, SceneRenderer, window_draws
 from sim.rigs import FreeCameraRig
 from sim.scene import build_scene
 from sim.sensors import ProjectionSensor, RenderSensor
@@ -170,21 +170,22 @@ def test_eye_images_give_the_same_detections_in_windows_and_without_the_scenery(
 
 
 def test_windows_drawn_alone_have_the_whole_frames_pixels_and_detections():
-    """Along `straight` on `paper`: each tracker window drawn alone through its part of the
-    frustum covers exactly the whole frame's pixels there (values within one grey level of
-    shading), and the detector finds the same features in it; too many or too large windows
-    are not drawn alone."""
+    """Along `straight` and `planned` on `paper`: each tracker window drawn through its part of the
+    frustum, alone or with its neighbours in one draw, covers exactly the whole frame's pixels
+    there (values within one grey level of shading), and the detector finds the same features in
+    it; windows that need too many draws, or too large, are not drawn alone."""
     scenario = load_scenario("paper")
-    path = [r.T_wc for r in run_episode(scenario, "straight", sensor="projection").steps]
+    path = [r.T_wc for r in run_episode(scenario, "straight", sensor="projection").steps][::5]
+    path += [r.T_wc for r in run_episode(scenario, "planned", sensor="projection").steps][::10]
     scene = build_scene(scenario)
     data = mujoco.MjData(scene.model)
     rig = FreeCameraRig(scene, data)
     detector = MarkerDetector(scene.marker_rgb)
     tracking = TrackingDetector(MarkerDetector(scene.marker_rgb))
     w, h = scene.camera.width, scene.camera.height
-    compared = 0
+    compared = grouped = 0
     with SceneRenderer(scene) as renderer:
-        for T_wc in path[::5]:
+        for T_wc in path:
             rig.place(T_wc)
             renderer.draw_eye(data)
             windows = tracking.windows(w, h)
@@ -208,8 +209,27 @@ def test_windows_drawn_alone_have_the_whole_frames_pixels_and_detections():
                 np.testing.assert_array_equal(d_alone.uv, d_whole.uv)
                 assert d_alone.missing == d_whole.missing
             compared += 1
-        assert compared >= 20
-        too_many = np.array([[10 * k, 0, 10 * k + 5, 5] for k in range(7)])
-        assert renderer.eye_windows(data, too_many) is None
+            grouped += len(window_draws(windows.tolist(), WINDOW_BUFFER_PX)) < len(windows)
+        assert compared >= 100 and grouped >= 30, (compared, grouped)
+        apart = np.array(
+            [[130 * (k % 4), 130 * (k // 4), 130 * (k % 4) + 5, 130 * (k // 4) + 5] for k in range(7)]
+        )
+        assert len(window_draws(apart.tolist(), WINDOW_BUFFER_PX)) == 7
+        assert renderer.eye_windows(data, apart) is None  # seven draws
+        side_by_side = apart % 130 + 10 * np.arange(7)[:, None] * [1, 0, 1, 0]  # one draw
+        alone, _, _ = renderer.eye_windows(data, side_by_side)
+        renderer.draw_eye(data)
+        for a, b in zip(alone, renderer.read(side_by_side), strict=True):
+            assert a.shape == b.shape and np.abs(a.astype(int) - b.astype(int)).max() <= 1
         assert renderer.eye_windows(data, np.array([[0, 0, 200, 50]])) is None
         assert renderer.eye_windows(data, np.array([[0, 0, 0, 50]])) is None  # empty
+
+
+def test_window_draws_groups_windows_whose_box_fits():
+    """First fit, in order: a window joins the first group whose bounding box stays within the
+    size, and each group's box is the bounding box of its windows."""
+    boxes = [[0, 0, 10, 10], [200, 0, 210, 10], [100, 100, 128, 128], [60, 20, 70, 30], [250, 100, 260, 110]]
+    assert window_draws(boxes, 128) == [([0, 0, 128, 128], [0, 2, 3]), ([200, 0, 260, 110], [1, 4])]
+    boxes[4] = [250, 120, 260, 130]  # 130 px below the second window's top: a third draw
+    assert window_draws(boxes, 128)[1:] == [([200, 0, 210, 10], [1]), ([250, 120, 260, 130], [4])]
+    assert window_draws(boxes, 260) == [([0, 0, 260, 130], [0, 1, 2, 3, 4])]

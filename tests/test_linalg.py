@@ -1,0 +1,37 @@
+"""The direct LAPACK solves against numpy's wrappers of the same routines."""
+
+import numpy as np
+import pytest
+
+from vsplan.linalg import lstsq, solve
+
+
+@pytest.mark.parametrize("shape", [(8, 6), (6, 6), (4, 6), (12, 6), (2, 3)])
+def test_lstsq_is_numpys_least_norm_solution(shape):
+    """Full-rank and rank-deficient, over- and under-determined: the same numbers as
+    ``numpy.linalg.lstsq(A, b, rcond=None)`` (the same routine and cut-off), and for a
+    rank-deficient ``A`` the least-norm solution (orthogonal to ``A``'s null space)."""
+    rng = np.random.default_rng(shape[0] * 10 + shape[1])
+    for k in range(50):
+        A = rng.normal(size=shape)
+        if k % 2:
+            A[:, -1] = 2.0 * A[:, 0]  # rank-deficient
+        b = rng.normal(size=shape[0])
+        x = lstsq(A, b)
+        np.testing.assert_allclose(x, np.linalg.lstsq(A, b, rcond=None)[0], rtol=0, atol=1e-12)
+        if k % 2:
+            null = np.zeros(shape[1])
+            null[0], null[-1] = 2.0, -1.0  # A null = 0
+            assert abs(x @ null) < 1e-10
+        np.testing.assert_allclose(A.T @ (A @ x - b), 0.0, atol=1e-10)  # the normal equations
+
+
+def test_solve_is_numpys_and_refuses_a_singular_matrix():
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        A, b = rng.normal(size=(6, 6)), rng.normal(size=6)
+        x = solve(A, b)
+        np.testing.assert_allclose(x, np.linalg.solve(A, b), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(A @ x, b, atol=1e-10)
+    with pytest.raises(np.linalg.LinAlgError, match="singular"):
+        solve(np.ones((3, 3)), np.ones(3))
