@@ -19,11 +19,18 @@ The centroid of a sphere's image is the centre of an ellipse, which is not the p
 the sphere's centre: with the centre at ``(X, Y, Z)`` in the camera and radius ``r``, the
 ellipse's centre is at ``(X, Y) Z / (Z^2 - r^2)`` in normalized coordinates
 (:func:`sphere_image_centre`); :func:`sphere_centre_uv` undoes it given the depth.
+
+Threads: OpenCV runs its functions on a pool of one thread per core. On the loop's windows (a
+few hundred pixels) waking the pool costs more than it gives (``connectedComponents`` 6.0 us
+against 2.3 us on one thread, in one run; the detection of a control step of ``paper`` 0.35
+against 0.28 ms), so the loop's sensor runs OpenCV on one thread (:func:`opencv_one_thread`)
+unless the user set ``OPENCV_FOR_THREADS_NUM``; the results are the same.
 """
 
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -38,6 +45,7 @@ __all__ = [
     "MarkerDetector",
     "TrackingDetector",
     "border_loss",
+    "opencv_one_thread",
     "sphere_centre_uv",
     "sphere_image_bounds",
     "sphere_image_centre",
@@ -48,6 +56,13 @@ Array = NDArray[np.float64]
 
 MIN_SATURATION = 128
 MIN_VALUE = 48
+
+
+def opencv_one_thread() -> None:
+    """Run OpenCV's functions in the calling thread, unless ``OPENCV_FOR_THREADS_NUM`` is set
+    (the module docstring says why); for the whole process."""
+    if "OPENCV_FOR_THREADS_NUM" not in os.environ:
+        cv2.setNumThreads(1)
 
 
 @dataclass(frozen=True, eq=False)
@@ -103,27 +118,38 @@ class MarkerDetector:
         return mask, xy, np.where(saturated, self._lut[hsv[:, 0]], 0)
 
     def _blobs(
-        self, mask: NDArray[np.uint8], xy: Array, label: Array, x: Array, y: Array, width: int, height: int
+        self,
+        mask: NDArray[np.uint8],
+        xy: Array,
+        label: Array,
+        x: Array,
+        y: Array,
+        size: tuple[int, int] | None,
     ) -> _Blobs:
         """The connected blobs of the :meth:`_marker_pixels` ``mask``, ``xy``, ``label`` of an
-        image whose pixels ``xy`` are pixels ``(x, y)`` (M,) of an image ``width`` x ``height``."""
+        image whose pixels ``xy`` are pixels ``(x, y)`` (M,) of an image ``size = (width,
+        height)`` (``None``: no pixel can be on its border)."""
         count, cc = cv2.connectedComponents(mask, connectivity=8)
         comp = cc[xy[:, 1], xy[:, 0]]
         votes = np.bincount(comp * (self.n + 1) + label, minlength=count * (self.n + 1))
-        on_border = (x == 0) | (y == 0) | (x == width - 1) | (y == height - 1)
+        if size is None:
+            touches = np.zeros(count, dtype=bool)
+        else:
+            on_border = (x == 0) | (y == 0) | (x == size[0] - 1) | (y == size[1] - 1)
+            touches = np.bincount(comp[on_border], minlength=count) > 0
         return _Blobs(
             np.bincount(comp, minlength=count),
             votes.reshape(count, -1)[:, 1:],
             np.bincount(comp, weights=x, minlength=count),
             np.bincount(comp, weights=y, minlength=count),
-            np.bincount(comp[on_border], minlength=count) > 0,
+            touches,
         )
 
     def detect(self, image: NDArray[np.uint8]) -> Detection:
         """Find every marker in ``image`` (H, W, 3) uint8 RGB."""
         height, width = image.shape[:2]
         mask, xy, label = self._marker_pixels(image)
-        return self._assign(self._blobs(mask, xy, label, xy[:, 0], xy[:, 1], width, height))
+        return self._assign(self._blobs(mask, xy, label, xy[:, 0], xy[:, 1], (width, height)))
 
     def detect_in(
         self, crops: list[NDArray[np.uint8]], windows: NDArray[np.int64], width: int, height: int
@@ -133,23 +159,32 @@ class MarkerDetector:
         answer as on the whole image when every marker's pixels are in the windows. ``None`` when
         a saturated pixel lies on an edge of a window inside the image (a blob may go on
         outside: the windows do not decide), or a window is empty. The windows are searched at
-        once, side by side in one mosaic with a black column between neighbours."""
-        x0, y0, x1, y1 = np.asarray(windows).T
-        w, h = x1 - x0, y1 - y0
-        if np.any(w <= 0) or np.any(h <= 0):
+        once, side by side in one mosaic with a black column between neighbours; what depends
+        on the window a pixel is in comes from tables over the mosaic's columns (numpy's cost
+        per call, not per pixel, is most of this on windows of a few hundred pixels)."""
+        boxes = np.asarray(windows).tolist()
+        if any(x1 <= x0 or y1 <= y0 for x0, y0, x1, y1 in boxes):
             return None
-        start = np.concatenate([[0], np.cumsum(w + 1)[:-1]])
-        mosaic = np.zeros((int(h.max()), int(start[-1] + w[-1]), 3), dtype=np.uint8)
-        for k, crop in enumerate(crops):
-            mosaic[: h[k], start[k] : start[k] + w[k]] = crop
+        columns = [x1 - x0 + 1 for x0, _, x1, _ in boxes]  # each window and the black column after it
+        mosaic = np.zeros((max(y1 - y0 for _, y0, _, y1 in boxes), sum(columns) - 1, 3), dtype=np.uint8)
+        start, offsets, edges = 0, [], []
+        for (x0, y0, x1, y1), crop, n in zip(boxes, crops, columns, strict=True):
+            mosaic[: y1 - y0, start : start + n - 1] = crop
+            # the window's x and y offsets, its bottom and top rows where they are inner edges
+            offsets.append([x0 - start, y0, y1 - y0 - 1 if y1 < height else -1, 0 if y0 > 0 else -1])
+            edges += [start] * (x0 > 0) + [start + n - 2] * (x1 < width)  # its inner left, right columns
+            start += n
         mask, xy, label = self._marker_pixels(mosaic)
-        k = np.searchsorted(start, xy[:, 0], side="right") - 1
-        x, y = xy[:, 0] - start[k] + x0[k], xy[:, 1] + y0[k]
-        inner_edge = ((x == x0[k]) & (x0[k] > 0)) | ((x == x1[k] - 1) & (x1[k] < width))
-        inner_edge |= ((y == y0[k]) & (y0[k] > 0)) | ((y == y1[k] - 1) & (y1[k] < height))
-        if inner_edge.any():
+        col, row = xy[:, 0], xy[:, 1]
+        edge = np.zeros(start, dtype=bool)
+        edge[edges] = True
+        dx, dy, bottom, top = np.repeat(offsets, columns, axis=0)[col].T  # per pixel, of its window
+        if (edge[col] | (row == bottom) | (row == top)).any():
             return None
-        return self._assign(self._blobs(mask, xy, label, x, y, width, height))
+        at_border = any(x0 == 0 or y0 == 0 or x1 == width or y1 == height for x0, y0, x1, y1 in boxes)
+        return self._assign(
+            self._blobs(mask, xy, label, col + dx, row + dy, (width, height) if at_border else None)
+        )
 
     def _assign(self, blobs: _Blobs) -> Detection:
         """Each marker's blob, or why it has none (the rules of the module docstring)."""

@@ -28,7 +28,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sim.apriltag import TagDetector
-from sim.detect import Detection, MarkerDetector, TrackingDetector, border_loss, sphere_image_bounds
+from sim.detect import (
+    Detection,
+    MarkerDetector,
+    TrackingDetector,
+    border_loss,
+    opencv_one_thread,
+    sphere_image_bounds,
+)
 from sim.render import SceneRenderer
 from sim.rigs import Rig
 from sim.scene import Scene
@@ -60,6 +67,7 @@ class RenderSensor:
         self.renderer, self.data = renderer, data
         self.detector = target_detector(scene.apriltag, scene.marker_rgb)
         self.marker_radius = scene.marker_radius
+        opencv_one_thread()
         self.size = (scene.camera.width, scene.camera.height)
 
     def measure(self, timings: dict[str, float]) -> Detection:

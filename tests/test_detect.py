@@ -1,3 +1,7 @@
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -141,3 +145,15 @@ def test_tracking_detector_gives_the_whole_image_answer_frame_by_frame():
     assert reasons == {"merged", "clipped by the image border", "not found", "split"}, reasons
     assert tracking.frames == 130
     assert tracking.full_searches < 0.5 * tracking.frames, tracking.full_searches
+
+
+@pytest.mark.parametrize(("user", "expected"), [(None, 1), ("2", 2)])
+def test_opencv_runs_on_one_thread_unless_the_user_chose(user, expected):
+    """``opencv_one_thread`` (called by the loop's render sensor) leaves OpenCV one thread, or
+    the number the user set in ``OPENCV_FOR_THREADS_NUM``."""
+    env = {k: v for k, v in os.environ.items() if k != "OPENCV_FOR_THREADS_NUM"}
+    if user is not None:
+        env["OPENCV_FOR_THREADS_NUM"] = user
+    code = "import cv2, sim.detect; sim.detect.opencv_one_thread(); print(cv2.getNumThreads())"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert int(out.stdout) == expected
