@@ -1,8 +1,11 @@
 """Keeping the margin under calibration and depth error: controllers on random scenarios, with the
 default (stated) uncertainties and no hand-set margin.
 
-    python scripts/bench_uncertainty.py [--n 100] [--seed 1] [--controllers planned,ibvs,pbvs]
+    python scripts/bench_uncertainty.py [--n 100] [--seed 1] [--robot free] [--controllers planned,ibvs,pbvs]
         [--conditions none,calibration,depth,all] [--sensor render] [--workers N] [--out DIR]
+
+``--robot varied``: the random scenarios of varied image sizes, ``fx != fy``, off-centre
+principal points and planar targets (:mod:`vsplan.generate`).
 
 Conditions (what is wrong with the controller's model):
 
@@ -42,6 +45,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=100, help="random scenarios (default 100)")
     parser.add_argument("--seed", type=int, default=1, help="their seed (default 1)")
+    parser.add_argument("--robot", default="free", help="their family (default free; varied, rail, panda)")
     parser.add_argument("--controllers", default="planned,ibvs,pbvs")
     parser.add_argument("--conditions", default=",".join(CONDITIONS))
     parser.add_argument("--sensor", default="render")
@@ -50,7 +54,7 @@ def main() -> None:
     args = parser.parse_args()
     out = Path(args.out)
     (out / "scenarios").mkdir(parents=True, exist_ok=True)
-    paths = write_random_scenarios(args.n, args.seed, out / "scenarios")
+    paths = write_random_scenarios(args.n, args.seed, out / "scenarios", args.robot)
     controllers = args.controllers.split(",")
     tasks = [
         EpisodeTask(str(p), c, args.sensor, condition, CONDITIONS[condition])

@@ -385,7 +385,44 @@ def test_scenarios_random_for_the_arm(tmp_path):
         np.testing.assert_allclose(mount.camera_pose(q).t, scenario.T_wc_initial.t, atol=1e-9)
     bad = run("scenarios", "--random", "2", "--robot", "ur5", "--out", str(out))
     assert bad.returncode == 2
-    assert bad.stderr.startswith("vsplan: error: --robot = 'ur5': expected one of free, rail, panda")
+    assert bad.stderr.startswith("vsplan: error: --robot = 'ur5': expected one of free, varied, rail, panda")
+
+
+def test_scenarios_random_varied_cameras_and_planar_targets(tmp_path):
+    """``--robot varied``: image sizes from VARIED_SIZES, fx != fy, off-centre principal points,
+    planar targets in every other scenario; valid (every point inside the margin in both views),
+    reproducible, and each plans with the default margins keeping 20 px along the path."""
+    from vsplan.generate import VARIED_SIZES
+    from vsplan.plan import summary
+    from vsplan.uncertainty import plan_scenario
+
+    out = tmp_path / "varied"
+    done = run("scenarios", "--random", "6", "--seed", "5", "--robot", "varied", "--out", str(out))
+    assert done.returncode == 0
+    files = sorted(out.iterdir())
+    assert [p.name for p in files] == [f"random_varied_s5_00{k}.toml" for k in range(6)]
+    again = run(
+        "scenarios", "--random", "6", "--seed", "5", "--robot", "varied", "--out", str(tmp_path / "b")
+    )
+    assert again.returncode == 0 and [p.read_bytes() for p in files] == [
+        p.read_bytes() for p in sorted((tmp_path / "b").iterdir())
+    ]
+    sizes = set()
+    for k, path in enumerate(files):
+        s = load_scenario(path)
+        cam = s.camera
+        sizes.add((cam.width, cam.height))
+        assert (cam.width, cam.height) in VARIED_SIZES
+        assert cam.fx != cam.fy and abs(cam.fy / cam.fx - 1.0) <= 0.08
+        assert (
+            abs(cam.cx - cam.width / 2) <= 0.06 * cam.width
+            and abs(cam.cy - cam.height / 2) <= 0.06 * cam.height
+        )
+        assert (np.ptp(s.target_points[:, 2]) == 0.0) == (k % 2 == 1)  # planar in every other one
+        for T in (s.T_wc_initial, s.T_wc_desired):
+            assert s.camera.margins(s.target_points_world, T).min() >= s.constraints.margin_px
+        assert summary(plan_scenario(s))["min_margin_px"]["planned"] >= s.constraints.margin_px
+    assert len(sizes) >= 3
 
 
 def test_scenarios_random_on_a_rail(tmp_path):

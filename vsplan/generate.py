@@ -25,6 +25,12 @@ rad; a workspace box keeps the camera centre within 1 cm of the chord, and ``[pl
 rotation = "adapt"`` lets the planner turn the camera where the paper's geodesic has no
 feasible position (:mod:`vsplan.adapt`).
 
+With ``robot="varied"`` the free camera's scenarios vary what the others keep fixed: the image
+size (:data:`VARIED_SIZES`, landscape and portrait), a focal length of 800 to 1200 px per 512 px
+of the image's shorter side with ``fy`` within 8 % of ``fx``, a principal point up to 6 % of the
+image off its centre, and a planar target (4 to 6 points on the target's plane) in every other
+scenario; the three categories and views as for the free camera (distances scale with ``fx``).
+
 Every scenario is valid by construction, checked by the same loader as any file (every point in
 front of both cameras and inside the margin), and its markers are clear of each other in both
 images (a detector could not tell merged markers apart).
@@ -43,7 +49,7 @@ from vsplan.io import atomic_write
 from vsplan.rotations import exp_so3, log_so3, look_at
 from vsplan.scenario import Scenario, scenario_from_dict, scenario_to_toml
 
-__all__ = ["CATEGORIES", "random_scenario", "write_random_scenarios"]
+__all__ = ["CATEGORIES", "VARIED_SIZES", "random_scenario", "write_random_scenarios"]
 
 Array = NDArray[np.float64]
 
@@ -53,14 +59,16 @@ MAX_TRIES = 10_000
 VIEW_MARGIN_PX = 8.0
 
 
-def _target(rng: np.random.Generator) -> Array:
-    """4 to 6 non-coplanar points, at least 0.12 m apart, in a 0.6 x 0.6 x 0.15 m box."""
+def _target(rng: np.random.Generator, planar: bool = False) -> Array:
+    """4 to 6 points, at least 0.12 m apart, in a 0.6 x 0.6 x 0.15 m box: not coplanar, or
+    (``planar``) all on the target's plane z = 0 and not collinear."""
     n = int(rng.integers(4, 7))
     while True:
-        points = np.column_stack([rng.uniform(-0.3, 0.3, (n, 2)), rng.uniform(0.0, 0.15, n)])
+        xy = rng.uniform(-0.3, 0.3, (n, 2))
+        points = np.column_stack([xy, np.zeros(n) if planar else rng.uniform(0.0, 0.15, n)])
         gaps = np.linalg.norm(points[:, None] - points[None], axis=-1) + np.eye(n)
-        centred = points - points.mean(axis=0)
-        if gaps.min() >= 0.12 and np.linalg.svd(centred, compute_uv=False)[-1] > 0.02:
+        spread = np.linalg.svd(points - points.mean(axis=0), compute_uv=False)[1 if planar else 2]
+        if gaps.min() >= 0.12 and spread > 0.02:
             return np.round(points, 4)
 
 
@@ -110,19 +118,34 @@ def _view(rng: np.random.Generator, centre: Array, angle: float, distance: float
     return {"position": np.round(position, 4).tolist(), "rotvec": np.round(log_so3(R), 6).tolist()}
 
 
-def _camera_and_target(rng: np.random.Generator) -> tuple[float, dict, Array]:
-    """The free camera's scenes: a focal length of 800 to 1200 px [px], the file's ``camera``
-    and ``target`` tables, and the target's centre in the world [m] (it faces -y)."""
+#: Image sizes (width, height) [px] of the ``varied`` scenarios.
+VARIED_SIZES = ((640, 480), (320, 240), (1280, 720), (800, 600), (480, 640), (1024, 768))
+
+
+def _camera_and_target(
+    rng: np.random.Generator, index: int = 0, varied: bool = False
+) -> tuple[float, dict, Array]:
+    """The free camera's scenes (scenario ``index``): the focal length that scales the views'
+    distances [px, for a 512 px shorter side], the file's ``camera`` and ``target`` tables, and
+    the target's centre in the world [m] (it faces -y)."""
     fx = float(np.round(rng.uniform(800.0, 1200.0), 1))
     camera = {"width": 512, "height": 512, "fx": fx, "fy": fx, "cx": 256.0, "cy": 256.0}
-    points = _target(rng)
+    if varied:
+        width, height = VARIED_SIZES[int(rng.integers(len(VARIED_SIZES)))]
+        f = fx * min(width, height) / 512.0
+        off = rng.uniform(-0.06, 0.06, 2) * (width, height)
+        camera = {
+            "width": width, "height": height, "fx": round(f, 1), "fy": round(f * rng.uniform(0.92, 1.08), 1),
+            "cx": round(width / 2 + off[0], 1), "cy": round(height / 2 + off[1], 1),
+        }  # fmt: skip
+    points = _target(rng, planar=varied and index % 2 == 1)
     centre = points.mean(axis=0) @ exp_so3([np.pi / 2, 0.0, 0.0]).T
     target = {"points": points.tolist(), "position": [0.0, 0.0, 0.0], "rotvec": [np.pi / 2, 0.0, 0.0]}
     return fx, {"camera": camera, "target": target}, centre
 
 
-def _draw(rng: np.random.Generator, category: str) -> dict:
-    fx, scene, centre = _camera_and_target(rng)
+def _draw(rng: np.random.Generator, category: str, index: int = 0, varied: bool = False) -> dict:
+    fx, scene, centre = _camera_and_target(rng, index, varied)
     angles, distances, rolls = _views(rng, category, FREE_VIEWS, fx / 1000.0)
     return {
         **scene,
@@ -219,13 +242,14 @@ def _clear(s: Scenario) -> bool:
 
 def random_scenario(seed: int, index: int, robot: str = "free") -> dict:
     """Scenario ``index`` of ``seed`` as a mapping (the contents of a scenario file), for the
-    free camera, a camera on a rail (``robot="rail"``) or eye-in-hand on ``robot``."""
+    free camera, the free camera of varied image sizes, calibrations and planar targets
+    (``robot="varied"``), a camera on a rail (``robot="rail"``) or eye-in-hand on ``robot``."""
     rng = np.random.default_rng([seed, index])
     category = "rail" if robot == "rail" else CATEGORIES[index % len(CATEGORIES)]
     name = f"random_s{seed}_{index:03d}" if robot == "free" else f"random_{robot}_s{seed}_{index:03d}"
     for _ in range(MAX_TRIES):
-        if robot == "free":
-            data = _draw(rng, category)
+        if robot in ("free", "varied"):
+            data = _draw(rng, category, index, varied=robot == "varied")
         elif robot == "rail":
             data = _draw_rail(rng)
         else:

@@ -79,7 +79,7 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
 
 
 def _robot(value: str) -> str:
-    return check_choice("--robot", value, ("free", "rail", *ROBOT_MODELS))
+    return check_choice("--robot", value, ("free", "varied", "rail", *ROBOT_MODELS))
 
 
 def _count(value: int, option: str) -> int:

@@ -71,8 +71,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="directory for the random scenarios (default ./scenarios)")
     p.add_argument(
         "--robot", default="free", metavar="MODEL",
-        help="random scenarios for the free camera (default), a camera on a rail (rail: 1 cm around the "
-        "chord, [planner] rotation = adapt) or eye-in-hand on an arm (panda)",
+        help="random scenarios for the free camera (default), the free camera with varied image sizes, "
+        "fx != fy, off-centre principal points and planar targets (varied), a camera on a rail (rail: "
+        "1 cm around the chord, [planner] rotation = adapt) or eye-in-hand on an arm (panda)",
     )  # fmt: skip
     p = sub.add_parser("plan", help="plan the camera path of a scenario")
     p.add_argument("scenario", metavar="SCENARIO", help="a built-in scenario name or a .toml/.json file")
@@ -123,8 +124,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--robot", default="free", metavar="MODEL",
-        help="the random scenarios for the free camera (default), a camera on a rail (rail) or "
-        "eye-in-hand on an arm (panda)",
+        help="the random scenarios for the free camera (default), the free camera with varied image "
+        "sizes and calibrations and planar targets (varied), a camera on a rail (rail) or eye-in-hand "
+        "on an arm (panda)",
     )  # fmt: skip
     p.add_argument("--controllers", default=",".join(CONTROLLER_NAMES), help="comma-separated (default: all)")
     p.add_argument("--workers", type=int, help="local worker processes (default: the core count)")
