@@ -20,6 +20,7 @@ from vsplan.servo.interaction import image_velocity
 from vsplan.uncertainty import (
     SETTLED_PX,
     TrackingModel,
+    _worst_at_vertices,
     margin_profile,
     plan_scenario,
     plan_with_uncertainty,
@@ -53,26 +54,28 @@ def test_image_velocity_matches_finite_differences_of_the_projection():
         np.testing.assert_allclose(image_velocity(CAM, uv[None], Z[None], v[None])[0], fd, atol=1e-4)
 
 
-def test_the_worst_case_covers_sampled_cameras_and_depths():
+@pytest.mark.parametrize("skew", [1.5, 0.0])
+def test_the_worst_case_covers_sampled_cameras_and_depths(skew):
     """Real cameras with fx, fy, cx, cy each off by up to 5 % and depths each off by up to the
     depth bound, drawn at random and at the corners: |f| never exceeds the worst case, which
-    one of them nearly reaches."""
+    one of them nearly reaches (with skew, at the 16 cameras; without, by the separated terms)."""
+    cam = replace(CAM, skew=skew)
     rng = np.random.default_rng(1)
     d_c, d_z = 0.05, TrackingModel(SERVO, 0.05, 0.1).depth_error_bound
     for _ in range(10):
         T_wc = Pose(random_rotation(rng), rng.normal(size=3))
         points_w = T_wc.transform(rng.uniform(-0.4, 0.4, size=(4, 3)) + np.array([0.0, 0.0, 2.0]))
-        uv, Z = CAM.project(points_w, T_wc)
+        uv, Z = cam.project(points_w, T_wc)
         duv = rng.normal(scale=30.0, size=(4, 2))  # desired feature speeds [px/s]
-        xy = CAM.xy_from_uv(uv)
-        v_ff = np.linalg.pinv(point_interaction(xy, Z)) @ (CAM.xy_from_uv(uv + duv) - xy).ravel()
-        bound = worst_velocity_error(CAM, uv[None], Z[None], duv[None], v_ff[None], d_c, d_z)[0]
+        xy = cam.xy_from_uv(uv)
+        v_ff = np.linalg.pinv(point_interaction(xy, Z)) @ (cam.xy_from_uv(uv + duv) - xy).ravel()
+        bound = worst_velocity_error(cam, uv[None], Z[None], duv[None], v_ff[None], d_c, d_z)[0]
         corners, reached = np.array(list(itertools.product((-1.0, 1.0), repeat=8))), 0.0
         for e in np.concatenate([corners, rng.uniform(-1.0, 1.0, size=(500, 8))]):
             real = replace(
-                CAM,
+                cam,
                 **{
-                    k: getattr(CAM, k) * (1 + d_c * x)
+                    k: getattr(cam, k) * (1 + d_c * x)
                     for k, x in zip(("fx", "fy", "cx", "cy"), e[:4], strict=True)
                 },
             )
@@ -81,6 +84,22 @@ def test_the_worst_case_covers_sampled_cameras_and_depths():
             assert np.all(f <= bound * (1 + 1e-6) + 1e-9), (f / bound).max()
             reached = max(reached, (f / bound).max())
         assert reached > 0.999  # a corner attains it
+
+
+def test_the_separated_worst_case_equals_the_16_cameras():
+    """Without skew, the worst case from the separated terms is the largest of the 16 vertex
+    cameras' (evaluated whole, the general path), to rounding, on random features, depths,
+    speeds and twists."""
+    rng = np.random.default_rng(2)
+    cam = replace(CAM, skew=0.0)
+    S, N = 300, 5
+    uv = rng.uniform(0.0, 640.0, (S, N, 2))
+    Z = rng.uniform(0.4, 4.0, (S, N))
+    duv, v = rng.normal(scale=40.0, size=(S, N, 2)), rng.normal(scale=0.3, size=(S, 6))
+    fast = worst_velocity_error(cam, uv, Z, duv, v, 0.05, 0.155)
+    np.testing.assert_allclose(
+        fast, _worst_at_vertices(cam, uv, Z, duv, v, 0.05, 0.155), rtol=1e-12, atol=1e-9
+    )
 
 
 def _paper_problem(**overrides):

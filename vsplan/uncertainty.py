@@ -150,7 +150,33 @@ def worst_velocity_error(
     """``|f| = |J v_ff - duv|`` (S, N, 2) [px/s], the largest over real cameras whose ``fx, fy,
     cx, cy`` are each within ``d_c`` (relative) of ``camera`` and real depths whose inverse is
     each within ``d_z`` of ``1 / Z`` (see the module docstring); ``uv``, ``duv`` (S, N, 2), ``Z``
-    (S, N), ``v_ff`` (S, 6)."""
+    (S, N), ``v_ff`` (S, 6).
+
+    Without skew, a point's ``x`` depends only on ``fx, cx`` and its ``y`` on ``fy, cy``, and
+    ``u' = fx (P(x) + y Q(x))``, ``v' = fy (R(y) - x T(y))``: the 16 vertices are the products of
+    4 values of ``x`` and 4 of ``y``, and the terms are computed on those (1.4 ms against 5.2 ms
+    for the 16 cameras on 1000 periods of 4 points, in one run; the same numbers to rounding,
+    ``tests/test_uncertainty.py``)."""
+    if camera.skew != 0.0:
+        return _worst_at_vertices(camera, uv, Z, duv, v_ff, d_c, d_z)
+    k = 1.0 + d_c * np.array([-1.0, 1.0])
+    first, second = np.repeat(k, 2)[:, None, None], np.tile(k, 2)[:, None, None]  # (4, 1, 1): the pairs
+    fx, cx, fy, cy = camera.fx * first, camera.cx * second, camera.fy * first, camera.cy * second
+    iz = 1.0 / Z.T  # (N, S)
+    x, y = (uv[..., 0].T - cx) / fx, (uv[..., 1].T - cy) / fy  # (4, N, S): of (fx, cx) and of (fy, cy)
+    vx, vy, vz, wx, wy, wz = np.ascontiguousarray(v_ff.T)
+    Pb, Rb = (x * vz - vx) * iz, (y * vz - vy) * iz  # the translation's part, per unit of 1 / Z's error
+    du = (fx * (Pb - (1.0 + x * x) * wy))[:, None] + (fx * (x * wx + wz))[:, None] * y[None]  # (4, 4, N, S)
+    dv = (fy * (Rb + (1.0 + y * y) * wx))[None] - (fy * (y * wy + wz))[None] * x[:, None]
+    fu = (np.abs(du - duv[..., 0].T) + d_z * np.abs(fx * Pb)[:, None]).max(axis=(0, 1))  # (N, S)
+    fv = (np.abs(dv - duv[..., 1].T) + d_z * np.abs(fy * Rb)[None]).max(axis=(0, 1))
+    return np.stack([fu, fv], axis=-1).swapaxes(0, 1)
+
+
+def _worst_at_vertices(
+    camera: Camera, uv: Array, Z: Array, duv: Array, v_ff: Array, d_c: float, d_z: float
+) -> Array:
+    """:func:`worst_velocity_error` evaluated at the 16 cameras of the box's vertices (any skew)."""
     v_lin = np.concatenate([v_ff[:, :3], np.zeros_like(v_ff[:, 3:])], axis=1)
     vertices = 1.0 + d_c * np.array(list(itertools.product((-1.0, 1.0), repeat=4)))  # (16, 4)
     u, v_px, Zt = uv[..., 0].T, uv[..., 1].T, Z.T  # (N, S)
