@@ -11,9 +11,10 @@ the points is the Jacobian of their pixels in the camera's twist; :func:`refine_
 along ``paper`` (rendered): the steps shrink about 1000-fold each (median 2e-3, 3e-6, 3e-9 m or
 rad; the second at most 5e-5), as Gauss-Newton's do near a small-residual optimum. So a frame
 takes one step (:data:`ACCEPT_STEP`): the estimate is then within about the next step's size of
-the least-squares pose (median 3e-6, as close as OpenCV's Levenberg-Marquardt stops: 9e-7 m from
-it in ``paper``, 3e-6 with 0.5 px of pixel noise even with a tolerance of 1e-15), a thousandth
-of how far the pixels move it from frame to frame, and the next frame starts from it. A step
+the least-squares pose (along ``paper`` median 1.1e-6, at most 1.7e-5 m or rad; OpenCV's
+Levenberg-Marquardt stops 9e-7 m from it there, 3e-6 with 0.5 px of pixel noise even with a
+tolerance of 1e-15), a thousandth of how far the pixels move it from frame to frame, and the
+next frame starts from it. A step
 larger than :data:`ACCEPT_STEP` (a guess far off) is followed by more, until one is below it;
 :func:`refine_pose` with ``tol = REFINE_STEP_TOL`` runs to the optimum (within about 1e-8,
 tested). A guess from which it does not converge in :data:`MAX_REFINE_STEPS` steps is refined

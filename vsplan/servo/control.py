@@ -40,7 +40,8 @@ def ibvs_velocity(
 
 
 def _pinv_times(L: ArrayLike, b: ArrayLike) -> Array:
-    """``L+ b``: the least-norm least-squares solution (by SVD, as ``pinv``, in a tenth of its time)."""
+    """``L+ b``: the least-norm least-squares solution (by SVD, as ``pinv``; 8 against 24 us for an
+    8 x 6 ``L``, in one run)."""
     return lstsq(np.asarray(L, dtype=float), np.asarray(b, dtype=float))
 
 
