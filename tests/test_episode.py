@@ -245,3 +245,30 @@ def summary_turns(p):
     """The angle [rad] between each planned waypoint's rotation and the geodesic's."""
     R = np.swapaxes(p.straight_rotations, -1, -2) @ p.rotations
     return np.arccos(np.clip((np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0))
+
+
+def test_feedback_damping_removes_the_noise_jitter_where_the_image_barely_sees_a_direction(tmp_path):
+    """``random_s1_006`` with 1 px of pixel noise: its interaction matrix has weak directions,
+    into which the pseudo-inverse (``[servo] feedback_damping = 0``) turns the noise: the camera
+    path more than 1.5 times the straight line. With the default (0.1 per px of stated noise)
+    the same episode converges with the path within 1.1 times the straight line and every true
+    feature still 20 px inside."""
+    from dataclasses import replace
+
+    from vsplan.controllers.ibvs import tracking_damping
+    from vsplan.generate import write_random_scenarios
+
+    path = write_random_scenarios(7, 1, tmp_path)[6]
+    results = {}
+    for mu in (0.0, None):
+        scenario = load_scenario(str(path), {"sensor.noise_px": 1.0})
+        scenario = replace(scenario, servo=replace(scenario.servo, feedback_damping=mu))
+        assert tracking_damping(scenario) == (0.0 if mu == 0.0 else 0.1)
+        result = run_episode(scenario, "planned")
+        positions = np.array([r.T_wc.t for r in result.steps])
+        length = np.linalg.norm(np.diff(positions, axis=0), axis=1).sum()
+        margin = min(scenario.camera.margin(r.uv_true).min() for r in result.steps)
+        results[mu] = result.status, length / np.linalg.norm(positions[-1] - positions[0]), margin
+    assert results[0.0][1] > 1.5, results
+    status, ratio, margin = results[None]
+    assert status == "converged" and ratio < 1.1 and margin >= 20.0, results

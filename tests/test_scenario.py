@@ -367,6 +367,10 @@ def test_workspace_errors(tmp_path, constraints, message):
         ({"servo": {"dt": -0.01}}, "servo.dt = -0.01: expected a positive number [s]"),
         ({"servo": {"max_steps": 0}}, "servo.max_steps = 0: expected an integer number of steps >= 1"),
         (
+            {"servo": {"feedback_damping": -0.1}},
+            "servo.feedback_damping = -0.1: expected a finite number >= 0 [normalized units]",
+        ),
+        (
             {"servo": {"interaction": "inverse"}},
             "servo.interaction = 'inverse': expected one of current, desired, mean",
         ),
@@ -390,12 +394,13 @@ def test_servo_and_sensor_settings(tmp_path):
             tmp_path,
             copy.deepcopy(BASE)
             | {
-                "servo": {"gain": 2.5, "max_steps": 10, "interaction": "current"},
+                "servo": {"gain": 2.5, "max_steps": 10, "interaction": "current", "feedback_damping": 0.1},
                 "sensor": {"marker_radius_m": 0.01},
             },
         )
     )
     assert (s.servo.gain, s.servo.max_steps, s.servo.interaction, s.servo.dt) == (2.5, 10, "current", 0.01)
+    assert s.servo.feedback_damping == 0.1
     assert s.marker_radius_m == 0.01
     default = load_scenario(write(tmp_path, BASE, "d.json"))
     assert default.marker_radius_m == pytest.approx(0.02 * np.sqrt(0.5**2 + 0.5**2))

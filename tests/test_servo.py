@@ -9,6 +9,7 @@ from vsplan.problem import PlanningProblem
 from vsplan.scenario import load_scenario
 from vsplan.servo import (
     FeatureTrajectory,
+    damped_times,
     ibvs_velocity,
     interaction_matrix,
     point_interaction,
@@ -201,3 +202,26 @@ def test_waypoints_time_law_is_stretched_only_past_the_speed_limits(paper_trajec
     w = np.array([np.linalg.norm(log_so3(a.T @ b)) for a, b in itertools.pairwise(R_t)]) / np.diff(t)
     assert w.max() <= 0.95 * servo.max_angular_speed * (1 + 1e-3)
     assert w.max() >= 0.9 * servo.max_angular_speed
+
+
+def test_damped_feedback_is_the_filtered_svd_solution_and_the_pseudo_inverse_at_zero():
+    """``(L^T L + mu^2 I)^-1 L^T e`` against the singular value decomposition (each component
+    filtered by ``sigma / (sigma^2 + mu^2)``), bounded by ``|e| / (2 mu)``; with ``damping = 0``
+    the law is the pseudo-inverse's, and the damping shrinks only the weak directions."""
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        xy, Z = rng.uniform(-0.3, 0.3, (4, 2)), rng.uniform(0.5, 3.0, 4)
+        L, e = point_interaction(xy, Z), rng.normal(scale=1e-3, size=8)
+        U, S, Vt = np.linalg.svd(L, full_matrices=False)
+        for mu in (0.01, 0.1):
+            x = damped_times(L, e, mu)
+            np.testing.assert_allclose(x, Vt.T @ (S / (S**2 + mu**2) * (U.T @ e)), rtol=1e-9, atol=1e-15)
+            assert np.linalg.norm(x) <= np.linalg.norm(e) / (2 * mu) + 1e-15
+            strong = Vt[0] @ x, Vt[0] @ np.linalg.pinv(L) @ e  # the best-seen direction
+            np.testing.assert_allclose(strong[0], strong[1] * S[0] ** 2 / (S[0] ** 2 + mu**2), rtol=1e-9)
+        np.testing.assert_allclose(
+            ibvs_velocity(e, np.zeros(8), L, 4.0, damping=0.0),
+            -4.0 * np.linalg.pinv(L) @ e,
+            rtol=1e-9,
+            atol=1e-15,
+        )

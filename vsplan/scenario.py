@@ -167,6 +167,15 @@ class ServoSettings:
             use features filtered with the commanded motion, corrected by this fraction of the
             detection each period (:class:`vsplan.servo.FeatureObserver`); 1 uses the detections
             as they are. ``ibvs`` and ``pbvs`` never filter (the classic laws).
+        feedback_damping: ``mu`` of the trajectory-tracking controllers' (``planned``,
+            ``straight``) damped feedback [normalized units, those of the singular values of
+            ``L``]: ``-lambda_ (L^T L + mu^2 I)^-1 L^T e`` instead of ``-lambda_ L+ e``
+            (:func:`vsplan.servo.ibvs_velocity`). A direction of singular value ``sigma`` is then
+            corrected at ``lambda_ sigma^2 / (sigma^2 + mu^2)`` instead of ``lambda_``: the
+            directions the image barely sees, where the pseudo-inverse turns pixel noise into
+            large twists. ``None`` (unset): 0.1 per px of ``[sensor] noise_px``
+            (:func:`vsplan.controllers.ibvs.tracking_damping`); 0: the pseudo-inverse. ``ibvs``,
+            ``pbvs`` and ``cbf`` are never damped (the classic laws).
 
     Faults (all off by default):
         calibration_error: the controller's K has fx, fy, cx, cy off by this fraction (0.05: 5 %
@@ -194,6 +203,7 @@ class ServoSettings:
     max_linear_acceleration: float = 1.0
     max_angular_acceleration: float = 2.0
     feature_filter_gain: float = 0.1
+    feedback_damping: float | None = None
     calibration_error: float = 0.0
     depth_error: float = 0.0
     actuation_noise_linear: float = 0.0
@@ -649,6 +659,11 @@ def _servo(table: _Table | None) -> ServoSettings:
             d.feature_filter_gain,
             check=lambda x: 0.0 < x <= 1.0,
             expected="a fraction in (0, 1] (1: no filter)",
+        ),
+        feedback_damping=(
+            _nonnegative(table, "feedback_damping", "normalized units")
+            if table.has("feedback_damping")
+            else None
         ),
         calibration_error=_fraction(table, "calibration_error"),
         depth_error=_fraction(table, "depth_error"),

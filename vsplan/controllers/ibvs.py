@@ -17,23 +17,43 @@ from vsplan.camera import Camera
 from vsplan.controllers.base import ControlInput, ControlSetup
 from vsplan.servo import ibvs_velocity, interaction_matrix, point_interaction
 
-__all__ = ["IBVS", "ibvs_twist"]
+__all__ = ["DAMPING_PER_PX", "IBVS", "ibvs_twist", "tracking_damping"]
 
 if TYPE_CHECKING:  # the scenario module reads the controllers' settings
-    from vsplan.scenario import ServoSettings
+    from vsplan.scenario import Scenario, ServoSettings
 
 Array = NDArray[np.float64]
 
 
-def ibvs_twist(servo: ServoSettings, cam: Camera, inp: ControlInput) -> Array:
-    """The IBVS twist (6,) for ``inp``'s features toward ``uv_s`` moving at ``duv_s``."""
+#: The trajectory-tracking law's feedback damping per px of stated pixel noise, where ``[servo]
+#: feedback_damping`` is not set (:func:`tracking_damping`).
+DAMPING_PER_PX = 0.1
+
+
+def tracking_damping(scenario: Scenario) -> float:
+    """``mu`` of the trajectory-tracking law's damped feedback (``[servo] feedback_damping``):
+    as set, or :data:`DAMPING_PER_PX` times the stated pixel noise ``[sensor] noise_px`` (none
+    without noise). The damped least squares ``(L^T L + mu^2 I)^-1 L^T e`` is the ridge estimate
+    of the correction from a noisy error: ``mu`` is the ratio of the error's noise (the observer
+    leaves ``sigma sqrt(K / (2 - K))`` px, 0.23 px per px of noise at ``K = 0.1``, 2.3e-4 in
+    normalized units at ``f = 1000`` px) to the correction's expected size (2.3e-3 for 0.1 per
+    px): it grows with the noise, and the weak directions of ``L``, where the pseudo-inverse turns
+    the noise into large twists, are corrected more slowly instead (README, "Under pixel noise")."""
+    mu = scenario.servo.feedback_damping
+    return DAMPING_PER_PX * scenario.sensor.noise_px if mu is None else mu
+
+
+def ibvs_twist(servo: ServoSettings, cam: Camera, inp: ControlInput, damping: float = 0.0) -> Array:
+    """The IBVS twist (6,) for ``inp``'s features toward ``uv_s`` moving at ``duv_s``; while a
+    trajectory is tracked (``duv_s`` given), the feedback damped by ``damping`` (``mu``,
+    :func:`vsplan.servo.damped_times`); classic IBVS (no ``duv_s``) is never damped."""
     xy, xy_s = cam.xy_from_uv(inp.uv), cam.xy_from_uv(inp.uv_s)
     L_s = point_interaction(xy_s, inp.Z_s)
     L = interaction_matrix(servo.interaction, xy, inp.Z, xy_s, inp.Z_s, L_s)
     if inp.duv_s is None:
         return ibvs_velocity(xy.ravel(), xy_s.ravel(), L, servo.gain)
     ds = (cam.xy_from_uv(inp.uv_s + inp.duv_s) - xy_s).ravel()
-    return ibvs_velocity(xy.ravel(), xy_s.ravel(), L, servo.gain, ds, L_s)
+    return ibvs_velocity(xy.ravel(), xy_s.ravel(), L, servo.gain, ds, L_s, damping=damping)
 
 
 class IBVS:
@@ -41,9 +61,10 @@ class IBVS:
 
     def __init__(self, setup: ControlSetup) -> None:
         self.servo, self.camera = setup.scenario.servo, setup.camera
+        self.damping = tracking_damping(setup.scenario)
 
     def velocity(self, inp: ControlInput) -> Array:
-        return ibvs_twist(self.servo, self.camera, inp)
+        return ibvs_twist(self.servo, self.camera, inp, self.damping)
 
     def stats(self) -> dict[str, float | int]:
         return {}

@@ -9,7 +9,7 @@ Conventions (ViSP's and Chaumette & Hutchinson's):
 - ``ds/dt = L v`` with ``L`` the interaction matrix (2N, 6).
 """
 
-from vsplan.servo.control import ibvs_velocity, pbvs_velocity, saturate
+from vsplan.servo.control import damped_times, ibvs_velocity, pbvs_velocity, saturate
 from vsplan.servo.interaction import image_velocity, interaction_matrix, point_interaction
 from vsplan.servo.observer import FeatureObserver
 from vsplan.servo.trajectory import FeatureTrajectory, quintic
@@ -17,6 +17,7 @@ from vsplan.servo.trajectory import FeatureTrajectory, quintic
 __all__ = [
     "FeatureObserver",
     "FeatureTrajectory",
+    "damped_times",
     "ibvs_velocity",
     "image_velocity",
     "interaction_matrix",

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vsplan.linalg import lstsq
+from vsplan.linalg import lstsq, solve
 from vsplan.poses import Pose
 
-__all__ = ["ibvs_velocity", "pbvs_velocity", "saturate"]
+__all__ = ["damped_times", "ibvs_velocity", "pbvs_velocity", "saturate"]
 
 Array = NDArray[np.float64]
 
@@ -20,6 +20,7 @@ def ibvs_velocity(
     lambda_: float,
     ds_star: ArrayLike | None = None,
     L_star: ArrayLike | None = None,
+    damping: float = 0.0,
 ) -> Array:
     """IBVS twist ``v = -lambda_ L+ (s - s_star) + L_star+ ds_star/dt`` (6,).
 
@@ -31,12 +32,23 @@ def ibvs_velocity(
     the least-norm twist with nearly that image motion, which for a small or distant target
     (nearly ambiguous translation and rotation) drifts off the planned path.
     ``s``, ``s_star``, ``ds_star`` are (2N,) [normalized coordinates, and per second].
+    With ``damping`` ``mu > 0`` the feedback's ``L+ e`` is the damped least-squares solution
+    (:func:`damped_times`; ``[servo] feedback_damping``, for the trajectory-tracking laws).
     """
     e = np.asarray(s, dtype=float) - np.asarray(s_star, dtype=float)
-    v = -lambda_ * _pinv_times(L, e)
+    v = -lambda_ * (
+        damped_times(np.asarray(L, dtype=float), e, damping) if damping > 0.0 else _pinv_times(L, e)
+    )
     if ds_star is not None:
         v = v + _pinv_times(L if L_star is None else L_star, ds_star)
     return v
+
+
+def damped_times(L: Array, b: Array, mu: float) -> Array:
+    """The damped least-squares solution ``(L^T L + mu^2 I)^-1 L^T b`` (n,) for ``L`` (m, n),
+    ``b`` (m,): along each right singular vector of ``L``, ``sigma / (sigma^2 + mu^2)`` times
+    ``b``'s component on the left one instead of ``1 / sigma`` (at most ``1 / (2 mu)``)."""
+    return solve(L.T @ L + (mu * mu) * np.eye(L.shape[1]), L.T @ b)
 
 
 def _pinv_times(L: ArrayLike, b: ArrayLike) -> Array:
