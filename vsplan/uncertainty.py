@@ -38,6 +38,11 @@ the largest over the points of ``b + |offset|``, plus the noise term
 :func:`plan_with_uncertainty` plans, derives the margins, and plans again with them until the
 plan keeps the margins derived from itself. ``tests/test_uncertainty.py`` checks the bound
 against closed-loop episodes with sampled perturbed cameras.
+
+With stated pixel noise the trajectory-tracking law damps its feedback
+(:func:`vsplan.controllers.ibvs.tracking_damping`): the directions the image barely sees are then
+corrected more slowly than the rate ``lambda_`` assumed here; the bound does not model that,
+and the closed-loop figures with noise are what shows the margins hold (README).
 """
 
 from __future__ import annotations
