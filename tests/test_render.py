@@ -216,11 +216,16 @@ def test_windows_drawn_alone_have_the_whole_frames_pixels_and_detections():
         )
         assert len(window_draws(apart.tolist(), WINDOW_BUFFER_PX)) == 7
         assert renderer.eye_windows(data, apart) is None  # seven draws
-        side_by_side = apart % 130 + 10 * np.arange(7)[:, None] * [1, 0, 1, 0]  # one draw
+        u, v = np.round(tracking.last.uv[0]).astype(int)  # seven 5 px windows across a marker
+        side_by_side = np.array([[u - 21 + 6 * k, v - 2, u - 16 + 6 * k, v + 3] for k in range(7)])
+        assert len(window_draws(side_by_side.tolist(), WINDOW_BUFFER_PX)) == 1
         alone, _, _ = renderer.eye_windows(data, side_by_side)
         renderer.draw_eye(data)
-        for a, b in zip(alone, renderer.read(side_by_side), strict=True):
-            assert a.shape == b.shape and np.abs(a.astype(int) - b.astype(int)).max() <= 1
+        whole = renderer.read(side_by_side)
+        assert sum(int((b.max(axis=2) > 0).sum()) for b in whole) > 20  # the marker is in them
+        for a, b in zip(alone, whole, strict=True):
+            np.testing.assert_array_equal(a.max(axis=2) > 0, b.max(axis=2) > 0)
+            assert np.abs(a.astype(int) - b.astype(int)).max() <= 1
         assert renderer.eye_windows(data, np.array([[0, 0, 200, 50]])) is None
         assert renderer.eye_windows(data, np.array([[0, 0, 0, 50]])) is None  # empty
 
