@@ -64,3 +64,53 @@ def test_many_points_plan_as_with_all_points_and_keep_every_point_inside(monkeyp
     every = plan(problem)
     assert len(every.sigmas) == len(p.sigmas)
     np.testing.assert_allclose(every.planned_positions, p.planned_positions, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("name", ["paper", "rotation180"])
+@pytest.mark.parametrize("stride", [1, 8])
+def test_a_row_stays_within_the_second_order_bound_of_its_chord(name, stride):
+    """The rise of every point row above its chord along a segment, sampled finely with poses
+    from matrix exponentials, stays below the bound the dense check clears pairs with, and the
+    depth below its smaller end by at most ``depth_drop``; with margins that vary along the path."""
+    from vsplan.constraints import stack_residuals
+    from vsplan.dense_check import _Segments
+    from vsplan.rotations import exp_so3
+
+    scenario = load_scenario(name)
+    p = plan_with_uncertainty(PlanningProblem.from_scenario(scenario), TrackingModel.from_scenario(scenario))
+    problem, st = p.problem, p.problem.straight
+    k = np.unique(np.append(np.arange(0, len(p.sigmas), stride), len(p.sigmas) - 1))
+    sig, t_wp = p.sigmas[k], p.planned_positions[k].copy()
+    t_wp[1:-1] += np.random.default_rng(1).normal(scale=0.003, size=t_wp[1:-1].shape)
+    J, N = len(sig) - 1, len(problem.points_w)
+    lam = np.linspace(0.0, 1.0, 201)
+    s = sig[:-1, None] + lam * np.diff(sig)[:, None]  # (J, L)
+    R = st.T_wc_desired.R @ exp_so3((1.0 - s.reshape(-1))[:, None] * st.P0[3:])
+    t = t_wp[:-1, None, :] + lam[:, None] * np.diff(t_wp, axis=0)[:, None, :]
+    res = stack_residuals(problem.constraints(s.reshape(-1)), R, t.reshape(-1, 3)).reshape(J, len(lam), 5, N)
+    chord = (1.0 - lam)[None, :, None, None] * res[:, :1] + lam[None, :, None, None] * res[:, -1:]
+    rise = (res - chord).max(axis=(1, 2))  # (J, N): over the samples and the point's rows
+    dist = np.linalg.norm(problem.points_w[None] - t_wp[:, None], axis=-1)
+    segments = _Segments.of(problem, sig, t_wp)
+    _, bound = segments.bounds(dist[:-1], dist[1:])
+    assert segments.smooth.all()  # the geodesic turns at one rate
+    assert np.all(rise <= bound + 1e-12)
+    assert (rise / bound).max() > 0.2  # the bound is not loose by orders of magnitude
+    Z = -res[..., 4, :]  # depth rows: depth_min - Z
+    drop = np.minimum(Z[:, 0], Z[:, -1]) - Z.min(axis=1)
+    assert np.all(drop <= segments.depth_drop(dist[:-1], dist[1:]) + 1e-12)
+
+
+def test_a_segment_across_a_key_of_a_turned_rotation_is_left_to_the_samples():
+    from vsplan.dense_check import _Segments
+    from vsplan.rotation_path import KeyedRotation
+
+    problem = PlanningProblem.from_scenario(load_scenario("paper"))
+    st = problem.straight
+    keys = np.array([0.0, 0.5, 1.0])
+    turned = dataclasses.replace(problem, adapted_rotation=KeyedRotation(keys, st.rotation(keys)))
+    sig = np.array([0.0, 0.3, 0.45, 0.55, 0.8, 1.0])
+    segments = _Segments.of(turned, sig, st.position(sig))
+    np.testing.assert_array_equal(segments.smooth, [True, True, False, True, True])
+    _, bound = segments.bounds(np.ones((5, 4)), np.ones((5, 4)))
+    assert np.isinf(bound[2]).all() and np.isfinite(bound[[0, 1, 3, 4]]).all()

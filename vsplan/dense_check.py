@@ -21,12 +21,28 @@ with ``l = |t_b - t_a|``, ``theta`` the angle the rotation turns along the segme
 ``eps`` the change of ``n`` that margins varying along the path cause (``|d n| <= |d alpha| /
 |alpha|``, ``|alpha| >= f``: the margins' total variation over the segment divided by the focal
 length). So ``r <= min(r_a + lam D, r_b + (1 - lam) D) <= (r_a + r_b + D) / 2``: a row with
-``r_a + r_b + D < 0`` stays feasible over the whole segment, below what it is allowed, and only
-the other (segment, point) pairs are evaluated, at every sample of the segment. Rows that do not
+``r_a + r_b + D < 0`` stays feasible over the whole segment, below what it is allowed, and
+only the other (segment, point) pairs are considered. Of those, most sit at the margin at both
+ends (a corrected waypoint is on its binding rows) and cannot leave the chord by the tolerance:
+where the rotation turns at a constant rate on the segment (no knot of ``rotation_path`` inside)
+``X_c`` has ``|X_c'| <= l + theta rho`` and ``|X_c''| <= theta^2 rho + 2 theta l``, and with the
+margin replaced by its chord between the two ends, ``n`` moves with ``|n'| <= mu`` and
+``|n''| <= 3 mu^2`` (``mu`` the margin's change over the segment divided by the focal length:
+``n`` is the direction of ``alpha``, which moves on a line at that rate over ``|alpha| >= f``), so
+
+    C = theta^2 rho + 2 theta l + 2 mu (l + theta rho) + 3 mu^2 rho
+
+bounds the row's second derivative, and the row stays below its chord by ``lam (1 - lam) C / 2 <=
+C / 8`` plus ``nu rho`` for the margin's own distance ``nu`` from its chord (over the focal
+length; the profile is piecewise linear, so a knot's). A pair with ``C / 8 + nu rho`` below the
+segment's tolerance cannot violate (its excess over the clipped chord is at most that), and only
+the remaining pairs are evaluated, at every sample of the segment. Rows that do not
 depend on the rotation (``rotation_free``, the workspace box) are linear along a segment and
 never exceed the interpolation; other constraints are evaluated at every sample. The samples
 and the worst sample of each violating segment are those of the full evaluation (a row left out
-is below zero excess at every sample of its segment).
+is below the tolerance at every sample of its segment, and a violating segment's worst sample
+exceeds it). ``tests/test_dense_check.py`` checks both bounds on sampled segments and the whole
+check against the plain one (every row at every sample).
 """
 
 from __future__ import annotations
@@ -37,7 +53,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vsplan.constraints import Constraint
-from vsplan.plan import samples_of_image
+from vsplan.plan import samples_per_segment
 from vsplan.problem import PlanningProblem
 from vsplan.support import margin_change
 
@@ -51,11 +67,16 @@ SEGMENT_TOL_PX = 0.02
 
 
 def segment_violations(
-    problem: PlanningProblem, sig: Array, R_wp: Array, t_wp: Array, full: PlanningProblem | None = None
+    problem: PlanningProblem,
+    sig: Array,
+    R_wp: Array,
+    t_wp: Array,
+    full: PlanningProblem | None = None,
+    check: NDArray[np.bool_] | None = None,
 ) -> Array:
     """Progress of the worst dense sample of every segment that violates a row (sorted), for
     waypoints at progress ``sig`` (M,) with rotations ``R_wp`` (M, 3, 3) and centres ``t_wp``
-    (M, 3) [m].
+    (M, 3) [m]; ``check`` (M - 1,): only the segments where it is true (default: all).
 
     ``full``: the problem with all the target's points, when ``problem`` keeps only its support
     points (:mod:`vsplan.support`). Another point's residual never exceeds the largest of the
@@ -64,36 +85,57 @@ def segment_violations(
     there the other points are checked too, with the same bound."""
     X_wp = (problem.points_w - t_wp[:, None, :]) @ R_wp  # (M, N, 3): the points from the waypoints
     uv, Z = problem.camera.project_camera(X_wp)
-    seg, lam = samples_of_image(uv)
-    if len(seg) == 0:
+    count = samples_per_segment(uv)  # (J,)
+    if len(count) == 0:
         return np.zeros(0)
-    samples = _Samples.along(sig, t_wp, seg, lam)
+    segments = _Segments.of(problem, sig, t_wp)
     dist = np.sqrt(np.einsum("mnj,mnj->mn", X_wp, X_wp))
-    reach = _reach(problem, sig[:-1], sig[1:], t_wp[:-1], t_wp[1:], dist[:-1], dist[1:])
-    excess = np.full(len(seg), -np.inf)  # before the tolerance
-    largest = np.full(len(seg), -np.inf)  # the largest residual of a point row
-    for c_wp, c_s in zip(problem.constraints(sig), problem.constraints(samples.s), strict=True):
+    reach, rise = segments.bounds(dist[:-1], dist[1:])
+    lower = _tolerance_bound(problem, Z, reach, segments.depth_drop(dist[:-1], dist[1:]))  # (J,)
+    # the rows at the waypoints, and the (segment, point) pairs the bounds do not clear
+    checks: list[tuple[int, Array, NDArray[np.bool_] | None]] = []
+    need = np.zeros(len(count), dtype=bool)  # the segments whose samples are needed
+    top = np.full(len(count), -np.inf)  # per segment, a bound of the cleared pairs' residuals
+    for index, c_wp in enumerate(problem.constraints(sig)):
         if getattr(c_wp, "rotation_free", False):
             continue
         if hasattr(c_wp, "residual_camera"):
             own = c_wp.points_w is problem.points_w
             r_wp = c_wp.residual_camera(X_wp) if own else _residual(c_wp, R_wp, t_wp)  # (M, m)
-            seg_reach = (
-                reach
-                if own
-                else _points_reach(problem, sig[:-1], sig[1:], t_wp[:-1], t_wp[1:], c_wp.points_w)
-            )
-            i, e, top = _point_rows(problem, c_s, r_wp[:-1], r_wp[1:], seg_reach, samples)
-            np.maximum.at(largest, i, top)
+            bounds = (reach, rise) if own else segments.bounds(*_distances(t_wp, c_wp.points_w))
+            pairs, seg_top = _open_pairs(c_wp, r_wp[:-1], r_wp[1:], bounds, lower)
+            need |= pairs.any(axis=1)
+            np.maximum(top, seg_top, out=top)
         else:  # every row at every sample
-            r_wp = _residual(c_wp, R_wp, t_wp)
+            r_wp, pairs = _residual(c_wp, R_wp, t_wp), None
+            need[:] = True
+        checks.append((index, r_wp, pairs))
+    if full is not None:
+        need |= top > lower  # other points may matter there
+    if check is not None:
+        need &= check
+    if not need.any():
+        return np.zeros(0)
+    samples = _Samples.of_segments(sig, t_wp, np.flatnonzero(need), count)
+    seg = samples.seg
+    excess = np.full(len(seg), -np.inf)  # before the tolerance
+    largest = top[seg]  # the largest residual of a point row (or a bound of it)
+    at_samples = problem.constraints(samples.s)
+    for index, r_wp, pairs in checks:
+        c_s = at_samples[index]
+        if pairs is not None:
+            i, e, res_top = _point_rows(problem, c_s, r_wp[:-1], r_wp[1:], pairs, samples)
+            np.maximum.at(largest, i, res_top)
+        else:
             i = np.arange(len(seg))
             res = _residual(c_s, problem.rotation_path.rotation(samples.s), samples.t)
             e = (res - samples.allowed(i, r_wp[seg], r_wp[seg + 1])).max(axis=1, initial=-np.inf)
         np.maximum.at(excess, i, e)
-    lower = _tolerance_bound(problem, Z, reach)[seg]
+    lower_seg, lower = lower, lower[seg]
     if full is not None and (suspect := np.flatnonzero((largest > excess) & (largest > lower))).size:
-        excess[suspect] = np.maximum(excess[suspect], _every_point(full, sig, R_wp, t_wp, seg, lam, suspect))
+        excess[suspect] = np.maximum(
+            excess[suspect], _every_point(full, sig, R_wp, t_wp, samples, suspect, segments, lower_seg)
+        )
     over = excess > lower  # the others are not bad
     if not over.any():
         return np.zeros(0)
@@ -118,6 +160,15 @@ class _Samples:
     t: Array
 
     @classmethod
+    def of_segments(cls, sig: Array, t_wp: Array, j: NDArray[np.intp], count: NDArray[np.intp]) -> _Samples:
+        """The samples of segments ``j`` (increasing) of the waypoints at progress ``sig`` with
+        centres ``t_wp``, ``count`` (J,) samples per segment, strictly inside, evenly spaced."""
+        n = count[j]
+        seg = np.repeat(j, n)
+        lam = (np.arange(len(seg)) - np.repeat(np.cumsum(n) - n, n) + 1) / np.repeat(n + 1, n)
+        return cls.along(sig, t_wp, seg, lam)
+
+    @classmethod
     def along(cls, sig: Array, t_wp: Array, seg: Array, lam: Array) -> _Samples:
         """The samples ``seg``, ``lam`` of the waypoints at progress ``sig`` with centres ``t_wp``."""
         tT = t_wp.T
@@ -135,16 +186,116 @@ class _Samples:
         return np.maximum(0.0, (1.0 - lam) * r_a + lam * r_b)
 
 
-def _point_rows(
-    problem: PlanningProblem, c_s: Constraint, r_a: Array, r_b: Array, reach: Array, samples: _Samples
-) -> tuple[Array, Array, Array]:
-    """Evaluate a point constraint (``c_s`` at the samples) where the bound of the module
-    docstring does not clear it: its residuals at the ends of the J segments ``r_a``, ``r_b``
-    (J, q N), ``reach`` (J, N). Returns the samples (P,) of the evaluated (sample, point) pairs,
-    their excess (P,) over the point's rows, and their largest residual (P,)."""
-    q, n = c_s.rows_per_point, len(c_s.points_w)
+@dataclass(frozen=True, eq=False)
+class _Segments:
+    """The segments between waypoints, for the bounds of the module docstring: per segment (J,)
+    its length ``l`` [m], the angle ``theta`` it turns [rad], that angle plus the margins' total
+    variation over the focal length (the first-order bound's), whether the rotation turns at a
+    constant rate on it (no knot of the rotation path inside), and the margins' change ``mu``
+    and largest distance from their chord ``nu`` over the segment, over the focal length."""
+
+    length: Array
+    theta: Array
+    turn: Array
+    smooth: NDArray[np.bool_]
+    mu: Array
+    nu: Array
+
+    @classmethod
+    def of(cls, problem: PlanningProblem, sig: Array, t_wp: Array) -> _Segments:
+        """The segments between the waypoints at progress ``sig`` (M,) with centres ``t_wp`` (M, 3)."""
+        sig_a, sig_b = sig[:-1], sig[1:]
+        theta = problem.rotation_path.angle(sig_a, sig_b)
+        knots = problem.rotation_path.knots
+        k = np.searchsorted(knots, sig_a, side="right")  # the first knot after each start
+        smooth = (k >= len(knots)) | (knots[np.minimum(k, len(knots) - 1)] >= sig_b)
+        mu, nu = _margin_chord(problem, sig)
+        return cls(
+            np.linalg.norm(np.diff(t_wp, axis=0), axis=1), theta,
+            theta + margin_change(problem, sig_a, sig_b), smooth, mu, nu,
+        )  # fmt: skip
+
+    def take(self, j: NDArray[np.intp]) -> _Segments:
+        """Segments ``j``."""
+        return _Segments(*(a[j] for a in (self.length, self.theta, self.turn, self.smooth, self.mu, self.nu)))
+
+    def bounds(self, dist_a: Array, dist_b: Array) -> tuple[Array, Array]:
+        """For points at distances ``dist_a``, ``dist_b`` (J, N) [m] from the segments' ends: the
+        first-order bound ``D`` (J, N) [m] of a row's change per unit of the segment, and the
+        second-order bound ``C / 8 + nu rho`` (J, N) [m] of its rise above the chord (infinite
+        where the rotation's rate changes on the segment)."""
+        rho = np.maximum(dist_a, dist_b)  # |X_c| <= rho: the distance to a point is convex on a line
+        th, length, mu = self.theta[:, None], self.length[:, None], self.mu[:, None]
+        reach = length + rho * self.turn[:, None]
+        C = th * th * rho + 2.0 * th * length + 2.0 * mu * (length + th * rho) + 3.0 * mu * mu * rho
+        rise = np.where(self.smooth[:, None], C / 8.0 + self.nu[:, None] * rho, np.inf)
+        return reach, rise
+
+    def depth_drop(self, dist_a: Array, dist_b: Array) -> Array:
+        """How far (J, N) [m] a depth can fall below the smaller of its two ends on the segment
+        (the second-order bound with a fixed row; infinite where the rate changes)."""
+        rho = np.maximum(dist_a, dist_b)
+        th = self.theta[:, None]
+        C = th * th * rho + 2.0 * th * self.length[:, None]
+        return np.where(self.smooth[:, None], C / 8.0, np.inf)
+
+
+def _margin_chord(problem: PlanningProblem, sig: Array) -> tuple[Array, Array]:
+    """``mu`` and ``nu`` (J,) of the segments between progresses ``sig`` (M,): the margin
+    profile's change over each segment and its largest distance from the chord there (at its
+    knots inside: it is piecewise linear), over the focal length of the axis; zero without one."""
+    J = len(sig) - 1
+    profile = problem.margin_profile
+    if profile is None:
+        return np.zeros(J), np.zeros(J)
+    f = np.array([np.hypot(problem.camera.fx, problem.camera.skew), problem.camera.fy])
+    ends = profile.at(sig) / f  # (M, 2)
+    change = np.abs(np.diff(ends, axis=0))
+    mu = np.maximum(change[:, 0], change[:, 1])  # (a reduction over an axis of two costs 10x more)
+    j = np.searchsorted(sig, profile.sigma, side="right") - 1  # the segment of each knot (sorted)
+    inside = slice(np.searchsorted(j, 0), np.searchsorted(j, J))
+    j, s = j[inside], profile.sigma[inside]
+    nu = np.zeros(J)
+    if len(j) == 0:
+        return mu, nu
+    lam = ((s - sig[j]) / (sig[j + 1] - sig[j]))[:, None]
+    gap = np.abs(profile.extra[inside] / f - ((1.0 - lam) * ends[j] + lam * ends[j + 1]))
+    gap = np.maximum(gap[:, 0], gap[:, 1])
+    first = np.flatnonzero(np.diff(j, prepend=-1))  # where each segment's knots start
+    nu[j[first]] = np.maximum.reduceat(gap, first)
+    return mu, nu
+
+
+def _open_pairs(
+    c: Constraint, r_a: Array, r_b: Array, bounds: tuple[Array, Array], lower: Array
+) -> tuple[NDArray[np.bool_], Array]:
+    """The (segment, point) pairs (J, n) of a point constraint ``c`` that the bounds of the module
+    docstring do not clear: from its residuals at the ends of the J segments ``r_a``, ``r_b``
+    (J, q n), ``bounds`` of :meth:`_Segments.bounds` (J, n) and the tolerance's lower bound
+    ``lower`` (J,) [m]; and per segment (J,) a bound of the residuals of the pairs only the
+    second-order bound cleared (the others stay below zero)."""
+    q, n = c.rows_per_point, len(c.points_w)
+    reach, rise = bounds
     near = (r_a + r_b).reshape(-1, q, n).max(axis=1) + reach >= 0.0
-    i, k = _pairs(np.bincount(samples.seg, minlength=len(r_a)), near)
+    cleared = near & (rise <= lower[:, None])
+    ends = np.maximum(r_a, r_b).reshape(-1, q, n).max(axis=1)  # (J, n)
+    return near & ~cleared, np.where(cleared, ends + rise, -np.inf).max(axis=1, initial=-np.inf)
+
+
+def _point_rows(
+    problem: PlanningProblem,
+    c_s: Constraint,
+    r_a: Array,
+    r_b: Array,
+    pairs: NDArray[np.bool_],
+    samples: _Samples,
+) -> tuple[Array, Array, Array]:
+    """Evaluate a point constraint (``c_s`` at the samples) on the (segment, point) ``pairs``
+    (J, n) at every sample of the segment: its residuals at the ends of the J segments ``r_a``,
+    ``r_b`` (J, q n). Returns the samples (P,) of the evaluated (sample, point) pairs, their
+    excess (P,) over the point's rows, and their largest residual (P,)."""
+    q, n = c_s.rows_per_point, len(c_s.points_w)
+    i, k = _pairs(np.bincount(samples.seg, minlength=len(r_a)), pairs)
     X_c = problem.rotation_path.camera_points(samples.s[i], samples.t[i], c_s.points_w[k])
     res = _at(c_s, i).residual_camera(X_c[:, None, :])  # (P, q)
     cols = np.arange(q) * n + k[:, None]  # the rows of point k
@@ -154,12 +305,20 @@ def _point_rows(
 
 
 def _every_point(
-    problem: PlanningProblem, sig: Array, R_wp: Array, t_wp: Array, seg: Array, lam: Array, k: Array
+    problem: PlanningProblem,
+    sig: Array,
+    R_wp: Array,
+    t_wp: Array,
+    samples: _Samples,
+    k: Array,
+    segments: _Segments,
+    lower: Array,
 ) -> Array:
-    """The excess (before the tolerance) of samples ``k`` (increasing) of ``seg``, ``lam`` over
-    the rows of every point of ``problem``'s point constraints."""
-    ends, local = np.unique(seg[k], return_inverse=True)  # the segments, renumbered
-    samples = _Samples.along(sig, t_wp, seg, lam).subset(k, local)
+    """The excess (before the tolerance) of ``samples`` ``k`` (increasing) over the rows of
+    every point of ``problem``'s point constraints (``segments`` and the tolerance's lower
+    bound ``lower`` (J,) of the waypoints' segments)."""
+    ends, local = np.unique(samples.seg[k], return_inverse=True)  # the segments, renumbered
+    samples = samples.subset(k, local)
     w = np.concatenate([ends, ends + 1])
     out = np.full(len(k), -np.inf)
     for c_wp, c_s in zip(problem.constraints(sig[w]), problem.constraints(samples.s), strict=True):
@@ -167,8 +326,9 @@ def _every_point(
             continue  # rows of the reduced problem already
         r = _residual(c_wp, R_wp[w], t_wp[w])
         J = len(ends)
-        reach = _points_reach(problem, sig[ends], sig[ends + 1], t_wp[ends], t_wp[ends + 1], c_wp.points_w)
-        i, e, _ = _point_rows(problem, c_s, r[:J], r[J:], reach, samples)
+        bounds = segments.take(ends).bounds(*_distances(t_wp[w], c_wp.points_w, J))
+        pairs, _ = _open_pairs(c_wp, r[:J], r[J:], bounds, lower[ends])
+        i, e, _ = _point_rows(problem, c_s, r[:J], r[J:], pairs, samples)
         np.maximum.at(out, i, e)
     return out
 
@@ -184,22 +344,11 @@ def _pairs(count: Array, near: NDArray[np.bool_]) -> tuple[Array, Array]:
     return pair_first + np.arange(n.sum()), np.repeat(k, n)
 
 
-def _points_reach(
-    problem: PlanningProblem, sig_a: Array, sig_b: Array, t_a: Array, t_b: Array, points_w: Array
-) -> Array:
-    """:func:`_reach` of segments for the points ``points_w`` (their distances computed here)."""
-    dist = np.linalg.norm(points_w[None, :, :] - np.concatenate([t_a, t_b])[:, None, :], axis=-1)
-    return _reach(problem, sig_a, sig_b, t_a, t_b, dist[: len(t_a)], dist[len(t_a) :])
-
-
-def _reach(
-    problem: PlanningProblem, sig_a: Array, sig_b: Array, t_a: Array, t_b: Array, dist_a: Array, dist_b: Array
-) -> Array:
-    """The bound ``D`` (J, N) [m] of the module docstring of segments from ``sig_a``, ``t_a`` to
-    ``sig_b``, ``t_b`` (J,), (J, 3), from the distances (J, N) [m] of the points to both ends."""
-    length = np.linalg.norm(t_b - t_a, axis=1)
-    turn = problem.rotation_path.angle(sig_a, sig_b) + margin_change(problem, sig_a, sig_b)
-    return length[:, None] + np.maximum(dist_a, dist_b) * turn[:, None]
+def _distances(t: Array, points_w: Array, J: int | None = None) -> tuple[Array, Array]:
+    """The distances (J, N) [m] of ``points_w`` (N, 3) to the segments' starts and ends: of the
+    consecutive centres ``t`` (J + 1, 3), or, with ``J``, the starts ``t[:J]`` and ends ``t[J:]``."""
+    dist = np.linalg.norm(points_w[None, :, :] - t[:, None, :], axis=-1)
+    return (dist[:-1], dist[1:]) if J is None else (dist[:J], dist[J:])
 
 
 def _at(c: Constraint, i: Array) -> Constraint:
@@ -214,11 +363,13 @@ def _residual(c: Constraint, R: Array, t: Array) -> Array:
     return c.residual(R, t) if hasattr(c, "residual") else c.rows(R).residual(t)
 
 
-def _tolerance_bound(problem: PlanningProblem, Z: Array, reach: Array) -> Array:
+def _tolerance_bound(problem: PlanningProblem, Z: Array, reach: Array, drop: Array) -> Array:
     """A lower bound (J,) [m] of the tolerance on each segment, from the depths ``Z`` (M, N) [m]
     of the points at the waypoints: a depth changes by at most ``D`` per unit of the segment as
-    well (it is minus a depth row), so it stays above ``(Z_a + Z_b - D) / 2``."""
-    Z_low = ((Z[:-1] + Z[1:] - reach) / 2.0).min(axis=1)
+    well (it is minus a depth row), so it stays above ``(Z_a + Z_b - D) / 2``, and it falls by at
+    most ``drop`` (J, N) [m] below the smaller end (:meth:`_Segments.depth_drop`)."""
+    Z_a, Z_b = Z[:-1], Z[1:]
+    Z_low = np.maximum((Z_a + Z_b - reach) / 2.0, np.minimum(Z_a, Z_b) - drop).min(axis=1)
     cam = problem.camera
     return SEGMENT_TOL_PX * np.maximum(Z_low, 0.0) / max(cam.fx, cam.fy)
 

@@ -23,7 +23,7 @@ from vsplan.rotation_path import RotationPath
 
 __all__ = [
     "Plan", "Waypoint", "dense_samples", "max_turn_deg", "path_length", "plan_to_dict", "samples_of_image",
-    "summary",
+    "samples_per_segment", "summary",
 ]  # fmt: skip
 
 Array = NDArray[np.float64]
@@ -134,10 +134,16 @@ def dense_samples(
     return samples_of_image(uv)
 
 
+def samples_per_segment(uv: Array) -> NDArray[np.intp]:
+    """How many samples (M - 1,) :func:`dense_samples` puts in each segment, for the image ``uv``
+    (M, N, 2) [px] of the points at the waypoints."""
+    motion = np.nan_to_num(np.linalg.norm(np.diff(uv, axis=0), axis=-1).max(axis=-1), nan=1e3, posinf=1e3)
+    return np.clip(np.ceil(motion / PX_PER_SAMPLE), MIN_SAMPLES_PER_SEGMENT, 10_000).astype(int)
+
+
 def samples_of_image(uv: Array) -> tuple[Array, Array]:
     """:func:`dense_samples` for the image ``uv`` (M, N, 2) [px] of the points at the waypoints."""
-    motion = np.nan_to_num(np.linalg.norm(np.diff(uv, axis=0), axis=-1).max(axis=-1), nan=1e3, posinf=1e3)
-    n = np.clip(np.ceil(motion / PX_PER_SAMPLE), MIN_SAMPLES_PER_SEGMENT, 10_000).astype(int)
+    n = samples_per_segment(uv)
     seg = np.repeat(np.arange(len(n)), n)
     start = np.repeat(np.cumsum(n) - n, n)
     lam = (np.arange(len(seg)) - start + 1) / (n[seg] + 1)

@@ -122,17 +122,20 @@ def _plan(start: float, problem: PlanningProblem, sig: Array) -> Plan:
     t_planned, corrected = _correct(problem, qp, sig, R, t_straight, np.arange(n_steps), solve_us)
     inserted = np.zeros(n_steps, dtype=bool)
 
+    near = np.arange(n_steps)  # the waypoints whose segments are checked: all, then around the inserted
     for _ in range(MAX_REFINEMENT_ROUNDS):
-        new_sig = segment_violations(problem, sig, R, t_planned, None if problem is full else full)
+        others = None if problem is full else full
+        new_sig = segment_violations(problem, sig[near], R[near], t_planned[near], others, np.diff(near) == 1)
         if len(new_sig) == 0:
             break
         R_new, t_new_straight = rotation.rotation(new_sig), straight.position(new_sig)
         labels = [f"between {_label(sig, s)}" for s in new_sig]
         t_new, c_new = _correct(problem, qp, new_sig, R_new, t_new_straight, labels, solve_us, interior=True)
-        _, (sig, R, t_straight, t_planned, corrected, inserted) = _inserted(
+        order, (sig, R, t_straight, t_planned, corrected, inserted) = _inserted(
             (sig, new_sig), (R, R_new), (t_straight, t_new_straight), (t_planned, t_new), (corrected, c_new),
             (inserted, np.ones(len(new_sig), dtype=bool)),
         )  # fmt: skip
+        near = _around(np.flatnonzero(order >= len(order) - len(new_sig)), len(sig))
     else:
         raise _not_refined(problem, "")
 
@@ -201,6 +204,12 @@ def _smooth(
         j = order[1:-1]  # the new interior waypoints: old ones (1 .. M - 2) and inserted (M ..)
         active = guess[np.where(j < len(order) - len(new_sig), j - 1, j - 2)]
     raise _not_refined(problem, " of the whole-path QP")
+
+
+def _around(new: NDArray[np.intp], M: int) -> NDArray[np.intp]:
+    """The waypoints (sorted) next to and at the ``new`` ones of M: the ends of the only segments
+    a dense check has not seen (the others are as they were, and did not violate)."""
+    return np.unique(np.clip(np.concatenate([new - 1, new, new + 1]), 0, M - 1))
 
 
 def _inserted(*columns: tuple[Array, Array]) -> tuple[NDArray[np.intp], tuple[Array, ...]]:
