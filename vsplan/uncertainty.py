@@ -159,9 +159,10 @@ def worst_velocity_error(
 
     Without skew, a point's ``x`` depends only on ``fx, cx`` and its ``y`` on ``fy, cy``, and
     ``u' = fx (P(x) + y Q(x))``, ``v' = fy (R(y) - x T(y))``: the 16 vertices are the products of
-    4 values of ``x`` and 4 of ``y``, and the terms are computed on those (1.4 ms against 5.2 ms
-    for the 16 cameras on 1000 periods of 4 points, in one run; the same numbers to rounding,
-    ``tests/test_uncertainty.py``)."""
+    4 values of ``x`` and 4 of ``y``, and the terms are computed on those. ``|u' - du|`` is
+    convex in ``y`` for each ``x`` (``u'`` is affine in it), so of the 4 values of ``y`` only the
+    least and the largest can give its maximum; likewise ``x`` for ``v'``: 8 of the 16 vertices
+    per coordinate, the same maximum (``tests/test_uncertainty.py`` compares with the 16 cameras)."""
     if camera.skew != 0.0:
         return _worst_at_vertices(camera, uv, Z, duv, v_ff, d_c, d_z)
     k = 1.0 + d_c * np.array([-1.0, 1.0])
@@ -171,8 +172,10 @@ def worst_velocity_error(
     x, y = (uv[..., 0].T - cx) / fx, (uv[..., 1].T - cy) / fy  # (4, N, S): of (fx, cx) and of (fy, cy)
     vx, vy, vz, wx, wy, wz = np.ascontiguousarray(v_ff.T)
     Pb, Rb = (x * vz - vx) * iz, (y * vz - vy) * iz  # the translation's part, per unit of 1 / Z's error
-    du = (fx * (Pb - (1.0 + x * x) * wy))[:, None] + (fx * (x * wx + wz))[:, None] * y[None]  # (4, 4, N, S)
-    dv = (fy * (Rb + (1.0 + y * y) * wx))[None] - (fy * (y * wy + wz))[None] * x[:, None]
+    y_ends = np.stack([y.min(axis=0), y.max(axis=0)])  # (2, N, S): where |u' - du| can be largest
+    x_ends = np.stack([x.min(axis=0), x.max(axis=0)])
+    du = (fx * (Pb - (1.0 + x * x) * wy))[:, None] + (fx * (x * wx + wz))[:, None] * y_ends[None]
+    dv = (fy * (Rb + (1.0 + y * y) * wx))[None] - (fy * (y * wy + wz))[None] * x_ends[:, None]
     fu = (np.abs(du - duv[..., 0].T) + d_z * np.abs(fx * Pb)[:, None]).max(axis=(0, 1))  # (N, S)
     fv = (np.abs(dv - duv[..., 1].T) + d_z * np.abs(fy * Rb)[None]).max(axis=(0, 1))
     return np.stack([fu, fv], axis=-1).swapaxes(0, 1)
