@@ -79,11 +79,12 @@ def random_rotation(rng: np.random.Generator) -> np.ndarray:
 
 
 def naive_segment_violations(
-    problem, sig, t_wp, tol_px: float = 0.02, px_per_sample: float = 0.25
+    problem, sig, t_wp, tol_px: float = 0.02, px_per_sample: float = 0.25, count_points=None
 ) -> np.ndarray:
     """The planner's dense check the plain way, for comparison: every row of every point at every
     sample, poses from matrix exponentials (the straight path's rotation ``R_* exp((1 - s) w0)``),
-    samples so that no point of the target moves more than ``px_per_sample`` (at least 4)."""
+    samples so that no point of the target (or of ``count_points``) moves more than
+    ``px_per_sample`` (at least 4)."""
     from vsplan.constraints import stack_residuals
     from vsplan.rotations import exp_so3
 
@@ -95,7 +96,7 @@ def naive_segment_violations(
         return R, t
 
     R_wp, _ = poses(sig)
-    uv, _ = cam.project_batch(M, R_wp, t_wp)
+    uv, _ = cam.project_batch(M if count_points is None else count_points, R_wp, t_wp)
     motion = np.linalg.norm(np.diff(uv, axis=0), axis=-1).max(axis=-1)
     n = np.clip(np.ceil(motion / px_per_sample), 4, 10_000).astype(int)
     out = []

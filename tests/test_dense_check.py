@@ -114,3 +114,62 @@ def test_a_segment_across_a_key_of_a_turned_rotation_is_left_to_the_samples():
     np.testing.assert_array_equal(segments.smooth, [True, True, False, True, True])
     _, bound = segments.bounds(np.ones((5, 4)), np.ones((5, 4)))
     assert np.isinf(bound[2]).all() and np.isfinite(bound[[0, 1, 3, 4]]).all()
+
+
+@pytest.mark.parametrize("name", ["paper", "near_margin"])
+def test_the_check_with_support_points_finds_what_the_plain_one_finds_with_every_point(name):
+    """Many points: the reduced check (support points, the others through the hull vertices'
+    bound and then one by one) against the plain check of every row of every point (with the
+    samples counted from the support points' image motion, as the planner counts them)."""
+    from vsplan.support import support_points
+
+    base = PlanningProblem.from_scenario(load_scenario(name))
+    P = base.points_w
+    rng = np.random.default_rng(5)
+    extra = P.mean(0) + (rng.random((60, 3)) - 0.5) * np.maximum(np.ptp(P, axis=0), 0.05) * 0.98
+    full = dataclasses.replace(base, points_w=np.vstack([P, extra]))
+    reduced = dataclasses.replace(full, points_w=full.points_w[support_points(full)])
+    p = plan(full)
+    found = 0
+    for stride, noise in [(1, 0.0), (4, 0.002), (16, 0.0), (32, 0.01)]:
+        k = np.unique(np.append(np.arange(0, len(p.sigmas), stride), len(p.sigmas) - 1))
+        sig, R, t = p.sigmas[k], p.rotations[k], p.planned_positions[k].copy()
+        t[1:-1] += rng.normal(scale=noise, size=t[1:-1].shape)
+        fast = segment_violations(reduced, sig, R, t, full)
+        slow = naive_segment_violations(full, sig, t, count_points=reduced.points_w)
+        np.testing.assert_allclose(fast, slow, rtol=0, atol=1e-12)
+        found += len(fast)
+    assert found > 10
+
+
+@pytest.mark.parametrize("name", ["paper", "near_margin"])
+def test_every_point_excess_is_bounded_by_the_hull_vertices_and_exact_where_it_is_not_cleared(name):
+    """``_every_point`` on the first segments' samples (where end rows sit inside the planning
+    margin) against every point's excess computed plainly: an upper bound everywhere, below the
+    tolerance's bound where it clears, and the exact excess where nothing is cleared."""
+    from vsplan.constraints import stack_residuals
+    from vsplan.dense_check import _every_point, _Samples, _Segments
+
+    base = PlanningProblem.from_scenario(load_scenario(name))
+    P = base.points_w
+    rng = np.random.default_rng(7)
+    extra = P.mean(0) + (rng.random((120, 3)) - 0.5) * np.maximum(np.ptp(P, axis=0), 0.05) * 0.98
+    full = dataclasses.replace(base, points_w=np.vstack([P, extra]))
+    p = plan(full)
+    k = np.unique(np.append(np.arange(0, len(p.sigmas), 8), len(p.sigmas) - 1))
+    sig, R, t = p.sigmas[k], p.rotations[k], p.planned_positions[k]
+    segments = _Segments.of(full, sig, t)
+    j = np.arange(4)  # the first segments, and their samples (10 each)
+    samples = _Samples.of_segments(sig, t, j, np.full(len(sig) - 1, 10))
+    every = np.arange(len(samples.s))
+    res_wp = stack_residuals(full.constraints(sig), R, t)
+    res = stack_residuals(full.constraints(samples.s), full.rotation_path.rotation(samples.s), samples.t)
+    lam = samples.lam[:, None]
+    allowed = np.maximum(0.0, (1.0 - lam) * res_wp[samples.seg] + lam * res_wp[samples.seg + 1])
+    plain = (res - allowed).max(axis=1)
+    lower = np.full(len(sig) - 1, 1e-5)
+    bounded = _every_point(full, sig, R, t, samples, every, segments, lower)
+    assert np.all(bounded >= plain - 1e-12)
+    assert np.any(bounded <= 1e-5)  # cleared by the vertices' bound
+    exact = _every_point(full, sig, R, t, samples, every, segments, np.full(len(sig) - 1, -np.inf))
+    np.testing.assert_allclose(exact, plain, rtol=0, atol=1e-12)

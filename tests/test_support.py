@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from vsplan.constraints import stack_residuals
+from vsplan.hull import hull_vertices
 from vsplan.problem import PlanningProblem
 from vsplan.scenario import load_scenario
-from vsplan.support import SMALL_TARGET, hull_vertices, support_points
+from vsplan.support import SMALL_TARGET, support_points
 from vsplan.uncertainty import TrackingModel, plan_with_uncertainty
 
 

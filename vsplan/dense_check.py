@@ -315,17 +315,68 @@ def _every_point(
     lower: Array,
 ) -> Array:
     """The excess (before the tolerance) of ``samples`` ``k`` (increasing) over the rows of
-    every point of ``problem``'s point constraints (``segments`` and the tolerance's lower
-    bound ``lower`` (J,) of the waypoints' segments)."""
+    every point of ``problem``'s point constraints, or a bound of it below the tolerance
+    (``segments`` and the tolerance's lower bound ``lower`` (J,) of the waypoints' segments).
+
+    At a sample, a row's residual ``r_k`` and its chord ``c_k`` are affine in the point ``M_k``
+    (``r = -g . (M_k - t)`` for the sample's normal ``g``), so the largest of ``r_k - c_k`` and
+    of ``r_k`` over all points are those of vertices of the target's convex hull, and the excess
+    ``min(r_k - c_k, r_k)`` of every point is at most the smaller of the two: the vertices are
+    evaluated first, and the other points only at the samples where that bound does not clear
+    them."""
     ends, local = np.unique(samples.seg[k], return_inverse=True)  # the segments, renumbered
     samples = samples.subset(k, local)
+    hull = problem.hull
+    bound = _excess(
+        replace(problem, points_w=problem.points_w[hull]), sig, R_wp, t_wp, samples, ends, bound=True
+    )
+    open_ = np.flatnonzero(bound > lower[ends][samples.seg])
+    if len(open_) == 0 or len(hull) == len(problem.points_w):
+        return bound
+    out = bound.copy()
+    rest = samples.subset(open_, samples.seg[open_])
+    out[open_] = _excess(problem, sig, R_wp, t_wp, rest, ends, bound=False, segments=segments, lower=lower)
+    return out
+
+
+def _excess(
+    problem: PlanningProblem,
+    sig: Array,
+    R_wp: Array,
+    t_wp: Array,
+    samples: _Samples,
+    ends: NDArray[np.intp],
+    *,
+    bound: bool,
+    segments: _Segments | None = None,
+    lower: Array | None = None,
+) -> Array:
+    """Per sample (S,) of the waypoints' segments ``ends`` (``samples.seg`` numbers them in
+    ``ends``), over the rows of ``problem``'s point constraints: the excess (before the
+    tolerance), evaluated on the pairs the bounds of the module docstring do not clear (with
+    ``segments`` and ``lower`` (J,)); or, with ``bound``, every point at every sample, the bound
+    ``min(max_k (r_k - c_k), max_k r_k)`` per row of :func:`_every_point`."""
     w = np.concatenate([ends, ends + 1])
-    out = np.full(len(k), -np.inf)
+    J = len(ends)
+    out = np.full(len(samples.s), -np.inf)
     for c_wp, c_s in zip(problem.constraints(sig[w]), problem.constraints(samples.s), strict=True):
         if not hasattr(c_wp, "residual_camera"):
             continue  # rows of the reduced problem already
         r = _residual(c_wp, R_wp[w], t_wp[w])
-        J = len(ends)
+        if bound:
+            n, q = len(c_s.points_w), c_s.rows_per_point
+            S = len(samples.s)
+            X_c = problem.rotation_path.camera_points(
+                np.repeat(samples.s, n), np.repeat(samples.t, n, axis=0), np.tile(c_s.points_w, (S, 1))
+            ).reshape(S, n, 3)
+            res = c_s.residual_camera(X_c).reshape(S, q, n)
+            lam = samples.lam[:, None, None]
+            chord = (1.0 - lam) * r[:J][samples.seg].reshape(S, q, n) + lam * r[J:][samples.seg].reshape(
+                S, q, n
+            )
+            per_row = np.minimum((res - chord).max(axis=2), res.max(axis=2))  # (S, q)
+            np.maximum(out, per_row.max(axis=1), out=out)
+            continue
         bounds = segments.take(ends).bounds(*_distances(t_wp[w], c_wp.points_w, J))
         pairs, _ = _open_pairs(c_wp, r[:J], r[J:], bounds, lower[ends])
         i, e, _ = _point_rows(problem, c_s, r[:J], r[J:], pairs, samples)

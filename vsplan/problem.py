@@ -15,6 +15,7 @@ from vsplan.constraints import (
     VisibilityConstraint,
     WorkspaceConstraint,
 )
+from vsplan.hull import hull_vertices
 from vsplan.poses import Pose
 from vsplan.robot.mount import ArmMount
 from vsplan.rotation_path import KeyedRotation, RotationPath
@@ -102,6 +103,11 @@ class PlanningProblem:
             smoothing=scenario.smoothing,
             rotation=scenario.planner_rotation,
         )
+
+    @cached_property
+    def hull(self) -> NDArray[np.int_]:
+        """Indices (sorted) of the target points on their convex hull (:func:`vsplan.hull.hull_vertices`)."""
+        return hull_vertices(self.points_w)
 
     @cached_property
     def straight(self) -> StraightPath:

@@ -25,11 +25,10 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import ConvexHull, QhullError
 
 from vsplan.problem import PlanningProblem
 
-__all__ = ["ARCS", "hull_vertices", "margin_change", "support_points"]
+__all__ = ["ARCS", "margin_change", "support_points"]
 
 Array = NDArray[np.float64]
 
@@ -45,7 +44,7 @@ def support_points(problem: PlanningProblem) -> NDArray[np.int_]:
     n = len(problem.points_w)
     if n <= SMALL_TARGET:
         return np.arange(n)
-    hull = hull_vertices(problem.points_w)
+    hull = problem.hull
     M = problem.points_w[hull]
     edges = np.linspace(0.0, 1.0, ARCS + 1)
     sig = edges[:-1]
@@ -70,22 +69,6 @@ def support_points(problem: PlanningProblem) -> NDArray[np.int_]:
     r, k = np.nonzero(gap <= phi[:, None] * diameter + eps)  # the test with |M_k - M_v| <= diameter
     dist = np.linalg.norm(M[k] - M[v[r]], axis=1)  # then exactly, on those pairs only
     return np.sort(hull[np.unique(k[gap[r, k] - phi[r] * dist <= eps])])
-
-
-def hull_vertices(M: Array) -> NDArray[np.int_]:
-    """Indices of the vertices of the convex hull of the points ``M`` (N, 3) [m]: of the plane
-    or the line they span when they are flat (a singular value of the centred points below
-    1e-12 of the largest); all points when Qhull cannot build the hull."""
-    centred = M - M.mean(axis=0)
-    _, sv, vt = np.linalg.svd(centred, full_matrices=False)
-    rank = int(np.count_nonzero(sv > 1e-12 * max(float(sv[0]), np.finfo(float).tiny)))
-    if rank <= 1:  # a line (or one point): its two ends
-        along = centred @ vt[0]
-        return np.unique([int(np.argmin(along)), int(np.argmax(along))])
-    try:
-        return np.sort(ConvexHull(centred @ vt[:rank].T).vertices)
-    except QhullError:
-        return np.arange(len(M))
 
 
 def margin_change(problem: PlanningProblem, sig_a: Array, sig_b: Array) -> Array:
