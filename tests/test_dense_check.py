@@ -116,18 +116,27 @@ def test_a_segment_across_a_key_of_a_turned_rotation_is_left_to_the_samples():
     assert np.isinf(bound[2]).all() and np.isfinite(bound[[0, 1, 3, 4]]).all()
 
 
+@pytest.mark.parametrize("shell", [False, True], ids=["box", "sphere"])
 @pytest.mark.parametrize("name", ["paper", "near_margin"])
-def test_the_check_with_support_points_finds_what_the_plain_one_finds_with_every_point(name):
+def test_the_check_with_support_points_finds_what_the_plain_one_finds_with_every_point(name, shell):
     """Many points: the reduced check (support points, the others through the hull vertices'
     bound and then one by one) against the plain check of every row of every point (with the
-    samples counted from the support points' image motion, as the planner counts them)."""
+    samples counted from the support points' image motion, as the planner counts them); points
+    in a box, and on a sphere (every point a vertex of the hull)."""
     from vsplan.support import support_points
 
     base = PlanningProblem.from_scenario(load_scenario(name))
     P = base.points_w
     rng = np.random.default_rng(5)
     extra = P.mean(0) + (rng.random((60, 3)) - 0.5) * np.maximum(np.ptp(P, axis=0), 0.05) * 0.98
+    if shell:  # on the sphere through the target's corners (a rectangle's are on one)
+        d = rng.normal(size=(60, 3))
+        radius = np.linalg.norm(P - P.mean(0), axis=1).max()
+        extra = P.mean(0) + radius * d / np.linalg.norm(d, axis=1, keepdims=True)
     full = dataclasses.replace(base, points_w=np.vstack([P, extra]))
+    if shell:  # only the hull's vertices (Qhull leaves out points within its rounding of a facet)
+        full = dataclasses.replace(full, points_w=full.points_w[full.hull])
+    assert (len(full.hull) == len(full.points_w)) == shell
     reduced = dataclasses.replace(full, points_w=full.points_w[support_points(full)])
     p = plan(full)
     found = 0

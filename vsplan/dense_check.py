@@ -327,13 +327,14 @@ def _every_point(
     ends, local = np.unique(samples.seg[k], return_inverse=True)  # the segments, renumbered
     samples = samples.subset(k, local)
     hull = problem.hull
-    bound = _excess(
-        replace(problem, points_w=problem.points_w[hull]), sig, R_wp, t_wp, samples, ends, bound=True
-    )
-    open_ = np.flatnonzero(bound > lower[ends][samples.seg])
-    if len(open_) == 0 or len(hull) == len(problem.points_w):
-        return bound
-    out = bound.copy()
+    if len(hull) < len(problem.points_w):
+        vertices = replace(problem, points_w=problem.points_w[hull])
+        out = _excess(vertices, sig, R_wp, t_wp, samples, ends, bound=True)
+        open_ = np.flatnonzero(out > lower[ends][samples.seg])
+        if len(open_) == 0:
+            return out
+    else:  # every point a vertex: no bound to gain
+        out, open_ = np.full(len(samples.s), -np.inf), np.arange(len(samples.s))
     rest = samples.subset(open_, samples.seg[open_])
     out[open_] = _excess(problem, sig, R_wp, t_wp, rest, ends, bound=False, segments=segments, lower=lower)
     return out
