@@ -13,7 +13,8 @@
    by more than the interpolation of that row's residuals at the two ends allows (zero between
    feasible waypoints; the ends of the path may sit between the margin and the planning
    margin), the straight pose at the worst sample becomes a new waypoint, projected if needed.
-   Repeated until no sample violates.
+   Repeated, on the segments next to the inserted waypoints (the others are unchanged), until no
+   sample violates.
 
 With many target points the planner works with the support points only
 (:mod:`vsplan.support`): those that can decide a row somewhere on the path, so the QPs and the
