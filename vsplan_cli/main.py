@@ -52,6 +52,14 @@ class _Version(argparse.Action):
         parser.exit()
 
 
+#: The families of random scenarios, for the help of ``--robot`` (``scenarios`` and ``bench``).
+ROBOT_FAMILIES_HELP = (
+    "for the free camera (default), the free camera with varied image sizes, fx != fy, off-centre "
+    "principal points and planar targets (varied), a camera on a rail (rail: 1 cm around the chord, "
+    "[planner] rotation = adapt) or eye-in-hand on an arm (panda)"
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="vsplan",
@@ -69,12 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--seed", type=int, default=0, metavar="S", help="seed of the random scenarios (default 0)"
     )
     p.add_argument("--out", metavar="DIR", help="directory for the random scenarios (default ./scenarios)")
-    p.add_argument(
-        "--robot", default="free", metavar="MODEL",
-        help="random scenarios for the free camera (default), the free camera with varied image sizes, "
-        "fx != fy, off-centre principal points and planar targets (varied), a camera on a rail (rail: "
-        "1 cm around the chord, [planner] rotation = adapt) or eye-in-hand on an arm (panda)",
-    )  # fmt: skip
+    p.add_argument("--robot", default="free", metavar="MODEL", help=f"random scenarios {ROBOT_FAMILIES_HELP}")
     p = sub.add_parser("plan", help="plan the camera path of a scenario")
     p.add_argument("scenario", metavar="SCENARIO", help="a built-in scenario name or a .toml/.json file")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -123,11 +126,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--seed", type=int, default=0, metavar="S", help="seed of the random scenarios (default 0)"
     )
     p.add_argument(
-        "--robot", default="free", metavar="MODEL",
-        help="the random scenarios for the free camera (default), the free camera with varied image "
-        "sizes and calibrations and planar targets (varied), a camera on a rail (rail) or eye-in-hand "
-        "on an arm (panda)",
-    )  # fmt: skip
+        "--robot", default="free", metavar="MODEL", help=f"the random scenarios {ROBOT_FAMILIES_HELP}"
+    )
     p.add_argument("--controllers", default=",".join(CONTROLLER_NAMES), help="comma-separated (default: all)")
     p.add_argument("--workers", type=int, help="local worker processes (default: the core count)")
     p.add_argument(
