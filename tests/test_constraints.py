@@ -95,6 +95,11 @@ def test_rows_are_batched_over_rotations():
     for k in range(7):  # margins per rotation: row k is that of a constraint with margin k
         one = VisibilityConstraint(CAM, points, margins.margin_u[k], margins.margin_v[k])
         np.testing.assert_allclose(margins.rows(R).h[k], one.rows(R[k]).h, atol=1e-12)
+    # point_normals: row b of any point M is g_b . (t - M) + c_b
+    for c in (margins, depth):
+        g, c0 = c.point_normals(R)  # (7, q, 3), (7, q)
+        own = np.einsum("kqi,kni->kqn", g, t[:, None, :] - points) + c0[..., None]
+        np.testing.assert_allclose(own.reshape(7, -1), c.residual(R, t), atol=1e-12)
 
 
 def test_binding_rows_have_the_same_feasible_set_in_five_rows():

@@ -72,31 +72,24 @@ def test_a_row_stays_within_the_second_order_bound_of_its_chord(name, stride):
     """The rise of every point row above its chord along a segment, sampled finely with poses
     from matrix exponentials, stays below the bound the dense check clears pairs with, and the
     depth below its smaller end by at most ``depth_drop``; with margins that vary along the path."""
-    from vsplan.constraints import stack_residuals
     from vsplan.dense_check import _Segments
-    from vsplan.rotations import exp_so3
 
     scenario = load_scenario(name)
     p = plan_with_uncertainty(PlanningProblem.from_scenario(scenario), TrackingModel.from_scenario(scenario))
-    problem, st = p.problem, p.problem.straight
+    problem = p.problem
     k = np.unique(np.append(np.arange(0, len(p.sigmas), stride), len(p.sigmas) - 1))
     sig, t_wp = p.sigmas[k], p.planned_positions[k].copy()
     t_wp[1:-1] += np.random.default_rng(1).normal(scale=0.003, size=t_wp[1:-1].shape)
     J, N = len(sig) - 1, len(problem.points_w)
-    lam = np.linspace(0.0, 1.0, 201)
-    s = sig[:-1, None] + lam * np.diff(sig)[:, None]  # (J, L)
-    R = st.T_wc_desired.R @ exp_so3((1.0 - s.reshape(-1))[:, None] * st.P0[3:])
-    t = t_wp[:-1, None, :] + lam[:, None] * np.diff(t_wp, axis=0)[:, None, :]
-    res = stack_residuals(problem.constraints(s.reshape(-1)), R, t.reshape(-1, 3)).reshape(J, len(lam), 5, N)
-    chord = (1.0 - lam)[None, :, None, None] * res[:, :1] + lam[None, :, None, None] * res[:, -1:]
-    rise = (res - chord).max(axis=(1, 2))  # (J, N): over the samples and the point's rows
+    res, rise = _fine_rise(problem, sig, t_wp, 201)
+    rise = rise.reshape(J, 5, N).max(axis=1)  # (J, N): over the point's rows
     dist = np.linalg.norm(problem.points_w[None] - t_wp[:, None], axis=-1)
     segments = _Segments.of(problem, sig, t_wp)
     _, bound = segments.bounds(dist[:-1], dist[1:])
     assert segments.smooth.all()  # the geodesic turns at one rate
     assert np.all(rise <= bound + 1e-12)
     assert (rise / bound).max() > 0.2  # the bound is not loose by orders of magnitude
-    Z = -res[..., 4, :]  # depth rows: depth_min - Z
+    Z = -res.reshape(J, -1, 5, N)[..., 4, :]  # depth rows: depth_min - Z
     drop = np.minimum(Z[:, 0], Z[:, -1]) - Z.min(axis=1)
     assert np.all(drop <= segments.depth_drop(dist[:-1], dist[1:]) + 1e-12)
 
@@ -182,3 +175,82 @@ def test_every_point_excess_is_bounded_by_the_hull_vertices_and_exact_where_it_i
     assert np.any(bounded <= 1e-5)  # cleared by the vertices' bound
     exact = _every_point(full, sig, R, t, samples, every, segments, np.full(len(sig) - 1, -np.inf))
     np.testing.assert_allclose(exact, plain, rtol=0, atol=1e-12)
+
+
+def _fine_rise(problem: PlanningProblem, sig, t_wp, L: int):
+    """Every row's residuals (J, L, 5 N) at ``L`` samples of each segment between the waypoints
+    ``sig``, ``t_wp`` (the geodesic's rotations from matrix exponentials), and its largest rise
+    above its chord on each segment (J, 5 N)."""
+    from vsplan.constraints import stack_residuals
+    from vsplan.rotations import exp_so3
+
+    st = problem.straight
+    lam = np.linspace(0.0, 1.0, L)
+    s = sig[:-1, None] + lam * np.diff(sig)[:, None]  # (J, L)
+    R = st.T_wc_desired.R @ exp_so3((1.0 - s.reshape(-1))[:, None] * st.P0[3:])
+    t = t_wp[:-1, None, :] + lam[:, None] * np.diff(t_wp, axis=0)[:, None, :]
+    res = stack_residuals(problem.constraints(s.reshape(-1)), R, t.reshape(-1, 3)).reshape(
+        len(sig) - 1, L, -1
+    )
+    chord = (1.0 - lam)[None, :, None] * res[:, :1] + lam[None, :, None] * res[:, -1:]
+    return res, (res - chord).max(axis=1)
+
+
+def _box_points(problem: PlanningProblem, n: int, seed: int) -> PlanningProblem:
+    P = problem.points_w
+    rng = np.random.default_rng(seed)
+    extra = P.mean(0) + (rng.random((n, 3)) - 0.5) * np.maximum(np.ptp(P, axis=0), 0.05) * 0.98
+    return dataclasses.replace(problem, points_w=np.vstack([P, extra]))
+
+
+@pytest.mark.parametrize("name", ["paper", "near_margin"])
+def test_the_hull_vertex_bound_is_the_largest_excess_of_the_vertices_computed_plainly(name):
+    """``_vertex_bound`` (one matrix product with the points per row) against the residuals of
+    every vertex at every sample from the rows, and their chords from the ends' residuals."""
+    from vsplan.dense_check import _Samples, _vertex_bound
+
+    scenario = load_scenario(name)
+    p = plan_with_uncertainty(
+        _box_points(PlanningProblem.from_scenario(scenario), 80, 11), TrackingModel.from_scenario(scenario)
+    )
+    problem = dataclasses.replace(p.problem, points_w=p.problem.points_w[p.problem.hull])
+    sig, R, t = p.sigmas, p.rotations, p.planned_positions.copy()
+    t[1:-1] += np.random.default_rng(2).normal(scale=0.003, size=t[1:-1].shape)
+    j = np.arange(0, len(sig) - 1, 3)
+    samples = _Samples.of_segments(sig, t, j, np.full(len(sig) - 1, 7))
+    seg = samples.seg
+    R_s = problem.rotation_path.rotation(samples.s)
+    w = np.concatenate([seg, seg + 1])  # every sample's segment ends, as segments of their own
+    S, lam = len(seg), samples.lam[:, None]
+    local = _Samples(np.arange(S), samples.lam, samples.s, samples.t)
+    for c_wp, c_s in zip(problem.constraints(sig[w]), problem.constraints(samples.s), strict=True):
+        r_ends = c_wp.residual(R[w], t[w])  # (2 S, q n)
+        r = c_s.residual(R_s, samples.t)  # (S, q n)
+        q, n = c_s.rows_per_point, len(problem.points_w)
+        chord = (1.0 - lam) * r_ends[:S] + lam * r_ends[S:]
+        plain = np.minimum((r - chord).reshape(S, q, n).max(axis=2), r.reshape(S, q, n).max(axis=2)).max(
+            axis=1
+        )
+        fast = _vertex_bound(problem, c_wp, c_s, R[w], t[w], R_s, local)
+        np.testing.assert_allclose(fast, plain, rtol=0, atol=1e-12)
+        assert np.ptp(plain) > 1e-3  # not one value everywhere
+
+
+@pytest.mark.parametrize("name", ["paper", "rotation180"])
+def test_no_point_of_many_rises_above_its_chord_by_more_than_the_bound_of_any_point(name):
+    """``_rise_of_any``, from the hull vertices only, bounds the rise above its chord of every
+    row of every point of a target of 124 points on finely sampled segments (poses from matrix
+    exponentials), with margins that vary along the path."""
+    from vsplan.dense_check import _rise_of_any, _Segments
+
+    scenario = load_scenario(name)
+    p = plan_with_uncertainty(
+        _box_points(PlanningProblem.from_scenario(scenario), 120, 4), TrackingModel.from_scenario(scenario)
+    )
+    problem = p.problem
+    sig, t_wp = p.sigmas, p.planned_positions.copy()
+    t_wp[1:-1] += np.random.default_rng(3).normal(scale=0.003, size=t_wp[1:-1].shape)
+    rise = _fine_rise(problem, sig, t_wp, 101)[1].max(axis=1)  # (J,): over every row of every point
+    bound = _rise_of_any(problem, _Segments.of(problem, sig, t_wp), np.concatenate([t_wp[:-1], t_wp[1:]]))
+    assert np.all(rise <= bound + 1e-12)
+    assert (rise / bound).max() > 0.1  # not loose by orders of magnitude

@@ -81,8 +81,9 @@ def segment_violations(
     ``full``: the problem with all the target's points, when ``problem`` keeps only its support
     points (:mod:`vsplan.support`). Another point's residual never exceeds the largest of the
     kept ones, so it can only matter at a sample where that largest residual is more than the
-    sample's excess (a row allowed a positive residual by its ends, as at the ends of the path);
-    there the other points are checked too, with the same bound."""
+    sample's excess (a row allowed a positive residual by its ends, as at the ends of the path),
+    and only on a segment where some point's row can rise above its chord by the tolerance
+    (:func:`_rise_of_any`); there the other points are checked too, with the same bounds."""
     X_wp = (problem.points_w - t_wp[:, None, :]) @ R_wp  # (M, N, 3): the points from the waypoints
     uv, Z = problem.camera.project_camera(X_wp)
     count = samples_per_segment(uv)  # (J,)
@@ -111,7 +112,8 @@ def segment_violations(
             need[:] = True
         checks.append((index, r_wp, pairs))
     if full is not None:
-        need |= top > lower  # other points may matter there
+        j = np.flatnonzero((top > lower) & ~need)  # other points may matter there, unless they cannot rise
+        need[j] = _rise_of_any(full, segments.take(j), np.concatenate([t_wp[j], t_wp[j + 1]])) > lower[j]
     if check is not None:
         need &= check
     if not need.any():
@@ -304,6 +306,16 @@ def _point_rows(
     return i, excess, res.max(axis=1, initial=-np.inf)
 
 
+def _rise_of_any(problem: PlanningProblem, segments: _Segments, t_ends: Array) -> Array:
+    """A bound (J,) [m] of how far any point row of any of ``problem``'s points rises above its
+    chord on each of the J ``segments``, whose ends are ``t_ends`` (2 J, 3) [m], first the
+    starts: :meth:`_Segments.bounds`, which grows with the point's distance, at the largest
+    distance of a hull vertex to the ends, the largest of any point's (a distance is convex)."""
+    dist_a, dist_b = _distances(t_ends, problem.points_w[problem.hull], len(segments.length))
+    rho = np.maximum(dist_a.max(axis=1), dist_b.max(axis=1))[:, None]
+    return segments.bounds(rho, rho)[1][:, 0]
+
+
 def _every_point(
     problem: PlanningProblem,
     sig: Array,
@@ -360,29 +372,50 @@ def _excess(
     w = np.concatenate([ends, ends + 1])
     J = len(ends)
     out = np.full(len(samples.s), -np.inf)
+    R_s = problem.rotation_path.rotation(samples.s) if bound else None
     for c_wp, c_s in zip(problem.constraints(sig[w]), problem.constraints(samples.s), strict=True):
         if not hasattr(c_wp, "residual_camera"):
             continue  # rows of the reduced problem already
-        r = _residual(c_wp, R_wp[w], t_wp[w])
         if bound:
-            n, q = len(c_s.points_w), c_s.rows_per_point
-            S = len(samples.s)
-            X_c = problem.rotation_path.camera_points(
-                np.repeat(samples.s, n), np.repeat(samples.t, n, axis=0), np.tile(c_s.points_w, (S, 1))
-            ).reshape(S, n, 3)
-            res = c_s.residual_camera(X_c).reshape(S, q, n)
-            lam = samples.lam[:, None, None]
-            chord = (1.0 - lam) * r[:J][samples.seg].reshape(S, q, n) + lam * r[J:][samples.seg].reshape(
-                S, q, n
-            )
-            per_row = np.minimum((res - chord).max(axis=2), res.max(axis=2))  # (S, q)
-            np.maximum(out, per_row.max(axis=1), out=out)
+            np.maximum(out, _vertex_bound(problem, c_wp, c_s, R_wp[w], t_wp[w], R_s, samples), out=out)
             continue
+        r = _residual(c_wp, R_wp[w], t_wp[w])
         bounds = segments.take(ends).bounds(*_distances(t_wp[w], c_wp.points_w, J))
         pairs, _ = _open_pairs(c_wp, r[:J], r[J:], bounds, lower[ends])
         i, e, _ = _point_rows(problem, c_s, r[:J], r[J:], pairs, samples)
         np.maximum.at(out, i, e)
     return out
+
+
+def _vertex_bound(
+    problem: PlanningProblem,
+    c_wp: Constraint,
+    c_s: Constraint,
+    R_ends: Array,
+    t_ends: Array,
+    R_s: Array,
+    samples: _Samples,
+) -> Array:
+    """The bound ``min(max_k (r_k - c_k), max_k r_k)`` (S,) of :func:`_every_point` over the rows
+    of a point constraint (``c_wp`` at the segments' ends, poses ``R_ends``, ``t_ends`` (2 J, ...),
+    first the starts; ``c_s`` at the samples, their rotations ``R_s``) and ``problem``'s
+    points: a row of point ``M`` is ``g . (t - M) + c`` (``point_normals``), so its residual
+    minus its chord is ``const - d . M`` with ``d = g - (1 - lam) g_a - lam g_b``, and either
+    largest value over the points is one matrix product with them."""
+    J, seg, lam = len(t_ends) // 2, samples.seg, samples.lam[:, None]
+    g, c = c_s.point_normals(R_s)  # (S, q, 3), (S, q)
+    g_e, c_e = c_wp.point_normals(R_ends)  # (2 J, q, 3), (2 J, q)
+    off, off_e = np.einsum("sqi,si->sq", g, samples.t) + c, np.einsum("jqi,ji->jq", g_e, t_ends) + c_e
+    g_a, g_b, off_a, off_b = g_e[:J][seg], g_e[J:][seg], off_e[:J][seg], off_e[J:][seg]
+    S, q = off.shape
+
+    def least(n: Array) -> Array:  # the least n . M over the points (S, q), one matrix product
+        return (n.reshape(S * q, 3) @ problem.points_w.T).min(axis=1).reshape(S, q)
+
+    d = g - (1.0 - lam[..., None]) * g_a - lam[..., None] * g_b
+    over_chord = off - (1.0 - lam) * off_a - lam * off_b - least(d)  # (S, q)
+    largest = off - least(g)
+    return np.minimum(over_chord, largest).max(axis=1)
 
 
 def _pairs(count: Array, near: NDArray[np.bool_]) -> tuple[Array, Array]:

@@ -12,7 +12,10 @@ building ``G`` (for the many samples of the planner's dense check), and ``bindin
 the subset of its rows that can bind, with the same feasible set (for a fixed rotation all
 visibility rows of one border share one normal, so only the tightest point per border matters,
 and of the depth rows only the nearest point's); the QP then has 5 rows instead of 5 N,
-whatever the number of points.
+whatever the number of points. A constraint with ``rows_per_point`` rows per target point
+(visibility, depth) offers, for the dense check, ``residual_camera(X_c)`` (the residuals of
+points given in the camera frame) and ``point_normals(R_wc)``: unit normals ``g`` (..., q, 3)
+and constants ``c`` (..., q) such that row b of any point ``M`` is ``g_b . (t - M) + c_b <= 0``.
 """
 
 from __future__ import annotations

@@ -46,6 +46,12 @@ class DepthConstraint:
         """``G t - h`` (..., n) of points given in the camera frame, ``X_c`` (..., n, 3) [m]."""
         return self.depth_min - X_c[..., 2]
 
+    def point_normals(self, R_wc: Array) -> tuple[Array, Array]:
+        """The unit normal ``r3`` (..., 1, 3) and the constant ``depth_min`` (..., 1): the row of
+        any point ``M`` is ``r3 . (t - M) + depth_min <= 0``."""
+        r3 = np.asarray(R_wc)[..., None, :, 2]
+        return r3, np.full(r3.shape[:-1], self.depth_min)
+
     def binding_rows(self, R_wc: Array) -> LinearRows:
         """The one row that can bind (..., 1, 3): that of the nearest point."""
         r3 = np.asarray(R_wc)[..., :, 2]

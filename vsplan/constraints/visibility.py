@@ -70,11 +70,17 @@ class VisibilityConstraint:
     #: Rows per point (the four borders); row ``b * N + k`` is border b of point k.
     rows_per_point = 4
 
-    def _normals(self, R_wc: Array) -> tuple[Array, Array]:
-        """The unit normals ``R_wc alpha_b / |alpha_b|`` (..., 4, 3) and the offsets of every point
-        (..., 4, N): border b's row of point k is ``normal_b . t <= offset_bk``."""
+    def point_normals(self, R_wc: Array) -> tuple[Array, Array]:
+        """The unit normals ``g_b = R_wc alpha_b / |alpha_b|`` (..., 4, 3) and constants ``c_b``
+        (..., 4), all zero: border b's row of any point ``M`` is ``g_b . (t - M) + c_b <= 0``."""
         a = self.alphas()
         g = (a / np.linalg.norm(a, axis=-1, keepdims=True)) @ np.swapaxes(R_wc, -1, -2)  # |R a| = |a|
+        return g, np.zeros(g.shape[:-1])
+
+    def _normals(self, R_wc: Array) -> tuple[Array, Array]:
+        """The unit normals (..., 4, 3) and the offsets of every point (..., 4, N): border b's row
+        of point k is ``normal_b . t <= offset_bk``."""
+        g, _ = self.point_normals(R_wc)
         return g, g @ self.points_w.T
 
     def rows(self, R_wc: Array) -> LinearRows:
