@@ -340,7 +340,7 @@ def _every_point(
     samples = samples.subset(k, local)
     hull = problem.hull
     if len(hull) < len(problem.points_w):
-        vertices = replace(problem, points_w=problem.points_w[hull])
+        vertices = problem.replaced(points_w=problem.points_w[hull])
         out = _excess(vertices, sig, R_wp, t_wp, samples, ends, bound=True)
         open_ = np.flatnonzero(out > lower[ends][samples.seg])
         if len(open_) == 0:

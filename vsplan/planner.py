@@ -86,7 +86,7 @@ def plan(problem: PlanningProblem) -> Plan:
         if attempt and (turned := adapt_rotation(problem, sig, also)) is None:
             break  # the waypoint has a centre by the exact test, but not by the plan's: no turn
         try:
-            return _plan(start, problem if turned is None else replace(problem, adapted_rotation=turned), sig)
+            return _plan(start, problem if turned is None else problem.replaced(adapted_rotation=turned), sig)
         except _NoCentreError as e:
             also, last = np.union1d(also, e.sigma), e.error
     raise last
@@ -110,7 +110,7 @@ def _plan(start: float, problem: PlanningProblem, sig: Array) -> Plan:
     full = problem
     keep = support_points(problem)
     if len(keep) < len(problem.points_w):  # the same rows bind, with fewer points
-        problem = replace(problem, points_w=problem.points_w[keep])
+        problem = problem.replaced(points_w=problem.points_w[keep])
     rotation = problem.rotation_path
     qp = ProjectionQP()
     solve_us: list[float] = []

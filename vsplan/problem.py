@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
@@ -45,6 +45,10 @@ class MarginProfile:
     def largest(self) -> Array:
         """The largest extra margin (2,) [px] of the u and the v borders."""
         return self.extra.max(axis=0)
+
+
+#: The cached properties of :class:`PlanningProblem` and the fields they are computed from.
+_DERIVED_FROM = {"hull": ("points_w",), "straight": ("T_wc_initial", "T_wc_desired")}
 
 
 @dataclass(frozen=True, eq=False)
@@ -103,6 +107,17 @@ class PlanningProblem:
             smoothing=scenario.smoothing,
             rotation=scenario.planner_rotation,
         )
+
+    def replaced(self, **changes: object) -> PlanningProblem:
+        """``dataclasses.replace(self, **changes)``, keeping the derived values already computed
+        (``hull``, ``straight``) that do not depend on the fields changed (each plan of the
+        margins' rounds, and the planner's problem of the support points, would otherwise
+        compute them again)."""
+        out = replace(self, **changes)
+        for name, fields in _DERIVED_FROM.items():
+            if name in self.__dict__ and changes.keys().isdisjoint(fields):
+                out.__dict__[name] = self.__dict__[name]  # where cached_property stores it
+        return out
 
     @cached_property
     def hull(self) -> NDArray[np.int_]:

@@ -290,7 +290,8 @@ def plan_with_uncertainty(
             )
         return FeatureTrajectory(p, True, p.problem.camera, duration_s, *map(np.asarray, ends), start_s, law)
 
-    current = plan(replace(problem, margin_profile=None))
+    base = problem.replaced(margin_profile=None)  # its rounds share what it derives (hull, straight path)
+    current = plan(base)
     profile: MarginProfile | None = None
     for _ in range(MAX_ROUNDS):
         derived = margin_profile(trajectory(current), model)
@@ -299,7 +300,7 @@ def plan_with_uncertainty(
         extra = derived.extra if profile is None else np.maximum(derived.extra, profile.at(derived.sigma))
         profile = MarginProfile(derived.sigma, extra)
         seed = (current.sigmas, current.configurations) if current.joint_space else None
-        current = plan(replace(problem, margin_profile=profile, joint_seed=seed))
+        current = plan(base.replaced(margin_profile=profile, joint_seed=seed))
     return replace(current, plan_time_ms=(time.perf_counter() - start) * 1e3)
 
 
