@@ -84,19 +84,18 @@ def segment_violations(
     sample's excess (a row allowed a positive residual by its ends, as at the ends of the path),
     and only on a segment where some point's row can rise above its chord by the tolerance
     (:func:`_rise_of_any`); there the other points are checked too, with the same bounds."""
-    X_wp = (problem.points_w - t_wp[:, None, :]) @ R_wp  # (M, N, 3): the points from the waypoints
-    uv, Z = problem.camera.project_camera(X_wp)
-    count = samples_per_segment(uv)  # (J,)
-    if len(count) == 0:
+    if len(sig) < 2:
         return np.zeros(0)
+    X_wp = (problem.points_w - t_wp[:, None, :]) @ R_wp  # (M, N, 3): the points from the waypoints
+    Z = X_wp[..., 2]
     segments = _Segments.of(problem, sig, t_wp)
     dist = np.sqrt(np.einsum("mnj,mnj->mn", X_wp, X_wp))
     reach, rise = segments.bounds(dist[:-1], dist[1:])
     lower = _tolerance_bound(problem, Z, reach, segments.depth_drop(dist[:-1], dist[1:]))  # (J,)
     # the rows at the waypoints, and the (segment, point) pairs the bounds do not clear
     checks: list[tuple[int, Array, NDArray[np.bool_] | None]] = []
-    need = np.zeros(len(count), dtype=bool)  # the segments whose samples are needed
-    top = np.full(len(count), -np.inf)  # per segment, a bound of the cleared pairs' residuals
+    need = np.zeros(len(sig) - 1, dtype=bool)  # the segments whose samples are needed
+    top = np.full(len(sig) - 1, -np.inf)  # per segment, a bound of the cleared pairs' residuals
     for index, c_wp in enumerate(problem.constraints(sig)):
         if getattr(c_wp, "rotation_free", False):
             continue
@@ -118,6 +117,7 @@ def segment_violations(
         need &= check
     if not need.any():
         return np.zeros(0)
+    count = samples_per_segment(problem.camera.project_camera(X_wp)[0])  # (J,)
     samples = _Samples.of_segments(sig, t_wp, np.flatnonzero(need), count)
     seg = samples.seg
     excess = np.full(len(seg), -np.inf)  # before the tolerance

@@ -34,6 +34,8 @@ Array = NDArray[np.float64]
 
 #: Arcs the path's directions are cut into for :func:`support_points`.
 ARCS = 64
+_EDGES = np.linspace(0.0, 1.0, ARCS + 1)
+_EDGES.setflags(write=False)
 #: Targets of at most this many points are kept whole (nothing to gain).
 SMALL_TARGET = 8
 
@@ -46,7 +48,7 @@ def support_points(problem: PlanningProblem) -> NDArray[np.int_]:
         return np.arange(n)
     hull = problem.hull
     M = problem.points_w[hull]
-    edges = np.linspace(0.0, 1.0, ARCS + 1)
+    edges = _EDGES
     sig = edges[:-1]
     R = problem.rotation_path.rotation(sig)  # (K, 3, 3)
     visibility = problem.constraints(sig)[0]
@@ -63,12 +65,10 @@ def support_points(problem: PlanningProblem) -> NDArray[np.int_]:
     ).reshape(-1)  # (5 K,)
     offset = directions.reshape(-1, 3) @ M.T  # (5 K, N)
     v = np.argmin(offset, axis=1)
-    gap = offset - offset[np.arange(len(v)), v][:, None]
+    gap = offset - offset.min(axis=1, keepdims=True)  # (5 K, N), zero at v
     eps = 1e-12 * (1.0 + np.sqrt((M * M).sum(axis=1).max()))  # rounding: |offset| <= |M_k|
-    diameter = 2.0 * np.sqrt(((M - M.mean(axis=0)) ** 2).sum(axis=1).max())  # >= any |M_k - M_v|
-    r, k = np.nonzero(gap <= phi[:, None] * diameter + eps)  # the test with |M_k - M_v| <= diameter
-    dist = np.linalg.norm(M[k] - M[v[r]], axis=1)  # then exactly, on those pairs only
-    return np.sort(hull[np.unique(k[gap[r, k] - phi[r] * dist <= eps])])
+    dist = np.sqrt(sum((M[:, None, i] - M[None, :, i]) ** 2 for i in range(3)))  # (N, N): |M_k - M_v|
+    return hull[(gap - phi[:, None] * dist[v] <= eps).any(axis=0)]
 
 
 def margin_change(problem: PlanningProblem, sig_a: Array, sig_b: Array) -> Array:
