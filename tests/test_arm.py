@@ -16,9 +16,10 @@ from sim.log import episode_to_dict
 from sim.rigs import ArmRig, make_rig
 from sim.scene import build_scene
 from vsplan.dense_qp import DenseQP, QPData
+from vsplan.generate import random_scenario
 from vsplan.poses import exp_se3
 from vsplan.rotations import log_so3
-from vsplan.scenario import load_scenario
+from vsplan.scenario import load_scenario, scenario_from_dict
 
 
 @pytest.fixture(scope="module")
@@ -135,6 +136,21 @@ def test_arm_episode_converges_with_joints_in_range_and_logs_them(tmp_path):
     # The logged camera pose is the arm's: its forward kinematics at the logged joints.
     last = result.steps[-1]
     np.testing.assert_allclose(mount.camera_pose(last.q).t, last.T_wc.t, atol=1e-9)
+
+
+def test_the_redundant_joints_follow_the_plan_away_from_a_limit():
+    """``random_panda_s1_001``, planned in joint space: near 4.7 s the plan keeps joint 4 0.05 rad
+    inside its limit. Drawn to the plan's configurations with ``POSTURE_COST`` the closed loop
+    stays more than 0.04 rad inside (with the weight of the hold posture, 1e-3, it came to
+    0.019-0.033 rad, where the IK's limit at 0.02 rad bound, and a feature to 18.8 px in some
+    runs)."""
+    d = random_scenario(1, 1, "panda")
+    result = run_episode(scenario_from_dict(d, name=d["name"], source=d["name"]), "planned")
+    s = summary(result)
+    assert s["status"] == "converged", s["message"]
+    assert result.plan.joint_space
+    assert s["min_joint_margin_rad"] > 0.04
+    assert s["min_margin_px"]["true"] >= 25.0
 
 
 def test_free_camera_summary_has_no_joint_margin():

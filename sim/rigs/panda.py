@@ -8,7 +8,7 @@ Control period (``dt``), for a camera twist ``v`` (camera frame, OpenCV axes, [m
    ``eye_site``) whose target is the reference's camera pose moved by ``exp(v dt)``, a light
    :class:`mink.PostureTask` for the redundant joint (toward the plan's configuration at the
    current progress when the plan has configurations, a share ``POSTURE_GAIN`` of the way per
-   period; otherwise toward the reference itself,
+   period, with weight ``POSTURE_COST``; otherwise toward the reference itself, ``HOLD_COST``,
    which only damps the joint motion: a posture the camera's goal does not share would leave a
    steady error), and the limits
    :class:`mink.ConfigurationLimit` (the joint range, ``IK_LIMIT_MARGIN_RAD`` inside, approached
@@ -52,8 +52,15 @@ Array = NDArray[np.float64]
 #: 0.95 a joint driven hard into its limit overshot it by 3 mrad; with these it stops 12 mrad
 #: inside (tests/test_arm.py drives each direction into a limit).
 IK_LIMIT_MARGIN_RAD, IK_LIMIT_GAIN = 0.02, 0.5
-#: Weights of the camera frame task (position [1/m], orientation [1/rad]) and of the posture task.
-POSITION_COST, ORIENTATION_COST, POSTURE_COST = 1.0, 0.3, 1e-3
+#: Weights of the camera frame task (position [1/m], orientation [1/rad]) and of the posture task:
+#: toward the plan's configurations ``POSTURE_COST``, toward the reference itself (damping only)
+#: ``HOLD_COST``. With 1e-3 toward the plan too, the redundant joints drifted from the plan's
+#: configurations along the closed loop's path: on random_panda_s1_001 joint 4 came within 0.019 rad
+#: of its limit (the plan keeps 0.05), the IK's limit bound for 12 periods, the tracking error rose
+#: to 27 px and a feature to 18.8 px from the border, in some runs and not in others (the
+#: last bits of the plan's QPs decided it, see README); with 1e-2 it keeps 0.043 rad and 29.5 px
+#: in every run, and no other arm episode of the benchmark changed by more than 0.3 px.
+POSITION_COST, ORIENTATION_COST, POSTURE_COST, HOLD_COST = 1.0, 0.3, 1e-2, 1e-3
 #: The share of the posture error the IK removes per control period (mink's task gain; a time
 #: constant of 45 ms at 10 ms). With mink's default 1, the whole error in one period, the
 #: self-motion toward a joint-space plan's configurations (random_panda_s1_010, the wrist rolled
@@ -86,7 +93,7 @@ class ArmRig:
         self.frame_task = mink.FrameTask(
             EYE_SITE, "site", position_cost=POSITION_COST, orientation_cost=ORIENTATION_COST
         )
-        self.posture_task = mink.PostureTask(self.model, cost=POSTURE_COST, gain=POSTURE_GAIN)
+        self.posture_task = mink.PostureTask(self.model, cost=HOLD_COST, gain=POSTURE_GAIN)
         self.limits = [
             mink.ConfigurationLimit(self.model, IK_LIMIT_GAIN, IK_LIMIT_MARGIN_RAD),
             mink.VelocityLimit(self.model, dict(zip(names, arm.dq_max, strict=True))),
@@ -117,6 +124,7 @@ class ArmRig:
     def set_posture(self, q: ArrayLike) -> None:
         """The configuration the redundant joint is drawn to (the plan's, at the current progress)."""
         self.posture = np.asarray(q, dtype=float)
+        self.posture_task.set_cost(POSTURE_COST)
 
     def place(self, T_wc: Pose) -> None:
         """Put the arm at rest in a configuration with the camera at ``T_wc`` (the initial
