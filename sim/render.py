@@ -171,7 +171,7 @@ class SceneRenderer:
             return None
         whole = [(c.frustum_center, c.frustum_width, c.frustum_bottom, c.frustum_top) for c in cameras]
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._windows)
-        crops: list[NDArray[np.uint8]] = [None] * len(boxes)  # type: ignore[list-item]
+        crops: dict[int, NDArray[np.uint8]] = {}  # per window (every one is in a draw)
         reading = 0.0
         try:
             for (x0, y0, x1, y1), members in draws:
@@ -189,7 +189,7 @@ class SceneRenderer:
                 reading += time.perf_counter() - begin
         finally:
             mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._context)
-        return crops, time.perf_counter() - start - reading, reading
+        return [crops[i] for i in range(len(boxes))], time.perf_counter() - start - reading, reading
 
     def _window_frustum(
         self, camera: mujoco.MjvGLCamera, whole: tuple[float, ...], x0: int, y0: int, x1: int, y1: int
