@@ -59,7 +59,8 @@ IK_LIMIT_MARGIN_RAD, IK_LIMIT_GAIN = 0.02, 0.5
 #: of its limit (the plan keeps 0.05), the IK's limit bound for 12 periods, the tracking error rose
 #: to 27 px and a feature to 18.8 px from the border, in some runs and not in others (the
 #: last bits of the plan's QPs decided it, see README); with 1e-2 it keeps 0.043 rad and 29.5 px
-#: in every run, and no other arm episode of the benchmark changed by more than 0.3 px.
+#: in every run, and of the 34 arm episodes of the built-ins and the first 30 random scenarios
+#: no other true margin changed by more than 0.4 px (all converge either way).
 POSITION_COST, ORIENTATION_COST, POSTURE_COST, HOLD_COST = 1.0, 0.3, 1e-2, 1e-3
 #: The share of the posture error the IK removes per control period (mink's task gain; a time
 #: constant of 45 ms at 10 ms). With mink's default 1, the whole error in one period, the
