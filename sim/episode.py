@@ -416,7 +416,8 @@ class _Loop:
             return
         sigma = float(self.trajectory.progress(t)[0])
         q = plan.configurations
-        self.rig.set_posture([np.interp(sigma, plan.sigmas, q[:, j]) for j in range(q.shape[1])])
+        at_rest = t >= self.trajectory.duration
+        self.rig.set_posture([np.interp(sigma, plan.sigmas, q[:, j]) for j in range(q.shape[1])], at_rest)
 
     def _push(self, t: float) -> None:
         """The ``[servo] push`` fault: at ``push_at_s``, displace the camera at once (camera frame)."""

@@ -153,6 +153,19 @@ def test_the_redundant_joints_follow_the_plan_away_from_a_limit():
     assert s["min_margin_px"]["true"] >= 25.0
 
 
+def test_an_arm_episode_converges_under_calibration_error_with_the_plan_posture():
+    """Under a 5 % calibration error the features converge at a pose a little off the plan's
+    last one: after the path's end the posture weighs as the hold posture (with the plan's
+    weight there, 1e-2, this episode stopped at the step limit 0.48 px from its goal)."""
+    d = random_scenario(1, 0, "panda")
+    d.setdefault("servo", {})["calibration_error"] = 0.05
+    result = run_episode(scenario_from_dict(d, name=d["name"], source=d["name"]), "planned")
+    s = summary(result)
+    assert s["status"] == "converged", s["message"]
+    assert s["final_feature_error_px"] <= result.scenario.servo.convergence_px
+    assert s["min_margin_px"]["true"] >= 20.0
+
+
 def test_free_camera_summary_has_no_joint_margin():
     s = summary(run_episode(load_scenario("paper"), "ibvs", sensor="projection"))
     assert s["min_joint_margin_rad"] is None

@@ -63,5 +63,5 @@ class FreeCameraRig:
         """The free camera has no joints."""
         return None
 
-    def set_posture(self, q: ArrayLike) -> None:
+    def set_posture(self, q: ArrayLike, at_rest: bool = False) -> None:
         """Nothing to do: the free camera has no joints."""

@@ -60,7 +60,9 @@ IK_LIMIT_MARGIN_RAD, IK_LIMIT_GAIN = 0.02, 0.5
 #: to 27 px and a feature to 18.8 px from the border, in some runs and not in others (the
 #: last bits of the plan's QPs decided it, see README); with 1e-2 it keeps 0.043 rad and 29.5 px
 #: in every run, and of the 34 arm episodes of the built-ins and the first 30 random scenarios
-#: no other true margin changed by more than 0.4 px (all converge either way).
+#: no other true margin changed by more than 0.4 px (all converge either way). After the path's
+#: end the posture weighs ``HOLD_COST`` again: with 1e-2 there, under a 5 % calibration error
+#: none of 20 random arm episodes converged (feature errors of 0.25-4.8 px left, 19 with 1e-3).
 POSITION_COST, ORIENTATION_COST, POSTURE_COST, HOLD_COST = 1.0, 0.3, 1e-2, 1e-3
 #: The share of the posture error the IK removes per control period (mink's task gain; a time
 #: constant of 45 ms at 10 ms). With mink's default 1, the whole error in one period, the
@@ -122,10 +124,14 @@ class ArmRig:
         """The camera pose of the joint reference."""
         return self.mount.camera_pose(self.q_ref)
 
-    def set_posture(self, q: ArrayLike) -> None:
-        """The configuration the redundant joint is drawn to (the plan's, at the current progress)."""
+    def set_posture(self, q: ArrayLike, at_rest: bool = False) -> None:
+        """The configuration the redundant joint is drawn to (the plan's, at the current
+        progress), with ``POSTURE_COST``; ``at_rest``: the plan's last one, once its path is
+        over, with ``HOLD_COST`` (the pose the features converge to is not quite the plan's
+        under model error, and a heavier pull toward the plan's configuration leaves a steady
+        feature error)."""
         self.posture = np.asarray(q, dtype=float)
-        self.posture_task.set_cost(POSTURE_COST)
+        self.posture_task.set_cost(HOLD_COST if at_rest else POSTURE_COST)
 
     def place(self, T_wc: Pose) -> None:
         """Put the arm at rest in a configuration with the camera at ``T_wc`` (the initial
