@@ -8,7 +8,8 @@ Control period (``dt``), for a camera twist ``v`` (camera frame, OpenCV axes, [m
    ``eye_site``) whose target is the reference's camera pose moved by ``exp(v dt)``, a light
    :class:`mink.PostureTask` for the redundant joint (toward the plan's configuration at the
    current progress when the plan has configurations, a share ``POSTURE_GAIN`` of the way per
-   period, with weight ``POSTURE_COST``; otherwise toward the reference itself, ``HOLD_COST``,
+   period, with weight ``POSTURE_COST`` while the path runs and ``HOLD_COST`` once it is over;
+   otherwise toward the reference itself, ``HOLD_COST``,
    which only damps the joint motion: a posture the camera's goal does not share would leave a
    steady error), and the limits
    :class:`mink.ConfigurationLimit` (the joint range, ``IK_LIMIT_MARGIN_RAD`` inside, approached
