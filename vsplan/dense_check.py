@@ -53,7 +53,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vsplan.constraints import Constraint
-from vsplan.plan import samples_per_segment
+from vsplan.plan import samples_per_segment, segment_samples
 from vsplan.problem import PlanningProblem
 from vsplan.support import margin_change
 
@@ -164,11 +164,8 @@ class _Samples:
     @classmethod
     def of_segments(cls, sig: Array, t_wp: Array, j: NDArray[np.intp], count: NDArray[np.intp]) -> _Samples:
         """The samples of segments ``j`` (increasing) of the waypoints at progress ``sig`` with
-        centres ``t_wp``, ``count`` (J,) samples per segment, strictly inside, evenly spaced."""
-        n = count[j]
-        seg = np.repeat(j, n)
-        lam = (np.arange(len(seg)) - np.repeat(np.cumsum(n) - n, n) + 1) / np.repeat(n + 1, n)
-        return cls.along(sig, t_wp, seg, lam)
+        centres ``t_wp``, ``count`` (J,) samples per segment (:func:`vsplan.plan.segment_samples`)."""
+        return cls.along(sig, t_wp, *segment_samples(count, j))
 
     @classmethod
     def along(cls, sig: Array, t_wp: Array, seg: Array, lam: Array) -> _Samples:

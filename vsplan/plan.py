@@ -23,7 +23,7 @@ from vsplan.rotation_path import RotationPath
 
 __all__ = [
     "Plan", "Waypoint", "dense_samples", "max_turn_deg", "path_length", "plan_to_dict", "samples_of_image",
-    "samples_per_segment", "summary",
+    "samples_per_segment", "segment_samples", "summary",
 ]  # fmt: skip
 
 Array = NDArray[np.float64]
@@ -143,10 +143,16 @@ def samples_per_segment(uv: Array) -> NDArray[np.intp]:
 
 def samples_of_image(uv: Array) -> tuple[Array, Array]:
     """:func:`dense_samples` for the image ``uv`` (M, N, 2) [px] of the points at the waypoints."""
-    n = samples_per_segment(uv)
-    seg = np.repeat(np.arange(len(n)), n)
-    start = np.repeat(np.cumsum(n) - n, n)
-    lam = (np.arange(len(seg)) - start + 1) / (n[seg] + 1)
+    count = samples_per_segment(uv)
+    return segment_samples(count, np.arange(len(count)))
+
+
+def segment_samples(count: NDArray[np.intp], j: NDArray[np.intp]) -> tuple[Array, Array]:
+    """The samples of segments ``j`` (increasing), ``count[j]`` each, strictly inside and evenly
+    spaced: segment index (S,) and fraction ``lam`` (S,), numbered segment by segment."""
+    n = count[j]
+    seg = np.repeat(j, n)
+    lam = (np.arange(len(seg)) - np.repeat(np.cumsum(n) - n, n) + 1) / np.repeat(n + 1, n)
     return seg, lam
 
 
