@@ -48,11 +48,7 @@ def test_a_plan_has_no_violation_left():
 
 
 def test_many_points_plan_as_with_all_points_and_keep_every_point_inside(monkeypatch):
-    base = PlanningProblem.from_scenario(load_scenario("paper"))
-    P = base.points_w
-    rng = np.random.default_rng(3)
-    extra = P.mean(0) + (rng.random((252, 3)) - 0.5) * np.maximum(np.ptp(P, axis=0), 0.05) * 0.98
-    problem = dataclasses.replace(base, points_w=np.vstack([P, extra]))
+    problem = _box_points(PlanningProblem.from_scenario(load_scenario("paper")), 252, 3)
     p = plan(problem)
     R, t = p.poses(np.linspace(0.0, 1.0, 20001))
     margins = problem.camera.margins_batch(problem.points_w, R, t).min(axis=1)
@@ -152,11 +148,7 @@ def test_every_point_excess_is_bounded_by_the_hull_vertices_and_exact_where_it_i
     from vsplan.constraints import stack_residuals
     from vsplan.dense_check import _every_point, _Samples, _Segments
 
-    base = PlanningProblem.from_scenario(load_scenario(name))
-    P = base.points_w
-    rng = np.random.default_rng(7)
-    extra = P.mean(0) + (rng.random((120, 3)) - 0.5) * np.maximum(np.ptp(P, axis=0), 0.05) * 0.98
-    full = dataclasses.replace(base, points_w=np.vstack([P, extra]))
+    full = _box_points(PlanningProblem.from_scenario(load_scenario(name)), 120, 7)
     p = plan(full)
     k = np.unique(np.append(np.arange(0, len(p.sigmas), 8), len(p.sigmas) - 1))
     sig, R, t = p.sigmas[k], p.rotations[k], p.planned_positions[k]
@@ -197,6 +189,8 @@ def _fine_rise(problem: PlanningProblem, sig, t_wp, L: int):
 
 
 def _box_points(problem: PlanningProblem, n: int, seed: int) -> PlanningProblem:
+    """``problem`` with ``n`` more points, random in the target's bounding box (at least 5 cm
+    thick), seed ``seed``."""
     P = problem.points_w
     rng = np.random.default_rng(seed)
     extra = P.mean(0) + (rng.random((n, 3)) - 0.5) * np.maximum(np.ptp(P, axis=0), 0.05) * 0.98
