@@ -223,3 +223,47 @@ def test_ibvs_loses_a_feature_that_cbf_and_vpc_keep_in_view(ibvs_loses_a_feature
         assert out[c]["min_margin_px"]["true"] >= s.constraints.margin_px, c
         assert out[c]["controller_stats"]["slack_steps"] == 0
     assert out["cbf"]["controller_stats"]["filtered_steps"] > 0
+
+
+@pytest.mark.parametrize(("interaction", "tracking", "expected"), [
+    (None, True, "desired"), (None, False, "mean"), ("current", True, "current"), ("mean", True, "mean"),
+])  # fmt: skip
+def test_the_feedback_uses_the_desired_features_matrix_while_tracking(interaction, tracking, expected):
+    """``v = -lambda_ L+ e + L_s+ ds_star``, recomputed with numpy's ``pinv``: ``L`` at the
+    desired features (the plan's depths) while a trajectory is tracked, the mean of the current
+    and desired ones for classic IBVS, and what ``[servo] interaction`` says when it is set."""
+    s = (
+        load_scenario("paper")
+        if interaction is None
+        else load_scenario("paper", {"servo.interaction": interaction})
+    )
+    setup = _setup(s)
+    inp = _input(setup, s.T_wc_initial)
+    duv = np.linspace(-30.0, 30.0, inp.uv.size).reshape(inp.uv.shape) if tracking else None  # [px/s]
+    inp = dataclasses.replace(inp, duv_s=duv)
+    cam = s.camera
+    xy, xy_s = cam.xy_from_uv(inp.uv), cam.xy_from_uv(inp.uv_s)
+    L, L_s = point_interaction(xy, inp.Z), point_interaction(xy_s, inp.Z_s)
+    L_fb = {"current": L, "desired": L_s, "mean": 0.5 * (L + L_s)}[expected]
+    v = -s.servo.gain * np.linalg.pinv(L_fb) @ (xy - xy_s).ravel()
+    if tracking:
+        v += np.linalg.pinv(L_s) @ (cam.xy_from_uv(inp.uv_s + duv) - xy_s).ravel()
+    np.testing.assert_allclose(
+        make_controller("planned" if tracking else "ibvs", setup).velocity(inp), v, atol=1e-12
+    )
+
+
+def test_planned_tracks_a_nearly_singular_planar_target_under_calibration_error():
+    """``random_varied_s1_015`` (a 4-point planar target whose interaction matrix along the path
+    has singular values down to 0.0014) under a 5 % calibration error, rendered images: with the
+    current features' ``L`` in the feedback (``mean``) the twist saturated 5.5 s in and the
+    camera went 9 m around (``max_steps``); with the desired features' it tracks the plan."""
+    from sim.episode import run_episode, summary
+
+    d = random_scenario(1, 15, "varied")
+    d["servo"] = {"calibration_error": 0.05}
+    s = scenario_from_dict(d, name="random_varied_s1_015", source="test")
+    out = summary(run_episode(s, "planned"))
+    assert out["status"] == "converged", out["message"]
+    assert out["min_margin_px"]["true"] >= s.constraints.margin_px
+    assert out["path_length_m"] < 1.5 * out["straight_line_length_m"]

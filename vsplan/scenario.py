@@ -151,8 +151,11 @@ class ServoSettings:
             ``convergence_px + 3 sigma / sqrt(convergence_window)``, 3 standard deviations of that
             mean (see :func:`sim.episode.convergence_threshold_px`).
         convergence_window: frames averaged by the convergence test.
-        interaction: the interaction matrix: at the ``current`` features (depth from the pose
-            estimate), at the ``desired`` ones (depth from the plan), or their ``mean``.
+        interaction: the interaction matrix of the feedback: at the ``current`` features (depth
+            from the pose estimate), at the ``desired`` ones (depth from the plan), or their
+            ``mean``. ``None`` (unset): ``desired`` for the trajectory-tracking controllers
+            (``planned``, ``straight``), ``mean`` for ``ibvs`` and ``cbf``
+            (:func:`vsplan.controllers.ibvs.interaction_kind`).
         max_linear_speed, max_angular_speed: saturation of the twist [m/s], [rad/s]; the
             whole twist is scaled down, keeping its direction.
         waypoint_period_s: time between two waypoints of eq. (11) [s]: with ``timing =
@@ -195,7 +198,7 @@ class ServoSettings:
     max_steps: int | None = None
     convergence_px: float = 0.2
     convergence_window: int = 25
-    interaction: str = "mean"
+    interaction: str | None = None
     max_linear_speed: float = 0.5
     max_angular_speed: float = 1.0
     waypoint_period_s: float = 0.04
@@ -634,9 +637,11 @@ def _servo(table: _Table | None) -> ServoSettings:
     max_steps = None
     if table.has("max_steps"):
         max_steps = table.integer("max_steps", expected="an integer number of steps >= 1")
-    interaction = check_choice(
-        table.field("interaction"), table.string("interaction", d.interaction), INTERACTION_TYPES
-    )
+    interaction = None
+    if table.has("interaction"):
+        interaction = check_choice(
+            table.field("interaction"), table.string("interaction", ""), INTERACTION_TYPES
+        )
     out = ServoSettings(
         gain=_positive(table, "gain", d.gain, "1/s"),
         dt=_positive(table, "dt", d.dt, "s"),

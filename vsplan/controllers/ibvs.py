@@ -2,8 +2,8 @@
 law with feed-forward that ``planned`` and ``straight`` use to track their trajectories.
 
 ``v = -lambda_ L+ (s - s_star(t)) + L_star+ ds_star/dt`` (:func:`vsplan.servo.ibvs_velocity`)
-with ``L`` chosen by ``servo.interaction``; without a moving target (``duv_s`` is ``None``)
-there is no feed-forward term.
+with ``L`` chosen by ``servo.interaction`` (:func:`interaction_kind`); without a moving target
+(``duv_s`` is ``None``) there is no feed-forward term.
 """
 
 from __future__ import annotations
@@ -17,7 +17,15 @@ from vsplan.camera import Camera
 from vsplan.controllers.base import ControlInput, ControlSetup
 from vsplan.servo import ibvs_velocity, interaction_matrix, point_interaction
 
-__all__ = ["DAMPING_PER_PX", "IBVS", "ibvs_twist", "tracking_damping"]
+__all__ = [
+    "CLASSIC_INTERACTION",
+    "DAMPING_PER_PX",
+    "IBVS",
+    "TRACKING_INTERACTION",
+    "ibvs_twist",
+    "interaction_kind",
+    "tracking_damping",
+]
 
 if TYPE_CHECKING:  # the scenario module reads the controllers' settings
     from vsplan.scenario import Scenario, ServoSettings
@@ -28,6 +36,29 @@ Array = NDArray[np.float64]
 #: The trajectory-tracking law's feedback damping per px of stated pixel noise, where ``[servo]
 #: feedback_damping`` is not set (:func:`tracking_damping`).
 DAMPING_PER_PX = 0.1
+
+
+#: The feedback's interaction matrix where ``[servo] interaction`` is not set: while a trajectory
+#: is tracked, and for the classic law (see :func:`interaction_kind`).
+TRACKING_INTERACTION = "desired"
+CLASSIC_INTERACTION = "mean"
+
+
+def interaction_kind(servo: ServoSettings, tracking: bool) -> str:
+    """The interaction matrix of the feedback (:func:`vsplan.servo.interaction_matrix`): as
+    ``[servo] interaction`` sets it, else ``desired`` while a trajectory is tracked and ``mean``
+    for classic IBVS (to a fixed ``s_star``, as ViSP's ``vpServo::MEAN``).
+
+    Tracking, ``L`` at ``s_star(t)`` with the plan's depths is the one the feed-forward term
+    already uses: the plan's own, smooth, free of the pose estimate's error and of the pixel
+    noise. Along a path where ``L`` is nearly singular (small planar targets: smallest singular
+    value 0.001-0.002 in normalized units), the mean with the current features' ``L`` turned a
+    tracking error of 4 px under a 5 % calibration error into a saturated twist and a detour of
+    9-10 m (``random_varied_s1_015``, ``_075``, README "Scenarios not yours"); with ``L`` at the
+    desired features both track the plan."""
+    if servo.interaction is not None:
+        return servo.interaction
+    return TRACKING_INTERACTION if tracking else CLASSIC_INTERACTION
 
 
 def tracking_damping(scenario: Scenario) -> float:
@@ -49,7 +80,7 @@ def ibvs_twist(servo: ServoSettings, cam: Camera, inp: ControlInput, damping: fl
     :func:`vsplan.servo.damped_times`); classic IBVS (no ``duv_s``) is never damped."""
     xy, xy_s = cam.xy_from_uv(inp.uv), cam.xy_from_uv(inp.uv_s)
     L_s = point_interaction(xy_s, inp.Z_s)
-    L = interaction_matrix(servo.interaction, xy, inp.Z, xy_s, inp.Z_s, L_s)
+    L = interaction_matrix(interaction_kind(servo, inp.duv_s is not None), xy, inp.Z, xy_s, inp.Z_s, L_s)
     if inp.duv_s is None:
         return ibvs_velocity(xy.ravel(), xy_s.ravel(), L, servo.gain)
     ds = (cam.xy_from_uv(inp.uv_s + inp.duv_s) - xy_s).ravel()
