@@ -55,7 +55,9 @@ def interaction_kind(servo: ServoSettings, tracking: bool) -> str:
     value 0.001-0.002 in normalized units), the mean with the current features' ``L`` turned a
     tracking error of 4 px under a 5 % calibration error into a saturated twist and a detour of
     9-10 m (``random_varied_s1_015``, ``_075``, README "Scenarios not yours"); with ``L`` at the
-    desired features both track the plan."""
+    desired features both track the plan. There ``J L+`` (``J`` the real camera's matrix) has an
+    eigenvalue of negative real part, so the feedback drives the error away, at 254 tracking steps
+    of 859 with the mean and at 16 with the desired features' ``L``."""
     if servo.interaction is not None:
         return servo.interaction
     return TRACKING_INTERACTION if tracking else CLASSIC_INTERACTION
