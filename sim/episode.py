@@ -122,6 +122,7 @@ class EpisodeResult:
     replan_failures: int = 0  # replans that found no feasible path (the trajectory was kept)
     law_ms: tuple[float, ...] = ()  # the controller's own computation per control step [ms]
     controller_stats: dict = field(default_factory=dict)  # the controller's figures (slack, ...)
+    saturated_steps: int = 0  # control periods whose twist the speed limits scaled down
 
     @property
     def converged(self) -> bool:
@@ -322,6 +323,7 @@ class _Loop:
         self.spec = controller_spec(controller)
         self.law = self.spec.make(ControlSetup(scenario, cam, uv_star, T_co_star))
         self.law_ms: list[float] = []  # the controller's own time per step [ms]
+        self.saturated_steps = 0
         self.tracker = FeatureTracker(
             cam, scene.points_o, eye.marker_radius, T_co_0, scenario.sensor.max_lost_frames
         )
@@ -461,7 +463,9 @@ class _Loop:
         start = time.perf_counter()
         raw = self.law.velocity(replace(inp, Z_s=inp.Z_s * (1.0 + servo.depth_error)))
         self.law_ms.append((time.perf_counter() - start) * 1e3)
-        return saturate(raw, servo.max_linear_speed, servo.max_angular_speed)
+        v = saturate(raw, servo.max_linear_speed, servo.max_angular_speed)
+        self.saturated_steps += not np.array_equal(v, raw, equal_nan=True)  # scaled down
+        return v
 
     def _depths(self, tracked: TrackedFeatures) -> Array:
         """The controller's depths [m] (N,): from its pose estimate, with ``servo.depth_error``."""
@@ -492,7 +496,7 @@ class _Loop:
         return EpisodeResult(
             self.scenario, self.controller, status, message, tuple(self.steps), self.uv_star, plan, duration,
             self.timings, time.perf_counter() - wall_start, kind, tuple(self.replan_ms), self.replan_failures,
-            tuple(self.law_ms), self.law.stats(),
+            tuple(self.law_ms), self.law.stats(), self.saturated_steps,
         )  # fmt: skip
 
 
@@ -607,6 +611,7 @@ def summary(result: EpisodeResult) -> dict:
         "min_joint_margin_rad": _joint_margin(result),
         "replans": _replans(result),
         "control_law_ms": _law_ms(result),
+        "saturated_steps": result.saturated_steps,
         "controller_stats": result.controller_stats,
         "wall_time_s": result.wall_time_s,
         "ms_per_step": 1e3 * busy / n if n else None,

@@ -272,3 +272,19 @@ def test_feedback_damping_removes_the_noise_jitter_where_the_image_barely_sees_a
     assert results[0.0][1] > 1.5, results
     status, ratio, margin = results[None]
     assert status == "converged" and ratio < 1.1 and margin >= 20.0, results
+
+
+def test_saturated_steps_counts_the_periods_the_speed_limits_scaled_down():
+    """The summary's ``saturated_steps`` against the log: without actuation faults the twist
+    applied is the one sent, and a scaled-down twist sits on one of its limits (157 of the 301
+    steps here; none in the first 50 with the default limits)."""
+    s = load_scenario(
+        "paper", {"sensor.type": "projection", "servo.max_linear_speed": 0.1, "servo.max_steps": 300}
+    )
+    result = run_episode(s, "planned")
+    v = np.array([r.velocity for r in result.steps])
+    lin, ang = np.linalg.norm(v[:, :3], axis=1), np.linalg.norm(v[:, 3:], axis=1)
+    on_a_limit = (lin >= 0.1 * (1 - 1e-12)) | (ang >= s.servo.max_angular_speed * (1 - 1e-12))
+    assert summary(result)["saturated_steps"] == int(on_a_limit.sum()) > 50
+    calm = load_scenario("paper", {"sensor.type": "projection", "servo.max_steps": 50})
+    assert summary(run_episode(calm, "planned"))["saturated_steps"] == 0

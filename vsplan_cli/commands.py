@@ -198,6 +198,8 @@ def _print_run_summary(f: dict) -> None:
     print(f"  min margin  detected {detected}   true {true}   (margin {f['margin_px']:g} px)")
     path, straight = f["path_length_m"], f["straight_line_length_m"]
     print(f"  camera path {_length(path)}   straight line {_length(straight)}")
+    if f["saturated_steps"]:
+        print(f"  the speed limits scaled the twist down in {f['saturated_steps']} of {f['steps']} steps")
     for key in ("video", "log"):
         if f[key]:
             print(f"  {key} written to {f[key]}")

@@ -10,7 +10,8 @@ margin, ``min_margin_detected_px`` the least margin of the measured features (no
 ``control_ms_median`` and ``control_ms_max`` are the controller's own computation per control
 step [ms] (:class:`vsplan.controllers.base.Controller`), ``slack_steps`` the periods in which
 ``cbf`` or ``vpc`` needed their slack, ``peak_acceleration_m_s2`` the largest acceleration of the
-camera centre (second differences of its positions per control period).
+camera centre (second differences of its positions per control period), ``saturated_steps`` the
+periods whose twist the speed limits scaled down.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ COLUMNS = (
     "final_feature_error_px", "path_ratio", "max_depth_m", "steps", "wall_time_s", "error",
     "min_margin_detected_px", "final_position_error_m", "final_rotation_error_rad", "path_length_m",
     "straight_line_length_m", "min_joint_margin_rad", "source", "control_ms_median", "control_ms_max",
-    "slack_steps", "peak_acceleration_m_s2", "workspace_excess_m",
+    "slack_steps", "peak_acceleration_m_s2", "workspace_excess_m", "saturated_steps",
 )  # fmt: skip
 
 
@@ -111,6 +112,7 @@ def run_task(task: EpisodeTask) -> dict:
         slack_steps=s["controller_stats"].get("slack_steps"),
         peak_acceleration_m_s2=s["peak_acceleration_m_s2"],
         workspace_excess_m=s["workspace_excess_m"],
+        saturated_steps=s["saturated_steps"],
     )
     return row
 
