@@ -62,7 +62,7 @@ from vsplan.poses import Pose
 from vsplan.problem import PlanningProblem
 from vsplan.rotations import rotation_angle
 from vsplan.scenario import SENSOR_TYPES, Scenario
-from vsplan.servo import FeatureObserver, FeatureTrajectory, saturate
+from vsplan.servo import FeatureObserver, FeatureTrajectory, saturation_scale
 from vsplan.uncertainty import TrackingModel, plan_with_uncertainty
 
 __all__ = [
@@ -463,9 +463,9 @@ class _Loop:
         start = time.perf_counter()
         raw = self.law.velocity(replace(inp, Z_s=inp.Z_s * (1.0 + servo.depth_error)))
         self.law_ms.append((time.perf_counter() - start) * 1e3)
-        v = saturate(raw, servo.max_linear_speed, servo.max_angular_speed)
-        self.saturated_steps += not np.array_equal(v, raw, equal_nan=True)  # scaled down
-        return v
+        scale = saturation_scale(raw, servo.max_linear_speed, servo.max_angular_speed)
+        self.saturated_steps += scale > 1.0
+        return raw / scale
 
     def _depths(self, tracked: TrackedFeatures) -> Array:
         """The controller's depths [m] (N,): from its pose estimate, with ``servo.depth_error``."""

@@ -9,7 +9,7 @@ Conventions (ViSP's and Chaumette & Hutchinson's):
 - ``ds/dt = L v`` with ``L`` the interaction matrix (2N, 6).
 """
 
-from vsplan.servo.control import damped_times, ibvs_velocity, pbvs_velocity, saturate
+from vsplan.servo.control import damped_times, ibvs_velocity, pbvs_velocity, saturate, saturation_scale
 from vsplan.servo.interaction import image_velocity, interaction_matrix, point_interaction
 from vsplan.servo.observer import FeatureObserver
 from vsplan.servo.trajectory import FeatureTrajectory, quintic
@@ -25,4 +25,5 @@ __all__ = [
     "point_interaction",
     "quintic",
     "saturate",
+    "saturation_scale",
 ]

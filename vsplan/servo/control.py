@@ -8,7 +8,7 @@ from numpy.typing import ArrayLike, NDArray
 from vsplan.linalg import lstsq, solve
 from vsplan.poses import Pose
 
-__all__ = ["damped_times", "ibvs_velocity", "pbvs_velocity", "saturate"]
+__all__ = ["damped_times", "ibvs_velocity", "pbvs_velocity", "saturate", "saturation_scale"]
 
 Array = NDArray[np.float64]
 
@@ -71,5 +71,10 @@ def saturate(v: ArrayLike, max_linear: float, max_angular: float) -> Array:
     """``v`` scaled down (as a whole, keeping its direction) to ``|v_lin| <= max_linear`` [m/s]
     and ``|w| <= max_angular`` [rad/s]."""
     v = np.asarray(v, dtype=float)
-    scale = max(np.linalg.norm(v[:3]) / max_linear, np.linalg.norm(v[3:]) / max_angular, 1.0)
-    return v / scale
+    return v / saturation_scale(v, max_linear, max_angular)
+
+
+def saturation_scale(v: ArrayLike, max_linear: float, max_angular: float) -> float:
+    """The factor (>= 1) :func:`saturate` divides ``v`` (6,) by; 1 when it is within both limits."""
+    v = np.asarray(v, dtype=float)
+    return max(float(np.linalg.norm(v[:3])) / max_linear, float(np.linalg.norm(v[3:])) / max_angular, 1.0)
