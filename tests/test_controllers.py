@@ -256,8 +256,8 @@ def test_the_feedback_uses_the_desired_features_matrix_while_tracking(interactio
 def test_planned_tracks_a_nearly_singular_planar_target_under_calibration_error():
     """``random_varied_s1_015`` (a 4-point planar target whose interaction matrix along the path
     has singular values down to 0.0014) under a 5 % calibration error, rendered images: with the
-    current features' ``L`` in the feedback (``mean``) the twist saturated 5.5 s in and the
-    camera went 9 m around (``max_steps``); with the desired features' it tracks the plan."""
+    mean of the current and desired features' ``L`` in the feedback the twist saturated 5.5 s in
+    and the camera went 9 m around (``max_steps``); with the desired features' it tracks the plan."""
     from sim.episode import run_episode, summary
 
     d = random_scenario(1, 15, "varied")
