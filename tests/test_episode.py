@@ -222,13 +222,17 @@ def test_on_a_rail_the_turned_plan_is_tracked_and_ibvs_leaves_the_rail():
     """``rail_turn``: the camera's centre may leave the straight chord by 1 cm. The plan turns
     the camera (``[planner] rotation = "adapt"``) and the loop tracks that rotation: every true
     feature 20 px inside and the centre within 5 mm of the box (the tracking error); IBVS also
-    converges, by a detour that leaves the rail by tens of centimetres."""
+    converges, by a detour that leaves the rail by tens of centimetres. The turned plan's centre
+    slides along the rail where its feasible stretch moves (0.76 m/s at the quintic's peak):
+    the time law slows it to the speed limit there, so no control period saturates (89 did
+    with the quintic alone)."""
     scenario = load_scenario("rail_turn")
     result = run_episode(scenario, "planned")
     s = summary(result)
     assert s["status"] == "converged"
     assert s["min_margin_px"]["true"] >= 20.0
     assert s["workspace_excess_m"] < 0.005
+    assert s["saturated_steps"] == 0
     p = result.plan
     assert p is not None and p.problem.adapted_rotation is not None
     # the camera's rotation followed the turned plan, not the geodesic: where the camera passed
@@ -276,15 +280,16 @@ def test_feedback_damping_removes_the_noise_jitter_where_the_image_barely_sees_a
 
 def test_saturated_steps_counts_the_periods_the_speed_limits_scaled_down():
     """The summary's ``saturated_steps`` against the log: without actuation faults the twist
-    applied is the one sent, and a scaled-down twist sits on one of its limits (157 of the 301
-    steps here; none in the first 50 with the default limits)."""
-    s = load_scenario(
-        "paper", {"sensor.type": "projection", "servo.max_linear_speed": 0.1, "servo.max_steps": 300}
-    )
-    result = run_episode(s, "planned")
+    applied is the one sent, and a scaled-down twist sits on one of its limits (IBVS from the
+    initial image: 459 of its 572 steps here, until the error has shrunk; a planned trajectory
+    is timed within the limits, none in its first 50 steps)."""
+    s = load_scenario("paper", {"sensor.type": "projection"})
+    result = run_episode(s, "ibvs")
     v = np.array([r.velocity for r in result.steps])
     lin, ang = np.linalg.norm(v[:, :3], axis=1), np.linalg.norm(v[:, 3:], axis=1)
-    on_a_limit = (lin >= 0.1 * (1 - 1e-12)) | (ang >= s.servo.max_angular_speed * (1 - 1e-12))
-    assert summary(result)["saturated_steps"] == int(on_a_limit.sum()) > 50
+    on_a_limit = (lin >= s.servo.max_linear_speed * (1 - 1e-12)) | (
+        ang >= s.servo.max_angular_speed * (1 - 1e-12)
+    )
+    assert 50 < summary(result)["saturated_steps"] == int(on_a_limit.sum()) < len(result.steps) - 50
     calm = load_scenario("paper", {"sensor.type": "projection", "servo.max_steps": 50})
     assert summary(run_episode(calm, "planned"))["saturated_steps"] == 0

@@ -175,9 +175,10 @@ def test_a_trajectory_replanned_midway_starts_at_the_measured_features_and_keeps
 
 
 def test_waypoints_time_law_is_stretched_only_past_the_speed_limits(paper_trajectory):
-    """The paper's duration where its peak angular speed is within the servo's limit; a rotation
-    that turns 6 rad more is given the time its peak angular speed needs (0.95 of the limit),
-    measured by finite differences of the trajectory's rotation."""
+    """The paper's duration where its peak speeds are within the servo's limits (here a linear
+    limit of 1 m/s: the paper's path asks 0.49 m/s at most, see tests/test_timing.py for the
+    default 0.5); a rotation that turns 6 rad more is given the time its peak angular speed
+    needs (0.95 of the limit), measured by finite differences of the trajectory's rotation."""
     import itertools
     from dataclasses import replace
 
@@ -185,10 +186,11 @@ def test_waypoints_time_law_is_stretched_only_past_the_speed_limits(paper_trajec
     from vsplan.rotations import exp_so3, log_so3
 
     scenario, p, _, uv_start, uv_end = paper_trajectory
-    servo = scenario.servo
+    servo = replace(scenario.servo, max_linear_speed=1.0)
     kw = dict(planned=True, camera=scenario.camera, servo=servo, uv_start=uv_start, uv_end=uv_end)
     paper = FeatureTrajectory.timed(p, **kw)
     steps = np.linalg.norm(p.problem.straight.P0) / scenario.step
+    assert paper.law is None
     assert paper.duration == pytest.approx(steps * servo.waypoint_period_s)
     # The same path with the camera rolled a full turn and back about its axis on the way.
     sig = np.linspace(0.0, 1.0, 41)

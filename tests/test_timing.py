@@ -14,7 +14,8 @@ from vsplan.problem import PlanningProblem
 from vsplan.rotations import exp_so3
 from vsplan.scenario import load_scenario
 from vsplan.servo import FeatureTrajectory
-from vsplan.servo.timing import TIME_LAW_SHARE, limits_time_law
+from vsplan.servo.timing import TIME_LAW_SHARE, limits_time_law, quintic, quintic_inverse
+from vsplan.servo.trajectory import SPEED_SHARE
 from vsplan.uncertainty import plan_scenario
 
 
@@ -136,3 +137,80 @@ def test_a_turned_rotation_is_timed_at_its_own_rate():
     # the geodesic's constant rate would be the wrong law: the turned rotation is faster in places
     theta = p.problem.straight.angle(np.array([0.0]), np.array([1.0]))[0]
     assert p.rotation_path().rate(law.sigma).max() > 1.05 * theta
+
+
+def test_quintic_inverse_gives_the_time_of_each_progress():
+    """``q(quintic_inverse(sigma)) = sigma`` to rounding, also within 1e-18 of either end, and
+    ``quintic_inverse(q(tau)) = tau`` (to 1e-7 where ``q`` is flat, at the ends)."""
+    ends = np.logspace(-18, 0, 400)
+    sigma = np.concatenate([np.linspace(0.0, 1.0, 10001), ends, 1.0 - ends])
+    assert np.abs(quintic(quintic_inverse(sigma))[0] - sigma).max() <= 4e-15
+    tau = np.linspace(0.0, 1.0, 10001)
+    assert np.abs(quintic_inverse(quintic(tau)[0]) - tau).max() <= 1e-7
+    assert quintic_inverse(np.array([0.0, 0.5, 1.0])).tolist() == [0.0, 0.5, 1.0]
+
+
+def _centre_speed(p, traj, dt=5e-4):
+    """The camera centre's speed [m/s] along ``traj`` (of plan ``p``), by finite differences."""
+    t = np.arange(0.0, traj.duration + dt / 2, dt)
+    _, c = p.poses(traj.progress(t)[0])
+    return t[:-1], np.linalg.norm(np.diff(c, axis=0), axis=1) / dt
+
+
+def _waypoints_trajectory(p, scenario, **servo):
+    z = np.zeros((len(p.problem.points_w), 2))
+    return FeatureTrajectory.timed(
+        p, planned=True, camera=scenario.camera, servo=replace(scenario.servo, **servo), uv_start=z, uv_end=z
+    )
+
+
+def test_the_waypoints_law_is_the_quintic_but_where_the_centre_would_pass_the_speed_limit():
+    """`paper`'s plan asks 0.49 m/s of the centre at the quintic's peak, more than the share
+    of the 0.5 m/s limit: sampled every 0.5 ms, the law keeps it within that share and reaches
+    it; before the quintic first passes it, the progress is the quintic's, and after the last
+    time it does, the quintic's delayed by the time added (to 3e-5: the grid's times are within
+    0.1 ms of the quintic's). With a 1 m/s limit the law is the quintic itself, over the paper's
+    duration."""
+    paper = load_scenario("paper")
+    p = plan_scenario(paper)
+    quintic_only = _waypoints_trajectory(p, paper, max_linear_speed=1.0)
+    assert quintic_only.law is None
+    T = quintic_only.duration
+    cap = SPEED_SHARE * paper.servo.max_linear_speed
+    t_q, v_q = _centre_speed(p, quintic_only)
+    over = t_q[v_q > cap]
+    assert 0.9 * T > over.max() > over.min() > 0.1 * T  # the quintic passes it near its peak
+    slowed = _waypoints_trajectory(p, paper)
+    assert slowed.law is not None
+    delay = slowed.duration - T
+    assert 0.0 < delay < 0.01 * T
+    _, v = _centre_speed(p, slowed)
+    assert cap * 0.999 <= v.max() <= cap * (1.0 + 1e-9)
+    before = np.linspace(0.0, over.min(), 2001)
+    assert np.abs(slowed.progress(before)[0] - quintic(before / T)[0]).max() <= 3e-5
+    after = np.linspace(over.max() + delay, slowed.duration, 2001)
+    assert np.abs(slowed.progress(after)[0] - quintic((after - delay) / T)[0]).max() <= 3e-5
+
+
+def test_a_jump_of_the_centres_is_run_at_the_speed_limit():
+    """`paper`'s plan with its centres moved 0.3 m sideways from the middle waypoint on: the
+    quintic would run that segment at over 10 m/s; the slowed law runs it at the speed limit's
+    share, taking ``length / v`` where the quintic took ``T (tau_b - tau_a)``: the duration
+    grows by the difference over the same plan without the jump (to 1 ms), and the speed stays
+    within the share everywhere."""
+    paper = load_scenario("paper")
+    p = plan_scenario(paper)
+    c = p.planned_positions.copy()
+    k = len(c) // 2
+    c[k:] += np.array([0.3, 0.0, 0.0])
+    jumped = replace(p, planned_positions=c)
+    T = _waypoints_trajectory(jumped, paper, max_linear_speed=100.0).duration
+    assert _centre_speed(jumped, _waypoints_trajectory(jumped, paper, max_linear_speed=100.0))[1].max() > 10.0
+    slowed = _waypoints_trajectory(jumped, paper)
+    cap = SPEED_SHARE * paper.servo.max_linear_speed
+    assert _centre_speed(jumped, slowed)[1].max() <= cap * (1.0 + 1e-9)
+    length = np.linalg.norm(c[k] - c[k - 1])
+    tau_a, tau_b = quintic_inverse(p.sigmas[[k - 1, k]])
+    expected = length / cap - T * (tau_b - tau_a)
+    added = slowed.duration - _waypoints_trajectory(p, paper).duration
+    assert added == pytest.approx(expected, abs=1e-3)

@@ -174,10 +174,10 @@ def test_plan_with_uncertainty_keeps_the_margins_derived_from_itself():
     model = TrackingModel.from_scenario(scenario)
     p = plan_with_uncertainty(PlanningProblem.from_scenario(scenario), model)
     uv, _ = p.problem.camera.project_batch(p.problem.points_w, *p.poses(np.array([0.0, 1.0])))
-    traj = FeatureTrajectory.from_plan(
-        p, planned=True, camera=p.problem.camera, waypoint_period_s=model.servo.waypoint_period_s,
-        uv_start=uv[0], uv_end=uv[1],
-    )  # fmt: skip
+    traj = FeatureTrajectory.timed(
+        p, planned=True, camera=p.problem.camera, servo=model.servo, uv_start=uv[0], uv_end=uv[1]
+    )  # the episode's: the quintic, slowed where `paper`'s centre would pass 95 % of 0.5 m/s
+    assert traj.law is not None
     derived = margin_profile(traj, model)
     assert np.all(derived.extra <= p.problem.margin_profile.at(derived.sigma) + SETTLED_PX)
     assert p.problem.margin_profile.largest.max() > 3.0

@@ -162,8 +162,9 @@ class ServoSettings:
             "waypoints"`` the trajectory lasts ``(||P_0|| / gamma) * waypoint_period_s`` (see
             :mod:`vsplan.servo.trajectory`).
         timing: the time law of a planned trajectory: ``waypoints`` (the quintic over the
-            duration above) or ``limits`` (as fast as the speed limits and the accelerations
-            below allow on the path, from rest to rest; :mod:`vsplan.servo.timing`).
+            duration above, slowed where the camera would pass its speed limits) or ``limits``
+            (as fast as the speed limits and the accelerations below allow on the path, from
+            rest to rest; :mod:`vsplan.servo.timing`).
         max_linear_acceleration, max_angular_acceleration: the camera's acceleration limits
             [m/s^2], [rad/s^2] of the ``limits`` time law.
         feature_filter_gain: the trajectory-tracking controllers (``planned``, ``straight``)

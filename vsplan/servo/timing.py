@@ -2,7 +2,8 @@
 
 - ``"waypoints"`` (the default): the quintic ``sigma(t) = q(t / T)`` with ``T = (||P_0|| /
   gamma) waypoint_period_s`` (:mod:`vsplan.servo.trajectory`): each step of eq. (11) is given
-  ``waypoint_period_s`` on average, whatever the path.
+  ``waypoint_period_s`` on average, whatever the path; slowed where the camera centre would
+  move faster than the speed limit allows (:func:`slowed_quintic`).
 - ``"limits"`` (:func:`limits_time_law`): as fast as the camera's limits allow on this path,
   from rest to rest. The speed of the camera centre ``|c'(sigma)| sigma_dot`` stays within
   ``TIME_LAW_SHARE`` of ``max_linear_speed`` and its rotation rate ``theta' sigma_dot`` (the
@@ -34,7 +35,7 @@ from numpy.typing import ArrayLike, NDArray
 from vsplan.plan import Plan
 from vsplan.rotation_path import RotationPath
 
-__all__ = ["TIME_LAW_SHARE", "TimeLaw", "limits_time_law"]
+__all__ = ["TIME_LAW_SHARE", "TimeLaw", "limits_time_law", "quintic", "quintic_inverse", "slowed_quintic"]
 
 Array = NDArray[np.float64]
 
@@ -43,6 +44,12 @@ TIME_LAW_SHARE = 0.8
 #: Grid points of progress per waypoint segment, and at least this many in all.
 GRID_PER_SEGMENT = 4
 MIN_GRID = 2000
+
+
+def quintic(tau: ArrayLike) -> tuple[Array, Array]:
+    """``q(tau)`` and ``dq/dtau`` of the quintic time scaling, ``tau`` clipped to [0, 1]."""
+    tau = np.clip(np.asarray(tau, dtype=float), 0.0, 1.0)
+    return tau**3 * (10.0 + tau * (-15.0 + 6.0 * tau)), 30.0 * tau**2 * (1.0 - tau) ** 2
 
 
 @dataclass(frozen=True, eq=False)
@@ -110,6 +117,77 @@ def limits_time_law(
     rate = np.sqrt(np.maximum(x, 0.0))
     dt = 2.0 * ds / np.maximum(rate[:-1] + rate[1:], 1e-12)
     return TimeLaw(np.concatenate([[0.0], np.cumsum(dt)]), grid, rate)
+
+
+#: The table :func:`quintic_inverse` starts from: ``tau`` on [0, 1/2] against ``q(tau)^(1/3)``
+#: (nearly linear, also near 0 where ``q ~ 10 tau^3``), and its Newton steps.
+_TAU_TABLE = np.linspace(0.0, 0.5, 513)
+_CBRT_Q_TABLE = np.cbrt(_TAU_TABLE**3 * (10.0 + _TAU_TABLE * (-15.0 + 6.0 * _TAU_TABLE)))
+_NEWTON_STEPS = 4
+#: :func:`slowed_quintic`'s grid near each end: this many points from this ``tau`` to that,
+#: in geometric progression (the uniform grid's first intervals would be off by a third).
+_END_POINTS, _END_TAU, _END_SPAN = 400, 1e-6, 0.05
+
+
+def quintic_inverse(sigma: ArrayLike) -> Array:
+    """The normalized time ``tau`` (...) in [0, 1] at which the quintic reaches ``sigma`` (...)
+    (clipped to [0, 1]): ``q(tau) = sigma``, from a table and Newton's steps on the half
+    ``sigma <= 1/2`` (``q(1 - tau) = 1 - q(tau)``; ``tests/test_timing.py`` checks ``q(tau)``)."""
+    s = np.clip(np.asarray(sigma, dtype=float), 0.0, 1.0)
+    low = np.minimum(s, 1.0 - s)
+    tau = np.interp(np.cbrt(low), _CBRT_Q_TABLE, _TAU_TABLE)
+    for _ in range(_NEWTON_STEPS):
+        q, dq = quintic(tau)
+        step = np.divide(q - low, dq, out=np.zeros_like(tau), where=dq > 0.0)
+        tau = np.clip(tau - step, 0.0, 0.5)
+    return np.where(s <= 0.5, tau, 1.0 - tau)
+
+
+def slowed_quintic(
+    plan: Plan, duration: float, max_linear_speed: float, planned: bool = True
+) -> TimeLaw | None:
+    """The quintic over ``duration`` [s] along ``plan``'s planned (or straight) path, slowed
+    where its camera centre would move faster than ``max_linear_speed`` [m/s]; ``None`` where it
+    never does (the quintic itself is the law).
+
+    On the polyline of the centres the speed is ``|c'| q'(tau) / T``, ``c'`` the slope of the
+    segment; ``q'`` peaks at ``tau = 1/2``, so each segment's fastest is known exactly from its
+    ends. Where the limit binds, the progress rate is lowered to ``max_linear_speed / |c'|``, on
+    a grid of the quintic's progress (uniform in ``tau``, finer toward the ends, where the
+    quintic's rate is far from linear) with the waypoints, each interval's time from its two
+    rates (constant ``sigma_ddot``, as :class:`TimeLaw` interpolates). At a waypoint the rate
+    may jump (a zero-length interval): the speed changes there as its direction does at a
+    corner of the polyline. The trajectory takes longer where the limit binds and follows the
+    paper's timing elsewhere (delayed by the time added before). A path whose corrected centres
+    jump (a rail whose feasible stretch moves as the camera turns) would otherwise ask many
+    times the limit over a few control periods."""
+    sig_wp, c = plan.sigmas, plan.positions(planned)
+    if len(sig_wp) < 2 or duration <= 0.0:
+        return None
+    slope = np.linalg.norm(np.diff(c, axis=0), axis=1) / np.diff(sig_wp)  # |c'| per segment [m]
+    tau_wp = quintic_inverse(sig_wp)
+    fastest = quintic(np.clip(0.5, tau_wp[:-1], tau_wp[1:]))[1] / duration  # each segment's top rate
+    if np.all(slope * fastest <= max_linear_speed):
+        return None
+    n = max(MIN_GRID, GRID_PER_SEGMENT * (len(sig_wp) - 1))
+    ends = np.geomspace(_END_TAU, _END_SPAN, _END_POINTS)
+    tau = np.concatenate([np.linspace(0.0, 1.0, n + 1), ends, 1.0 - ends, tau_wp])
+    q = np.concatenate([np.clip(quintic(tau[: -len(sig_wp)])[0], 0.0, 1.0), sig_wp])  # q may round past 1
+    grid, first = np.unique(q, return_index=True)
+    rate = quintic(tau[first])[1] / duration
+    last = len(slope) - 1
+    left = np.clip(np.searchsorted(sig_wp, grid, side="left") - 1, 0, last)  # the segment before
+    right = np.clip(np.searchsorted(sig_wp, grid, side="right") - 1, 0, last)  # and after
+    with np.errstate(divide="ignore"):
+        before, after = (np.minimum(rate, max_linear_speed / slope[j]) for j in (left, right))
+    jump = before != after  # a waypoint between segments of different rates: two entries
+    sigma = np.repeat(grid, 1 + jump)
+    rates = np.empty(len(sigma))
+    final = np.cumsum(1 + jump) - 1
+    rates[final - jump] = before
+    rates[final] = after
+    dt = 2.0 * np.diff(sigma) / np.maximum(rates[:-1] + rates[1:], 1e-12)
+    return TimeLaw(np.concatenate([[0.0], np.cumsum(dt)]), sigma, rates)
 
 
 def _rotation_rate(rotation: RotationPath, grid: Array) -> Array:

@@ -7,7 +7,11 @@ is given ``waypoint_period_s`` on average, so the trajectory lasts
 lasts ``waypoint_period_s / dt`` control steps on average. Progress follows the quintic time
 scaling ``sigma(t) = q(t / T)``, ``q(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5``, which starts and ends
 at rest (zero speed and acceleration), so the controller is not asked for a velocity step; the
-peak speed in ``P`` is ``1.875`` times the mean ``gamma / waypoint_period_s``.
+peak speed in ``P`` is ``1.875`` times the mean ``gamma / waypoint_period_s``. Two limits are
+kept (``SPEED_SHARE`` of the servo's speed limits): the whole duration is stretched where the
+rotation would turn too fast (a path that turns more than the geodesic), and the quintic is
+slowed locally where the planned centre would move too fast (a corrected path whose centres
+jump; :func:`vsplan.servo.timing.slowed_quintic`).
 
 Features. ``uv_star(t)`` is the target model projected at the path's pose at ``sigma(t)``
 (camera centre interpolated between waypoints, rotation on the geodesic, see
@@ -29,19 +33,13 @@ from numpy.typing import ArrayLike, NDArray
 from vsplan.camera import Camera
 from vsplan.plan import Plan
 from vsplan.scenario import ServoSettings
-from vsplan.servo.timing import TimeLaw, limits_time_law
+from vsplan.servo.timing import TimeLaw, limits_time_law, quintic, slowed_quintic
 
 __all__ = ["FeatureTrajectory", "quintic"]
 
 Array = NDArray[np.float64]
 
 _H = 1e-5  # progress step of the finite difference d uv / d sigma
-
-
-def quintic(tau: ArrayLike) -> tuple[Array, Array]:
-    """``q(tau)`` and ``dq/dtau`` of the quintic time scaling, ``tau`` clipped to [0, 1]."""
-    tau = np.clip(np.asarray(tau, dtype=float), 0.0, 1.0)
-    return tau**3 * (10.0 + tau * (-15.0 + 6.0 * tau)), 30.0 * tau**2 * (1.0 - tau) ** 2
 
 
 @dataclass(frozen=True, eq=False)
@@ -82,13 +80,17 @@ class FeatureTrajectory:
 
         With ``"waypoints"``, the paper's duration, or longer where the quintic's peak angular
         speed along the path would exceed ``SPEED_SHARE`` of the servo's limit (a path that
-        turns much more than the geodesic, as the arm's joint-space paths can)."""
+        turns much more than the geodesic, as the arm's joint-space paths can); and where the
+        camera centre would move faster than that share of ``max_linear_speed``, the quintic
+        slowed there (:func:`~vsplan.servo.timing.slowed_quintic`, the trajectory's ``law``)."""
         if servo.timing == "waypoints":
             out = cls.from_plan(
                 plan, planned=planned, camera=camera, waypoint_period_s=servo.waypoint_period_s,
                 uv_start=uv_start, uv_end=uv_end,
             )  # fmt: skip
-            return replace(out, duration=max(out.duration, _speed_floor(plan, planned, servo)))
+            duration = max(out.duration, _speed_floor(plan, planned, servo))
+            law = slowed_quintic(plan, duration, SPEED_SHARE * servo.max_linear_speed, planned)
+            return replace(out, duration=duration if law is None else law.duration, law=law)
         law = limits_time_law(
             plan, servo.max_linear_speed, servo.max_angular_speed, servo.max_linear_acceleration,
             servo.max_angular_acceleration, planned,
@@ -186,9 +188,10 @@ def _speed_floor(plan: Plan, planned: bool, servo: ServoSettings) -> float:
     """The least duration [s] at which the quintic's angular speed along ``plan`` stays within
     ``SPEED_SHARE`` of ``servo``'s limit: over a duration ``T`` the camera turns at
     ``rate(q(tau)) q'(tau) / T`` (``rate = d theta / d sigma``, the rotation path's), so ``T`` is
-    the peak of the numerator over the limit. (The centre's speed is the paper's timing's own:
-    ``gamma`` per ``waypoint_period_s`` on average; the rotation's is not, where the path turns
-    more than the geodesic.)"""
+    the peak of the numerator over the limit. (The centre's speed is kept locally instead, by
+    :func:`~vsplan.servo.timing.slowed_quintic`: where it passes the limit, the corrected
+    centres jump over a short stretch, and stretching the whole duration for it would make a
+    trajectory many times longer.)"""
     tau = np.linspace(0.0, 1.0, FLOOR_SAMPLES)
     sigma, dq = quintic(tau)
     peak = (plan.rotation_path(planned).rate(sigma) * dq).max()
