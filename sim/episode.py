@@ -451,9 +451,10 @@ class _Loop:
         except (InfeasibleError, SolverError):  # no path, or (method path) no solver solved it
             self.replan_failures += 1  # the current trajectory is kept
         else:
-            self.trajectory = FeatureTrajectory(
-                p, True, self.cam, trajectory.duration, tracked.uv, self.uv_star, t, trajectory.law
-            )
+            self.trajectory = FeatureTrajectory.replanned(
+                p, camera=self.cam, servo=s.servo, duration=trajectory.duration, uv_start=tracked.uv,
+                uv_end=self.uv_star, start_s=t, law=trajectory.law,
+            )  # fmt: skip
         self.replan_ms.append((time.perf_counter() - start) * 1e3)
 
     def _command(self, inp: ControlInput) -> Array:

@@ -214,3 +214,57 @@ def test_a_jump_of_the_centres_is_run_at_the_speed_limit():
     expected = length / cap - T * (tau_b - tau_a)
     added = slowed.duration - _waypoints_trajectory(p, paper).duration
     assert added == pytest.approx(expected, abs=1e-3)
+
+
+def test_time_at_inverts_the_progress_of_a_law():
+    """``TimeLaw.time_at`` against ``progress`` on the limits law of `paper`'s plan and on the
+    slowed quintic of a plan whose centres jump (rate jumps at its waypoints): the time of each
+    sampled progress back to 1e-9 s and the rate to 1e-9 of the largest."""
+    paper = load_scenario("paper")
+    p = plan_scenario(paper)
+    c = p.planned_positions.copy()
+    c[len(c) // 2 :] += np.array([0.3, 0.0, 0.0])
+    jumped = _waypoints_trajectory(replace(p, planned_positions=c), paper).law
+    for law in (limits_time_law(p, 0.5, 1.0, 1.0, 2.0), jumped):
+        t = np.linspace(0.0, law.duration, 3001)[1:-1]
+        sigma, rate = law.progress(t)
+        t_back, rate_back = law.time_at(sigma)
+        np.testing.assert_allclose(t_back, t, atol=1e-9)
+        np.testing.assert_allclose(rate_back, rate, atol=1e-9 * rate.max())
+
+
+def test_a_replanned_trajectory_keeps_the_remaining_share_and_is_slowed_only_past_the_limit():
+    """A plan made 4 s into `paper`'s episode runs over the share of the episode's law that
+    remains: with the same plan and nothing to slow, the progress is that share exactly, for
+    the quintic and for the slowed law alike; the plan with its centres moved 0.3 m sideways is
+    slowed to the speed limit's share (sampled every 0.5 ms), starts where the share starts,
+    and ends later by the time its jump takes at that speed (within 5 %)."""
+    paper = load_scenario("paper")
+    p = plan_scenario(paper)
+    z = np.zeros((4, 2))
+    kw = dict(camera=paper.camera, uv_start=z, uv_end=z, start_s=4.0)
+    fast = replace(paper.servo, max_linear_speed=1.0)
+    episode = _waypoints_trajectory(p, paper, max_linear_speed=1.0)  # the quintic
+    slowed_episode = _waypoints_trajectory(p, paper)  # the slowed quintic
+    t = np.linspace(4.0, episode.duration, 2001)
+    for base, servo in ((episode, fast), (slowed_episode, fast)):
+        again = FeatureTrajectory.replanned(p, servo=servo, duration=base.duration, law=base.law, **kw)
+        assert again.duration == base.duration and again.law is base.law
+        q, q0 = base.progress(t)[0], base.progress(np.array([4.0]))[0]
+        np.testing.assert_allclose(again.progress(t)[0], (q - q0) / (1.0 - q0), atol=1e-12)
+    c = p.planned_positions.copy()
+    k = len(c) // 2
+    c[k:] += np.array([0.3, 0.0, 0.0])
+    jumped = replace(p, planned_positions=c)
+    cap = SPEED_SHARE * paper.servo.max_linear_speed
+    length = np.linalg.norm(c[k] - c[k - 1])
+    for base in (episode, slowed_episode):
+        args = dict(servo=paper.servo, duration=base.duration, law=base.law, **kw)
+        before, new = (FeatureTrajectory.replanned(plan, **args) for plan in (p, jumped))
+        assert new.law is not None and new.progress(np.array([4.0]))[0][0] == 0.0
+        t_s = np.arange(4.0, new.duration, 5e-4)
+        _, centres = jumped.poses(new.progress(t_s)[0])
+        speed = np.linalg.norm(np.diff(centres, axis=0), axis=1) / 5e-4
+        assert cap * 0.99 <= speed.max() <= cap * (1.0 + 1e-6)
+        took = np.diff(before.law.time_at(p.sigmas[[k - 1, k]])[0])[0]
+        assert new.duration - before.duration == pytest.approx(length / cap - took, abs=1e-3)

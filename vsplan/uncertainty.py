@@ -288,7 +288,10 @@ def plan_with_uncertainty(
             return FeatureTrajectory.timed(
                 p, planned=True, camera=p.problem.camera, servo=model.servo, uv_start=ends[0], uv_end=ends[1]
             )
-        return FeatureTrajectory(p, True, p.problem.camera, duration_s, *map(np.asarray, ends), start_s, law)
+        return FeatureTrajectory.replanned(
+            p, camera=p.problem.camera, servo=model.servo, duration=duration_s, uv_start=ends[0],
+            uv_end=ends[1], start_s=start_s, law=law,
+        )  # fmt: skip
 
     base = problem.replaced(margin_profile=None)  # its rounds share what it derives (hull, straight path)
     current = plan(base)

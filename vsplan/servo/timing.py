@@ -35,7 +35,15 @@ from numpy.typing import ArrayLike, NDArray
 from vsplan.plan import Plan
 from vsplan.rotation_path import RotationPath
 
-__all__ = ["TIME_LAW_SHARE", "TimeLaw", "limits_time_law", "quintic", "quintic_inverse", "slowed_quintic"]
+__all__ = [
+    "TIME_LAW_SHARE",
+    "TimeLaw",
+    "limits_time_law",
+    "quintic",
+    "quintic_inverse",
+    "slowed_law",
+    "slowed_quintic",
+]
 
 Array = NDArray[np.float64]
 
@@ -75,6 +83,20 @@ class TimeLaw:
         accel = np.where(dt > 0.0, change / np.where(dt > 0.0, dt, 1.0), 0.0)
         s = t - self.t[k]
         return self.sigma[k] + self.sigma_dot[k] * s + 0.5 * accel * s * s, self.sigma_dot[k] + accel * s
+
+    def time_at(self, sigma: ArrayLike) -> tuple[Array, Array]:
+        """The time ``t`` (...) [s] at which the progress reaches ``sigma`` (...) (clipped to the
+        law's range) and the rate there [1/s] (at a jump, the one after): the inverse of
+        :meth:`progress`, solving each interval's quadratic."""
+        s = np.clip(np.asarray(sigma, dtype=float), self.sigma[0], self.sigma[-1])
+        k = np.clip(np.searchsorted(self.sigma, s, side="right") - 1, 0, len(self.t) - 2)
+        dt = self.t[k + 1] - self.t[k]
+        rate = self.sigma_dot[k]
+        accel = np.where(dt > 0.0, (self.sigma_dot[k + 1] - rate) / np.where(dt > 0.0, dt, 1.0), 0.0)
+        ds = s - self.sigma[k]
+        root = rate + np.sqrt(np.maximum(rate * rate + 2.0 * accel * ds, 0.0))
+        u = np.divide(2.0 * ds, root, out=np.zeros_like(ds), where=root > 0.0)  # sigma_k + rate u + a u^2 / 2
+        return self.t[k] + u, rate + accel * u
 
 
 def limits_time_law(
@@ -144,11 +166,13 @@ def quintic_inverse(sigma: ArrayLike) -> Array:
 
 
 def slowed_quintic(
-    plan: Plan, duration: float, max_linear_speed: float, planned: bool = True
+    plan: Plan, duration: float, max_linear_speed: float, planned: bool = True, start_s: float = 0.0
 ) -> TimeLaw | None:
     """The quintic over ``duration`` [s] along ``plan``'s planned (or straight) path, slowed
     where its camera centre would move faster than ``max_linear_speed`` [m/s]; ``None`` where it
-    never does (the quintic itself is the law).
+    never does (the quintic itself is the law). With ``start_s`` [s], ``plan`` is run over the
+    share of the quintic that remains from then (a replan, :class:`~vsplan.servo.
+    FeatureTrajectory`): the law starts there with progress 0.
 
     On the polyline of the centres the speed is ``|c'| q'(tau) / T``, ``c'`` the slope of the
     segment; ``q'`` peaks at ``tau = 1/2``, so each segment's fastest is known exactly from its
@@ -161,25 +185,72 @@ def slowed_quintic(
     paper's timing elsewhere (delayed by the time added before). A path whose corrected centres
     jump (a rail whose feasible stretch moves as the camera turns) would otherwise ask many
     times the limit over a few control periods."""
-    sig_wp, c = plan.sigmas, plan.positions(planned)
-    if len(sig_wp) < 2 or duration <= 0.0:
+    sig_wp, slope = _slopes(plan, planned)
+    tau0 = min(max(start_s / duration, 0.0), 1.0) if duration > 0.0 else 1.0
+    q0 = float(quintic(tau0)[0])
+    rest = 1.0 - q0  # the share of the quintic's progress left to the plan
+    if slope is None or rest <= 0.0:
         return None
-    slope = np.linalg.norm(np.diff(c, axis=0), axis=1) / np.diff(sig_wp)  # |c'| per segment [m]
-    tau_wp = quintic_inverse(sig_wp)
-    fastest = quintic(np.clip(0.5, tau_wp[:-1], tau_wp[1:]))[1] / duration  # each segment's top rate
-    if np.all(slope * fastest <= max_linear_speed):
+    tau_wp = quintic_inverse(q0 + sig_wp * rest)
+    top = quintic(np.clip(0.5, tau_wp[:-1], tau_wp[1:]))[1] / duration / rest  # each segment's fastest rate
+    if np.all(slope * top <= max_linear_speed):
         return None
     n = max(MIN_GRID, GRID_PER_SEGMENT * (len(sig_wp) - 1))
     ends = np.geomspace(_END_TAU, _END_SPAN, _END_POINTS)
-    tau = np.concatenate([np.linspace(0.0, 1.0, n + 1), ends, 1.0 - ends, tau_wp])
-    q = np.concatenate([np.clip(quintic(tau[: -len(sig_wp)])[0], 0.0, 1.0), sig_wp])  # q may round past 1
-    grid, first = np.unique(q, return_index=True)
-    rate = quintic(tau[first])[1] / duration
+    tau = np.concatenate([np.linspace(0.0, 1.0, n + 1), ends, 1.0 - ends])
+    tau = np.concatenate([[tau0], tau[tau > tau0], tau_wp])
+    q = np.clip((quintic(tau[: -len(sig_wp)])[0] - q0) / rest, 0.0, 1.0)  # may round past the ends
+    grid, first = np.unique(np.concatenate([q, sig_wp]), return_index=True)
+    rate = quintic(tau[first])[1] / duration / rest
+    return _capped(grid, rate, sig_wp, slope, max_linear_speed, start_s)
+
+
+def slowed_law(
+    law: TimeLaw, plan: Plan, max_linear_speed: float, planned: bool = True, start_s: float = 0.0
+) -> TimeLaw | None:
+    """``plan`` run over the share of ``law``'s progress that remains from ``start_s`` [s] (a
+    replan during an episode timed by ``law``), slowed where its camera centre would move faster
+    than ``max_linear_speed`` [m/s], as :func:`slowed_quintic` slows the quintic: starts at
+    ``start_s`` with progress 0. ``law``'s own grid is kept (its rate at each point, the one after
+    a jump), with the plan's waypoints inserted, so where nothing is slowed the progress is
+    ``law``'s remaining share; ``None`` where nothing is (that share is the law)."""
+    q0, r0 = (float(x[0]) for x in law.progress(np.array([start_s])))
+    rest = max(1.0 - q0, 1e-12)
+    sig_wp, slope = _slopes(plan, planned)
+    later = law.t > start_s
+    grid = np.concatenate([[0.0], np.clip((law.sigma[later] - q0) / rest, 0.0, 1.0)])
+    base = np.concatenate([[r0], law.sigma_dot[later]]) / rest
+    if slope is None:  # the camera does not move
+        return None
+    at_wp = law.time_at(q0 + sig_wp * rest)[1] / rest
+    grid, first = np.unique(np.concatenate([grid, sig_wp]), return_index=True)
+    rate = np.concatenate([base, at_wp])[first]
+    return _capped(grid, rate, sig_wp, slope, max_linear_speed, start_s)
+
+
+def _slopes(plan: Plan, planned: bool) -> tuple[Array, Array | None]:
+    """The waypoints' progress (M,) and the speed of the centre per unit of progress on each
+    segment, ``|c'|`` (M - 1,) [m]; ``None`` for a plan of one waypoint."""
+    sig_wp, c = plan.sigmas, plan.positions(planned)
+    if len(sig_wp) < 2:
+        return sig_wp, None
+    return sig_wp, np.linalg.norm(np.diff(c, axis=0), axis=1) / np.diff(sig_wp)
+
+
+def _capped(
+    grid: Array, rate: Array, sig_wp: Array, slope: Array, max_linear_speed: float, start_s: float
+) -> TimeLaw | None:
+    """The law through the progresses ``grid`` (G,) (sorted, with the waypoints ``sig_wp``) at
+    the rates ``rate`` (G,) [1/s], each lowered to ``max_linear_speed / |c'|`` of the segments
+    ``slope`` (M - 1,) it is on (a waypoint's two: an entry for each where they differ), each
+    interval's time from its two rates, from ``start_s`` [s]; ``None`` where no rate is lowered."""
     last = len(slope) - 1
     left = np.clip(np.searchsorted(sig_wp, grid, side="left") - 1, 0, last)  # the segment before
     right = np.clip(np.searchsorted(sig_wp, grid, side="right") - 1, 0, last)  # and after
     with np.errstate(divide="ignore"):
         before, after = (np.minimum(rate, max_linear_speed / slope[j]) for j in (left, right))
+    if np.all(before >= rate) and np.all(after >= rate):
+        return None
     jump = before != after  # a waypoint between segments of different rates: two entries
     sigma = np.repeat(grid, 1 + jump)
     rates = np.empty(len(sigma))
@@ -187,7 +258,7 @@ def slowed_quintic(
     rates[final - jump] = before
     rates[final] = after
     dt = 2.0 * np.diff(sigma) / np.maximum(rates[:-1] + rates[1:], 1e-12)
-    return TimeLaw(np.concatenate([[0.0], np.cumsum(dt)]), sigma, rates)
+    return TimeLaw(start_s + np.concatenate([[0.0], np.cumsum(dt)]), sigma, rates)
 
 
 def _rotation_rate(rotation: RotationPath, grid: Array) -> Array:

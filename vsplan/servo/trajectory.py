@@ -33,7 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 from vsplan.camera import Camera
 from vsplan.plan import Plan
 from vsplan.scenario import ServoSettings
-from vsplan.servo.timing import TimeLaw, limits_time_law, quintic, slowed_quintic
+from vsplan.servo.timing import TimeLaw, limits_time_law, quintic, slowed_law, slowed_quintic
 
 __all__ = ["FeatureTrajectory", "quintic"]
 
@@ -53,7 +53,8 @@ class FeatureTrajectory:
     measured then, and keeps the episode's time scaling: its progress is the remaining share of
     the quintic, ``(q(t/T) - q(start/T)) / (1 - q(start/T))`` (or of the episode's time law
     ``law``, :mod:`vsplan.servo.timing`), so that the path's speed goes on as it was and the
-    trajectory still ends, at rest, at ``T = duration``.
+    trajectory still ends, at rest, at ``T = duration``; :meth:`replanned` slows that share
+    where the new path's centre would pass the speed limit (it then ends later).
     """
 
     plan: Plan
@@ -96,6 +97,35 @@ class FeatureTrajectory:
             servo.max_angular_acceleration, planned,
         )  # fmt: skip
         return cls(plan, planned, camera, law.duration, np.asarray(uv_start), np.asarray(uv_end), 0.0, law)
+
+    @classmethod
+    def replanned(
+        cls,
+        plan: Plan,
+        *,
+        camera: Camera,
+        servo: ServoSettings,
+        duration: float,
+        uv_start: Array,
+        uv_end: Array,
+        start_s: float,
+        law: TimeLaw | None,
+    ) -> FeatureTrajectory:
+        """The trajectory of ``plan`` made at ``start_s`` [s] of an episode whose trajectory ends
+        at ``duration`` [s] with the time law ``law`` (``None``: the quintic): the share of that
+        law's progress that remains (see the class docstring), slowed where the new plan's
+        centre would move faster than ``SPEED_SHARE`` of ``servo.max_linear_speed``
+        (:func:`~vsplan.servo.timing.slowed_quintic`, :func:`~vsplan.servo.timing.slowed_law`),
+        so that it may end later than ``duration``."""
+        uv_start, uv_end = np.asarray(uv_start), np.asarray(uv_end)
+        cap = SPEED_SHARE * servo.max_linear_speed
+        if law is None:
+            slowed = slowed_quintic(plan, duration, cap, True, start_s)
+        else:
+            slowed = slowed_law(law, plan, cap, True, start_s)
+        if slowed is None:
+            return cls(plan, True, camera, duration, uv_start, uv_end, start_s, law)
+        return cls(plan, True, camera, slowed.duration, uv_start, uv_end, start_s, slowed)
 
     @classmethod
     def from_plan(
