@@ -62,9 +62,10 @@ def quintic(tau: ArrayLike) -> tuple[Array, Array]:
 
 @dataclass(frozen=True, eq=False)
 class TimeLaw:
-    """Progress against time: at times ``t`` (K,) [s] (from 0 to :attr:`duration`, increasing)
-    the progress ``sigma`` (K,) (0 to 1) and its rate ``sigma_dot`` (K,) [1/s]; constant
-    ``sigma_ddot`` between grid points."""
+    """Progress against time: at times ``t`` (K,) [s] (from the law's start, 0 but for a replan's,
+    to :attr:`duration`, non-decreasing: a repeated time is a jump of the rate) the progress
+    ``sigma`` (K,) (0 to 1) and its rate ``sigma_dot`` (K,) [1/s]; constant ``sigma_ddot``
+    between grid points."""
 
     t: Array
     sigma: Array
@@ -75,8 +76,8 @@ class TimeLaw:
         return float(self.t[-1])
 
     def progress(self, t: ArrayLike) -> tuple[Array, Array]:
-        """``sigma(t)`` and ``d sigma / dt`` [1/s] at times ``t`` (...) [s] (clipped to [0, T])."""
-        t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
+        """``sigma(t)`` and ``d sigma / dt`` [1/s] at times ``t`` (...) [s] (clipped to the law's times)."""
+        t = np.clip(np.asarray(t, dtype=float), self.t[0], self.duration)
         k = np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, len(self.t) - 2)
         dt = self.t[k + 1] - self.t[k]
         change = self.sigma_dot[k + 1] - self.sigma_dot[k]
@@ -211,17 +212,17 @@ def slowed_law(
     """``plan`` run over the share of ``law``'s progress that remains from ``start_s`` [s] (a
     replan during an episode timed by ``law``), slowed where its camera centre would move faster
     than ``max_linear_speed`` [m/s], as :func:`slowed_quintic` slows the quintic: starts at
-    ``start_s`` with progress 0. ``law``'s own grid is kept (its rate at each point, the one after
-    a jump), with the plan's waypoints inserted, so where nothing is slowed the progress is
-    ``law``'s remaining share; ``None`` where nothing is (that share is the law)."""
+    ``start_s`` with progress 0. ``law``'s own grid is kept (its rate at each point, at a jump
+    the one before), with the plan's waypoints inserted, so where nothing is slowed the progress
+    is ``law``'s remaining share; ``None`` where nothing is (that share is the law)."""
+    sig_wp, slope = _slopes(plan, planned)
+    if slope is None:  # the camera does not move
+        return None
     q0, r0 = (float(x[0]) for x in law.progress(np.array([start_s])))
     rest = max(1.0 - q0, 1e-12)
-    sig_wp, slope = _slopes(plan, planned)
     later = law.t > start_s
     grid = np.concatenate([[0.0], np.clip((law.sigma[later] - q0) / rest, 0.0, 1.0)])
     base = np.concatenate([[r0], law.sigma_dot[later]]) / rest
-    if slope is None:  # the camera does not move
-        return None
     at_wp = law.time_at(q0 + sig_wp * rest)[1] / rest
     grid, first = np.unique(np.concatenate([grid, sig_wp]), return_index=True)
     rate = np.concatenate([base, at_wp])[first]
