@@ -150,6 +150,9 @@ _NEWTON_STEPS = 4
 #: :func:`slowed_quintic`'s grid near each end: this many points from this ``tau`` to that,
 #: in geometric progression (the uniform grid's first intervals would be off by a third).
 _END_POINTS, _END_TAU, _END_SPAN = 400, 1e-6, 0.05
+_ENDS = np.geomspace(_END_TAU, _END_SPAN, _END_POINTS)
+_ENDS = np.concatenate([_ENDS, 1.0 - _ENDS])
+_ENDS.setflags(write=False)
 
 
 def quintic_inverse(sigma: ArrayLike) -> Array:
@@ -197,8 +200,7 @@ def slowed_quintic(
     if np.all(slope * top <= max_linear_speed):
         return None
     n = max(MIN_GRID, GRID_PER_SEGMENT * (len(sig_wp) - 1))
-    ends = np.geomspace(_END_TAU, _END_SPAN, _END_POINTS)
-    tau = np.concatenate([np.linspace(0.0, 1.0, n + 1), ends, 1.0 - ends])
+    tau = np.concatenate([np.linspace(0.0, 1.0, n + 1), _ENDS])
     tau = np.concatenate([[tau0], tau[tau > tau0], tau_wp])
     q = np.clip((quintic(tau[: -len(sig_wp)])[0] - q0) / rest, 0.0, 1.0)  # may round past the ends
     grid, first = np.unique(np.concatenate([q, sig_wp]), return_index=True)
@@ -246,8 +248,11 @@ def _capped(
     ``slope`` (M - 1,) it is on (a waypoint's two: an entry for each where they differ), each
     interval's time from its two rates, from ``start_s`` [s]; ``None`` where no rate is lowered."""
     last = len(slope) - 1
-    left = np.clip(np.searchsorted(sig_wp, grid, side="left") - 1, 0, last)  # the segment before
-    right = np.clip(np.searchsorted(sig_wp, grid, side="right") - 1, 0, last)  # and after
+    right = np.searchsorted(sig_wp, grid, side="right") - 1  # the segment after each point
+    left = np.clip(
+        right - (sig_wp[np.minimum(right, last)] == grid), 0, last
+    )  # before: at a waypoint, the previous
+    right = np.clip(right, 0, last)
     with np.errstate(divide="ignore"):
         before, after = (np.minimum(rate, max_linear_speed / slope[j]) for j in (left, right))
     if np.all(before >= rate) and np.all(after >= rate):
