@@ -9,6 +9,7 @@ import pytest
 
 from vsplan.poses import Pose
 from vsplan.scenario import load_scenario
+from vsplan.straight import StraightPath
 from vsplan_cli.main import main
 
 
@@ -68,6 +69,28 @@ def test_plan_json_prints_exactly_one_object_that_agrees_with_the_plan_file(tmp_
         positions = np.array([x[which]["position"] for x in w])
         length = np.linalg.norm(np.diff(positions, axis=0), axis=1).sum()
         assert figures["path_length_m"][which] == pytest.approx(length, rel=1e-12)
+
+
+def test_plan_reports_the_trajectory_and_its_time_law(capsys):
+    """`vsplan plan` gives the duration of the trajectory `planned` will track: on `oblique` the
+    paper's, ``(||P_0|| / gamma) waypoint_period_s``, on the quintic; on `paper` (whose path
+    asks 0.49 m/s of the centre at the quintic's peak) longer, the quintic slowed, and said so."""
+    for name, law in (("oblique", "quintic"), ("paper", "slowed quintic")):
+        assert main(["plan", name, "--json"]) == 0
+        figures = json.loads(capsys.readouterr().out)
+        s = load_scenario(name)
+        P0 = StraightPath(s.T_wc_initial, s.T_wc_desired).P0  # [t, u theta] of eq. (9)
+        paper_time = np.linalg.norm(P0) / s.step * s.servo.waypoint_period_s
+        assert figures["trajectory_law"] == law
+        if law == "quintic":
+            assert figures["trajectory_duration_s"] == pytest.approx(paper_time, rel=1e-12)
+        else:
+            assert paper_time < figures["trajectory_duration_s"] < 1.01 * paper_time
+    assert main(["plan", "paper"]) == 0
+    assert (
+        "time law slowed quintic (slowed where the camera centre would pass 95 % of"
+        in capsys.readouterr().out
+    )
 
 
 def test_plan_out_writes_the_plan_file(tmp_path, capsys):

@@ -71,6 +71,7 @@ __all__ = [
     "margin_profile",
     "plan_scenario",
     "plan_with_uncertainty",
+    "planned_trajectory",
     "tracking_bound",
     "worst_velocity_error",
 ]
@@ -282,12 +283,9 @@ def plan_with_uncertainty(
     start = time.perf_counter()
 
     def trajectory(p: Plan) -> FeatureTrajectory:  # the one that will track p
-        uv, _ = p.problem.camera.project_batch(p.problem.points_w, *p.poses(np.array([0.0, 1.0])))
-        ends = (uv[0] if uv_start is None else uv_start, uv[1] if uv_end is None else uv_end)
         if duration_s is None:
-            return FeatureTrajectory.timed(
-                p, planned=True, camera=p.problem.camera, servo=model.servo, uv_start=ends[0], uv_end=ends[1]
-            )
+            return planned_trajectory(p, model.servo, uv_start, uv_end)
+        ends = _ends(p, uv_start, uv_end)
         return FeatureTrajectory.replanned(
             p, camera=p.problem.camera, servo=model.servo, duration=duration_s, uv_start=ends[0],
             uv_end=ends[1], start_s=start_s, law=law,
@@ -305,6 +303,25 @@ def plan_with_uncertainty(
         seed = (current.sigmas, current.configurations) if current.joint_space else None
         current = plan(base.replaced(margin_profile=profile, joint_seed=seed))
     return replace(current, plan_time_ms=(time.perf_counter() - start) * 1e3)
+
+
+def planned_trajectory(
+    p: Plan, servo: ServoSettings, uv_start: Array | None = None, uv_end: Array | None = None
+) -> FeatureTrajectory:
+    """The trajectory that ``planned`` tracks along ``p`` from the start of an episode, timed by
+    ``servo``'s time law (:meth:`~vsplan.servo.FeatureTrajectory.timed`), from the features
+    ``uv_start`` to ``uv_end`` (N, 2) [px] measured in the two images (default: the
+    projections at the path's ends)."""
+    ends = _ends(p, uv_start, uv_end)
+    return FeatureTrajectory.timed(
+        p, planned=True, camera=p.problem.camera, servo=servo, uv_start=ends[0], uv_end=ends[1]
+    )
+
+
+def _ends(p: Plan, uv_start: Array | None, uv_end: Array | None) -> tuple[Array, Array]:
+    """The features at the ends of ``p``'s trajectory: those given, or the projections."""
+    uv, _ = p.problem.camera.project_batch(p.problem.points_w, *p.poses(np.array([0.0, 1.0])))
+    return (uv[0] if uv_start is None else uv_start, uv[1] if uv_end is None else uv_end)
 
 
 def plan_scenario(scenario: Scenario) -> Plan:

@@ -16,11 +16,12 @@ from pathlib import Path
 from vsplan.errors import DependencyError, InputError, VsplanError, check_choice
 from vsplan.generate import write_random_scenarios
 from vsplan.io import check_output_dir, check_output_path, jsonable, write_json
-from vsplan.plan import plan_to_dict, summary
+from vsplan.plan import Plan, plan_to_dict, summary
 from vsplan.robot import ROBOT_MODELS
 from vsplan.scenario import SENSOR_TYPES, Scenario, TaughtImage, builtin_scenarios
 from vsplan.scenario import load_scenario as _load_scenario
-from vsplan.uncertainty import plan_scenario
+from vsplan.servo.trajectory import SPEED_SHARE
+from vsplan.uncertainty import plan_scenario, planned_trajectory
 from vsplan_cli import EXIT_ERROR, EXIT_OK
 
 __all__ = ["run"]
@@ -94,12 +95,24 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     overrides = {k: v for k, v in chosen.items() if v is not None}
     scenario = load_scenario(args.scenario, overrides)
     result = plan_scenario(scenario)
-    figures = {"scenario": scenario.name, **summary(result)}
+    figures = {"scenario": scenario.name, **summary(result), **_trajectory_figures(result, scenario)}
     if out is not None:
         write_json(out, {"scenario": scenario.name, **plan_to_dict(result)})
         figures["out"] = str(out)
     _report(args, figures, _print_plan_summary)
     return EXIT_OK
+
+
+def _trajectory_figures(result: Plan, scenario: Scenario) -> dict:
+    """How long the trajectory that ``planned`` tracks along the plan lasts, and its time law:
+    ``quintic``, ``slowed quintic`` (where the centre would pass ``SPEED_SHARE`` of the speed
+    limit, :func:`vsplan.servo.timing.slowed_quintic`) or ``limits``."""
+    trajectory = planned_trajectory(result, scenario.servo)
+    if scenario.servo.timing == "limits":
+        law = "limits"
+    else:
+        law = "quintic" if trajectory.law is None else "slowed quintic"
+    return {"trajectory_duration_s": trajectory.duration, "trajectory_law": law}
 
 
 def _report(args: argparse.Namespace, figures: dict, print_summary: Callable[[dict], None]) -> None:
@@ -130,6 +143,11 @@ def _print_plan_summary(f: dict) -> None:
     )
     if f["rotation"] == "adapt":
         print(f"  rotation adapt: the camera turned from the geodesic by up to {f['turned_deg']:.2f} deg")
+    law = f["trajectory_law"]
+    why = ""
+    if law == "slowed quintic":
+        why = f" (slowed where the camera centre would pass {SPEED_SHARE * 100:g} % of its speed limit)"
+    print(f"  trajectory {f['trajectory_duration_s']:.2f} s, time law {law}{why}")
     if f["qp_solves"]:
         print(
             f"  {f['qp_solves']} QP solves, median {us['median']:.1f} us, max {us['max']:.1f} us; "
