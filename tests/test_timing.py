@@ -235,10 +235,12 @@ def test_time_at_inverts_the_progress_of_a_law():
 
 def test_a_replanned_trajectory_keeps_the_remaining_share_and_is_slowed_only_past_the_limit():
     """A plan made 4 s into `paper`'s episode runs over the share of the episode's law that
-    remains: with the same plan and nothing to slow, the progress is that share exactly, for
-    the quintic and for the slowed law alike; the plan with its centres moved 0.3 m sideways is
-    slowed to the speed limit's share (sampled every 0.5 ms), starts where the share starts,
-    and ends later by the time its jump takes at that speed (within 5 %)."""
+    remains (here `paper`'s whole plan again, so faster than at first): with a limit it stays
+    within (1 m/s), the progress is that share exactly, for the quintic and for the slowed law
+    alike. With the default limit it is slowed; with its centres moved 0.3 m sideways from the
+    middle waypoint on, it stays within the limit's share (sampled every 0.5 ms), starts at
+    progress 0 then, and ends later than without the jump by the jump's time at that speed
+    minus the time the segment took before (to 1 ms)."""
     paper = load_scenario("paper")
     p = plan_scenario(paper)
     z = np.zeros((4, 2))
