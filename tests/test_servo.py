@@ -176,7 +176,7 @@ def test_a_trajectory_replanned_midway_starts_at_the_measured_features_and_keeps
 
 def test_waypoints_time_law_is_stretched_only_past_the_speed_limits(paper_trajectory):
     """The paper's duration where its peak speeds are within the servo's limits (here a linear
-    limit of 1 m/s: the paper's path asks 0.49 m/s at most, see tests/test_timing.py for the
+    limit of 1 m/s: this plan asks 0.48 m/s of the centre at most, see tests/test_timing.py for the
     default 0.5); a rotation that turns 6 rad more is given the time its peak angular speed
     needs (0.95 of the limit), measured by finite differences of the trajectory's rotation."""
     import itertools
