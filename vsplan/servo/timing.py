@@ -221,7 +221,9 @@ def slowed_law(
     if slope is None:  # the camera does not move
         return None
     q0, r0 = (float(x[0]) for x in law.progress(np.array([start_s])))
-    rest = max(1.0 - q0, 1e-12)
+    rest = 1.0 - q0  # the share of the law's progress left to the plan
+    if rest <= 0.0:  # as slowed_quintic: nothing left to slow
+        return None
     later = law.t > start_s
     grid = np.concatenate([[0.0], np.clip((law.sigma[later] - q0) / rest, 0.0, 1.0)])
     base = np.concatenate([[r0], law.sigma_dot[later]]) / rest
