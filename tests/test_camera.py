@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from vsplan.camera import Camera
+from vsplan.camera import Camera, camera_points
 from vsplan.errors import InputError
 from vsplan.poses import Pose
 from vsplan.rotations import exp_so3
@@ -52,6 +52,20 @@ def test_batched_projection_equals_single():
         uv_k, Z_k = CAM.project(points, Pose(R[k], t[k]))
         np.testing.assert_allclose(uv[k], uv_k, atol=1e-12)
         np.testing.assert_allclose(Z[k], Z_k, atol=1e-15)
+
+
+@pytest.mark.parametrize("n", [1, 4, 16])
+def test_camera_points_are_each_poses_transform(n):
+    """``camera_points`` (one matrix product for all poses) against ``Pose.inverse().transform``
+    pose by pose: ``X_c = R^T (M - t)``, each coordinate a contiguous array."""
+    rng = np.random.default_rng(n)
+    points = rng.normal(size=(n, 3)) + np.array([0.0, 0.0, 5.0])
+    R = exp_so3(rng.normal(size=(7, 3)))
+    t = rng.normal(size=(7, 3))
+    X = camera_points(points, R, t)
+    assert X.shape == (7, n, 3) and X[..., 2].flags.c_contiguous
+    for k in range(7):
+        np.testing.assert_allclose(X[k], Pose(R[k], t[k]).inverse().transform(points), rtol=0, atol=1e-14)
 
 
 @pytest.mark.parametrize(

@@ -81,13 +81,13 @@ def test_a_row_stays_within_the_second_order_bound_of_its_chord(name, stride):
     rise = rise.reshape(J, 5, N).max(axis=1)  # (J, N): over the point's rows
     dist = np.linalg.norm(problem.points_w[None] - t_wp[:, None], axis=-1)
     segments = _Segments.of(problem, sig, t_wp)
-    _, bound = segments.bounds(dist[:-1], dist[1:])
+    _, bound = segments.bounds(np.maximum(dist[:-1], dist[1:]))
     assert segments.smooth.all()  # the geodesic turns at one rate
     assert np.all(rise <= bound + 1e-12)
     assert (rise / bound).max() > 0.2  # the bound is not loose by orders of magnitude
     Z = -res.reshape(J, -1, 5, N)[..., 4, :]  # depth rows: depth_min - Z
     drop = np.minimum(Z[:, 0], Z[:, -1]) - Z.min(axis=1)
-    assert np.all(drop <= segments.depth_drop(dist[:-1], dist[1:]) + 1e-12)
+    assert np.all(drop <= segments.depth_drop(np.maximum(dist[:-1], dist[1:])) + 1e-12)
 
 
 def test_a_segment_across_a_key_of_a_turned_rotation_is_left_to_the_samples():
@@ -101,7 +101,7 @@ def test_a_segment_across_a_key_of_a_turned_rotation_is_left_to_the_samples():
     sig = np.array([0.0, 0.3, 0.45, 0.55, 0.8, 1.0])
     segments = _Segments.of(turned, sig, st.position(sig))
     np.testing.assert_array_equal(segments.smooth, [True, True, False, True, True])
-    _, bound = segments.bounds(np.ones((5, 4)), np.ones((5, 4)))
+    _, bound = segments.bounds(np.ones((5, 4)))
     assert np.isinf(bound[2]).all() and np.isfinite(bound[[0, 1, 3, 4]]).all()
 
 

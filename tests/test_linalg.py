@@ -1,9 +1,10 @@
-"""The direct LAPACK solves against numpy's wrappers of the same routines."""
+"""The direct LAPACK solves against numpy's wrappers of the same routines, and the row
+reductions against numpy's own."""
 
 import numpy as np
 import pytest
 
-from vsplan.linalg import lstsq, solve
+from vsplan.linalg import lstsq, row_max, row_min, row_norm, solve
 
 
 @pytest.mark.parametrize("shape", [(8, 6), (6, 6), (4, 6), (12, 6), (2, 3)])
@@ -35,3 +36,29 @@ def test_solve_is_numpys_and_refuses_a_singular_matrix():
         np.testing.assert_allclose(A @ x, b, atol=1e-10)
     with pytest.raises(np.linalg.LinAlgError, match="singular"):
         solve(np.ones((3, 3)), np.ones(3))
+
+
+@pytest.mark.parametrize("shape", [(253, 4), (7, 5, 16), (3, 1), (11,)])
+def test_row_reductions_are_numpys_bit_for_bit(shape):
+    """``row_max``, ``row_min`` and ``row_norm`` (of vectors up to 7 long) give numpy's ``max``,
+    ``min`` along the last axis and ``linalg.norm`` exactly (the same bits: the planner's plans
+    do not change with them), with infinities and a NaN, which numpy's reductions propagate."""
+    rng = np.random.default_rng(len(shape))
+    x = rng.normal(size=shape)
+    x.flat[::7] = np.inf
+    x.flat[3::11] = -np.inf
+    x.flat[-1] = np.nan
+    np.testing.assert_array_equal(row_max(x), x.max(axis=-1))
+    np.testing.assert_array_equal(row_min(x), x.min(axis=-1))
+    for n in (2, 3, 7):  # numpy sums up to 7 squares in order, longer rows pairwise
+        y = rng.normal(size=(*shape[:-1], n))
+        assert np.array_equal(row_norm(y), np.linalg.norm(y, axis=-1))
+    np.testing.assert_array_equal(row_max(x, initial=0.5), x.max(axis=-1, initial=0.5))
+
+
+def test_row_reductions_of_empty_rows_take_the_initial_value():
+    empty = np.zeros((5, 0))
+    np.testing.assert_array_equal(row_max(empty, initial=-np.inf), np.full(5, -np.inf))
+    np.testing.assert_array_equal(row_min(empty, initial=2.0), np.full(5, 2.0))
+    with pytest.raises(ValueError):
+        row_max(empty)  # as numpy: no identity without an initial value

@@ -48,11 +48,14 @@ check against the plain one (every row at every sample).
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
 
+from vsplan.camera import camera_points
 from vsplan.constraints import Constraint
+from vsplan.linalg import row_max, row_min, row_norm
 from vsplan.plan import samples_per_segment, segment_samples
 from vsplan.problem import PlanningProblem
 from vsplan.support import margin_change
@@ -86,12 +89,13 @@ def segment_violations(
     (:func:`_rise_of_any`); there the other points are checked too, with the same bounds."""
     if len(sig) < 2:
         return np.zeros(0)
-    X_wp = (problem.points_w - t_wp[:, None, :]) @ R_wp  # (M, N, 3): the points from the waypoints
+    X_wp = camera_points(problem.points_w, R_wp, t_wp)  # (M, N, 3): the points from the waypoints
     Z = X_wp[..., 2]
     segments = _Segments.of(problem, sig, t_wp)
-    dist = np.sqrt(np.einsum("mnj,mnj->mn", X_wp, X_wp))
-    reach, rise = segments.bounds(dist[:-1], dist[1:])
-    lower = _tolerance_bound(problem, Z, reach, segments.depth_drop(dist[:-1], dist[1:]))  # (J,)
+    dist = row_norm(X_wp)
+    rho = np.maximum(dist[:-1], dist[1:])  # (J, N): the farthest each point is from a segment's ends
+    reach, rise = segments.bounds(rho)
+    lower = _tolerance_bound(problem, Z, reach, segments.depth_drop(rho))  # (J,)
     # the rows at the waypoints, and the (segment, point) pairs the bounds do not clear
     checks: list[tuple[int, Array, NDArray[np.bool_] | None]] = []
     need = np.zeros(len(sig) - 1, dtype=bool)  # the segments whose samples are needed
@@ -102,7 +106,7 @@ def segment_violations(
         if hasattr(c_wp, "residual_camera"):
             own = c_wp.points_w is problem.points_w
             r_wp = c_wp.residual_camera(X_wp) if own else _residual(c_wp, R_wp, t_wp)  # (M, m)
-            bounds = (reach, rise) if own else segments.bounds(*_distances(t_wp, c_wp.points_w))
+            bounds = (reach, rise) if own else segments.bounds(_farthest(t_wp, c_wp.points_w))
             pairs, seg_top = _open_pairs(c_wp, r_wp[:-1], r_wp[1:], bounds, lower)
             need |= pairs.any(axis=1)
             np.maximum(top, seg_top, out=top)
@@ -210,7 +214,7 @@ class _Segments:
         smooth = (k >= len(knots)) | (knots[np.minimum(k, len(knots) - 1)] >= sig_b)
         mu, nu = _margin_chord(problem, sig)
         return cls(
-            np.linalg.norm(np.diff(t_wp, axis=0), axis=1), theta,
+            row_norm(np.diff(t_wp, axis=0)), theta,
             theta + margin_change(problem, sig_a, sig_b), smooth, mu, nu,
         )  # fmt: skip
 
@@ -218,25 +222,37 @@ class _Segments:
         """Segments ``j``."""
         return _Segments(*(a[j] for a in (self.length, self.theta, self.turn, self.smooth, self.mu, self.nu)))
 
-    def bounds(self, dist_a: Array, dist_b: Array) -> tuple[Array, Array]:
-        """For points at distances ``dist_a``, ``dist_b`` (J, N) [m] from the segments' ends: the
-        first-order bound ``D`` (J, N) [m] of a row's change per unit of the segment, and the
-        second-order bound ``C / 8 + nu rho`` (J, N) [m] of its rise above the chord (infinite
-        where the rotation's rate changes on the segment)."""
-        rho = np.maximum(dist_a, dist_b)  # |X_c| <= rho: the distance to a point is convex on a line
-        th, length, mu = self.theta[:, None], self.length[:, None], self.mu[:, None]
-        reach = length + rho * self.turn[:, None]
-        C = th * th * rho + 2.0 * th * length + 2.0 * mu * (length + th * rho) + 3.0 * mu * mu * rho
-        rise = np.where(self.smooth[:, None], C / 8.0 + self.nu[:, None] * rho, np.inf)
-        return reach, rise
+    def bounds(self, rho: Array) -> tuple[Array, Array]:
+        """For points at most ``rho`` (J, N) [m] from the segments' ends (:func:`_farthest`;
+        ``|X_c| <= rho`` all along, as the distance to a point is convex on a line): the
+        first-order bound ``D`` (J, N) [m] of a row's change per unit of the segment, and
+        :meth:`rise`."""
+        return self.length[:, None] + rho * self.turn[:, None], self.rise(rho)
 
-    def depth_drop(self, dist_a: Array, dist_b: Array) -> Array:
+    def rise(self, rho: Array) -> Array:
+        """The second-order bound ``C / 8 + nu rho`` (J, N) [m] of a row's rise above its chord
+        (infinite where the rotation's rate changes on the segment), as ``a rho + b``."""
+        a, b = self._rise_terms
+        return _where_smooth(self.smooth, a[:, None] * rho + b[:, None])
+
+    def depth_drop(self, rho: Array) -> Array:
         """How far (J, N) [m] a depth can fall below the smaller of its two ends on the segment
-        (the second-order bound with a fixed row; infinite where the rate changes)."""
-        rho = np.maximum(dist_a, dist_b)
-        th = self.theta[:, None]
-        C = th * th * rho + 2.0 * th * self.length[:, None]
-        return np.where(self.smooth[:, None], C / 8.0, np.inf)
+        (the second-order bound with a fixed row, ``(theta^2 rho + 2 theta l) / 8``; infinite where
+        the rate changes)."""
+        th = self.theta
+        return _where_smooth(self.smooth, (th * th / 8.0)[:, None] * rho + (th * self.length / 4.0)[:, None])
+
+    @cached_property
+    def _rise_terms(self) -> tuple[Array, Array]:
+        """``C / 8 + nu rho = a rho + b`` per segment (J,), (J,): ``C`` of the module docstring is
+        ``rho (theta^2 + 2 mu theta + 3 mu^2) + 2 l (theta + mu)``."""
+        th, mu = self.theta, self.mu
+        return (th * th + 2.0 * mu * th + 3.0 * mu * mu) / 8.0 + self.nu, self.length * (th + mu) / 4.0
+
+
+def _where_smooth(smooth: NDArray[np.bool_], bound: Array) -> Array:
+    """``bound`` (J, N), infinite on the segments that are not ``smooth`` (J,)."""
+    return bound if smooth.all() else np.where(smooth[:, None], bound, np.inf)
 
 
 def _margin_chord(problem: PlanningProblem, sig: Array) -> tuple[Array, Array]:
@@ -273,12 +289,21 @@ def _open_pairs(
     (J, q n), ``bounds`` of :meth:`_Segments.bounds` (J, n) and the tolerance's lower bound
     ``lower`` (J,) [m]; and per segment (J,) a bound of the residuals of the pairs only the
     second-order bound cleared (the others stay below zero)."""
-    q, n = c.rows_per_point, len(c.points_w)
+    q = c.rows_per_point
     reach, rise = bounds
-    near = (r_a + r_b).reshape(-1, q, n).max(axis=1) + reach >= 0.0
+    near = _of_points(r_a + r_b, q) + reach >= 0.0
     cleared = near & (rise <= lower[:, None])
-    ends = np.maximum(r_a, r_b).reshape(-1, q, n).max(axis=1)  # (J, n)
-    return near & ~cleared, np.where(cleared, ends + rise, -np.inf).max(axis=1, initial=-np.inf)
+    ends = _of_points(np.maximum(r_a, r_b), q)  # (J, n)
+    return near & ~cleared, row_max(np.where(cleared, ends + rise, -np.inf), initial=-np.inf)
+
+
+def _of_points(r: Array, q: int) -> Array:
+    """The largest (J, n) of each point's ``q`` rows in ``r`` (J, q n), border-major (row ``b n + k``)."""
+    n = r.shape[1] // q
+    out = r[:, :n]
+    for b in range(1, q):
+        out = np.maximum(out, r[:, b * n : (b + 1) * n])
+    return out
 
 
 def _point_rows(
@@ -306,11 +331,10 @@ def _point_rows(
 def _rise_of_any(problem: PlanningProblem, segments: _Segments, t_ends: Array) -> Array:
     """A bound (J,) [m] of how far any point row of any of ``problem``'s points rises above its
     chord on each of the J ``segments``, whose ends are ``t_ends`` (2 J, 3) [m], first the
-    starts: :meth:`_Segments.bounds`, which grows with the point's distance, at the largest
+    starts: :meth:`_Segments.rise`, which grows with the point's distance, at the largest
     distance of a hull vertex to the ends, the largest of any point's (a distance is convex)."""
-    dist_a, dist_b = _distances(t_ends, problem.points_w[problem.hull], len(segments.length))
-    rho = np.maximum(dist_a.max(axis=1), dist_b.max(axis=1))[:, None]
-    return segments.bounds(rho, rho)[1][:, 0]
+    rho = row_max(_farthest(t_ends, problem.points_w[problem.hull], len(segments.length)))
+    return segments.rise(rho[:, None])[:, 0]
 
 
 def _every_point(
@@ -377,7 +401,7 @@ def _excess(
             np.maximum(out, _vertex_bound(problem, c_wp, c_s, R_wp[w], t_wp[w], R_s, samples), out=out)
             continue
         r = _residual(c_wp, R_wp[w], t_wp[w])
-        bounds = segments.take(ends).bounds(*_distances(t_wp[w], c_wp.points_w, J))
+        bounds = segments.take(ends).bounds(_farthest(t_wp[w], c_wp.points_w, J))
         pairs, _ = _open_pairs(c_wp, r[:J], r[J:], bounds, lower[ends])
         i, e, _ = _point_rows(problem, c_s, r[:J], r[J:], pairs, samples)
         np.maximum.at(out, i, e)
@@ -426,11 +450,13 @@ def _pairs(count: Array, near: NDArray[np.bool_]) -> tuple[Array, Array]:
     return pair_first + np.arange(n.sum()), np.repeat(k, n)
 
 
-def _distances(t: Array, points_w: Array, J: int | None = None) -> tuple[Array, Array]:
-    """The distances (J, N) [m] of ``points_w`` (N, 3) to the segments' starts and ends: of the
-    consecutive centres ``t`` (J + 1, 3), or, with ``J``, the starts ``t[:J]`` and ends ``t[J:]``."""
-    dist = np.linalg.norm(points_w[None, :, :] - t[:, None, :], axis=-1)
-    return (dist[:-1], dist[1:]) if J is None else (dist[:J], dist[J:])
+def _farthest(t: Array, points_w: Array, J: int | None = None) -> Array:
+    """The larger (J, N) [m] of the distances of ``points_w`` (N, 3) to the segments' start and
+    end: of the consecutive centres ``t`` (J + 1, 3), or, with ``J``, the starts ``t[:J]`` and
+    ends ``t[J:]``."""
+    d = points_w.T[:, None, :] - t.T[:, :, None]  # (3, len(t), N): each coordinate contiguous
+    dist = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])  # the sum and bits of numpy.linalg.norm
+    return np.maximum(dist[:-1], dist[1:]) if J is None else np.maximum(dist[:J], dist[J:])
 
 
 def _at(c: Constraint, i: Array) -> Constraint:
@@ -451,7 +477,7 @@ def _tolerance_bound(problem: PlanningProblem, Z: Array, reach: Array, drop: Arr
     well (it is minus a depth row), so it stays above ``(Z_a + Z_b - D) / 2``, and it falls by at
     most ``drop`` (J, N) [m] below the smaller end (:meth:`_Segments.depth_drop`)."""
     Z_a, Z_b = Z[:-1], Z[1:]
-    Z_low = np.maximum((Z_a + Z_b - reach) / 2.0, np.minimum(Z_a, Z_b) - drop).min(axis=1)
+    Z_low = row_min(np.maximum((Z_a + Z_b - reach) / 2.0, np.minimum(Z_a, Z_b) - drop))
     cam = problem.camera
     return SEGMENT_TOL_PX * np.maximum(Z_low, 0.0) / max(cam.fx, cam.fy)
 
@@ -465,4 +491,4 @@ def _tolerance(problem: PlanningProblem, s: Array, t: Array) -> Array:
     )
     Z = X_c[:, 2].reshape(len(s), n)
     cam = problem.camera
-    return SEGMENT_TOL_PX * np.maximum(Z.min(axis=1), 0.0) / max(cam.fx, cam.fy)
+    return SEGMENT_TOL_PX * np.maximum(row_min(Z), 0.0) / max(cam.fx, cam.fy)

@@ -17,6 +17,7 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from vsplan.linalg import row_max, row_norm
 from vsplan.poses import Pose
 from vsplan.problem import PlanningProblem
 from vsplan.rotation_path import RotationPath
@@ -137,7 +138,7 @@ def dense_samples(
 def samples_per_segment(uv: Array) -> NDArray[np.intp]:
     """How many samples (M - 1,) :func:`dense_samples` puts in each segment, for the image ``uv``
     (M, N, 2) [px] of the points at the waypoints."""
-    motion = np.nan_to_num(np.linalg.norm(np.diff(uv, axis=0), axis=-1).max(axis=-1), nan=1e3, posinf=1e3)
+    motion = np.nan_to_num(row_max(row_norm(np.diff(uv, axis=0))), nan=1e3, posinf=1e3)
     return np.clip(np.ceil(motion / PX_PER_SAMPLE), MIN_SAMPLES_PER_SEGMENT, 10_000).astype(int)
 
 

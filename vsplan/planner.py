@@ -56,6 +56,7 @@ from vsplan.constraints import LinearRows, stack_rows
 from vsplan.dense_check import segment_violations
 from vsplan.errors import InfeasibleError
 from vsplan.infeasible import GEODESIC_HINT, HINT, infeasible_waypoint
+from vsplan.linalg import row_max
 from vsplan.path_qp import smooth_positions
 from vsplan.plan import Plan
 from vsplan.problem import PlanningProblem
@@ -249,7 +250,7 @@ def _correct(
 ) -> tuple[Array, Array]:
     """Project each position that violates a row; the two path ends stay (unless ``interior``)."""
     rows = stack_rows(problem.constraints(sig), R, binding=True)  # the same feasible set in 5 (+6) rows
-    violation = rows.residual(t_hat).max(axis=-1, initial=-np.inf)
+    violation = row_max(rows.residual(t_hat), initial=-np.inf)
     t = t_hat.copy()
     fixed = np.zeros(len(sig), dtype=bool) if interior else np.isin(sig, (0.0, 1.0))
     corrected = (violation > VIOLATION_TOL) & ~fixed

@@ -48,6 +48,7 @@ from proxsuite import proxqp
 
 from vsplan.constraints.base import LinearRows
 from vsplan.errors import InfeasibleError, SolverError
+from vsplan.linalg import row_max
 
 __all__ = [
     "KKT_TOL", "VIOLATION_TOL", "Projection", "ProjectionQP", "closest_violation", "kkt_residuals",
@@ -299,7 +300,7 @@ def project_batch(t_hat: ArrayLike, rows: LinearRows, tol: float = 1e-10) -> tup
     t_hat = np.asarray(t_hat, dtype=float)
     G, h = np.asarray(rows.G, dtype=float), np.asarray(rows.h, dtype=float)
     best = t_hat.copy()
-    verified = (np.einsum("mkj,mj->mk", G, t_hat) - h).max(axis=1, initial=-np.inf) <= tol
+    verified = row_max(np.einsum("mkj,mj->mk", G, t_hat) - h, initial=-np.inf) <= tol
     for S in _subsets(h.shape[1]):
         todo = np.flatnonzero(~verified)
         if len(todo) == 0:

@@ -65,10 +65,10 @@ def support_points(problem: PlanningProblem) -> NDArray[np.int_]:
     ).reshape(-1)  # (5 K,)
     offset = directions.reshape(-1, 3) @ M.T  # (5 K, N)
     v = np.argmin(offset, axis=1)
-    gap = offset - offset.min(axis=1, keepdims=True)  # (5 K, N), zero at v
+    least = offset[np.arange(len(v)), v]  # (a reduction along the short rows costs 3x more)
     eps = 1e-12 * (1.0 + np.sqrt((M * M).sum(axis=1).max()))  # rounding: |offset| <= |M_k|
     dist = np.sqrt(sum((M[:, None, i] - M[None, :, i]) ** 2 for i in range(3)))  # (N, N): |M_k - M_v|
-    return hull[(gap - phi[:, None] * dist[v] <= eps).any(axis=0)]
+    return hull[(offset - phi[:, None] * dist[v] <= (least + eps)[:, None]).any(axis=0)]
 
 
 def margin_change(problem: PlanningProblem, sig_a: Array, sig_b: Array) -> Array:

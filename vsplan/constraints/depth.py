@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vsplan.constraints.base import LinearRows
+from vsplan.linalg import row_min
 
 __all__ = ["DepthConstraint"]
 
@@ -55,5 +56,5 @@ class DepthConstraint:
     def binding_rows(self, R_wc: Array) -> LinearRows:
         """The one row that can bind (..., 1, 3): that of the nearest point."""
         r3 = np.asarray(R_wc)[..., :, 2]
-        h = (r3 @ self.points_w.T).min(axis=-1) - self.depth_min
+        h = row_min(r3 @ self.points_w.T) - self.depth_min
         return LinearRows(r3[..., None, :], h[..., None])

@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 
 from vsplan.camera import Camera
 from vsplan.constraints.base import LinearRows
+from vsplan.linalg import row_min
 
 __all__ = ["VisibilityConstraint"]
 
@@ -81,7 +82,8 @@ class VisibilityConstraint:
         """The unit normals (..., 4, 3) and the offsets of every point (..., 4, N): border b's row
         of point k is ``normal_b . t <= offset_bk``."""
         g, _ = self.point_normals(R_wc)
-        return g, g @ self.points_w.T
+        offsets = g.reshape(-1, 3) @ self.points_w.T  # one matrix product for the batch
+        return g, offsets.reshape(*g.shape[:-1], len(self.points_w))
 
     def rows(self, R_wc: Array) -> LinearRows:
         g, h = self._normals(R_wc)
@@ -120,4 +122,4 @@ class VisibilityConstraint:
         """The rows that can bind (..., 4, 3): per border, that of the point nearest to it (all
         rows of one border share the normal ``R_wc alpha_b``, so the least offset binds)."""
         g, h = self._normals(R_wc)
-        return LinearRows(g, h.min(axis=-1))
+        return LinearRows(g, row_min(h))
