@@ -56,6 +56,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vsplan.camera import Camera
+from vsplan.linalg import row_max
 from vsplan.plan import Plan
 from vsplan.planner import plan
 from vsplan.problem import MarginProfile, PlanningProblem
@@ -177,8 +178,9 @@ def worst_velocity_error(
     x_ends = np.stack([x.min(axis=0), x.max(axis=0)])
     du = (fx * (Pb - (1.0 + x * x) * wy))[:, None] + (fx * (x * wx + wz))[:, None] * y_ends[None]
     dv = (fy * (Rb + (1.0 + y * y) * wx))[None] - (fy * (y * wy + wz))[None] * x_ends[:, None]
-    fu = (np.abs(du - duv[..., 0].T) + d_z * np.abs(fx * Pb)[:, None]).max(axis=(0, 1))  # (N, S)
-    fv = (np.abs(dv - duv[..., 1].T) + d_z * np.abs(fy * Rb)[None]).max(axis=(0, 1))
+    # (N, S) each; the depth term does not depend on the ends, so it is added after their largest
+    fu = (np.abs(du - duv[..., 0].T).max(axis=1) + d_z * np.abs(fx * Pb)).max(axis=0)
+    fv = (np.abs(dv - duv[..., 1].T).max(axis=0) + d_z * np.abs(fy * Rb)).max(axis=0)
     return np.stack([fu, fv], axis=-1).swapaxes(0, 1)
 
 
@@ -209,7 +211,8 @@ def tracking_bound(trajectory: FeatureTrajectory, model: TrackingModel) -> Track
     """The bound of the module docstring along ``trajectory`` (its camera is the controller's)."""
     cam = trajectory.camera
     t = np.arange(trajectory.start_s, trajectory.duration + model.dt / 2, model.dt)
-    uv, duv, Z = trajectory.sample(t)
+    sigma, dsigma = trajectory.progress(t)
+    uv, duv, Z = trajectory.at_progress(sigma, dsigma)
     xy = cam.xy_from_uv(uv)
     ds = (cam.xy_from_uv(uv + duv) - xy).reshape(len(t), -1)  # normalized, per second
     v_ff = _feed_forward(point_interaction(xy, Z), ds)
@@ -221,7 +224,6 @@ def tracking_bound(trajectory: FeatureTrajectory, model: TrackingModel) -> Track
     eps = first_order_filter(1.0 - K, (1.0 - K) * model.dt * f) if K < 1.0 else np.zeros_like(f)
     push = f + model.gain * (1.0 + d_z) * eps  # de/dt = -lambda_ (e + eps) + f
     out = first_order_filter(a, (1.0 - a) / gain * push)  # db/dt = -gain b + |push|, held over each period
-    sigma, _ = trajectory.progress(t)
     return TrackingBound(t, sigma, out, trajectory.offset(sigma))
 
 
@@ -251,7 +253,7 @@ def first_order_filter(a: float, c: Array) -> Array:
 def margin_profile(trajectory: FeatureTrajectory, model: TrackingModel) -> MarginProfile:
     """The extra planning margins along ``trajectory`` (see the module docstring)."""
     tb = tracking_bound(trajectory, model)
-    extra = (tb.bound + np.abs(tb.offset)).max(axis=1) + model.noise_margin_px  # (S, 2)
+    extra = row_max(np.moveaxis(tb.bound + np.abs(tb.offset), 1, -1)) + model.noise_margin_px  # (S, 2)
     sigma, keep = np.unique(tb.sigma, return_index=True)
     return MarginProfile(sigma, extra[keep])
 

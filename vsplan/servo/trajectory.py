@@ -181,7 +181,11 @@ class FeatureTrajectory:
     def sample(self, t: ArrayLike) -> tuple[Array, Array, Array]:
         """:meth:`at` at times ``t`` (S,) [s]: ``uv_star`` (S, N, 2), ``d uv_star / dt`` (S, N, 2),
         ``Z_star`` (S, N)."""
-        sigma, dsigma = self.progress(np.asarray(t, dtype=float))
+        return self.at_progress(*self.progress(np.asarray(t, dtype=float)))
+
+    def at_progress(self, sigma: Array, dsigma: Array) -> tuple[Array, Array, Array]:
+        """:meth:`sample` at the progress ``sigma`` (S,) and its rate ``dsigma`` (S,) [1/s] of
+        :meth:`progress`."""
         lo, hi = np.maximum(sigma - _H, 0.0), np.minimum(sigma + _H, 1.0)
         uv, Z = self._projection(np.concatenate([sigma, lo, hi]))
         n = len(sigma)
