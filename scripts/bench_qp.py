@@ -10,7 +10,10 @@ largest disagreement with ProxSuite. Then the whole plan: with the scenario's pl
 as a constant (``plan``) and with the margins of its stated uncertainties (``plan_scenario``,
 what ``vsplan plan`` reports), and how the plan time grows with the number of target points
 (the scenario's points and random ones in their bounding box, seed 0: 4 to 256) and with the
-number of waypoints (planner steps 2x to 1/4x the scenario's).
+number of waypoints (planner steps 2x to 1/4x the scenario's). The plans of each of these two
+series are timed in turns, five plans of each problem per turn (the machine's speed drifts by
+tens of percent over seconds: compared in turns, the problems see the same phases), and the
+256-point median is given as a multiple of the 4-point one.
 
     python scripts/bench_qp.py [SCENARIO] [--repeat N]
 """
@@ -105,7 +108,7 @@ def main() -> None:
         print(f"quadprog:       {_stats(qp_us)}  largest difference to ProxSuite {worst:.2e} m")
 
     scenario = load_scenario(args.scenario)
-    print(f"whole plan, constant planning margin: {_plan_ms(problem, 10 * args.repeat)}")
+    print(f"whole plan, constant planning margin: {_ms_stats(_plan_ms([problem], 2 * args.repeat)[0])}")
     unc = [plan_scenario(scenario).plan_time_ms for _ in range(args.repeat)]
     print(
         f"whole plan, uncertainty margins:      median {np.median(unc):7.2f} ms   max {np.max(unc):7.2f} ms"
@@ -113,27 +116,38 @@ def main() -> None:
 
     rng = np.random.default_rng(0)
     P = problem.points_w
-    print("points (kept by vsplan.support) and plan time, constant margin:")
+    many = {}
     for n in (len(P), 16, 64, 256):
         extra = (
             P.mean(axis=0) + (rng.random((n - len(P), 3)) - 0.5) * np.maximum(np.ptp(P, axis=0), 0.05) * 0.98
         )
-        many = dataclasses.replace(problem, points_w=np.vstack([P, extra]))
-        print(f"  {n:4d} points ({len(support_points(many)):3d} kept): {_plan_ms(many, 5 * args.repeat)}")
-    print("waypoints and plan time, constant margin:")
-    for k in (2.0, 1.0, 0.5, 0.25):
-        finer = dataclasses.replace(problem, step=problem.step * k)
-        print(f"  {len(plan(finer).sigmas):5d} waypoints: {_plan_ms(finer, 2 * args.repeat)}")
+        many[n] = dataclasses.replace(problem, points_w=np.vstack([P, extra]))
+    print("points (kept by vsplan.support) and plan time, constant margin, in turns:")
+    ms = _plan_ms(list(many.values()), args.repeat)
+    for (n, p), row in zip(many.items(), ms, strict=True):
+        print(f"  {n:4d} points ({len(support_points(p)):3d} kept): {_ms_stats(row)}")
+    print(f"  256 points / {len(P)} points: {np.median(ms[-1]) / np.median(ms[0]):.2f}x (medians)")
+    print("waypoints and plan time, constant margin, in turns:")
+    finer = [dataclasses.replace(problem, step=problem.step * k) for k in (2.0, 1.0, 0.5, 0.25)]
+    for p, row in zip(finer, _plan_ms(finer, args.repeat), strict=True):
+        print(f"  {len(plan(p).sigmas):5d} waypoints: {_ms_stats(row)}")
 
 
-def _plan_ms(problem: PlanningProblem, repeat: int) -> str:
-    """The median and maximum time of ``repeat`` plans of ``problem`` (after one to warm up)."""
-    plan(problem)
-    ms = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        plan(problem)
-        ms.append((time.perf_counter() - start) * 1e3)
+def _plan_ms(problems: list[PlanningProblem], turns: int, per_turn: int = 5) -> list[list[float]]:
+    """The times [ms] of ``turns * per_turn`` plans of each of ``problems``, planned in turns
+    (``per_turn`` plans of each problem per turn, after one to warm up)."""
+    ms: list[list[float]] = [[] for _ in problems]
+    for _ in range(turns):
+        for p, row in zip(problems, ms, strict=True):
+            plan(p)
+            for _ in range(per_turn):
+                start = time.perf_counter()
+                plan(p)
+                row.append((time.perf_counter() - start) * 1e3)
+    return ms
+
+
+def _ms_stats(ms: list[float]) -> str:
     return f"median {np.median(ms):7.2f} ms   max {np.max(ms):7.2f} ms"
 
 

@@ -39,7 +39,21 @@ class MarginProfile:
     def at(self, sigma: ArrayLike) -> Array:
         """The extra margins (..., 2) [px] at progress ``sigma`` (...)."""
         s = np.asarray(sigma, dtype=float)
-        return np.stack([np.interp(s, self.sigma, self.extra[:, k]) for k in range(2)], axis=-1)
+        out = np.empty((*s.shape, 2))
+        for k, column in enumerate(self._columns):
+            out[..., k] = np.interp(s, self.sigma, column)
+        return out
+
+    @cached_property
+    def _columns(self) -> tuple[Array, Array]:
+        """The two columns of ``extra``, each contiguous (``interp`` would copy a strided one)."""
+        return np.ascontiguousarray(self.extra[:, 0]), np.ascontiguousarray(self.extra[:, 1])
+
+    @cached_property
+    def variation(self) -> MarginProfile:
+        """The total variation (K, 2) [px] of each column from the start, as a profile."""
+        steps = np.abs(np.diff(self.extra, axis=0))
+        return MarginProfile(self.sigma, np.concatenate([np.zeros((1, 2)), np.cumsum(steps, axis=0)]))
 
     @property
     def largest(self) -> Array:

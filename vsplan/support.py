@@ -79,10 +79,6 @@ def margin_change(problem: PlanningProblem, sig_a: Array, sig_b: Array) -> Array
     profile = problem.margin_profile
     if profile is None:
         return np.zeros(len(sig_a))
-    tv = np.concatenate([np.zeros((1, 2)), np.cumsum(np.abs(np.diff(profile.extra, axis=0)), axis=0)])
-
-    def total(s: Array) -> Array:  # the total variation from the start, (J, 2)
-        return np.stack([np.interp(s, profile.sigma, tv[:, j]) for j in range(2)], axis=-1)
-
-    change = np.abs(total(sig_b) - total(sig_a)) / np.array([problem.camera.fx, problem.camera.fy])
-    return change.max(axis=1)
+    tv = profile.variation
+    change = np.abs(tv.at(sig_b) - tv.at(sig_a)) / np.array([problem.camera.fx, problem.camera.fy])
+    return np.maximum(change[:, 0], change[:, 1])

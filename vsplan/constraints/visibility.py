@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 
 from vsplan.camera import Camera
 from vsplan.constraints.base import LinearRows
-from vsplan.linalg import row_min
+from vsplan.linalg import row_min, row_norm
 
 __all__ = ["VisibilityConstraint"]
 
@@ -59,14 +59,13 @@ class VisibilityConstraint:
                     [0.0, -c.fy, c.height - n0 - c.cy],
                 ]
             )
-        one, zero = np.ones_like(m0), np.zeros_like(m0)
-        borders = (
-            (c.fx * one, c.skew * one, c.cx - m0),
-            (-c.fx * one, -c.skew * one, c.width - m0 - c.cx),
-            (zero, c.fy * one, c.cy - n0),
-            (zero, -c.fy * one, c.height - n0 - c.cy),
-        )
-        return np.stack([np.stack(b, axis=-1) for b in borders], axis=-2)
+        out = np.empty((*m0.shape, 4, 3))
+        out[..., :2] = [[c.fx, c.skew], [-c.fx, -c.skew], [0.0, c.fy], [0.0, -c.fy]]
+        out[..., 0, 2] = c.cx - m0
+        out[..., 1, 2] = c.width - m0 - c.cx
+        out[..., 2, 2] = c.cy - n0
+        out[..., 3, 2] = c.height - n0 - c.cy
+        return out
 
     #: Rows per point (the four borders); row ``b * N + k`` is border b of point k.
     rows_per_point = 4
@@ -75,7 +74,7 @@ class VisibilityConstraint:
         """The unit normals ``g_b = R_wc alpha_b / |alpha_b|`` (..., 4, 3) and constants ``c_b``
         (..., 4), all zero: border b's row of any point ``M`` is ``g_b . (t - M) + c_b <= 0``."""
         a = self.alphas()
-        g = (a / np.linalg.norm(a, axis=-1, keepdims=True)) @ np.swapaxes(R_wc, -1, -2)  # |R a| = |a|
+        g = (a / row_norm(a)[..., None]) @ np.swapaxes(R_wc, -1, -2)  # |R a| = |a|
         return g, np.zeros(g.shape[:-1])
 
     def _normals(self, R_wc: Array) -> tuple[Array, Array]:
