@@ -62,7 +62,11 @@ class MarginProfile:
 
 
 #: The cached properties of :class:`PlanningProblem` and the fields they are computed from.
-_DERIVED_FROM = {"hull": ("points_w",), "straight": ("T_wc_initial", "T_wc_desired")}
+_DERIVED_FROM = {
+    "hull": ("points_w",),
+    "hull_distances": ("points_w",),
+    "straight": ("T_wc_initial", "T_wc_desired"),
+}
 
 
 @dataclass(frozen=True, eq=False)
@@ -137,6 +141,13 @@ class PlanningProblem:
     def hull(self) -> NDArray[np.int_]:
         """Indices (sorted) of the target points on their convex hull (:func:`vsplan.hull.hull_vertices`)."""
         return hull_vertices(self.points_w)
+
+    @cached_property
+    def hull_distances(self) -> Array:
+        """The distances (H, H) [m] between the hull's vertices (``hull``'s order), for
+        :func:`vsplan.support.support_points`."""
+        M = self.points_w[self.hull]
+        return np.sqrt(sum((M[:, None, i] - M[None, :, i]) ** 2 for i in range(3)))
 
     @cached_property
     def straight(self) -> StraightPath:

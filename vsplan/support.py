@@ -26,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from vsplan.linalg import row_norm
 from vsplan.problem import PlanningProblem
 
 __all__ = ["ARCS", "margin_change", "support_points"]
@@ -66,9 +67,11 @@ def support_points(problem: PlanningProblem) -> NDArray[np.int_]:
     offset = directions.reshape(-1, 3) @ M.T  # (5 K, N)
     v = np.argmin(offset, axis=1)
     least = offset[np.arange(len(v)), v]  # (a reduction along the short rows costs 3x more)
-    eps = 1e-12 * (1.0 + np.sqrt((M * M).sum(axis=1).max()))  # rounding: |offset| <= |M_k|
-    dist = np.sqrt(sum((M[:, None, i] - M[None, :, i]) ** 2 for i in range(3)))  # (N, N): |M_k - M_v|
-    return hull[(offset - phi[:, None] * dist[v] <= (least + eps)[:, None]).any(axis=0)]
+    eps = 1e-12 * (1.0 + row_norm(M).max())  # rounding: |offset| <= |M_k|
+    dist = problem.hull_distances[v]  # (5 K, N): |M_k - M_v|
+    dist *= phi[:, None]
+    dist += (least + eps)[:, None]
+    return hull[(offset <= dist).any(axis=0)]
 
 
 def margin_change(problem: PlanningProblem, sig_a: Array, sig_b: Array) -> Array:
