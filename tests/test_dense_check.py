@@ -245,6 +245,6 @@ def test_no_point_of_many_rises_above_its_chord_by_more_than_the_bound_of_any_po
     sig, t_wp = p.sigmas, p.planned_positions.copy()
     t_wp[1:-1] += np.random.default_rng(3).normal(scale=0.003, size=t_wp[1:-1].shape)
     rise = _fine_rise(problem, sig, t_wp, 101)[1].max(axis=1)  # (J,): over every row of every point
-    bound = _rise_of_any(problem, _Segments.of(problem, sig, t_wp), np.concatenate([t_wp[:-1], t_wp[1:]]))
+    bound = _rise_of_any(problem, _Segments.of(problem, sig, t_wp), np.arange(len(sig) - 1), t_wp)
     assert np.all(rise <= bound + 1e-12)
     assert (rise / bound).max() > 0.1  # not loose by orders of magnitude

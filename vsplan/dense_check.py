@@ -21,9 +21,11 @@ with ``l = |t_b - t_a|``, ``theta`` the angle the rotation turns along the segme
 ``eps`` the change of ``n`` that margins varying along the path cause (``|d n| <= |d alpha| /
 |alpha|``, ``|alpha| >= f``: the margins' total variation over the segment divided by the focal
 length). So ``r <= min(r_a + lam D, r_b + (1 - lam) D) <= (r_a + r_b + D) / 2``: a row with
-``r_a + r_b + D < 0`` stays feasible over the whole segment, below what it is allowed, and
-only the other (segment, point) pairs are considered. Of those, most sit at the margin at both
-ends (a corrected waypoint is on its binding rows) and cannot leave the chord by the tolerance:
+``r_a + r_b + D < 0`` stays feasible over the whole segment, below what it is allowed, and so
+do all rows of a point whose largest residuals at the two ends, ``max r_a + max r_b`` (taken
+once per waypoint), are below ``-D``; only the other (segment, point) pairs are considered.
+Of those, most sit at the margin at both ends (a corrected waypoint is on its binding rows) and
+cannot leave the chord by the tolerance:
 where the rotation turns at a constant rate on the segment (no knot of ``rotation_path`` inside)
 ``X_c`` has ``|X_c'| <= l + theta rho`` and ``|X_c''| <= theta^2 rho + 2 theta l``, and with the
 margin replaced by its chord between the two ends, ``n`` moves with ``|n'| <= mu`` and
@@ -107,7 +109,8 @@ def segment_violations(
             own = c_wp.points_w is problem.points_w
             r_wp = c_wp.residual_camera(X_wp) if own else _residual(c_wp, R_wp, t_wp)  # (M, m)
             bounds = (reach, rise) if own else segments.bounds(_farthest(t_wp, c_wp.points_w))
-            pairs, seg_top = _open_pairs(c_wp, r_wp[:-1], r_wp[1:], bounds, lower)
+            largest = _of_points(r_wp, c_wp.rows_per_point)  # (M, n): per waypoint and point
+            pairs, seg_top = _open_pairs(largest[:-1], largest[1:], bounds, lower)
             need |= pairs.any(axis=1)
             np.maximum(top, seg_top, out=top)
         else:  # every row at every sample
@@ -116,7 +119,8 @@ def segment_violations(
         checks.append((index, r_wp, pairs))
     if full is not None:
         j = np.flatnonzero((top > lower) & ~need)  # other points may matter there, unless they cannot rise
-        need[j] = _rise_of_any(full, segments.take(j), np.concatenate([t_wp[j], t_wp[j + 1]])) > lower[j]
+        if len(j):
+            need[j] = _rise_of_any(full, segments, j, t_wp) > lower[j]
     if check is not None:
         need &= check
     if not need.any():
@@ -229,11 +233,15 @@ class _Segments:
         :meth:`rise`."""
         return self.length[:, None] + rho * self.turn[:, None], self.rise(rho)
 
-    def rise(self, rho: Array) -> Array:
+    def rise(self, rho: Array, j: NDArray[np.intp] | None = None) -> Array:
         """The second-order bound ``C / 8 + nu rho`` (J, N) [m] of a row's rise above its chord
-        (infinite where the rotation's rate changes on the segment), as ``a rho + b``."""
+        (infinite where the rotation's rate changes on the segment), as ``a rho + b``; with
+        ``j``, of those segments only (``rho`` (len(j), N))."""
         a, b = self._rise_terms
-        return _where_smooth(self.smooth, a[:, None] * rho + b[:, None])
+        smooth = self.smooth
+        if j is not None:
+            a, b, smooth = a[j], b[j], smooth[j]
+        return _where_smooth(smooth, a[:, None] * rho + b[:, None])
 
     def depth_drop(self, rho: Array) -> Array:
         """How far (J, N) [m] a depth can fall below the smaller of its two ends on the segment
@@ -282,18 +290,18 @@ def _margin_chord(problem: PlanningProblem, sig: Array) -> tuple[Array, Array]:
 
 
 def _open_pairs(
-    c: Constraint, r_a: Array, r_b: Array, bounds: tuple[Array, Array], lower: Array
+    largest_a: Array, largest_b: Array, bounds: tuple[Array, Array], lower: Array
 ) -> tuple[NDArray[np.bool_], Array]:
-    """The (segment, point) pairs (J, n) of a point constraint ``c`` that the bounds of the module
-    docstring do not clear: from its residuals at the ends of the J segments ``r_a``, ``r_b``
-    (J, q n), ``bounds`` of :meth:`_Segments.bounds` (J, n) and the tolerance's lower bound
-    ``lower`` (J,) [m]; and per segment (J,) a bound of the residuals of the pairs only the
-    second-order bound cleared (the others stay below zero)."""
-    q = c.rows_per_point
+    """The (segment, point) pairs (J, n) of a point constraint that the bounds of the module
+    docstring do not clear: from the largest residual of each point's rows at the ends of the J
+    segments ``largest_a``, ``largest_b`` (J, n) (:func:`_of_points`), ``bounds`` of
+    :meth:`_Segments.bounds` (J, n) and the tolerance's lower bound ``lower`` (J,) [m]; and per
+    segment (J,) a bound of the residuals of the pairs only the second-order bound cleared (the
+    others stay below zero)."""
     reach, rise = bounds
-    near = _of_points(r_a + r_b, q) + reach >= 0.0
+    near = largest_a + largest_b + reach >= 0.0
     cleared = near & (rise <= lower[:, None])
-    ends = _of_points(np.maximum(r_a, r_b), q)  # (J, n)
+    ends = np.maximum(largest_a, largest_b)  # (J, n)
     return near & ~cleared, row_max(np.where(cleared, ends + rise, -np.inf), initial=-np.inf)
 
 
@@ -328,13 +336,13 @@ def _point_rows(
     return i, excess, res.max(axis=1, initial=-np.inf)
 
 
-def _rise_of_any(problem: PlanningProblem, segments: _Segments, t_ends: Array) -> Array:
-    """A bound (J,) [m] of how far any point row of any of ``problem``'s points rises above its
-    chord on each of the J ``segments``, whose ends are ``t_ends`` (2 J, 3) [m], first the
-    starts: :meth:`_Segments.rise`, which grows with the point's distance, at the largest
-    distance of a hull vertex to the ends, the largest of any point's (a distance is convex)."""
-    rho = row_max(_farthest(t_ends, problem.points_w[problem.hull], len(segments.length)))
-    return segments.rise(rho[:, None])[:, 0]
+def _rise_of_any(problem: PlanningProblem, segments: _Segments, j: NDArray[np.intp], t_wp: Array) -> Array:
+    """A bound (len(j),) [m] of how far any point row of any of ``problem``'s points rises above
+    its chord on the segments ``j`` of the waypoints with centres ``t_wp`` (M, 3) [m]:
+    :meth:`_Segments.rise`, which grows with the point's distance, at the largest distance of a
+    hull vertex to the ends, the largest of any point's (a distance is convex)."""
+    rho = row_max(_farthest(np.concatenate([t_wp[j], t_wp[j + 1]]), problem.points_w[problem.hull], len(j)))
+    return segments.rise(rho[:, None], j)[:, 0]
 
 
 def _every_point(
@@ -402,7 +410,8 @@ def _excess(
             continue
         r = _residual(c_wp, R_wp[w], t_wp[w])
         bounds = segments.take(ends).bounds(_farthest(t_wp[w], c_wp.points_w, J))
-        pairs, _ = _open_pairs(c_wp, r[:J], r[J:], bounds, lower[ends])
+        largest = _of_points(r, c_wp.rows_per_point)
+        pairs, _ = _open_pairs(largest[:J], largest[J:], bounds, lower[ends])
         i, e, _ = _point_rows(problem, c_s, r[:J], r[J:], pairs, samples)
         np.maximum.at(out, i, e)
     return out

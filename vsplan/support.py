@@ -8,10 +8,12 @@ offset, the support point of the target in the direction ``g_b``. Along the path
 directions turn with the rotation (``problem.rotation_path``: ``theta_0`` per unit of progress
 on the geodesic) and with margins that vary
 along the path (``|d alpha| / |alpha|``, at most the margin's change over the focal length). Over
-an arc of directions that start at ``g_0`` and turn by at most ``phi``, a point ``k`` can be a
-support point only if ``g_0 . (M_k - M_v) <= phi |M_k - M_v|`` for the support point ``v`` at
-``g_0`` (``g . (M_k - M_v)`` changes by at most ``phi |M_k - M_v|``). :func:`support_points`
-keeps the points that pass this test on ``ARCS`` arcs covering the path, for the five
+an arc of directions within ``phi`` of its middle direction ``g_0`` (the larger of the turns and
+margin changes of its two halves), a point ``k`` can be a support point only if
+``g_0 . (M_k - M_v) <= phi |M_k - M_v|`` for the support point ``v`` at ``g_0``
+(``g . (M_k - M_v)`` changes by at most ``phi |M_k - M_v|``; from the middle, ``phi`` is half
+the arc's turn). :func:`support_points` keeps the points that pass this test on ``ARCS`` arcs
+covering the path, for the five
 directions: every row's largest residual, and the nearest depth, are those of a kept point, at
 every pose of the path, exactly (up to rounding). The test runs on the vertices of the target's
 convex hull only (of its plane or line when it is flat): a linear function's least value over
@@ -37,6 +39,8 @@ Array = NDArray[np.float64]
 ARCS = 64
 _EDGES = np.linspace(0.0, 1.0, ARCS + 1)
 _EDGES.setflags(write=False)
+_MIDDLES = (_EDGES[:-1] + _EDGES[1:]) / 2.0
+_MIDDLES.setflags(write=False)
 #: Targets of at most this many points are kept whole (nothing to gain).
 SMALL_TARGET = 8
 
@@ -49,21 +53,16 @@ def support_points(problem: PlanningProblem) -> NDArray[np.int_]:
         return np.arange(n)
     hull = problem.hull
     M = problem.points_w[hull]
-    edges = _EDGES
-    sig = edges[:-1]
-    R = problem.rotation_path.rotation(sig)  # (K, 3, 3)
-    visibility = problem.constraints(sig)[0]
+    start, middle, end = _EDGES[:-1], _MIDDLES, _EDGES[1:]
+    R = problem.rotation_path.rotation(middle)  # (K, 3, 3)
+    visibility = problem.constraints(middle)[0]
     a = visibility.alphas()
     a = a / np.linalg.norm(a, axis=-1, keepdims=True)
     directions = np.concatenate([a @ np.swapaxes(R, -1, -2), R[:, None, :, 2]], axis=1)  # (K, 5, 3)
-    turn = problem.rotation_path.angle(edges[:-1], edges[1:])  # (K,)
-    phi = np.concatenate(
-        [
-            np.repeat((turn + margin_change(problem, edges[:-1], edges[1:]))[:, None], 4, axis=1),
-            turn[:, None],
-        ],
-        axis=1,
-    ).reshape(-1)  # (5 K,)
+    path = problem.rotation_path
+    turn = np.maximum(path.angle(start, middle), path.angle(middle, end))  # (K,): from the middle
+    change = np.maximum(margin_change(problem, start, middle), margin_change(problem, middle, end))
+    phi = np.concatenate([np.repeat((turn + change)[:, None], 4, axis=1), turn[:, None]], axis=1).reshape(-1)
     offset = directions.reshape(-1, 3) @ M.T  # (5 K, N)
     v = np.argmin(offset, axis=1)
     least = offset[np.arange(len(v)), v]  # (a reduction along the short rows costs 3x more)

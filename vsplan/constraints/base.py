@@ -14,8 +14,9 @@ visibility rows of one border share one normal, so only the tightest point per b
 and of the depth rows only the nearest point's); the QP then has 5 rows instead of 5 N,
 whatever the number of points. A constraint with ``rows_per_point`` rows per target point
 (visibility, depth) offers, for the dense check, ``residual_camera(X_c)`` (the residuals of
-points given in the camera frame, row b of point k at ``b n + k``) and ``point_normals(R_wc)``: unit normals ``g`` (..., q, 3)
-and constants ``c`` (..., q) such that row b of any point ``M`` is ``g_b . (t - M) + c_b <= 0``.
+points given in the camera frame, row b of point k at ``b n + k``) and ``point_normals(R_wc)``:
+unit normals ``g`` (..., q, 3) and constants ``c`` (..., q) such that row b of any point ``M``
+is ``g_b . (t - M) + c_b <= 0``.
 """
 
 from __future__ import annotations

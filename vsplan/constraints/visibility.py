@@ -49,16 +49,11 @@ class VisibilityConstraint:
     def alphas(self) -> Array:
         """The four border vectors ``alpha`` (..., 4, 3) in the camera frame (... the margins' shape)."""
         c = self.camera
+        if np.ndim(self.margin_u) == 0 and np.ndim(self.margin_v) == 0:  # one set of borders
+            m0, n0 = float(self.margin_u), float(self.margin_v)
+            rows = (c.fx, c.skew, c.cx - m0, -c.fx, -c.skew, c.width - m0 - c.cx)
+            return np.array((*rows, 0.0, c.fy, c.cy - n0, 0.0, -c.fy, c.height - n0 - c.cy)).reshape(4, 3)
         m0, n0 = np.broadcast_arrays(np.asarray(self.margin_u, float), np.asarray(self.margin_v, float))
-        if m0.ndim == 0:
-            return np.array(
-                [
-                    [c.fx, c.skew, c.cx - m0],
-                    [-c.fx, -c.skew, c.width - m0 - c.cx],
-                    [0.0, c.fy, c.cy - n0],
-                    [0.0, -c.fy, c.height - n0 - c.cy],
-                ]
-            )
         out = np.empty((*m0.shape, 4, 3))
         out[..., :2] = [[c.fx, c.skew], [-c.fx, -c.skew], [0.0, c.fy], [0.0, -c.fy]]
         out[..., 0, 2] = c.cx - m0
