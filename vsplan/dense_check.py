@@ -109,8 +109,8 @@ def segment_violations(
             own = c_wp.points_w is problem.points_w
             r_wp = c_wp.residual_camera(X_wp) if own else _residual(c_wp, R_wp, t_wp)  # (M, m)
             bounds = (reach, rise) if own else segments.bounds(_farthest(t_wp, c_wp.points_w))
-            largest = _of_points(r_wp, c_wp.rows_per_point)  # (M, n): per waypoint and point
-            pairs, seg_top = _open_pairs(largest[:-1], largest[1:], bounds, lower)
+            per_point = _of_points(r_wp, c_wp.rows_per_point)  # (M, n): each point's largest row
+            pairs, seg_top = _open_pairs(per_point[:-1], per_point[1:], bounds, lower)
             need |= pairs.any(axis=1)
             np.maximum(top, seg_top, out=top)
         else:  # every row at every sample
@@ -410,8 +410,8 @@ def _excess(
             continue
         r = _residual(c_wp, R_wp[w], t_wp[w])
         bounds = segments.take(ends).bounds(_farthest(t_wp[w], c_wp.points_w, J))
-        largest = _of_points(r, c_wp.rows_per_point)
-        pairs, _ = _open_pairs(largest[:J], largest[J:], bounds, lower[ends])
+        per_point = _of_points(r, c_wp.rows_per_point)
+        pairs, _ = _open_pairs(per_point[:J], per_point[J:], bounds, lower[ends])
         i, e, _ = _point_rows(problem, c_s, r[:J], r[J:], pairs, samples)
         np.maximum.at(out, i, e)
     return out

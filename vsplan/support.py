@@ -1,26 +1,24 @@
 """The points that can bind: of many target points, those that decide every row along the path.
 
 For a fixed camera rotation, all visibility rows of one border share the world normal
-``g_b = R_wc alpha_b / |alpha_b|`` and differ only in their offset ``g_b . M_k``; the depth rows
-share ``r3`` (the optical axis) and differ in ``r3 . M_k``. The largest residual of a border
-(and the nearest depth) at *any* camera position is therefore that of the point with the least
-offset, the support point of the target in the direction ``g_b``. Along the path the
-directions turn with the rotation (``problem.rotation_path``: ``theta_0`` per unit of progress
-on the geodesic) and with margins that vary
-along the path (``|d alpha| / |alpha|``, at most the margin's change over the focal length). Over
-an arc of directions within ``phi`` of its middle direction ``g_0`` (the larger of the turns and
-margin changes of its two halves), a point ``k`` can be a support point only if
-``g_0 . (M_k - M_v) <= phi |M_k - M_v|`` for the support point ``v`` at ``g_0``
+``g_b = R_wc alpha_b / |alpha_b|`` and differ only in their offset ``g_b . M_k``; the depth rows share
+``r3`` (the optical axis) and differ in ``r3 . M_k``. The largest residual of a border (and the
+nearest depth) at *any* camera position is therefore that of the point with the least offset,
+the support point of the target in the direction ``g_b``. Along the path the directions turn
+with the rotation (``problem.rotation_path``: ``theta_0`` per unit of progress on the geodesic)
+and with margins that vary along the path (``|d alpha| / |alpha|``, at most the margin's change
+over the focal length). Over an arc of directions within ``phi`` of its middle direction ``g_0``
+(the larger of the turns and margin changes of its two halves), a point ``k`` can be a support
+point only if ``g_0 . (M_k - M_v) <= phi |M_k - M_v|`` for the support point ``v`` at ``g_0``
 (``g . (M_k - M_v)`` changes by at most ``phi |M_k - M_v|``; from the middle, ``phi`` is half
 the arc's turn). :func:`support_points` keeps the points that pass this test on ``ARCS`` arcs
-covering the path, for the five
-directions: every row's largest residual, and the nearest depth, are those of a kept point, at
-every pose of the path, exactly (up to rounding). The test runs on the vertices of the target's
-convex hull only (of its plane or line when it is flat): a linear function's least value over
-the points is a vertex's, so the other points never decide a row; for 256 random points in a
-box, about a fifth are vertices. The planner then works with the kept points
-only (:mod:`vsplan.planner`, :mod:`vsplan.dense_check`), whatever the number of points of the
-target: 4 to 256 points cost it about the same.
+covering the path, for the five directions: every row's largest residual, and the nearest depth,
+are those of a kept point, at every pose of the path, exactly (up to rounding). The test runs on
+the vertices of the target's convex hull only (of its plane or line when it is flat): a linear
+function's least value over the points is a vertex's, so the other points never decide a row;
+for 256 random points in a box, about a fifth are vertices. The planner then works with the kept
+points only (:mod:`vsplan.planner`, :mod:`vsplan.dense_check`), whatever the number of points of
+the target: 4 to 256 points cost it about the same.
 """
 
 from __future__ import annotations
