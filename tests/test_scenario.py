@@ -249,6 +249,13 @@ def test_nan_in_toml(tmp_path):
             {"depth_uncertainty": -0.1},
             "constraints.depth_uncertainty = -0.1: expected a fraction in [0, 0.5), e.g. 0.05",
         ),
+        (
+            ["constraints"],
+            {"calibration_uncertainty": 0.45, "depth_uncertainty": 0.4},
+            "constraints.depth_uncertainty = 0.4: expected (1 + depth_uncertainty) (1 + "
+            "calibration_uncertainty) < 2: with calibration_uncertainty = 0.45 the controller's "
+            "depths may be off by 103%",
+        ),
         (["planner"], {"step": -0.1}, "planner.step = -0.1: expected a positive step gamma"),
         (
             ["planner"],

@@ -10,6 +10,7 @@ from reference import random_rotation
 
 from sim.episode import controller_camera, run_episode, summary
 from vsplan.camera import Camera
+from vsplan.errors import InfeasibleError, InputError
 from vsplan.plan import dense_samples, path_poses
 from vsplan.planner import plan
 from vsplan.poses import Pose, exp_se3
@@ -191,6 +192,33 @@ def test_a_planning_margin_given_is_kept_as_given(tmp_path):
     assert TrackingModel.from_scenario(scenario) is None
     assert plan_scenario(scenario).problem.margin_profile is None
     assert plan_scenario(load_scenario("paper")).problem.margin_profile is not None
+
+
+def test_margins_too_large_to_plan_say_which_uncertainties_they_come_from(tmp_path):
+    """20 % calibration and 30 % depth uncertainty on `paper` plan (the first plan, without the
+    margins, is feasible); 30 % and 40 % do not: the error names the stated uncertainties and the
+    largest margins, which are those the last plan had, and how to get out of it."""
+    text = (resources.files("vsplan.scenarios") / "paper.toml").read_text()
+    path = tmp_path / "uncertain.toml"
+    path.write_text(text.replace("depth_min_m = 0.05\n", "depth_min_m = 0.05\ncalibration_uncertainty = 0.3\n"
+                                 "depth_uncertainty = 0.4\n"))  # fmt: skip
+    scenario = load_scenario(path)
+    plan(PlanningProblem.from_scenario(scenario))
+    with pytest.raises(InfeasibleError) as caught:
+        plan_scenario(scenario)
+    message = str(caught.value)
+    assert message.startswith("no feasible camera position at waypoint ")
+    assert "for the stated uncertainties (constraints.calibration_uncertainty = 0.3, " in message
+    assert "constraints.depth_uncertainty = 0.4, sensor.noise_px = 0): lower them, or set " in message
+    u, v = (float(x) for x in message.split("included up to ")[1].split(" px")[0].split(" / "))
+    assert u > 20.0 and v > 10.0  # far more than paper's 15.0 / 9.3 px at the defaults
+    assert caught.value.groups == ("visibility",)
+
+
+def test_a_model_whose_depths_may_be_off_by_100_percent_is_refused():
+    TrackingModel(SERVO, 0.45, 0.37)  # (1.37)(1.45) = 1.9865: allowed
+    with pytest.raises(InputError, match=r"depth_uncertainty = 0.4: expected .* off by 103%"):
+        TrackingModel(SERVO, 0.45, 0.4)
 
 
 @pytest.mark.parametrize("calibration, depth", [(0.05, 0.1), (-0.05, -0.1), (0.05, -0.1), (-0.03, 0.07)])

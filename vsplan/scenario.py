@@ -64,6 +64,7 @@ __all__ = [
     "ServoSettings",
     "TaughtImage",
     "builtin_scenarios",
+    "depth_error_bound",
     "load_scenario",
     "scenario_from_dict",
     "scenario_to_toml",
@@ -89,6 +90,27 @@ DEFAULT_SMOOTHING = 0.05
 DEFAULT_CALIBRATION_UNCERTAINTY = 0.05
 DEFAULT_DEPTH_UNCERTAINTY = 0.10
 QUAT_NORM_TOL = 1e-3
+
+
+def depth_error_bound(
+    calibration: float, depth: float, field: str = "constraints.depth_uncertainty"
+) -> float:
+    """The largest relative error of the controller's depths for the stated ``calibration`` and
+    ``depth`` uncertainties: its own and that of the pose estimates the depths come from, which a
+    focal length off by ``d`` scales by up to ``d`` (PnP trades focal length for distance):
+    ``(1 + depth) (1 + calibration) - 1``. :class:`InputError` (naming ``field``) when it reaches
+    1: depths that may be off by 100 % or more can stall or reverse the feedback, and no margin
+    covers that (see :mod:`vsplan.uncertainty`)."""
+    bound = (1.0 + depth) * (1.0 + calibration) - 1.0
+    if bound >= 1.0:
+        raise InputError(
+            field,
+            depth,
+            f"(1 + depth_uncertainty) (1 + calibration_uncertainty) < 2: with calibration_uncertainty "
+            f"= {calibration:g} the controller's depths may be off by {bound:.0%}, which stalls its "
+            "feedback; lower either",
+        )
+    return bound
 
 
 @dataclass(frozen=True, eq=False)
@@ -604,6 +626,7 @@ def _constraints(table: _Table | None, camera: Camera) -> ConstraintSettings:
     uncertainty = {"check": lambda x: 0.0 <= x < 0.5, "expected": "a fraction in [0, 0.5), e.g. 0.05"}
     calibration = table.number("calibration_uncertainty", DEFAULT_CALIBRATION_UNCERTAINTY, **uncertainty)
     depth = table.number("depth_uncertainty", DEFAULT_DEPTH_UNCERTAINTY, **uncertainty)
+    depth_error_bound(calibration, depth, table.field("depth_uncertainty"))
     return ConstraintSettings(m_u, m_v, p_u, p_v, depth_min, lower, upper, given, calibration, depth)
 
 

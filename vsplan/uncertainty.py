@@ -56,11 +56,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vsplan.camera import Camera
+from vsplan.errors import InfeasibleError
 from vsplan.linalg import row_max
 from vsplan.plan import Plan
 from vsplan.planner import plan
 from vsplan.problem import MarginProfile, PlanningProblem
-from vsplan.scenario import Scenario, ServoSettings
+from vsplan.scenario import Scenario, ServoSettings, depth_error_bound
 from vsplan.servo import FeatureTrajectory, point_interaction
 from vsplan.servo.interaction import image_velocity_t
 from vsplan.servo.timing import TimeLaw
@@ -122,12 +123,14 @@ class TrackingModel:
     def observer_gain(self) -> float:
         return self.servo.feature_filter_gain
 
+    def __post_init__(self) -> None:
+        depth_error_bound(self.calibration_uncertainty, self.depth_uncertainty, "depth_uncertainty")
+
     @property
     def depth_error_bound(self) -> float:
-        """The largest relative error of the controller's depths: its own uncertainty and that
-        of the pose estimates the depths come from, which a focal length off by ``d`` scales by
-        up to ``d`` (PnP trades focal length for distance): ``(1 + d_Z) (1 + d_c) - 1``."""
-        return (1.0 + self.depth_uncertainty) * (1.0 + self.calibration_uncertainty) - 1.0
+        """The largest relative error of the controller's depths (``(1 + d_Z) (1 + d_c) - 1``,
+        :func:`vsplan.scenario.depth_error_bound`)."""
+        return depth_error_bound(self.calibration_uncertainty, self.depth_uncertainty)
 
     @property
     def noise_margin_px(self) -> float:
@@ -303,8 +306,25 @@ def plan_with_uncertainty(
         extra = derived.extra if profile is None else np.maximum(derived.extra, profile.at(derived.sigma))
         profile = MarginProfile(derived.sigma, extra)
         seed = (current.sigmas, current.configurations) if current.joint_space else None
-        current = plan(base.replaced(margin_profile=profile, joint_seed=seed))
+        try:
+            current = plan(base.replaced(margin_profile=profile, joint_seed=seed))
+        except InfeasibleError as error:
+            raise _with_margins(error, profile, model) from None
     return replace(current, plan_time_ms=(time.perf_counter() - start) * 1e3)
+
+
+def _with_margins(error: InfeasibleError, profile: MarginProfile, model: TrackingModel) -> InfeasibleError:
+    """``error`` of a plan with the margins ``profile``, saying that they come from ``model``'s
+    stated uncertainties and how to change them (the user may have set no margin at all)."""
+    u, v = profile.largest
+    return InfeasibleError(
+        f"{error}; the margins included up to {u:.1f} / {v:.1f} px (u / v) for the stated "
+        f"uncertainties (constraints.calibration_uncertainty = {model.calibration_uncertainty:g}, "
+        f"constraints.depth_uncertainty = {model.depth_uncertainty:g}, sensor.noise_px = "
+        f"{model.noise_px:g}): lower them, or set constraints.planning_margin_px",
+        waypoint=error.waypoint,
+        groups=error.groups,
+    )
 
 
 def planned_trajectory(
