@@ -45,6 +45,7 @@ __all__ = [
     "MarkerDetector",
     "TrackingDetector",
     "border_loss",
+    "ellipse_area_px",
     "opencv_one_thread",
     "sphere_centre_uv",
     "sphere_image_bounds",
@@ -56,6 +57,8 @@ Array = NDArray[np.float64]
 
 MIN_SATURATION = 128
 MIN_VALUE = 48
+#: Least pixel count of a marker's blob (:class:`MarkerDetector`'s default ``min_area_px``).
+MIN_AREA_PX = 4
 
 
 def opencv_one_thread() -> None:
@@ -86,7 +89,7 @@ class Detection:
 class MarkerDetector:
     """Detects markers of the colours ``marker_rgb`` (N, 3) uint8 in RGB images."""
 
-    def __init__(self, marker_rgb: ArrayLike, min_area_px: int = 4) -> None:
+    def __init__(self, marker_rgb: ArrayLike, min_area_px: int = MIN_AREA_PX) -> None:
         rgb = np.asarray(marker_rgb, dtype=np.uint8).reshape(1, -1, 3)
         hues = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)[0, :, 0].astype(int)  # 0..179
         self.n = len(hues)
@@ -381,6 +384,13 @@ def sphere_image_bounds(camera: Camera, X_c: ArrayLike, radius: float) -> Array:
         out[ok, 2 * axis] = (b - root) / d22
         out[ok, 2 * axis + 1] = (b + root) / d22
     return out
+
+
+def ellipse_area_px(bounds: ArrayLike) -> Array:
+    """The area (N,) [px] of the axis-aligned ellipses inscribed in ``bounds`` (N, 4) (see
+    :func:`sphere_image_bounds`): about what a sphere's blob covers (a tilted ellipse less)."""
+    u0, u1, v0, v1 = np.asarray(bounds, dtype=float).reshape(-1, 4).T
+    return np.pi / 4.0 * (u1 - u0) * (v1 - v0)
 
 
 def border_loss(bounds: ArrayLike, width: int, height: int) -> list[str | None]:

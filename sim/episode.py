@@ -45,6 +45,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sim.actuation import Actuator
+from sim.detect import MIN_AREA_PX, border_loss, ellipse_area_px, sphere_image_bounds
 from sim.pose_estimation import estimate_pose
 from sim.render import SceneRenderer, render_state
 from sim.rigs import Rig, make_rig
@@ -192,11 +193,12 @@ def convergence_threshold_px(scenario: Scenario) -> float:
 
 
 def _teach(
-    sensor: Sensor, rig: Rig, camera: Camera, points_o: Array, T_wc: Pose, what: str, frames: int
+    sensor: Sensor, rig: Rig, camera: Camera, scene: Scene, T_wc: Pose, what: str, frames: int
 ) -> tuple[Pose, Array]:
     """Place the camera at ``T_wc``; the pose estimate and the features there, the mean of
     ``frames`` frames (lost frames are taken again). :class:`SensingError` when a marker is not
     measured or no pose explains the features."""
+    points_o = scene.points_o
     rig.place(T_wc)
     uv = []
     for _ in range(frames * TEACH_ATTEMPTS):
@@ -205,7 +207,9 @@ def _teach(
             continue
         for k, reason in enumerate(detection.missing):
             if reason is not None:
-                raise SensingError(f"{what} image: target point {k} {reason}")
+                raise SensingError(
+                    f"{what} image: target point {k} {reason}{_too_small(scene, sensor, rig.pose(), k)}"
+                )
         uv.append(detection.uv)
         if len(uv) == frames:
             break
@@ -215,6 +219,29 @@ def _teach(
         return estimate_pose(camera, points_o, np.mean(uv, axis=0), sensor.marker_radius)
     except SensingError as e:
         raise SensingError(f"{what} image: {e}") from None
+
+
+#: A marker whose image covers less than this many times the detector's least blob is called too
+#: small when it is not found (on `paper` the render's blobs went missing from 4.4 px of ellipse).
+SMALL_MARKER_AREAS = 2.0
+
+
+def _too_small(scene: Scene, sensor: Sensor, T_wc: Pose, k: int) -> str:
+    """Why marker ``k`` was not found at ``T_wc``, when its image inside the view is too small for
+    the detector (``""`` otherwise, and for sensors without markers)."""
+    if sensor.marker_radius <= 0.0:
+        return ""
+    cam, radius = scene.camera, sensor.marker_radius
+    X_c = T_wc.inverse().transform(scene.points_w[k : k + 1])
+    bounds = sphere_image_bounds(cam, X_c, radius)
+    area = float(ellipse_area_px(bounds)[0])
+    if border_loss(bounds, cam.width, cam.height)[0] is not None or area >= SMALL_MARKER_AREAS * MIN_AREA_PX:
+        return ""
+    return (
+        f": its marker (radius {radius:.3g} m, {float(X_c[0, 2]):.2f} m away) covers about {area:.1f} px "
+        f"of the image, and the detector needs blobs of {MIN_AREA_PX} px or more; raise [sensor] "
+        "marker_radius_m or bring the camera closer"
+    )
 
 
 def run_episode(
@@ -243,10 +270,8 @@ def run_episode(
         eye = make_sensor(kind, scenario.sensor, scene, renderer, data, rig)
         frames = scenario.sensor.teaching_frames
         try:
-            T_co_star, uv_star = _teach(
-                eye, rig, cam, scene.points_o, scenario.T_wc_desired, "desired", frames
-            )
-            T_co_0, uv_0 = _teach(eye, rig, cam, scene.points_o, scenario.T_wc_initial, "initial", frames)
+            T_co_star, uv_star = _teach(eye, rig, cam, scene, scenario.T_wc_desired, "desired", frames)
+            T_co_0, uv_0 = _teach(eye, rig, cam, scene, scenario.T_wc_initial, "initial", frames)
         except SensingError as e:  # nothing to servo to: an episode of zero steps, with its log
             uv_nan, untimed = np.full((len(scene.points_o), 2), np.nan), dict.fromkeys(TIMED, 0.0)
             wall = time.perf_counter() - wall_start

@@ -9,6 +9,7 @@ from sim.detect import (
     MarkerDetector,
     TrackingDetector,
     border_loss,
+    ellipse_area_px,
     sphere_centre_uv,
     sphere_image_bounds,
     sphere_image_centre,
@@ -99,6 +100,16 @@ def test_sphere_image_bounds_match_the_projected_silhouette():
         bounds.reshape(-1, 2, 2).mean(axis=2), sphere_image_centre(cam, centres, radius), atol=1e-9
     )
     assert np.isnan(sphere_image_bounds(cam, [[0.0, 0.0, 0.04]], radius)).all()  # the camera is inside
+
+
+def test_ellipse_area_of_a_sphere_on_the_optical_axis_is_the_discs():
+    """On the axis the image of a sphere of radius r at depth Z is a disc of radius
+    f r / sqrt(Z^2 - r^2) [px] (the tangent cone's half angle is asin(r / Z))."""
+    cam = Camera(640, 480, 800.0, 800.0, 320.0, 240.0)
+    for r, Z in ((0.01, 2.0), (0.05, 0.3), (0.014, 15.0)):
+        bounds = sphere_image_bounds(cam, np.array([[0.0, 0.0, Z]]), r)
+        disc = np.pi * (800.0 * r) ** 2 / (Z * Z - r * r)
+        np.testing.assert_allclose(ellipse_area_px(bounds), [disc], rtol=1e-9)
 
 
 def test_border_rule():

@@ -189,6 +189,40 @@ def test_a_failed_teaching_ends_the_episode_with_zero_steps_and_a_log(monkeypatc
     assert data["status"] == "sensing_failed" and data["steps"] == [] and data["complete"] is True
 
 
+def test_a_marker_too_small_to_detect_is_said_to_be_so():
+    """`paper` from 15 m: each rendered marker covers about 2.8 px, under the detector's 4 px; the
+    message says so and how to fix it, with the area of the small-sphere approximation pi (f r / Z)^2."""
+    scenario = load_scenario("paper", {"initial.position": [0.0, -15.0, 0.0]})
+    result = run_episode(scenario, "planned")
+    assert result.status == "sensing_failed" and result.steps == ()
+    head, area = result.message.split(" covers about ")
+    assert head.startswith(
+        "initial image: target point 0 not found: its marker (radius 0.0141 m, 15.00 m away)"
+    )
+    r = scenario.marker_radius_m
+    assert float(area.split(" px")[0]) == pytest.approx(np.pi * (1000.0 * r / 15.0) ** 2, abs=0.06)
+    assert area.endswith("raise [sensor] marker_radius_m or bring the camera closer")
+
+
+def test_only_a_small_marker_in_view_is_called_small():
+    from types import SimpleNamespace
+
+    from sim.episode import _too_small
+    from sim.scene import build_scene
+    from vsplan.poses import Pose
+
+    scenario = load_scenario("paper")
+    scene = build_scene(scenario)
+    eye = SimpleNamespace(marker_radius=scene.marker_radius)
+    R = scenario.T_wc_initial.R
+    assert "covers about" in _too_small(scene, eye, Pose(R, np.array([0.0, -15.0, 0.0])), 0)
+    assert _too_small(scene, eye, Pose(R, np.array([0.0, -1.5, 0.0])), 0) == ""  # big enough
+    assert _too_small(scene, eye, Pose(R, np.array([40.0, -15.0, 0.0])), 0) == ""  # out of view
+    assert (
+        _too_small(scene, SimpleNamespace(marker_radius=0.0), Pose(R, np.array([0.0, -15.0, 0.0])), 0) == ""
+    )
+
+
 def test_the_clock_is_mujocos_and_advances_by_dt(planned, scenario):
     result, _ = planned
     t = np.array([r.t for r in result.steps])
