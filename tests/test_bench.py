@@ -8,7 +8,9 @@ from importlib import resources
 
 import pytest
 
-from sim.bench import COLUMNS, EpisodeTask, run_task, run_tasks
+from sim.bench import COLUMNS, BenchSpec, EpisodeTask, run_task, run_tasks, sweep_levels
+from sim.episode import run_episode
+from sim.episode import summary as episode_summary
 from vsplan.generate import CATEGORIES, random_scenario, write_random_scenarios
 from vsplan.scenario import builtin_scenarios, load_scenario
 
@@ -111,6 +113,45 @@ def test_bench_random_writes_three_consistent_files(tmp_path):
         assert f"| {name} | 8 | {100 * c['success_rate']:.0f} % |" in md
     assert len(list((out / "scenarios").glob("*.toml"))) == 8
     assert (out / "summary.png").stat().st_size > 1000
+
+
+def test_sweep_levels_of_a_grid_and_the_spec_of_an_older_bench_json():
+    grid = (("servo.calibration_error", (0, 0.05)), ("sensor.noise_px", (0, 1, 2)))
+    levels = sweep_levels(grid)
+    assert [label for label, _ in levels][:4] == [
+        "servo.calibration_error=0 sensor.noise_px=0", "servo.calibration_error=0 sensor.noise_px=1",
+        "servo.calibration_error=0 sensor.noise_px=2", "servo.calibration_error=0.05 sensor.noise_px=0",
+    ]  # fmt: skip
+    assert len(levels) == 6 and levels[5][1] == (("servo.calibration_error", 0.05), ("sensor.noise_px", 2))
+    assert sweep_levels(()) == [("", ())] and sweep_levels(grid[1:])[1][0] == "sensor.noise_px=1"
+    spec = BenchSpec(("paper",), ("planned",), "render", grid)
+    assert BenchSpec.from_dict(json.loads(json.dumps(spec.to_dict()))) == spec
+    old = {"sources": ["paper"], "controllers": ["planned"], "sensor": "render"}
+    single = BenchSpec.from_dict(old | {"sweep": {"field": "sensor.noise_px", "values": [0, 1]}})
+    assert single.sweep == (("sensor.noise_px", (0, 1)),)
+    assert [t.sweep for t in single.tasks()] == ["sensor.noise_px=0", "sensor.noise_px=1"]  # labels as before
+    assert BenchSpec.from_dict(old | {"sweep": None}).tasks()[0].overrides == ()
+
+
+def test_a_grid_of_two_fields_runs_every_combination_as_run_alone(tmp_path):
+    """Two --sweep fields: every combination is an episode, labelled by both; the one with the
+    calibration 5 % off and no depth error is the episode run with those overrides by itself."""
+    out, summary = _bench(
+        tmp_path, "g", "paper", "--controllers", "planned", "--sensor", "projection", "--workers", "1",
+        "--sweep", "servo.calibration_error=0,0.05", "--sweep", "servo.depth_error=0,0.1",
+    )  # fmt: skip
+    rows = {r["sweep"]: r for r in _episodes(out)}
+    assert len(rows) == 4 and list(summary["levels"]) == sorted(rows)
+    alone = run_episode(
+        load_scenario("paper", {"servo.calibration_error": 0.05, "servo.depth_error": 0}), "planned",
+        sensor="projection",
+    )  # fmt: skip
+    row = rows["servo.calibration_error=0.05 servo.depth_error=0"]
+    assert float(row["min_margin_px"]) == pytest.approx(
+        episode_summary(alone)["min_margin_px"]["true"], abs=1e-9
+    )
+    assert int(row["steps"]) == len(alone.steps)
+    assert row["min_margin_px"] != rows["servo.calibration_error=0 servo.depth_error=0"]["min_margin_px"]
 
 
 def test_the_report_says_how_far_the_camera_left_the_rail():

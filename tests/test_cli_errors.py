@@ -64,6 +64,8 @@ def test_bad_scenario_gives_one_line_and_exit_2(tmp_path, capsys, name, data, me
         (["bench", "paper", "--controllers", "planned,mpc", "--out", "{dir}/b"], "--controllers = 'mpc': expected one of planned, straight, ibvs, pbvs"),
         (["bench", "paper", "--sweep", "sensor.noise_px", "--out", "{dir}/b"], "--sweep = 'sensor.noise_px': expected FIELD=V1,V2"),
         (["bench", "paper", "--sweep", "sensor.noise_px=-1", "--out", "{dir}/b"], "builtin:paper: sensor.noise_px = -1: expected a finite number >= 0"),
+        (["bench", "paper", "--sweep", "sensor.noise_px=0", "--sweep", "sensor.noise_px=1", "--out", "{dir}/b"], "--sweep = 'sensor.noise_px=1': expected each field swept once (sensor.noise_px is given twice)"),
+        (["bench", "paper", "--sweep", "sensor.noise_px=0,1", "--sweep", "servo.gain=4,0", "--out", "{dir}/b"], "builtin:paper: servo.gain = 0: expected a positive number [1/s]"),
         (["bench", "--resume", "{dir}/nothing"], "--resume = '{dir}/nothing': expected a benchmark directory"),
         (["bench", "paper", "--out", "{dir}/no/such"], "--out = '{dir}/no/such': expected a directory in an existing directory"),
         (["plan", "paper", "--out", "{dir}/no/plan.json"], "--out = '{dir}/no/plan.json': expected a file in an existing directory"),

@@ -239,7 +239,7 @@ def _scenario_sources(specs: Sequence[str]) -> list[str]:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from sim.bench import BenchSpec, run_benchmark, summary_markdown
+    from sim.bench import BenchSpec, run_benchmark, summary_markdown, sweep_levels
     from sim.episode import CONTROLLERS
 
     if args.workers is not None and args.workers < 1:
@@ -256,7 +256,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             check_choice("--controllers", c.strip(), CONTROLLERS) for c in args.controllers.split(",")
         )
         sensor = check_choice("--sensor", args.sensor, SENSOR_TYPES)
-        sweep = _sweep(args.sweep) if args.sweep else None
+        sweep = _sweeps(args.sweep or [])
         sources = _scenario_sources(args.scenarios)
         count = _count(args.random, "--random") if args.random is not None else 0
         robot = _robot(args.robot)
@@ -266,8 +266,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             sources += [str(p) for p in write_random_scenarios(count, args.seed, scenario_dir, robot)]
         spec = BenchSpec(tuple(sources or builtin_scenarios()), controllers, sensor, sweep)
     for source in spec.sources:  # every input is valid (at every level) before anything runs
-        for values in spec.sweep[1] if spec.sweep else [None]:
-            load_scenario(source, None if values is None else {spec.sweep[0]: values})
+        for _, overrides in sweep_levels(spec.sweep):
+            load_scenario(source, dict(overrides) or None)
     if not args.scheduler_timeout > 0.0:
         raise InputError("--scheduler-timeout", args.scheduler_timeout, "a positive time [s]")
     if args.scheduler:
@@ -308,6 +308,16 @@ def _sweep(text: str) -> tuple[str, tuple]:
     if not field or not values or not parsed or any(v is None for v in parsed):
         raise InputError("--sweep", text, "FIELD=V1,V2,... e.g. sensor.noise_px=0,0.5,1,2")
     return field.strip(), parsed
+
+
+def _sweeps(texts: list[str]) -> tuple[tuple[str, tuple], ...]:
+    """The ``--sweep`` options, one field each (:func:`_sweep`); a field given twice is refused."""
+    out = tuple(_sweep(t) for t in texts)
+    fields = [f for f, _ in out]
+    for k, f in enumerate(fields):
+        if f in fields[:k]:
+            raise InputError("--sweep", texts[k], f"each field swept once ({f} is given twice)")
+    return out
 
 
 def _bench_figure(summary: dict, path: Path) -> Path | None:

@@ -143,8 +143,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--sweep",
+        action="append",
         metavar="FIELD=V1,V2",
-        help="run every episode at each value, e.g. sensor.noise_px=0,0.5,1,2",
+        help="run every episode at each value, e.g. sensor.noise_px=0,0.5,1,2; given for several "
+        "fields, at every combination of their values",
     )
     p.add_argument(
         "--resume", metavar="DIR", help="finish the benchmark in DIR: run only the episodes not done yet"

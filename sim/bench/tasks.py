@@ -1,6 +1,7 @@
 """What a benchmark runs: episode tasks, the run's definition, and one episode turned into a row.
 
-An episode is a pure function of its task (scenario file, controller, sensor, sweep overrides):
+An episode is a pure function of its task (scenario file, controller, sensor, sweep overrides:
+the values of one level of the swept fields, or of a grid of several):
 local processes and a Dask cluster give the same rows but for wall times. A failed episode (any
 exception) is a row with status ``error`` and its message; the run goes on.
 
@@ -16,12 +17,13 @@ periods whose twist the speed limits scaled down.
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["COLUMNS", "BenchSpec", "EpisodeTask", "row_key", "run_task", "tasks_for"]
+__all__ = ["COLUMNS", "BenchSpec", "EpisodeTask", "Sweep", "row_key", "run_task", "sweep_levels", "tasks_for"]
 
 COLUMNS = (
     "scenario", "controller", "sensor", "sweep", "success", "status", "min_margin_px",
@@ -117,17 +119,25 @@ def run_task(task: EpisodeTask) -> dict:
     return row
 
 
+#: What a benchmark sweeps: ``(field, values)`` pairs, e.g. ``(("sensor.noise_px", (0, 1)),)``;
+#: several make a grid of every combination; none, one level without overrides.
+Sweep = tuple[tuple[str, tuple], ...]
+
+
+def sweep_levels(sweep: Sweep) -> list[tuple[str, tuple[tuple[str, object], ...]]]:
+    """The levels of ``sweep``: each its label (``"sensor.noise_px=0.5"``; in a grid the fields'
+    labels joined by spaces, in the order given) and its overrides, the first field slowest."""
+    grid = itertools.product(*[[(field, v) for v in values] for field, values in sweep])
+    return [(" ".join(f"{f}={v}" for f, v in level), level) for level in grid]
+
+
 def tasks_for(
-    scenarios: Sequence[str],
-    controllers: Sequence[str],
-    sensor: str,
-    sweep: tuple[str, Sequence] | None = None,
+    scenarios: Sequence[str], controllers: Sequence[str], sensor: str, sweep: Sweep = ()
 ) -> list[EpisodeTask]:
-    """Every controller on every scenario (at every level of ``sweep = (field, values)``)."""
-    levels = [("", ())] if sweep is None else [(f"{sweep[0]}={v}", ((sweep[0], v),)) for v in sweep[1]]
+    """Every controller on every scenario, at every level of ``sweep``."""
     return [
         EpisodeTask(s, c, sensor, label, overrides)
-        for label, overrides in levels
+        for label, overrides in sweep_levels(sweep)
         for s in scenarios
         for c in controllers
     ]
@@ -140,13 +150,14 @@ class BenchSpec:
     sources: tuple[str, ...]
     controllers: tuple[str, ...]
     sensor: str
-    sweep: tuple[str, tuple] | None = None
+    sweep: Sweep = ()
 
     def tasks(self) -> list[EpisodeTask]:
         return tasks_for(self.sources, self.controllers, self.sensor, self.sweep)
 
     def to_dict(self) -> dict:
-        sweep = None if self.sweep is None else {"field": self.sweep[0], "values": list(self.sweep[1])}
+        """``sweep``: ``None``, or a list of ``{"field", "values"}`` (one per swept field)."""
+        sweep = [{"field": f, "values": list(v)} for f, v in self.sweep] or None
         return {
             "sources": list(self.sources),
             "controllers": list(self.controllers),
@@ -156,5 +167,10 @@ class BenchSpec:
 
     @classmethod
     def from_dict(cls, d: dict) -> BenchSpec:
-        sweep = None if d.get("sweep") is None else (d["sweep"]["field"], tuple(d["sweep"]["values"]))
-        return cls(tuple(d["sources"]), tuple(d["controllers"]), d["sensor"], sweep)
+        """The spec of :meth:`to_dict` (and of a ``bench.json`` before grids: one sweep's dict)."""
+        sweep = d.get("sweep") or []
+        pairs = [sweep] if isinstance(sweep, dict) else sweep
+        return cls(
+            tuple(d["sources"]), tuple(d["controllers"]), d["sensor"],
+            tuple((p["field"], tuple(p["values"])) for p in pairs),
+        )  # fmt: skip
