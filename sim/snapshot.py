@@ -19,7 +19,7 @@ from sim.render import SceneRenderer
 from sim.rigs import make_rig
 from sim.scene import build_scene
 from vsplan.errors import OutputError, check_choice
-from vsplan.io import atomic_write
+from vsplan.io import atomic_write, check_suffix
 from vsplan.scenario import Scenario
 
 __all__ = ["VIEWS", "render_view", "write_png"]
@@ -39,8 +39,13 @@ def render_view(scenario: Scenario, view: str) -> NDArray[np.uint8]:
         return renderer.eye(data)
 
 
+#: A snapshot is a PNG (lossless: a taught image's colours are what the detector reads).
+PNG_SUFFIXES, PNG_FORMAT = (".png",), "the image is written as PNG"
+
+
 def write_png(path: str | Path, image: NDArray[np.uint8]) -> None:
-    """Write the RGB ``image`` to ``path`` as a PNG, atomically."""
+    """Write the RGB ``image`` to ``path`` (ending in ``.png``) as a PNG, atomically."""
+    check_suffix(path, "image", PNG_SUFFIXES, PNG_FORMAT)
     ok, encoded = cv2.imencode(".png", cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
     if not ok:
         raise OutputError(str(path), "OpenCV could not encode the image as PNG")

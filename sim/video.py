@@ -23,9 +23,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sim.video_drawing import VideoFrame, VideoInputs
-from sim.video_writer import VideoWriter, last_line
+from sim.video_writer import VIDEO_FORMAT, VIDEO_SUFFIXES, VideoWriter, last_line
 from vsplan.errors import OutputError
-from vsplan.io import commit, deferred_interrupts, temporary_path
+from vsplan.io import check_suffix, commit, deferred_interrupts, temporary_path
 
 if TYPE_CHECKING:
     from sim.episode import EpisodeContext, StepRecord
@@ -63,7 +63,7 @@ class EpisodeVideo:
 
     def __init__(self, path: str | Path, dt: float, fps: float = VIDEO_FPS) -> None:
         self.stride = max(1, round(1.0 / (fps * dt)))
-        self.path = Path(path)
+        self.path = check_suffix(path, "video", VIDEO_SUFFIXES, VIDEO_FORMAT)  # here, not in the worker
         self.fps = 1.0 / (self.stride * dt)
         self._trail: list[NDArray] = []  # the camera's positions, every step
         self._sent = 0  # the trail's positions sent with frames so far

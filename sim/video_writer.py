@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vsplan.errors import OutputError
-from vsplan.io import commit, deferred_interrupts, temporary_path
+from vsplan.io import check_suffix, commit, deferred_interrupts, temporary_path
 
 __all__ = ["VideoWriter", "last_line"]
 
@@ -30,6 +30,10 @@ CRF = 15
 #: larger than ``veryfast``'s (0.8 MB for ``paper``).
 PRESET = "ultrafast"
 ENCODER_THREADS = 1
+
+
+#: A video file's suffix, and what it is written as.
+VIDEO_SUFFIXES, VIDEO_FORMAT = (".mp4",), "the video is H.264 in MP4"
 
 
 class VideoWriter:
@@ -48,7 +52,7 @@ class VideoWriter:
     """
 
     def __init__(self, path: str | Path, fps: float) -> None:
-        self.path = Path(path)
+        self.path = check_suffix(path, "video", VIDEO_SUFFIXES, VIDEO_FORMAT)
         self.fps = fps
         self._tmp: Path | None = None  # created with the first frame
         self._log = tempfile.TemporaryFile()  # noqa: SIM115  (closed by close())

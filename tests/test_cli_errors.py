@@ -69,6 +69,12 @@ def test_bad_scenario_gives_one_line_and_exit_2(tmp_path, capsys, name, data, me
         (["bench", "--resume", "{dir}/nothing"], "--resume = '{dir}/nothing': expected a benchmark directory"),
         (["bench", "paper", "--out", "{dir}/no/such"], "--out = '{dir}/no/such': expected a directory in an existing directory"),
         (["plan", "paper", "--out", "{dir}/no/plan.json"], "--out = '{dir}/no/plan.json': expected a file in an existing directory"),
+        # an output's suffix is what it is written as (an .avi held MP4, a .jpg snapshot PNG)
+        (["run", "paper", "--video", "{dir}/v.avi"], "--video = '{dir}/v.avi': expected a file ending in .mp4 (the video is H.264 in MP4)"),
+        (["run", "paper", "--video", "{dir}/v.mp4", "--log", "{dir}/v.mp4"], "--log = '{dir}/v.mp4': expected a file ending in .json (the log is JSON, which vsplan figure reads from .json files)"),
+        (["plan", "paper", "--out", "{dir}/plan.toml"], "--out = '{dir}/plan.toml': expected a file ending in .json (the plan is written as JSON)"),
+        (["snapshot", "paper", "--view", "initial", "--out", "{dir}/s.jpg"], "--out = '{dir}/s.jpg': expected a file ending in .png (the image is written as PNG)"),
+        (["figure", "paper", "--out", "{dir}/f.jpg"], "--out = '{dir}/f.jpg': expected a file ending in .png, .pdf or .svg (the figure's format follows it)"),
         (["plan", "paper", "--rotation", "sideways"], "builtin:paper: planner.rotation = 'sideways': expected one of geodesic, adapt"),
         (["plan", "rail_turn", "--rotation", "geodesic"], 'no feasible camera position at waypoint 40 of 237 (progress 0.170): the visibility and workspace constraints cannot hold together; widen the workspace box, lower the margins or change the poses, or let the planner turn the camera ([planner] rotation = "adapt")'),
         # unwritable outputs are refused before any work starts

@@ -13,7 +13,8 @@ pytest.importorskip("matplotlib")
 from sim.episode import run_episode
 from sim.log import episode_to_dict
 from vsplan.camera import Camera
-from vsplan.figures import run_figure_axes
+from vsplan.errors import InputError
+from vsplan.figures import run_figure, run_figure_axes
 from vsplan.poses import Pose
 from vsplan.rotations import exp_so3
 from vsplan.scenario import ServoSettings, load_scenario
@@ -96,3 +97,15 @@ def test_cli_figure_of_logs(logs, tmp_path):
     empty.write_text(json.dumps({**logs[0], "steps": []}))
     bad = subprocess.run([*cli, str(empty), "--out", str(out)], capture_output=True, text=True)
     assert bad.returncode == 2 and "a log written by vsplan run --log (no steps)" in bad.stderr
+
+
+def test_a_figure_is_written_in_the_format_of_its_suffix(logs, tmp_path):
+    magic = {"f.png": b"\x89PNG", "f.pdf": b"%PDF", "F.SVG": b"<?xml"}
+    for name, head in magic.items():
+        run_figure(logs, tmp_path / name)
+        assert (tmp_path / name).read_bytes()[: len(head)] == head
+    with pytest.raises(
+        InputError, match=r"figure = '.*f\.jpg': expected a file ending in \.png, \.pdf or \.svg"
+    ):
+        run_figure(logs, tmp_path / "f.jpg")
+    assert not (tmp_path / "f.jpg").exists()

@@ -13,7 +13,7 @@ from sim.rigs import make_rig
 from sim.scene import build_scene
 from sim.video import VideoWriter, _Worker
 from sim.video_drawing import VideoFrame, VideoInputs
-from vsplan.errors import OutputError
+from vsplan.errors import InputError, OutputError
 from vsplan.scenario import ServoSettings, load_scenario
 
 
@@ -52,6 +52,21 @@ def test_video_writer_pads_odd_sizes_and_is_atomic(tmp_path):
     frames = np.stack(list(iio.imiter(path)))
     assert frames.shape == (5, 22, 34, 3)
     assert abs(int(frames[3, 10, 10, 0]) - 120) <= 3
+
+
+def test_a_video_or_snapshot_is_named_as_what_it_is(tmp_path):
+    from sim.snapshot import write_png
+
+    with pytest.raises(
+        InputError, match=r"video = '.*v\.avi': expected a file ending in \.mp4 \(the video is H\.264"
+    ):
+        VideoWriter(tmp_path / "v.avi", fps=10)
+    with pytest.raises(InputError, match=r"video = '.*v\.avi': expected a file ending in \.mp4"):
+        record_episode(load_scenario("paper"), "planned", video=tmp_path / "v.avi")  # before anything runs
+    with pytest.raises(InputError, match=r"image = '.*s\.jpg': expected a file ending in \.png"):
+        write_png(tmp_path / "s.jpg", np.zeros((4, 4, 3), dtype=np.uint8))
+    write_png(tmp_path / "S.PNG", np.zeros((4, 4, 3), dtype=np.uint8))  # any case
+    assert [p.name for p in tmp_path.iterdir()] == ["S.PNG"]
 
 
 def test_discarded_video_leaves_no_file(tmp_path):

@@ -18,7 +18,7 @@ import numpy as np
 
 from vsplan.colors import marker_colors
 from vsplan.errors import DependencyError
-from vsplan.io import atomic_write
+from vsplan.io import atomic_write, check_suffix
 from vsplan.plan import Plan
 
 __all__ = ["bench_figure", "fig7", "fig7_figure", "require_matplotlib", "run_figure", "run_figure_axes"]
@@ -43,15 +43,22 @@ def _pyplot():
     return plt
 
 
+#: The files a figure can be written as, by suffix (the format follows it).
+FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
+
+
 def _save(fig, path: str | Path) -> None:
+    """``fig`` written to ``path`` in the format of its suffix (one of :data:`FIGURE_SUFFIXES`)."""
+    kind = check_suffix(path, "figure", FIGURE_SUFFIXES, "the figure's format follows it").suffix.lower()[1:]
+
     def write(f) -> None:
-        fig.savefig(f, format="png", dpi=120, bbox_inches="tight")  # no label cut off
+        fig.savefig(f, format=kind, dpi=120, bbox_inches="tight")  # no label cut off
 
     atomic_write(path, write)
 
 
 def fig7(plan: Plan, path: str | Path, *, title: str = "") -> None:
-    """Fig. 7 of the paper for ``plan``, written as a PNG to ``path``."""
+    """Fig. 7 of the paper for ``plan``, written to ``path`` (PNG, PDF or SVG by its suffix)."""
     plt = _pyplot()
     fig = fig7_figure(plan, title=title)
     _save(fig, path)
@@ -278,7 +285,8 @@ def run_figure_axes(logs: Sequence[dict], *, title: str = ""):
 
 
 def run_figure(logs: Sequence[dict], path: str | Path, *, title: str = "") -> None:
-    """The episodes of ``logs`` (``vsplan run --log`` documents), overlaid, as a PNG."""
+    """The episodes of ``logs`` (``vsplan run --log`` documents), overlaid, written to ``path``
+    (PNG, PDF or SVG by its suffix)."""
     plt = _pyplot()
     fig, _ = run_figure_axes(logs, title=title)
     _save(fig, path)
@@ -286,7 +294,8 @@ def run_figure(logs: Sequence[dict], path: str | Path, *, title: str = "") -> No
 
 
 def bench_figure(summary: dict, path: str | Path) -> None:
-    """Success rate and median path ratio per controller of a benchmark summary, as a PNG."""
+    """Success rate and median path ratio per controller of a benchmark summary, written to
+    ``path`` (PNG, PDF or SVG by its suffix)."""
     plt = _pyplot()
     names = list(summary["controllers"])
     rates = [100 * summary["controllers"][n]["success_rate"] for n in names]

@@ -30,6 +30,7 @@ __all__ = [
     "atomic_write",
     "check_output_dir",
     "check_output_path",
+    "check_suffix",
     "commit",
     "deferred_interrupts",
     "jsonable",
@@ -53,10 +54,23 @@ def jsonable(value: Any) -> Any:
     return value
 
 
-def check_output_path(path: str | Path, option: str) -> Path:
-    """``path`` as a Path, if a file can be written there; :class:`InputError` naming ``option``
-    if its directory does not exist, is not writable, or ``path`` is a directory."""
+def check_suffix(path: str | Path, option: str, suffixes: tuple[str, ...], written_as: str) -> Path:
+    """``path`` as a Path if its suffix is one of ``suffixes`` (``".mp4"``, any case); else
+    :class:`InputError` naming ``option``, saying what the file is ``written_as``."""
     path = Path(path)
+    if path.suffix.lower() not in suffixes:
+        names = suffixes[0] if len(suffixes) == 1 else f"{', '.join(suffixes[:-1])} or {suffixes[-1]}"
+        raise InputError(option, str(path), f"a file ending in {names} ({written_as})")
+    return path
+
+
+def check_output_path(
+    path: str | Path, option: str, suffixes: tuple[str, ...] = (), written_as: str = ""
+) -> Path:
+    """``path`` as a Path, if a file can be written there; :class:`InputError` naming ``option``
+    if its directory does not exist, is not writable, or ``path`` is a directory, or (with
+    ``suffixes``) if its suffix is not one of them (:func:`check_suffix`)."""
+    path = check_suffix(path, option, suffixes, written_as) if suffixes else Path(path)
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
         raise InputError(option, str(path), f"a file in an existing directory ({parent} does not exist)")

@@ -1,7 +1,9 @@
 """The commands of ``vsplan`` (the parser and the exit codes are in :mod:`vsplan_cli.main`).
 
-Every output path is checked before any work starts (its directory exists and a file can be
-created there), so that an episode or a benchmark never runs only to lose its results.
+Every output path is checked before any work starts (its directory exists, a file can be
+created there, and its suffix is that of what is written: ``.json`` plans and logs, ``.mp4``
+videos, ``.png`` snapshots, ``.png``, ``.pdf`` or ``.svg`` figures), so that an episode or a
+benchmark never runs only to lose its results, or to write them under a name that misleads.
 """
 
 from __future__ import annotations
@@ -25,6 +27,10 @@ from vsplan.uncertainty import plan_scenario, planned_trajectory
 from vsplan_cli import EXIT_ERROR, EXIT_OK
 
 __all__ = ["run"]
+
+#: Plans and run logs are JSON; ``vsplan figure`` tells a log from a scenario by its suffix.
+JSON_SUFFIXES = (".json",)
+LOG_FORMAT = "the log is JSON, which vsplan figure reads from .json files"
 
 
 def run(args: argparse.Namespace) -> int:
@@ -90,7 +96,11 @@ def _count(value: int, option: str) -> int:
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
-    out = check_output_path(args.out, "--out") if args.out else None
+    out = (
+        check_output_path(args.out, "--out", JSON_SUFFIXES, "the plan is written as JSON")
+        if args.out
+        else None
+    )
     chosen = {"planner.method": args.method, "planner.rotation": args.rotation}
     overrides = {k: v for k, v in chosen.items() if v is not None}
     scenario = load_scenario(args.scenario, overrides)
@@ -176,9 +186,11 @@ def _angle(rad: float | None) -> str:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    video = check_output_path(args.video, "--video") if args.video else None
-    log = check_output_path(args.log, "--log") if args.log else None
     from sim.episode import CONTROLLERS, summary  # the simulator loads MuJoCo: only for `run`
+    from sim.video_writer import VIDEO_FORMAT, VIDEO_SUFFIXES
+
+    video = check_output_path(args.video, "--video", VIDEO_SUFFIXES, VIDEO_FORMAT) if args.video else None
+    log = check_output_path(args.log, "--log", JSON_SUFFIXES, LOG_FORMAT) if args.log else None
     from sim.progress import EpisodeProgress
     from sim.record import record_episode
 
@@ -333,9 +345,9 @@ def _bench_figure(summary: dict, path: Path) -> Path | None:
 
 
 def _cmd_figure(args: argparse.Namespace) -> int:
-    from vsplan.figures import fig7, require_matplotlib, run_figure
+    from vsplan.figures import FIGURE_SUFFIXES, fig7, require_matplotlib, run_figure
 
-    out = check_output_path(args.out, "--out")
+    out = check_output_path(args.out, "--out", FIGURE_SUFFIXES, "the figure's format follows it")
     require_matplotlib()
     found = [(spec, _log_in(spec)) for spec in args.inputs]
     logs = [log for _, log in found if log is not None]
@@ -376,10 +388,10 @@ def _log_in(spec: str) -> dict | None:
 
 
 def _cmd_snapshot(args: argparse.Namespace) -> int:
-    from sim.snapshot import VIEWS, render_view, write_png
+    from sim.snapshot import PNG_FORMAT, PNG_SUFFIXES, VIEWS, render_view, write_png
 
     view = check_choice("--view", args.view, VIEWS)
-    out = check_output_path(args.out, "--out")
+    out = check_output_path(args.out, "--out", PNG_SUFFIXES, PNG_FORMAT)
     write_png(out, render_view(load_scenario(args.scenario), view))
     print(f"{view} image written to {out}")
     return EXIT_OK

@@ -165,7 +165,9 @@ def build_parser() -> argparse.ArgumentParser:
         "inputs", nargs="+", metavar="SCENARIO|LOG.json",
         help="one scenario (built-in name or .toml/.json file), or logs written by vsplan run --log",
     )  # fmt: skip
-    p.add_argument("--out", required=True, metavar="FIG.png", help="the PNG file to write")
+    p.add_argument(
+        "--out", required=True, metavar="FIG.png", help="the file to write: .png, .pdf or .svg (its format)"
+    )
     return parser
 
 
