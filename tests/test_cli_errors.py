@@ -67,6 +67,12 @@ def test_bad_scenario_gives_one_line_and_exit_2(tmp_path, capsys, name, data, me
         (["bench", "paper", "--sweep", "sensor.noise_px=0", "--sweep", "sensor.noise_px=1", "--out", "{dir}/b"], "--sweep = 'sensor.noise_px=1': expected each field swept once (sensor.noise_px is given twice)"),
         (["bench", "paper", "--sweep", "sensor.noise_px=0,1", "--sweep", "servo.gain=4,0", "--out", "{dir}/b"], "builtin:paper: servo.gain = 0: expected a positive number [1/s]"),
         (["bench", "--resume", "{dir}/nothing"], "--resume = '{dir}/nothing': expected a benchmark directory"),
+        # options that would do nothing are refused, not ignored
+        (["bench", "--resume", "{dir}/nothing", "--controllers", "ibvs"], "--controllers = 'ibvs': expected nothing with --resume (it runs the benchmark its bench.json defines)"),
+        (["bench", "--resume", "{dir}/nothing", "paper", "oblique"], "SCENARIO = 'paper oblique': expected nothing with --resume"),
+        (["bench", "--resume", "{dir}/nothing", "--sweep", "sensor.noise_px=1"], "--sweep = 'sensor.noise_px=1': expected nothing with --resume"),
+        (["bench", "paper", "--seed", "3", "--out", "{dir}/b"], "--seed = 3: expected only with --random N (it sets the random scenarios)"),
+        (["scenarios", "--robot", "panda"], "--robot = 'panda': expected only with --random N (without it the built-ins are listed)"),
         (["bench", "paper", "--out", "{dir}/no/such"], "--out = '{dir}/no/such': expected a directory in an existing directory"),
         (["plan", "paper", "--out", "{dir}/no/plan.json"], "--out = '{dir}/no/plan.json': expected a file in an existing directory"),
         # an output's suffix is what it is written as (an .avi held MP4, a .jpg snapshot PNG)

@@ -74,15 +74,27 @@ def load_scenario(spec: str, overrides: dict | None = None) -> Scenario:
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:
     if args.random is None:
+        _refuse_given(
+            args, ("--seed", "--robot", "--out"), "only with --random N (without it the built-ins are listed)"
+        )
         for name, description in builtin_scenarios().items():
             print(f"{name:<16} {description}")
         return EXIT_OK
     count = _count(args.random, "--random")
-    robot = _robot(args.robot)
+    robot = _robot(args.robot or "free")
     out = check_output_dir(args.out or "scenarios", "--out")
-    for path in write_random_scenarios(count, args.seed, out, robot):
+    for path in write_random_scenarios(count, args.seed or 0, out, robot):
         print(path)
     return EXIT_OK
+
+
+def _refuse_given(args: argparse.Namespace, options: tuple[str, ...], expected: str) -> None:
+    """:class:`InputError` for the first of ``options`` (``"--seed"``, ``"SCENARIO"``: the
+    positional scenarios) given on the command line, where it would have no effect."""
+    for option in options:
+        value = getattr(args, "scenarios" if option == "SCENARIO" else option[2:].replace("-", "_"))
+        if value is not None and value != []:
+            raise InputError(option, " ".join(value) if isinstance(value, list) else value, expected)
 
 
 def _robot(value: str) -> str:
@@ -257,6 +269,17 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise InputError("--workers", args.workers, "a number of worker processes >= 1")
     if args.resume:
+        defining = (
+            "SCENARIO",
+            "--random",
+            "--seed",
+            "--robot",
+            "--controllers",
+            "--sensor",
+            "--out",
+            "--sweep",
+        )
+        _refuse_given(args, defining, "nothing with --resume (it runs the benchmark its bench.json defines)")
         out = Path(args.resume)
         try:
             spec = BenchSpec.from_dict(json.loads((out / "bench.json").read_text()))
@@ -264,18 +287,19 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             raise InputError("--resume", args.resume, "a benchmark directory (with its bench.json)") from None
         check_output_dir(out, "--resume")
     else:
-        controllers = tuple(
-            check_choice("--controllers", c.strip(), CONTROLLERS) for c in args.controllers.split(",")
-        )
-        sensor = check_choice("--sensor", args.sensor, SENSOR_TYPES)
+        names = args.controllers or ",".join(CONTROLLERS)
+        controllers = tuple(check_choice("--controllers", c.strip(), CONTROLLERS) for c in names.split(","))
+        sensor = check_choice("--sensor", args.sensor or "render", SENSOR_TYPES)
         sweep = _sweeps(args.sweep or [])
         sources = _scenario_sources(args.scenarios)
         count = _count(args.random, "--random") if args.random is not None else 0
-        robot = _robot(args.robot)
-        out = check_output_dir(args.out, "--out")
+        if not count:
+            _refuse_given(args, ("--seed", "--robot"), "only with --random N (it sets the random scenarios)")
+        robot = _robot(args.robot or "free")
+        out = check_output_dir(args.out or "bench_results", "--out")
         if count:
             scenario_dir = check_output_dir(out / "scenarios", "--out")
-            sources += [str(p) for p in write_random_scenarios(count, args.seed, scenario_dir, robot)]
+            sources += [str(p) for p in write_random_scenarios(count, args.seed or 0, scenario_dir, robot)]
         spec = BenchSpec(tuple(sources or builtin_scenarios()), controllers, sensor, sweep)
     for source in spec.sources:  # every input is valid (at every level) before anything runs
         for _, overrides in sweep_levels(spec.sweep):

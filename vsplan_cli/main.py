@@ -73,11 +73,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("scenarios", help="list the built-in scenarios, or write random ones")
     p.add_argument("--random", type=int, metavar="N", help="write N random scenarios instead")
-    p.add_argument(
-        "--seed", type=int, default=0, metavar="S", help="seed of the random scenarios (default 0)"
-    )
+    p.add_argument("--seed", type=int, metavar="S", help="seed of the random scenarios (default 0)")
     p.add_argument("--out", metavar="DIR", help="directory for the random scenarios (default ./scenarios)")
-    p.add_argument("--robot", default="free", metavar="MODEL", help=f"random scenarios {ROBOT_FAMILIES_HELP}")
+    p.add_argument("--robot", metavar="MODEL", help=f"random scenarios {ROBOT_FAMILIES_HELP}")
     p = sub.add_parser("plan", help="plan the camera path of a scenario")
     p.add_argument("scenario", metavar="SCENARIO", help="a built-in scenario name or a .toml/.json file")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -122,13 +120,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--random", type=int, metavar="N", help="also N random scenarios (written to OUT/scenarios)"
     )
+    p.add_argument("--seed", type=int, metavar="S", help="seed of the random scenarios (default 0)")
     p.add_argument(
-        "--seed", type=int, default=0, metavar="S", help="seed of the random scenarios (default 0)"
+        "--robot", metavar="MODEL", help=f"the random scenarios {ROBOT_FAMILIES_HELP} (default free)"
     )
-    p.add_argument(
-        "--robot", default="free", metavar="MODEL", help=f"the random scenarios {ROBOT_FAMILIES_HELP}"
-    )
-    p.add_argument("--controllers", default=",".join(CONTROLLER_NAMES), help="comma-separated (default: all)")
+    p.add_argument("--controllers", help="comma-separated (default: all)")
     p.add_argument("--workers", type=int, help="local worker processes (default: the core count)")
     p.add_argument(
         "--scheduler", metavar="ADDRESS", help="run on the Dask cluster at tcp://HOST:PORT instead"
@@ -137,10 +133,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--scheduler-timeout", type=float, default=SCHEDULER_TIMEOUT_S, metavar="S",
         help=f"how long to wait for the scheduler to answer (default {SCHEDULER_TIMEOUT_S:g} s)",
     )  # fmt: skip
-    p.add_argument("--sensor", default="render", help="render (default) or projection")
-    p.add_argument(
-        "--out", default="bench_results", metavar="DIR", help="output directory (default ./bench_results)"
-    )
+    p.add_argument("--sensor", help="render (default) or projection")
+    p.add_argument("--out", metavar="DIR", help="output directory (default ./bench_results)")
     p.add_argument(
         "--sweep",
         action="append",
@@ -149,7 +143,10 @@ def build_parser() -> argparse.ArgumentParser:
         "fields, at every combination of their values",
     )
     p.add_argument(
-        "--resume", metavar="DIR", help="finish the benchmark in DIR: run only the episodes not done yet"
+        "--resume",
+        metavar="DIR",
+        help="finish the benchmark in DIR: run only the episodes not done yet, as its bench.json defines "
+        "them (scenarios, controllers, sensor and sweep are not given again)",
     )
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p = sub.add_parser("snapshot", help="write the camera image of a scenario's initial or desired view")
