@@ -184,6 +184,37 @@ def test_plan_with_uncertainty_keeps_the_margins_derived_from_itself():
     assert p.problem.margin_profile.largest.max() > 3.0
 
 
+def _own_excess(p, model):
+    """How far the margins derived from ``p`` (the episode's trajectory) exceed those it kept [px]."""
+    uv, _ = p.problem.camera.project_batch(p.problem.points_w, *p.poses(np.array([0.0, 1.0])))
+    traj = FeatureTrajectory.timed(
+        p, planned=True, camera=p.problem.camera, servo=model.servo, uv_start=uv[0], uv_end=uv[1]
+    )
+    derived = margin_profile(traj, model)
+    return max(float((derived.extra - p.problem.margin_profile.at(derived.sigma)).max()), 0.0)
+
+
+def test_the_plan_says_how_far_its_own_margins_exceed_those_it_keeps(monkeypatch, capsys):
+    """Settled, `paper`'s excess is at most SETTLED_PX; stopped after one round with margins (it
+    needs three), the plan says by how much its own margins exceed them, and `vsplan plan` too."""
+    import vsplan.uncertainty
+    from vsplan_cli.main import main
+
+    scenario = load_scenario("paper")
+    model = TrackingModel.from_scenario(scenario)
+    settled = plan_scenario(scenario)
+    assert settled.margin_excess_px == pytest.approx(_own_excess(settled, model), abs=1e-12)
+    assert settled.margin_excess_px <= SETTLED_PX
+    monkeypatch.setattr(vsplan.uncertainty, "MAX_ROUNDS", 1)
+    early = plan_scenario(scenario)
+    assert early.margin_excess_px == pytest.approx(_own_excess(early, model), abs=1e-12)
+    assert early.margin_excess_px > 0.5
+    assert main(["plan", "paper"]) == 0
+    out = capsys.readouterr().out
+    assert f"plans: this plan's own call for up to {early.margin_excess_px:.2f} px more than it keeps" in out
+    assert plan(PlanningProblem.from_scenario(scenario)).margin_excess_px is None  # no such margins
+
+
 def test_a_planning_margin_given_is_kept_as_given(tmp_path):
     text = (resources.files("vsplan.scenarios") / "paper.toml").read_text()
     path = tmp_path / "fixed.toml"

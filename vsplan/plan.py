@@ -61,6 +61,10 @@ class Plan:
     :class:`Waypoint` records. With an arm (``problem.mount``) and joint-aware planning,
     ``configurations`` (M, n) holds the arm's joints at each waypoint; ``joint_space``: the
     path was planned in the joints, its rotation theirs (:mod:`vsplan.robot.joint_path`).
+    ``margin_excess_px``: with margins from stated uncertainties
+    (:func:`vsplan.uncertainty.plan_with_uncertainty`), the most by which the margins derived
+    from this plan exceed those it was planned with [px], 0 when they do not; above
+    ``vsplan.uncertainty.SETTLED_PX`` the rounds ended unsettled. ``None`` without such margins.
     """
 
     problem: PlanningProblem
@@ -74,6 +78,7 @@ class Plan:
     plan_time_ms: float
     configurations: Array | None = None  # (M, n) [rad]: the arm's joints at each waypoint
     joint_space: bool = False  # planned in the arm's joint space (vsplan.robot.joint_path)
+    margin_excess_px: float | None = None  # [px]: its own margins over those kept (see above)
 
     @cached_property
     def straight_rotations(self) -> Array:
@@ -206,6 +211,7 @@ def summary(plan: Plan) -> dict:
         "margin_px": plan.problem.settings.margin_px,
         "planning_margin_px": plan.problem.settings.planning_margin_px,
         "uncertainty_margin_px": _largest_extra(plan),
+        "uncertainty_excess_px": plan.margin_excess_px,
         "path_length_m": {"straight": path_length(straight), "planned": path_length(planned)},
         "max_turn_deg": {"straight": max_turn_deg(straight), "planned": max_turn_deg(planned)},
         "method": plan.problem.method,

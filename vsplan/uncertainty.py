@@ -82,7 +82,8 @@ Array = NDArray[np.float64]
 
 #: Noise terms: this many standard deviations.
 NOISE_Z = 3.0
-#: Most plans of :func:`plan_with_uncertainty`; the margins only grow, and they settle in 2 to 4.
+#: Most plans with margins of :func:`plan_with_uncertainty`; the margins only grow, and they
+#: settle in 1 to 4 (on 250 random and varied scenarios: 1-5; one of 30 random rails not in 6).
 MAX_ROUNDS = 6
 #: A plan keeps the margins derived from itself when none exceeds those it was planned with by more [px].
 SETTLED_PX = 0.05
@@ -280,8 +281,10 @@ def plan_with_uncertainty(
     start, over the plan's own duration and time law; ``law``, the episode's time law, with
     ``duration_s``). Plans until the plan keeps the margins derived from
     itself, each round with the larger of all margins derived so far (after ``MAX_ROUNDS``
-    plans, the last one); the plan's ``plan_time_ms`` is the time of all rounds. Without a model
-    (a scenario that sets its planning margin), the plain plan.
+    plans with margins, the last one); the plan's ``plan_time_ms`` is the time of all rounds,
+    its ``margin_excess_px`` how far its own margins exceed those it keeps (at most
+    ``SETTLED_PX`` when the rounds settled). Without a model (a scenario that sets its planning
+    margin), the plain plan.
     """
     if model is None:
         return plan(problem)
@@ -298,19 +301,21 @@ def plan_with_uncertainty(
 
     base = problem.replaced(margin_profile=None)  # its rounds share what it derives (hull, straight path)
     current = plan(base)
-    profile: MarginProfile | None = None
+    derived = margin_profile(trajectory(current), model)
+    profile = derived
     for _ in range(MAX_ROUNDS):
-        derived = margin_profile(trajectory(current), model)
-        if profile is not None and np.all(derived.extra <= profile.at(derived.sigma) + SETTLED_PX):
-            break
-        extra = derived.extra if profile is None else np.maximum(derived.extra, profile.at(derived.sigma))
-        profile = MarginProfile(derived.sigma, extra)
         seed = (current.sigmas, current.configurations) if current.joint_space else None
         try:
             current = plan(base.replaced(margin_profile=profile, joint_seed=seed))
         except InfeasibleError as error:
             raise _with_margins(error, profile, model) from None
-    return replace(current, plan_time_ms=(time.perf_counter() - start) * 1e3)
+        derived = margin_profile(trajectory(current), model)
+        kept = profile.at(derived.sigma)
+        excess = max(float((derived.extra - kept).max()), 0.0)
+        if np.all(derived.extra <= kept + SETTLED_PX):
+            break
+        profile = MarginProfile(derived.sigma, np.maximum(derived.extra, kept))
+    return replace(current, plan_time_ms=(time.perf_counter() - start) * 1e3, margin_excess_px=excess)
 
 
 def _with_margins(error: InfeasibleError, profile: MarginProfile, model: TrackingModel) -> InfeasibleError:

@@ -23,7 +23,7 @@ from vsplan.robot import ROBOT_MODELS
 from vsplan.scenario import SENSOR_TYPES, Scenario, TaughtImage, builtin_scenarios
 from vsplan.scenario import load_scenario as _load_scenario
 from vsplan.servo.trajectory import SPEED_SHARE
-from vsplan.uncertainty import plan_scenario, planned_trajectory
+from vsplan.uncertainty import MAX_ROUNDS, SETTLED_PX, plan_scenario, planned_trajectory
 from vsplan_cli import EXIT_ERROR, EXIT_OK
 
 __all__ = ["run"]
@@ -170,6 +170,12 @@ def _print_plan_summary(f: dict) -> None:
     if law == "slowed quintic":
         why = f" (slowed where the camera centre would pass {SPEED_SHARE * 100:g} % of its speed limit)"
     print(f"  trajectory {f['trajectory_duration_s']:.2f} s, time law {law}{why}")
+    excess = f["uncertainty_excess_px"]
+    if excess is not None and excess > SETTLED_PX:
+        print(
+            f"  the margins did not settle in {MAX_ROUNDS} plans: this plan's own call for up to "
+            f"{excess:.2f} px more than it keeps"
+        )
     if f["qp_solves"]:
         print(
             f"  {f['qp_solves']} QP solves, median {us['median']:.1f} us, max {us['max']:.1f} us; "
