@@ -61,6 +61,8 @@ class Plan:
     :class:`Waypoint` records. With an arm (``problem.mount``) and joint-aware planning,
     ``configurations`` (M, n) holds the arm's joints at each waypoint; ``joint_space``: the
     path was planned in the joints, its rotation theirs (:mod:`vsplan.robot.joint_path`).
+    ``qp_solve_us``: the time of each QP solve [us] (a waypoint projected in a batch counts its
+    share of the batch's time; a whole-path QP, its own); ``plan_time_ms``: the whole plan's.
     ``margin_excess_px``: with margins from stated uncertainties
     (:func:`vsplan.uncertainty.plan_with_uncertainty`), the most by which the margins derived
     from this plan exceed those it was planned with [px], 0 when they do not; above

@@ -178,8 +178,8 @@ def _print_plan_summary(f: dict) -> None:
         )
     if f["qp_solves"]:
         print(
-            f"  {f['qp_solves']} QP solves, median {us['median']:.1f} us, max {us['max']:.1f} us; "
-            f"plan {f['plan_time_ms']:.1f} ms"
+            f"  {f['qp_solves']} QP solves, median {us['median']:.1f} us, max {us['max']:.1f} us (one solved "
+            f"in a batch counts its share of the batch's time); plan {f['plan_time_ms']:.1f} ms"
         )
     if "out" in f:
         print(f"  plan written to {f['out']}")
