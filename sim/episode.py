@@ -20,7 +20,8 @@
    ``v = -lambda_ L+ (s - s_star(t)) + L_star+ ds_star/dt`` for the plan trackers), saturate it,
    send it (:mod:`sim.actuation`), move the camera by
    the applied twist for ``dt`` and step MuJoCo (the ``[servo] push`` fault displaces it at once,
-   at ``push_at_s``).
+   at ``push_at_s``; an episode does not end converged before it, and its default step limit
+   leaves the settling time after it).
 
 With an arm (``[robot] model``, :mod:`sim.rigs.panda`) the twist moves the arm through its
 differential IK and dynamics; the plan then carries a configuration per waypoint, toward which
@@ -124,6 +125,7 @@ class EpisodeResult:
     law_ms: tuple[float, ...] = ()  # the controller's own computation per control step [ms]
     controller_stats: dict = field(default_factory=dict)  # the controller's figures (slack, ...)
     saturated_steps: int = 0  # control periods whose twist the speed limits scaled down
+    pushed_at_s: float | None = None  # when the [servo] push displaced the camera (None: it did not)
 
     @property
     def converged(self) -> bool:
@@ -296,7 +298,8 @@ def run_episode(
                 uv_end=uv_star,
             )  # fmt: skip
         duration = trajectory.duration if trajectory else 0.0
-        max_steps = servo.max_steps or math.ceil((duration + SETTLE_TIME_S) / servo.dt)
+        settle_from = max(duration, servo.push_at_s or 0.0)  # a push after the trajectory is waited for
+        max_steps = servo.max_steps or math.ceil((settle_from + SETTLE_TIME_S) / servo.dt)
         context = EpisodeContext(
             scene, scenario, controller, kind, plan, trajectory, uv_star, max_steps,
             lambda: render_state(scene.model, data),
@@ -360,7 +363,7 @@ class _Loop:
         self.steps: list[StepRecord] = []
         self.recent: deque[Array] = deque(maxlen=scenario.servo.convergence_window)
         self.converged_px = convergence_threshold_px(scenario)
-        self.pushed = False
+        self.pushed_at: float | None = None
         self.replan_ms: list[float] = []
         self.replan_failures = 0
         self.next_replan = scenario.replan_period_s
@@ -388,7 +391,8 @@ class _Loop:
             else:
                 error = float(np.linalg.norm(tracked.uv - uv_s, axis=1).max())
                 error_0 = error if error_0 is None else error_0
-                status, message = self._status(tracked.uv, error, error_0, t >= duration, tracked.T_co)
+                finished = t >= duration and (servo.push_at_s is None or self.pushed_at is not None)
+                status, message = self._status(tracked.uv, error, error_0, finished, tracked.T_co)
                 Z = self._depths(tracked)
                 if self.observer is not None:  # the features filtered with the motion sent
                     tracked = replace(tracked, uv=self.observer.update(tracked.uv, Z, sent, servo.dt))
@@ -449,8 +453,8 @@ class _Loop:
     def _push(self, t: float) -> None:
         """The ``[servo] push`` fault: at ``push_at_s``, displace the camera at once (camera frame)."""
         servo = self.scenario.servo
-        if servo.push_at_s is not None and not self.pushed and t >= servo.push_at_s:
-            self.pushed = True
+        if servo.push_at_s is not None and self.pushed_at is None and t >= servo.push_at_s:
+            self.pushed_at = t
             self.rig.place(self.rig.commanded_pose() @ Pose(np.eye(3), np.array(servo.push_position_m)))
 
     def _replan(self, t: float, tracked: TrackedFeatures) -> None:
@@ -522,7 +526,7 @@ class _Loop:
         return EpisodeResult(
             self.scenario, self.controller, status, message, tuple(self.steps), self.uv_star, plan, duration,
             self.timings, time.perf_counter() - wall_start, kind, tuple(self.replan_ms), self.replan_failures,
-            tuple(self.law_ms), self.law.stats(), self.saturated_steps,
+            tuple(self.law_ms), self.law.stats(), self.saturated_steps, self.pushed_at,
         )  # fmt: skip
 
 
@@ -597,6 +601,19 @@ def _workspace_excess(s: Scenario, positions: Array) -> float | None:
     return float(np.linalg.norm(out, axis=1).max())
 
 
+def _push(result: EpisodeResult) -> dict | None:
+    """The ``[servo] push`` fault: when it was set and when it displaced the camera (``None``: it
+    did not, the episode having ended first), or ``None`` without one."""
+    servo = result.scenario.servo
+    if servo.push_at_s is None:
+        return None
+    return {
+        "at_s": servo.push_at_s,
+        "position_m": list(servo.push_position_m),
+        "applied_at_s": result.pushed_at_s,
+    }
+
+
 def summary(result: EpisodeResult) -> dict:
     """The figures of an episode, as printed by ``vsplan run --json`` (``None`` where an episode
     of zero steps, one whose teaching failed, has no value)."""
@@ -638,6 +655,7 @@ def summary(result: EpisodeResult) -> dict:
         "replans": _replans(result),
         "control_law_ms": _law_ms(result),
         "saturated_steps": result.saturated_steps,
+        "push": _push(result),
         "controller_stats": result.controller_stats,
         "wall_time_s": result.wall_time_s,
         "ms_per_step": 1e3 * busy / n if n else None,

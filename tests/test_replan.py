@@ -1,6 +1,7 @@
 """Online replanning (``[planner] replan_period_s``) and the push fault (``[servo] push_*``)."""
 
 import numpy as np
+import pytest
 
 from sim.episode import run_episode, summary
 from vsplan.scenario import load_scenario
@@ -59,3 +60,23 @@ def test_replans_on_a_rail_are_slowed_where_their_centres_jump():
     assert s["status"] == "converged" and s["replans"]["count"] >= 5 and s["replans"]["failed"] == 0
     assert s["saturated_steps"] == 0
     assert s["min_margin_px"]["true"] >= 20.0
+
+
+def test_a_push_after_the_trajectory_is_waited_for_and_reported():
+    """A push at the goal (13 s, after `paper`'s 10.08 s trajectory): the episode does not end
+    converged before it, comes back after it, and says when it was applied; with a step limit
+    that ends the episode first, it says that the push was not applied."""
+    at_goal = {"servo.push_at_s": 13.0, "servo.push_position_m": [0.05, 0.0, 0.0]}
+    result = run_episode(_paper(**at_goal), "planned")
+    assert result.converged and result.pushed_at_s == pytest.approx(13.0, abs=0.011)
+    k = next(i for i, r in enumerate(result.steps) if r.t >= result.pushed_at_s)
+    before, after = result.steps[k - 1].T_wc, result.steps[k].T_wc
+    np.testing.assert_allclose(after.t - before.t, before.R @ [0.05, 0.0, 0.0], atol=1e-6)
+    assert result.steps[-1].t > result.pushed_at_s + 0.25  # a convergence window after the push
+    s = summary(result)
+    assert s["push"] == {"at_s": 13.0, "position_m": [0.05, 0.0, 0.0], "applied_at_s": result.pushed_at_s}
+    assert s["final_position_error_m"] < 1e-3
+    short = run_episode(_paper(**at_goal, **{"servo.max_steps": 1100}), "planned")
+    assert short.status == "max_steps" and short.pushed_at_s is None  # converged, but the push was due
+    assert summary(short)["push"]["applied_at_s"] is None
+    assert summary(run_episode(_paper(**{"servo.max_steps": 5}), "planned"))["push"] is None

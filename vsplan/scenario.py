@@ -212,7 +212,8 @@ class ServoSettings:
         actuation_delay_steps: the twist applied at a step is the one computed this many steps
             before (zero before the first).
         push_at_s, push_position_m: a disturbance: at this time [s] the camera is displaced at
-            once by ``push_position_m`` (3,) [m], in the camera frame (both or neither).
+            once by ``push_position_m`` (3,) [m], in the camera frame (both or neither); the
+            episode runs until then (a push at the goal tests how the camera comes back).
         seed: seed of the actuation noise.
     """
 

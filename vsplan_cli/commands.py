@@ -248,6 +248,11 @@ def _print_run_summary(f: dict) -> None:
     print(f"  camera path {_length(path)}   straight line {_length(straight)}")
     if f["saturated_steps"]:
         print(f"  the speed limits scaled the twist down in {f['saturated_steps']} of {f['steps']} steps")
+    push = f["push"]
+    if push is not None and push["applied_at_s"] is not None:
+        print(f"  pushed by {push['position_m']} m (camera frame) at {push['applied_at_s']:.2f} s")
+    elif push is not None:
+        print(f"  the push at {push['at_s']:g} s was not applied: the episode ended at {simulated:.2f} s")
     for key in ("video", "log"):
         if f[key]:
             print(f"  {key} written to {f[key]}")
