@@ -82,8 +82,8 @@ Array = NDArray[np.float64]
 
 #: Noise terms: this many standard deviations.
 NOISE_Z = 3.0
-#: Most plans with margins of :func:`plan_with_uncertainty`; the margins only grow, and they
-#: settle in 1 to 4 (on 250 random and varied scenarios: 1-5; one of 30 random rails not in 6).
+#: Most plans with margins of :func:`plan_with_uncertainty`; the margins only grow. On 250
+#: random and varied scenarios they settled after 1 to 5; one of 30 random rails did not in 6.
 MAX_ROUNDS = 6
 #: A plan keeps the margins derived from itself when none exceeds those it was planned with by more [px].
 SETTLED_PX = 0.05

@@ -121,9 +121,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--random", type=int, metavar="N", help="also N random scenarios (written to OUT/scenarios)"
     )
     p.add_argument("--seed", type=int, metavar="S", help="seed of the random scenarios (default 0)")
-    p.add_argument(
-        "--robot", metavar="MODEL", help=f"the random scenarios {ROBOT_FAMILIES_HELP} (default free)"
-    )
+    p.add_argument("--robot", metavar="MODEL", help=f"the random scenarios {ROBOT_FAMILIES_HELP}")
     p.add_argument("--controllers", help="comma-separated (default: all)")
     p.add_argument("--workers", type=int, help="local worker processes (default: the core count)")
     p.add_argument(
