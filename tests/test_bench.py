@@ -133,6 +133,23 @@ def test_sweep_levels_of_a_grid_and_the_spec_of_an_older_bench_json():
     assert BenchSpec.from_dict(old | {"sweep": None}).tasks()[0].overrides == ()
 
 
+def test_sweep_values_are_toml_lists_and_strings_split_at_top_level_commas():
+    from vsplan_cli.commands import _sweep
+
+    assert _sweep("servo.push_position_m=[0.1,0,0],[0.2, 0, 0]") == (
+        "servo.push_position_m", ([0.1, 0, 0], [0.2, 0, 0]),
+    )  # fmt: skip
+    assert _sweep('planner.method="waypoint,path",path') == ("planner.method", ("waypoint,path", "path"))
+    assert _sweep("sensor.noise_px=0, 0.5") == ("sensor.noise_px", (0, 0.5))
+    levels = sweep_levels((_sweep("servo.push_position_m=[0.1,0,0],[0.2,0,0]"),))
+    assert [label for label, _ in levels] == [
+        "servo.push_position_m=[0.1, 0, 0]", "servo.push_position_m=[0.2, 0, 0]",
+    ]  # fmt: skip
+    assert load_scenario("paper", {**dict(levels[1][1]), "servo.push_at_s": 3.0}).servo.push_position_m == (
+        0.2, 0.0, 0.0,
+    )  # fmt: skip
+
+
 def test_a_grid_of_two_fields_runs_every_combination_as_run_alone(tmp_path):
     """Two --sweep fields: every combination is an episode, labelled by both; the one with the
     calibration 5 % off and no depth error is the episode run with those overrides by itself."""

@@ -347,11 +347,30 @@ def _sweep_value(text: str) -> object:
         return text if text.replace("_", "").isalnum() else None
 
 
+def _split_values(text: str) -> list[str]:
+    """``text`` split at its commas outside brackets and quotes: ``[0.1,0,0],[0.2,0,0]`` -> two."""
+    parts, depth, quote, start = [], 0, "", 0
+    for i, c in enumerate(text):
+        if quote:
+            quote = "" if c == quote else quote
+        elif c in "\"'":
+            quote = c
+        elif c == "[":
+            depth += 1
+        elif c == "]":
+            depth -= 1
+        elif c == "," and depth == 0:
+            parts.append(text[start:i])
+            start = i + 1
+    return [*parts, text[start:]]
+
+
 def _sweep(text: str) -> tuple[str, tuple]:
     """``sensor.noise_px=0,0.5,1`` -> ``("sensor.noise_px", (0, 0.5, 1))``; ``planner.method=waypoint,path``
-    -> ``("planner.method", ("waypoint", "path"))`` (values read as TOML, bare words as strings)."""
+    -> ``("planner.method", ("waypoint", "path"))``; ``servo.push_position_m=[0.1,0,0],[0.2,0,0]``
+    -> two lists (values read as TOML, bare words as strings)."""
     field, _, values = text.partition("=")
-    parsed = tuple(_sweep_value(v.strip()) for v in values.split(","))
+    parsed = tuple(_sweep_value(v.strip()) for v in _split_values(values))
     if not field or not values or not parsed or any(v is None for v in parsed):
         raise InputError("--sweep", text, "FIELD=V1,V2,... e.g. sensor.noise_px=0,0.5,1,2")
     return field.strip(), parsed
