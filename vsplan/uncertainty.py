@@ -11,10 +11,14 @@ The controller (:mod:`vsplan.servo`) tracks the desired features ``s_star(t)`` [
 
 so each coordinate of each point is bounded by ``b`` with ``db/dt = -lambda_ b + |f|``,
 ``b(0) = 0`` (the exact bound of that linear system; :func:`tracking_bound` integrates it at the
-control period). The trajectory-tracking controllers see features filtered with the motion
-they sent (:class:`~vsplan.servo.FeatureObserver`, gain ``K``): these trail the true ones by
-``eps`` with ``eps_k = (1 - K) (eps_{k-1} + |f| dt)``, the controller drives ``e + eps`` to
-zero, so ``de/dt = -lambda_ (e + eps) + f`` and ``b`` integrates ``|f| + lambda_ eps``.
+control period, the error decaying by ``exp(-lambda_ dt)`` a period, which the sampled loop's
+``1 - lambda_ dt`` does not exceed while ``lambda_ dt <= 1.278``: the default 4 /s at 10 ms is
+0.04; beyond, the loop overshoots and the bound is not proven, though ``paper`` kept its margin
+up to ``lambda_ dt = 10`` against the speed limits, see the README). The trajectory-tracking
+controllers see features filtered with the motion they sent
+(:class:`~vsplan.servo.FeatureObserver`, gain ``K``): these trail the true ones by ``eps`` with
+``eps_k = (1 - K) (eps_{k-1} + |f| dt)``, the controller drives ``e + eps`` to zero, so
+``de/dt = -lambda_ (e + eps) + f`` and ``b`` integrates ``|f| + lambda_ eps``.
 
 Over the box of stated uncertainties (``[constraints] calibration_uncertainty`` on each of
 ``fx, fy, cx, cy`` on its own, ``depth_uncertainty`` on each point's depth on its own), ``|f|``
