@@ -258,6 +258,11 @@ def test_nan_in_toml(tmp_path):
         ),
         (["planner"], {"step": -0.1}, "planner.step = -0.1: expected a positive step gamma"),
         (
+            ["servo"],
+            {"convergence_window": 0},
+            "servo.convergence_window = 0: expected an integer number of frames >= 1",
+        ),
+        (
             ["planner"],
             {"replan_period_s": 0.0},
             "planner.replan_period_s = 0.0: expected a positive number [s]",

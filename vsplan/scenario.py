@@ -672,7 +672,11 @@ def _servo(table: _Table | None) -> ServoSettings:
         dt=_positive(table, "dt", d.dt, "s"),
         max_steps=max_steps,
         convergence_px=_positive(table, "convergence_px", d.convergence_px, "px"),
-        convergence_window=_count(table, "convergence_window", d.convergence_window) or 1,
+        convergence_window=(
+            table.integer("convergence_window", expected="an integer number of frames >= 1")
+            if table.has("convergence_window")
+            else d.convergence_window
+        ),
         interaction=interaction,
         max_linear_speed=_positive(table, "max_linear_speed", d.max_linear_speed, "m/s"),
         max_angular_speed=_positive(table, "max_angular_speed", d.max_angular_speed, "rad/s"),
