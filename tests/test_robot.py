@@ -235,3 +235,14 @@ def test_robot_table_resolves_the_initial_configuration():
     )
     assert max(pose_error(mount, again.robot.q_initial, s.T_wc_initial)) < 1e-9
     np.testing.assert_allclose(again.robot.q_initial, s.robot.q_initial + 1e-5, atol=1e-4)
+
+
+def test_the_farthest_reaching_failure_counts_waypoint_0_as_reached():
+    from vsplan.errors import InfeasibleError, SolverError
+    from vsplan.robot.planning import _reach
+
+    at_start = InfeasibleError("at the start", waypoint=0, groups=("visibility",))
+    errors = [SolverError("no waypoint"), at_start]
+    assert max(errors, key=_reach) is at_start  # waypoint 0 was ranked with "no waypoint" (0 or -1)
+    later = InfeasibleError("later", waypoint=7, groups=("joints",))
+    assert max([*errors, later], key=_reach) is later

@@ -86,7 +86,14 @@ def plan_configurations(plan: Plan) -> Plan:
                 return _from_joint_path(plan, joint_space_path(plan.problem, goal))
             except (InfeasibleError, SolverError):
                 continue
-    raise max(errors, key=lambda e: getattr(e, "waypoint", None) or -1)
+    raise max(errors, key=_reach)
+
+
+def _reach(error: Exception) -> int:
+    """How far along the path ``error`` came [waypoint index]; -1 when it names no waypoint (the
+    farthest-reaching failure is reported)."""
+    waypoint = getattr(error, "waypoint", None)
+    return -1 if waypoint is None else waypoint
 
 
 def _from_joint_path(plan: Plan, path: JointPath) -> Plan:
