@@ -65,7 +65,7 @@ from vsplan.problem import PlanningProblem
 from vsplan.rotations import rotation_angle
 from vsplan.scenario import SENSOR_TYPES, Scenario
 from vsplan.servo import FeatureObserver, FeatureTrajectory, saturation_scale
-from vsplan.uncertainty import TrackingModel, plan_with_uncertainty
+from vsplan.uncertainty import SETTLED_PX, TrackingModel, plan_with_uncertainty
 
 __all__ = [
     "CONTROLLERS",
@@ -126,6 +126,7 @@ class EpisodeResult:
     controller_stats: dict = field(default_factory=dict)  # the controller's figures (slack, ...)
     saturated_steps: int = 0  # control periods whose twist the speed limits scaled down
     pushed_at_s: float | None = None  # when the [servo] push displaced the camera (None: it did not)
+    replan_unsettled: int = 0  # replans whose margin rounds did not settle (Plan.margin_excess_px)
 
     @property
     def converged(self) -> bool:
@@ -366,6 +367,7 @@ class _Loop:
         self.pushed_at: float | None = None
         self.replan_ms: list[float] = []
         self.replan_failures = 0
+        self.replan_unsettled = 0
         self.next_replan = scenario.replan_period_s
         self._table: tuple | None = None  # the trajectory tabulated per control period (_desired)
 
@@ -480,6 +482,7 @@ class _Loop:
         except (InfeasibleError, SolverError):  # no path, or (method path) no solver solved it
             self.replan_failures += 1  # the current trajectory is kept
         else:
+            self.replan_unsettled += _unsettled(p)
             self.trajectory = FeatureTrajectory.replanned(
                 p, camera=self.cam, servo=s.servo, duration=trajectory.duration, uv_start=tracked.uv,
                 uv_end=self.uv_star, start_s=t, law=trajectory.law,
@@ -526,7 +529,7 @@ class _Loop:
         return EpisodeResult(
             self.scenario, self.controller, status, message, tuple(self.steps), self.uv_star, plan, duration,
             self.timings, time.perf_counter() - wall_start, kind, tuple(self.replan_ms), self.replan_failures,
-            tuple(self.law_ms), self.law.stats(), self.saturated_steps, self.pushed_at,
+            tuple(self.law_ms), self.law.stats(), self.saturated_steps, self.pushed_at, self.replan_unsettled,
         )  # fmt: skip
 
 
@@ -552,6 +555,12 @@ def _least(values: Array) -> float | None:
     return float(measured.min()) if measured.size else None
 
 
+def _unsettled(plan: Plan | None) -> bool:
+    """Whether ``plan``'s margin rounds ended unsettled (its own margins exceed those it keeps)."""
+    excess = None if plan is None else plan.margin_excess_px
+    return excess is not None and excess > SETTLED_PX
+
+
 def _replans(result: EpisodeResult) -> dict | None:
     """How many replans ran in the loop, how many failed, and their time [ms]; ``None`` when
     the scenario does not replan."""
@@ -561,6 +570,7 @@ def _replans(result: EpisodeResult) -> dict | None:
     return {
         "count": len(ms),
         "failed": result.replan_failures,
+        "unsettled": result.replan_unsettled,
         "median_ms": float(np.median(ms)) if len(ms) else None,
         "max_ms": float(ms.max()) if len(ms) else None,
     }
@@ -653,6 +663,7 @@ def summary(result: EpisodeResult) -> dict:
         "trajectory_duration_s": result.trajectory_duration_s,
         "min_joint_margin_rad": _joint_margin(result),
         "replans": _replans(result),
+        "uncertainty_excess_px": None if result.plan is None else result.plan.margin_excess_px,
         "control_law_ms": _law_ms(result),
         "saturated_steps": result.saturated_steps,
         "push": _push(result),

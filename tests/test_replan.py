@@ -80,3 +80,18 @@ def test_a_push_after_the_trajectory_is_waited_for_and_reported():
     assert short.status == "max_steps" and short.pushed_at_s is None  # converged, but the push was due
     assert summary(short)["push"]["applied_at_s"] is None
     assert summary(run_episode(_paper(**{"servo.max_steps": 5}), "planned"))["push"] is None
+
+
+def test_plans_whose_margins_did_not_settle_are_counted(monkeypatch):
+    """Stopped after one round with margins (`paper` needs three), the episode's first plan and
+    its replans end unsettled, and the summary says so; with the default rounds none is."""
+    import vsplan.uncertainty
+
+    every_2s = {"planner.replan_period_s": 2.0}
+    s = summary(run_episode(_paper(**every_2s), "planned"))
+    assert s["replans"]["unsettled"] == 0 and s["uncertainty_excess_px"] <= vsplan.uncertainty.SETTLED_PX
+    monkeypatch.setattr(vsplan.uncertainty, "MAX_ROUNDS", 1)
+    s = summary(run_episode(_paper(**every_2s), "planned"))
+    assert s["uncertainty_excess_px"] > 0.5
+    r = s["replans"]
+    assert r["count"] == 4 and r["failed"] == 0 and 1 <= r["unsettled"] <= 4

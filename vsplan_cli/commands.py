@@ -248,6 +248,15 @@ def _print_run_summary(f: dict) -> None:
     print(f"  camera path {_length(path)}   straight line {_length(straight)}")
     if f["saturated_steps"]:
         print(f"  the speed limits scaled the twist down in {f['saturated_steps']} of {f['steps']} steps")
+    excess = f["uncertainty_excess_px"]
+    if excess is not None and excess > SETTLED_PX:
+        print(
+            f"  the plan's margins did not settle: its own call for up to {excess:.2f} px more than it keeps"
+        )
+    r = f["replans"]
+    if r is not None:
+        times = "" if not r["count"] else f", median {r['median_ms']:.1f} ms, max {r['max_ms']:.1f} ms"
+        print(f"  replans {r['count']} ({r['failed']} failed, {r['unsettled']} unsettled){times}")
     push = f["push"]
     if push is not None and push["applied_at_s"] is not None:
         print(f"  pushed by {push['position_m']} m (camera frame) at {push['applied_at_s']:.2f} s")
