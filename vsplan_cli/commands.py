@@ -176,7 +176,13 @@ def _print_plan_summary(f: dict) -> None:
             f"  the margins did not settle in {MAX_ROUNDS} plans: this plan's own call for up to "
             f"{excess:.2f} px more than it keeps"
         )
-    if f["qp_solves"]:
+    if f["qp_solves"] and f["method"] == "path":
+        n = f["qp_solves"]
+        print(
+            f"  {n} whole-path QP{'s' if n != 1 else ''}, median {us['median'] / 1e3:.1f} ms, "
+            f"max {us['max'] / 1e3:.1f} ms; plan {f['plan_time_ms']:.1f} ms"
+        )
+    elif f["qp_solves"]:
         print(
             f"  {f['qp_solves']} QP solves, median {us['median']:.1f} us, max {us['max']:.1f} us (one solved "
             f"in a batch counts its share of the batch's time); plan {f['plan_time_ms']:.1f} ms"
