@@ -258,6 +258,12 @@ def test_nan_in_toml(tmp_path):
         ),
         (["planner"], {"step": -0.1}, "planner.step = -0.1: expected a positive step gamma"),
         (
+            ["target", "points"],
+            [[0.25, 0.0, 0.0], [0.0, 0.0, 0.0], [-0.25, 0.0, 0.0], [-0.1, 0.0, 0.0]],
+            "target.points = [[0.25, 0.0, 0.0], [0.0, 0.0, 0.0], [-0.25, 0.0, 0.0], [-0.1, 0.0, 0.0]]: "
+            "expected points not all on one line (no camera pose follows from their image)",
+        ),
+        (
             ["servo"],
             {"convergence_window": 0},
             "servo.convergence_window = 0: expected an integer number of frames >= 1",

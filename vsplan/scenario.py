@@ -6,7 +6,7 @@ in radians, pixels in px; poses are given in the world frame. Schema (optional k
     name = "paper"                 # optional, default: the file stem
     description = "..."            # optional, one line
     [camera]                       # width, height [px]; fx, fy, cx, cy, skew (optional) [px]
-    [target]                       # points (N >= 4, object frame) or apriltag = {family, id,
+    [target]                       # points (N >= 4, not on one line, object frame) or apriltag = {family, id,
                                    # size_m} (see vsplan.target); position; orientation (optional)
     [initial]                      # camera pose: position; exactly one orientation form;
                                    # or image = "IMAGE.png" (taught, see TaughtImage)
@@ -884,11 +884,22 @@ def _with_arm_configuration(s: Scenario) -> Scenario:
     return replace(s, robot=replace(robot, q_initial=q0))
 
 
+#: Target points whose spread across their line is below this share of the spread along it
+#: are on one line: no camera pose follows from their image (rotation about the line is free).
+COLLINEAR_TOL = 1e-6
+
+
 def _check_points(points: Array, field: str) -> None:
+    """Distinct points, not all on one line (the episode estimates the target's pose from them)."""
     for i in range(len(points)):
         for j in range(i):
             if np.linalg.norm(points[i] - points[j]) < 1e-6:
                 raise InputError(f"{field}[{i}]", points[i].tolist(), f"a point distinct from point {j}")
+    spread = np.linalg.svd(points - points.mean(axis=0), compute_uv=False)
+    if spread[1] <= COLLINEAR_TOL * spread[0]:
+        raise InputError(
+            field, points.tolist(), "points not all on one line (no camera pose follows from their image)"
+        )
 
 
 def _target_points(target: _Table) -> tuple[AprilTag | None, Array]:
