@@ -21,6 +21,7 @@ from sim.tag_study import corner_errors, random_views, tag_scenario
 from vsplan.camera import Camera
 from vsplan.machine import describe_machine
 from vsplan.target import AprilTag
+from vsplan_cli.script import positive_int, run_script
 
 #: Bins of the tag's size in the image [px] (the square root of its area).
 SIZE_BINS = (0, 20, 30, 45, 60, 100, 150, 250, 10_000)
@@ -28,7 +29,7 @@ SIZE_BINS = (0, 20, 30, 45, 60, 100, 150, 250, 10_000)
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--views", type=int, default=100)
+    parser.add_argument("--views", type=positive_int, default=100)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--family", default="36h11")
     parser.add_argument("--id", type=int, default=7)
@@ -69,4 +70,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_script(main)

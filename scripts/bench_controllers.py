@@ -23,9 +23,11 @@ import tempfile
 import numpy as np
 
 from sim.episode import run_episode
+from vsplan.controllers import CONTROLLERS
 from vsplan.generate import write_random_scenarios
 from vsplan.machine import describe_machine
 from vsplan.scenario import load_scenario
+from vsplan_cli.script import choices_list, positive_int, run_script
 
 COLUMNS = ("steps", "median", "p99", "max", "max>1st", "max(min)")
 
@@ -41,11 +43,11 @@ def step_times(source: str, controller: str, sensor: str, repeat: int) -> tuple[
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("scenarios", nargs="*", default=[])
-    parser.add_argument("--controllers", default="ibvs,cbf,vpc")
+    parser.add_argument("--controllers", type=choices_list(tuple(CONTROLLERS)), default="ibvs,cbf,vpc")
     parser.add_argument("--random", type=int, default=10)
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--sensor", default="projection")
-    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--repeat", type=positive_int, default=3)
     args = parser.parse_args()
     sources = list(args.scenarios)
     with tempfile.TemporaryDirectory() as tmp:
@@ -54,7 +56,7 @@ def main() -> None:
         print(f"machine: {describe_machine()}")
         print(f"{len(sources)} scenarios, sensor {args.sensor}, {args.repeat} runs of each")
         print(f"{'controller':10s} " + " ".join(f"{c:>8s}" for c in COLUMNS) + "  [ms per step]  outcomes")
-        for controller in args.controllers.split(","):
+        for controller in args.controllers:
             every, later, fastest, outcomes = [], [], [], {}
             for source in sources:
                 ms, status = step_times(source, controller, args.sensor, args.repeat)
@@ -71,4 +73,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_script(main)

@@ -24,15 +24,17 @@ import numpy as np
 from sim.episode import TIMED
 from sim.record import record_episode
 from sim.render import floor_frame_ms
+from vsplan.controllers import CONTROLLERS
 from vsplan.machine import describe_machine
 from vsplan.scenario import load_scenario
+from vsplan_cli.script import positive_int, run_script
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("scenario", nargs="?", default="paper")
-    parser.add_argument("--controller", default="planned")
-    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--controller", default="planned", choices=tuple(CONTROLLERS))
+    parser.add_argument("--repeat", type=positive_int, default=3)
     parser.add_argument("--video", action="store_true")
     args = parser.parse_args()
     scenario = load_scenario(args.scenario)
@@ -63,4 +65,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_script(main)

@@ -15,17 +15,23 @@ import argparse
 import numpy as np
 
 from sim.episode import convergence_threshold_px, run_episode, summary
+from vsplan.controllers import CONTROLLERS
 from vsplan.machine import describe_machine
-from vsplan.scenario import load_scenario
+from vsplan.scenario import SENSOR_TYPES, load_scenario
+from vsplan_cli.script import float_list, positive_int, run_script
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("scenario", nargs="?", default="paper")
-    parser.add_argument("--sigmas", default="0.5,1,2", help="noise levels [px], comma-separated")
-    parser.add_argument("--seeds", type=int, default=5, help="episodes per level (sensor seeds 0..N-1)")
-    parser.add_argument("--sensor", default="render")
-    parser.add_argument("--controller", default="planned")
+    parser.add_argument(
+        "--sigmas", type=float_list, default="0.5,1,2", help="noise levels [px], comma-separated"
+    )
+    parser.add_argument(
+        "--seeds", type=positive_int, default=5, help="episodes per level (sensor seeds 0..N-1)"
+    )
+    parser.add_argument("--sensor", default="render", choices=SENSOR_TYPES)
+    parser.add_argument("--controller", default="planned", choices=tuple(CONTROLLERS))
     args = parser.parse_args()
     print(f"machine: {describe_machine()}")
     print(f"scenario {args.scenario}, controller {args.controller}, sensor {args.sensor}, {args.seeds} seeds")
@@ -33,7 +39,7 @@ def main() -> None:
         "sigma [px] | threshold [px] | converged | position error [mm] median / max | "
         "rotation error [mrad] median / max | true feature error [px] median / max | steps median"
     )
-    for sigma in (float(x) for x in args.sigmas.split(",")):
+    for sigma in args.sigmas:
         rows = []
         for seed in range(args.seeds):
             scenario = load_scenario(args.scenario, {"sensor.noise_px": sigma, "sensor.seed": seed})
@@ -53,4 +59,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_script(main)

@@ -19,20 +19,21 @@ from dataclasses import replace
 import numpy as np
 
 from vsplan.errors import VsplanError
-from vsplan.generate import random_scenario
+from vsplan.generate import ROBOT_FAMILIES, random_scenario
 from vsplan.machine import describe_machine
 from vsplan.plan import summary
 from vsplan.scenario import scenario_from_dict
 from vsplan.uncertainty import plan_scenario
+from vsplan_cli.script import positive_int, run_script
 
 METHODS = ("waypoint", "path")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--n", type=int, default=100)
+    parser.add_argument("--n", type=positive_int, default=100)
     parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--robot", default="free")
+    parser.add_argument("--robot", default="free", choices=ROBOT_FAMILIES)
     parser.add_argument("--smoothing", type=float, default=0.05)
     parser.add_argument("--rotation", default="geodesic", choices=("geodesic", "adapt"))
     args = parser.parse_args()
@@ -83,4 +84,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_script(main)

@@ -32,6 +32,7 @@ from vsplan.machine import describe_machine
 from vsplan.qp import ProjectionQP, project_batch
 from vsplan.support import support_points
 from vsplan.uncertainty import plan_scenario
+from vsplan_cli.script import positive_int, run_script
 
 
 def _instances(problem: PlanningProblem, *, binding: bool = False):
@@ -51,7 +52,7 @@ def _stats(us: list[float]) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("scenario", nargs="?", default="paper")
-    parser.add_argument("--repeat", type=int, default=20, help="repetitions of every measurement")
+    parser.add_argument("--repeat", type=positive_int, default=20, help="repetitions of every measurement")
     args = parser.parse_args()
 
     problem = PlanningProblem.from_scenario(load_scenario(args.scenario))
@@ -152,4 +153,4 @@ def _ms_stats(ms: list[float]) -> str:
 
 
 if __name__ == "__main__":
-    main()
+    run_script(main)

@@ -30,8 +30,11 @@ from pathlib import Path
 from sim.bench.runners import run_tasks
 from sim.bench.stats import summarize
 from sim.bench.tasks import EpisodeTask
-from vsplan.generate import write_random_scenarios
+from vsplan.controllers import CONTROLLERS
+from vsplan.generate import ROBOT_FAMILIES, write_random_scenarios
 from vsplan.io import atomic_write
+from vsplan.scenario import SENSOR_TYPES
+from vsplan_cli.script import choices_list, positive_int, run_script
 
 CONDITIONS: dict[str, tuple[tuple[str, object], ...]] = {
     "none": (),
@@ -43,22 +46,22 @@ CONDITIONS: dict[str, tuple[tuple[str, object], ...]] = {
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--n", type=int, default=100, help="random scenarios (default 100)")
+    parser.add_argument("--n", type=positive_int, default=100, help="random scenarios (default 100)")
     parser.add_argument("--seed", type=int, default=1, help="their seed (default 1)")
-    parser.add_argument("--robot", default="free", help="their family (default free; varied, rail, panda)")
-    parser.add_argument("--controllers", default="planned,ibvs,pbvs")
-    parser.add_argument("--conditions", default=",".join(CONDITIONS))
-    parser.add_argument("--sensor", default="render")
-    parser.add_argument("--workers", type=int)
+    parser.add_argument("--robot", default="free", choices=ROBOT_FAMILIES, help="their family (default free)")
+    parser.add_argument("--controllers", type=choices_list(tuple(CONTROLLERS)), default="planned,ibvs,pbvs")
+    parser.add_argument("--conditions", type=choices_list(tuple(CONDITIONS)), default=",".join(CONDITIONS))
+    parser.add_argument("--sensor", default="render", choices=SENSOR_TYPES)
+    parser.add_argument("--workers", type=positive_int)
     parser.add_argument("--out", default="bench_uncertainty")
     args = parser.parse_args()
     out = Path(args.out)
     (out / "scenarios").mkdir(parents=True, exist_ok=True)
     paths = write_random_scenarios(args.n, args.seed, out / "scenarios", args.robot)
-    controllers = args.controllers.split(",")
+    controllers = args.controllers
     tasks = [
         EpisodeTask(str(p), c, args.sensor, condition, CONDITIONS[condition])
-        for condition in args.conditions.split(",")
+        for condition in args.conditions
         for p in paths
         for c in controllers
     ]
@@ -84,4 +87,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_script(main)

@@ -44,12 +44,16 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from vsplan.errors import InputError, VsplanError
+from vsplan.errors import InputError, VsplanError, check_choice
 from vsplan.io import atomic_write
+from vsplan.robot import ROBOT_MODELS
 from vsplan.rotations import exp_so3, log_so3, look_at
 from vsplan.scenario import Scenario, scenario_from_dict, scenario_to_toml
 
-__all__ = ["CATEGORIES", "VARIED_SIZES", "random_scenario", "write_random_scenarios"]
+__all__ = ["CATEGORIES", "ROBOT_FAMILIES", "VARIED_SIZES", "random_scenario", "write_random_scenarios"]
+
+#: What :func:`random_scenario` draws for: the free camera, its varied cameras, a rail, an arm.
+ROBOT_FAMILIES = ("free", "varied", "rail", *ROBOT_MODELS)
 
 Array = NDArray[np.float64]
 
@@ -244,6 +248,7 @@ def random_scenario(seed: int, index: int, robot: str = "free") -> dict:
     """Scenario ``index`` of ``seed`` as a mapping (the contents of a scenario file), for the
     free camera, the free camera of varied image sizes, calibrations and planar targets
     (``robot="varied"``), a camera on a rail (``robot="rail"``) or eye-in-hand on ``robot``."""
+    check_choice("robot", robot, ROBOT_FAMILIES)
     rng = np.random.default_rng([seed, index])
     category = "rail" if robot == "rail" else CATEGORIES[index % len(CATEGORIES)]
     name = f"random_s{seed}_{index:03d}" if robot == "free" else f"random_{robot}_s{seed}_{index:03d}"

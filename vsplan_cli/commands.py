@@ -16,10 +16,9 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from vsplan.errors import DependencyError, InputError, VsplanError, check_choice
-from vsplan.generate import write_random_scenarios
+from vsplan.generate import ROBOT_FAMILIES, write_random_scenarios
 from vsplan.io import check_output_dir, check_output_path, jsonable, write_json
 from vsplan.plan import Plan, plan_to_dict, summary
-from vsplan.robot import ROBOT_MODELS
 from vsplan.scenario import SENSOR_TYPES, Scenario, TaughtImage, builtin_scenarios
 from vsplan.scenario import load_scenario as _load_scenario
 from vsplan.servo.trajectory import SPEED_SHARE
@@ -98,7 +97,7 @@ def _refuse_given(args: argparse.Namespace, options: tuple[str, ...], expected: 
 
 
 def _robot(value: str) -> str:
-    return check_choice("--robot", value, ("free", "varied", "rail", *ROBOT_MODELS))
+    return check_choice("--robot", value, ROBOT_FAMILIES)
 
 
 def _count(value: int, option: str) -> int:
