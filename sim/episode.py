@@ -555,10 +555,9 @@ def _least(values: Array) -> float | None:
     return float(measured.min()) if measured.size else None
 
 
-def _unsettled(plan: Plan | None) -> bool:
+def _unsettled(plan: Plan) -> bool:
     """Whether ``plan``'s margin rounds ended unsettled (its own margins exceed those it keeps)."""
-    excess = None if plan is None else plan.margin_excess_px
-    return excess is not None and excess > SETTLED_PX
+    return plan.margin_excess_px is not None and plan.margin_excess_px > SETTLED_PX
 
 
 def _replans(result: EpisodeResult) -> dict | None:
