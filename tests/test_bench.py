@@ -169,6 +169,11 @@ def test_a_grid_of_two_fields_runs_every_combination_as_run_alone(tmp_path):
     )
     assert int(row["steps"]) == len(alone.steps)
     assert row["min_margin_px"] != rows["servo.calibration_error=0 servo.depth_error=0"]["min_margin_px"]
+    ok = "100 %" if row["success"] == "True" else "0 %"  # one episode per level
+    line = (
+        f"| servo.calibration_error=0.05 servo.depth_error=0 | {ok}, {float(row['min_margin_px']):.1f} px |"
+    )
+    assert line in (out / "summary.md").read_text()
 
 
 def test_the_report_says_how_far_the_camera_left_the_rail():

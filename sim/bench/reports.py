@@ -50,10 +50,14 @@ def summary_markdown(summary: dict) -> str:
         head += f" INCOMPLETE: {summary['episodes']} of {summary.get('planned_episodes', '?')} episodes."
     lines = [head, ""]
     if "levels" in summary:
-        lines += ["Success rate per level:", "", "| level | " + " | ".join(summary["controllers"]) + " |",
+        lines += ["Success rate and worst true margin per level:", "",
+                  "| level | " + " | ".join(summary["controllers"]) + " |",
                   "|---|" + "---|" * len(summary["controllers"])]  # fmt: skip
         for lvl, data in summary["levels"].items():
-            rates = {c: f"{100 * v['success_rate']:.0f} %" for c, v in data["controllers"].items()}
+            rates = {
+                c: f"{100 * v['success_rate']:.0f} %, {_fmt(v['min_margin_px']['worst'], 1)} px"
+                for c, v in data["controllers"].items()
+            }
             cells = [rates.get(c, "-") for c in summary["controllers"]]
             lines.append(f"| {lvl} | " + " | ".join(cells) + " |")
         lines += ["", "All levels together:", ""]
