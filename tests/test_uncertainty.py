@@ -211,7 +211,10 @@ def test_the_plan_says_how_far_its_own_margins_exceed_those_it_keeps(monkeypatch
     assert early.margin_excess_px > 0.5
     assert main(["plan", "paper"]) == 0
     out = capsys.readouterr().out
-    assert f"plans: this plan's own call for up to {early.margin_excess_px:.2f} px more than it keeps" in out
+    assert (
+        f"plans with them: this plan's own call for up to {early.margin_excess_px:.2f} px more than it keeps"
+        in out
+    )
     assert plan(PlanningProblem.from_scenario(scenario)).margin_excess_px is None  # no such margins
 
 

@@ -172,7 +172,7 @@ def _print_plan_summary(f: dict) -> None:
     excess = f["uncertainty_excess_px"]
     if excess is not None and excess > SETTLED_PX:
         print(
-            f"  the margins did not settle in {MAX_ROUNDS} plans: this plan's own call for up to "
+            f"  the margins did not settle in {MAX_ROUNDS} plans with them: this plan's own call for up to "
             f"{excess:.2f} px more than it keeps"
         )
     if f["qp_solves"] and f["method"] == "path":
