@@ -610,7 +610,7 @@ def _workspace_excess(s: Scenario, positions: Array) -> float | None:
     return float(np.linalg.norm(out, axis=1).max())
 
 
-def _push(result: EpisodeResult) -> dict | None:
+def _push_summary(result: EpisodeResult) -> dict | None:
     """The ``[servo] push`` fault: when it was set and when it displaced the camera (``None``: it
     did not, the episode having ended first), or ``None`` without one."""
     servo = result.scenario.servo
@@ -665,7 +665,7 @@ def summary(result: EpisodeResult) -> dict:
         "uncertainty_excess_px": None if result.plan is None else result.plan.margin_excess_px,
         "control_law_ms": _law_ms(result),
         "saturated_steps": result.saturated_steps,
-        "push": _push(result),
+        "push": _push_summary(result),
         "controller_stats": result.controller_stats,
         "wall_time_s": result.wall_time_s,
         "ms_per_step": 1e3 * busy / n if n else None,

@@ -63,7 +63,7 @@ class EpisodeVideo:
 
     def __init__(self, path: str | Path, dt: float, fps: float = VIDEO_FPS) -> None:
         self.stride = max(1, round(1.0 / (fps * dt)))
-        self.path = check_suffix(path, "video", VIDEO_SUFFIXES, VIDEO_FORMAT)  # here, not in the worker
+        self.path = check_suffix(path, "video", VIDEO_SUFFIXES, VIDEO_FORMAT)  # before the worker starts
         self.fps = 1.0 / (self.stride * dt)
         self._trail: list[NDArray] = []  # the camera's positions, every step
         self._sent = 0  # the trail's positions sent with frames so far

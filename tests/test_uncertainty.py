@@ -25,6 +25,7 @@ from vsplan.uncertainty import (
     margin_profile,
     plan_scenario,
     plan_with_uncertainty,
+    planned_trajectory,
     tracking_bound,
     worst_velocity_error,
 )
@@ -186,11 +187,7 @@ def test_plan_with_uncertainty_keeps_the_margins_derived_from_itself():
 
 def _own_excess(p, model):
     """How far the margins derived from ``p`` (the episode's trajectory) exceed those it kept [px]."""
-    uv, _ = p.problem.camera.project_batch(p.problem.points_w, *p.poses(np.array([0.0, 1.0])))
-    traj = FeatureTrajectory.timed(
-        p, planned=True, camera=p.problem.camera, servo=model.servo, uv_start=uv[0], uv_end=uv[1]
-    )
-    derived = margin_profile(traj, model)
+    derived = margin_profile(planned_trajectory(p, model.servo), model)
     return max(float((derived.extra - p.problem.margin_profile.at(derived.sigma)).max()), 0.0)
 
 
