@@ -26,7 +26,10 @@
 With an arm (``[robot] model``, :mod:`sim.rigs.panda`) the twist moves the arm through its
 differential IK and dynamics; the plan then carries a configuration per waypoint, toward which
 the arm's redundant joint is drawn at the trajectory's progress, and a replan starts from the
-arm's current joints. An arm episode's summary adds the least joint margin.
+arm's current joints. A plan's arm stands where its joints put the camera at the initial pose
+estimate (:meth:`vsplan.robot.ArmMount.anchored`: the joints are known, the camera's pose
+relative to the target only as well as the image gives it). An arm episode's summary adds the
+least joint margin.
 
 The controller works with its own camera model (the scenario's, or one off by
 ``servo.calibration_error``). The ground-truth projection of the target (``uv_true``) is computed
@@ -287,6 +290,7 @@ def run_episode(
                 scenario,
                 T_wc_initial=scenario.T_wo @ T_co_0.inverse(),
                 T_wc_desired=scenario.T_wo @ T_co_star.inverse(),
+                q_initial=rig.joints(),  # an arm: where it stands at the initial view
             )
             problem = replace(problem, camera=cam)
             if spec.plan == "visibility":  # with the margins the stated uncertainties call for
@@ -470,10 +474,9 @@ class _Loop:
         start = time.perf_counter()
         s, T_wo = self.scenario, self.scenario.T_wo
         problem = PlanningProblem.from_scenario(
-            s, T_wc_initial=T_wo @ tracked.T_co.inverse(), T_wc_desired=T_wo @ self.T_co_star.inverse()
-        )
-        if problem.mount is not None:  # from where the arm is now
-            problem = replace(problem, q_initial=self.rig.joints())
+            s, T_wc_initial=T_wo @ tracked.T_co.inverse(), T_wc_desired=T_wo @ self.T_co_star.inverse(),
+            q_initial=self.rig.joints(),  # an arm: from where it is now
+        )  # fmt: skip
         try:
             p = plan_with_uncertainty(
                 replace(problem, camera=self.cam), TrackingModel.from_scenario(s), uv_start=tracked.uv,

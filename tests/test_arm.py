@@ -166,6 +166,25 @@ def test_an_arm_episode_converges_under_calibration_error_with_the_plan_posture(
     assert s["min_margin_px"]["true"] >= 20.0
 
 
+def test_an_arm_plans_from_the_estimated_initial_pose_where_its_joints_stand():
+    """``random_panda_s5_003`` under a 5 % calibration error: the initial pose estimated from the
+    image is 1.7 cm off the true one. The plan starts there with the arm's base moved to match
+    its joints; with the base where it is, the joint-space path's fixed first waypoint was 3.9 mm
+    outside its rows, every other way ended out of reach, and the episode raised
+    ``InfeasibleError``."""
+    d = random_scenario(5, 3, "panda")
+    d.setdefault("servo", {})["calibration_error"] = 0.05
+    scenario = scenario_from_dict(d, name=d["name"], source=d["name"])
+    result = run_episode(scenario, "planned", sensor="projection")
+    s = summary(result)
+    assert s["status"] == "converged", s["message"]
+    assert s["min_margin_px"]["true"] >= 20.0
+    problem, q0 = result.plan.problem, result.plan.configurations[0]
+    np.testing.assert_allclose(q0, result.scenario.robot.q_initial, atol=1e-9)
+    assert np.linalg.norm(problem.mount.T_wb.t - result.scenario.robot.T_wb.t) > 0.01  # moved 2.4 cm
+    np.testing.assert_allclose(problem.mount.camera_pose(q0).t, problem.T_wc_initial.t, atol=1e-9)
+
+
 def test_free_camera_summary_has_no_joint_margin():
     s = summary(run_episode(load_scenario("paper"), "ibvs", sensor="projection"))
     assert s["min_joint_margin_rad"] is None

@@ -246,3 +246,32 @@ def test_the_farthest_reaching_failure_counts_waypoint_0_as_reached():
     assert max(errors, key=_reach) is at_start  # waypoint 0 was ranked with "no waypoint" (0 or -1)
     later = InfeasibleError("later", waypoint=7, groups=("joints",))
     assert max([*errors, later], key=_reach) is later
+
+
+def test_an_anchored_mount_puts_the_camera_at_the_estimate_and_keeps_the_arm_s_motion():
+    rng = np.random.default_rng(3)
+    q, q2 = _random_q(rng), _random_q(rng)
+    T_est = Pose(exp_so3([0.02, -0.01, 0.03]), np.array([0.01, 0.02, -0.015])) @ MOUNT.camera_pose(q)
+    anchored = MOUNT.anchored(q, T_est)
+    assert max(pose_error(anchored, q, T_est)) < 1e-12
+    # The camera's motion between two configurations, seen from the camera, is the arm's own.
+    before = MOUNT.camera_pose(q).inverse() @ MOUNT.camera_pose(q2)
+    after = anchored.camera_pose(q).inverse() @ anchored.camera_pose(q2)
+    np.testing.assert_allclose(after.R, before.R, atol=1e-12)
+    np.testing.assert_allclose(after.t, before.t, atol=1e-12)
+    assert anchored.T_fc is MOUNT.T_fc and anchored.joint_margin_rad == MOUNT.joint_margin_rad
+
+
+def test_an_arm_problem_from_estimated_poses_starts_where_the_arm_stands():
+    """The closed loop plans from poses estimated in the images: the base is moved so that
+    the arm's configuration (the scenario's, or the joints where it is now) puts the camera
+    at the initial estimate; a problem from the scenario's own poses keeps its base."""
+    s = scenario_from_dict(ARM, name="arm", source="test")
+    assert PlanningProblem.from_scenario(s).mount.T_wb.t.tolist() == s.robot.mount.T_wb.t.tolist()
+    T_est = Pose(exp_so3([0.0, 0.01, -0.02]), s.T_wc_initial.t + np.array([0.01, -0.005, 0.02]))
+    problem = PlanningProblem.from_scenario(s, T_wc_initial=T_est)
+    assert max(pose_error(problem.mount, problem.q_initial, T_est)) < 1e-12
+    q_now = s.robot.q_initial + 0.01
+    now = PlanningProblem.from_scenario(s, T_wc_initial=T_est, q_initial=q_now)
+    np.testing.assert_array_equal(now.q_initial, q_now)
+    assert max(pose_error(now.mount, q_now, T_est)) < 1e-12

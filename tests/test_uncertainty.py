@@ -215,6 +215,36 @@ def test_the_plan_says_how_far_its_own_margins_exceed_those_it_keeps(monkeypatch
     assert plan(PlanningProblem.from_scenario(scenario)).margin_excess_px is None  # no such margins
 
 
+def test_when_the_margins_grow_past_a_solution_the_last_plan_that_had_one_is_kept(monkeypatch):
+    """``random_rail_s3_022`` does not settle: with 12 rounds allowed, the margins of the 12th
+    have no solution (the 13th plan fails). The plan returned is the 11th round's, the last one
+    planned, with its own excess (it raised the round's error before)."""
+    import vsplan.uncertainty
+    from vsplan.generate import random_scenario
+    from vsplan.scenario import scenario_from_dict
+
+    d = random_scenario(3, 22, "rail")
+    scenario = scenario_from_dict(d, name=d["name"], source=d["name"])
+    planned, failed = [], []
+
+    def recorded(problem):
+        try:
+            planned.append(plan(problem))
+        except InfeasibleError as e:
+            failed.append(e)
+            raise
+        return planned[-1]
+
+    monkeypatch.setattr(vsplan.uncertainty, "plan", recorded)
+    monkeypatch.setattr(vsplan.uncertainty, "MAX_ROUNDS", 12)
+    p = plan_scenario(scenario)
+    assert len(planned) == 12 and len(failed) == 1  # the plain plan, 11 rounds with margins, then none
+    assert p.planned_positions is planned[-1].planned_positions
+    own = _own_excess(p, TrackingModel.from_scenario(scenario))
+    assert p.margin_excess_px == pytest.approx(own, abs=1e-12)
+    assert p.margin_excess_px > SETTLED_PX
+
+
 def test_a_planning_margin_given_is_kept_as_given(tmp_path):
     text = (resources.files("vsplan.scenarios") / "paper.toml").read_text()
     path = tmp_path / "fixed.toml"

@@ -109,8 +109,18 @@ class PlanningProblem:
         *,
         T_wc_initial: Pose | None = None,
         T_wc_desired: Pose | None = None,
+        q_initial: Array | None = None,
     ) -> PlanningProblem:
-        """The scenario's problem; the poses may be replaced (e.g. by estimates from images)."""
+        """The scenario's problem; the poses may be replaced (e.g. by estimates from images),
+        and an arm's initial configuration (e.g. by where its joints are now).
+
+        With an arm and a replaced ``T_wc_initial``, the arm's base is moved so that its
+        initial configuration puts the camera there (:meth:`vsplan.robot.ArmMount.anchored`):
+        the joints and the kinematics are known exactly, the camera's pose relative to the
+        target only as well as it was estimated, and the plan starts where the arm stands."""
+        mount, q0 = scenario.robot.mount, scenario.robot.q_initial if q_initial is None else q_initial
+        if mount is not None and T_wc_initial is not None:
+            mount = mount.anchored(q0, T_wc_initial)
         return cls(
             camera=scenario.camera,
             points_w=scenario.target_points_world,
@@ -118,8 +128,8 @@ class PlanningProblem:
             T_wc_desired=T_wc_desired or scenario.T_wc_desired,
             settings=scenario.constraints,
             step=scenario.step,
-            mount=scenario.robot.mount,
-            q_initial=scenario.robot.q_initial,
+            mount=mount,
+            q_initial=q0,
             plan_joints=scenario.robot.plan_joints,
             method=scenario.planner_method,
             smoothing=scenario.smoothing,

@@ -283,11 +283,13 @@ def plan_with_uncertainty(
     without them, the projections. ``start_s``, ``duration_s``: the timing of the trajectory
     that will track the plan (see :class:`~vsplan.servo.FeatureTrajectory`; default: from the
     start, over the plan's own duration and time law; ``law``, the episode's time law, with
-    ``duration_s``). Plans until the plan keeps the margins derived from
-    itself, each round with the larger of all margins derived so far (after ``MAX_ROUNDS``
-    plans with margins, the last one); the plan's ``plan_time_ms`` is the time of all rounds,
-    its ``margin_excess_px`` how far its own margins exceed those it keeps (at most
-    ``SETTLED_PX`` when the rounds settled). Without a model (a scenario that sets its planning
+    ``duration_s``). Plans until the plan keeps the margins derived from itself, each round
+    with the larger of all margins derived so far (after ``MAX_ROUNDS`` plans with margins, or
+    when a round's margins have no solution, the last plan with margins that had one; a problem
+    without solution under the first margins is an :class:`~vsplan.errors.InfeasibleError`
+    that names the uncertainties); the plan's ``plan_time_ms`` is the time of all rounds, its
+    ``margin_excess_px`` how far its own margins exceed those it keeps (at most ``SETTLED_PX``
+    when the rounds settled). Without a model (a scenario that sets its planning
     margin), the plain plan.
     """
     if model is None:
@@ -307,12 +309,14 @@ def plan_with_uncertainty(
     current = plan(base)
     derived = margin_profile(trajectory(current), model)
     profile = derived
-    for _ in range(MAX_ROUNDS):
+    for round_ in range(MAX_ROUNDS):
         seed = (current.sigmas, current.configurations) if current.joint_space else None
         try:
             current = plan(base.replaced(margin_profile=profile, joint_seed=seed))
         except InfeasibleError as error:
-            raise _with_margins(error, profile, model) from None
+            if round_ == 0:
+                raise _with_margins(error, profile, model) from None
+            break  # the margins grew past what has a solution: the last plan that had one
         derived = margin_profile(trajectory(current), model)
         kept = profile.at(derived.sigma)
         excess = max(float((derived.extra - kept).max()), 0.0)

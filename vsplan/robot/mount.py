@@ -48,6 +48,12 @@ class ArmMount:
         """The same mount with another joint margin (0: the hard limits)."""
         return replace(self, joint_margin_rad=joint_margin_rad)
 
+    def anchored(self, q: ArrayLike, T_wc: Pose) -> ArmMount:
+        """The same mount with its base moved so that ``camera_pose(q) == T_wc``: the base in the
+        frame of a camera pose estimated from an image (where the arm's joints ``q`` are known
+        and its kinematics exact, but the camera's pose relative to the target is not)."""
+        return replace(self, T_wb=T_wc @ self.camera_pose(q).inverse() @ self.T_wb)
+
     def camera_pose(self, q: ArrayLike) -> Pose:
         """``T_wc(q)``."""
         T = self.arm.flange(q)
