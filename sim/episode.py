@@ -666,6 +666,8 @@ def summary(result: EpisodeResult) -> dict:
         "min_joint_margin_rad": _joint_margin(result),
         "replans": _replans(result),
         "uncertainty_excess_px": None if result.plan is None else result.plan.margin_excess_px,
+        "plan_min_separation_px": None if result.plan is None else result.plan.min_separation_px,
+        "plan_separation_short_px": None if result.plan is None else result.plan.separation_short_px,
         "control_law_ms": _law_ms(result),
         "saturated_steps": result.saturated_steps,
         "push": _push_summary(result),

@@ -256,6 +256,11 @@ def test_nan_in_toml(tmp_path):
             "calibration_uncertainty) < 2: with calibration_uncertainty = 0.45 the controller's "
             "depths may be off by 103%",
         ),
+        (
+            ["constraints"],
+            {"separation_px": -1.0},
+            "constraints.separation_px = -1.0: expected a finite number >= 0 [px]",
+        ),
         (["planner"], {"step": -0.1}, "planner.step = -0.1: expected a positive step gamma"),
         (
             ["target", "points"],

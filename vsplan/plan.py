@@ -67,6 +67,9 @@ class Plan:
     (:func:`vsplan.uncertainty.plan_with_uncertainty`), the most by which the margins derived
     from this plan exceed those it was planned with [px], 0 when they do not; above
     ``vsplan.uncertainty.SETTLED_PX`` the rounds ended unsettled. ``None`` without such margins.
+    ``min_separation_px``: the least gap between two markers' images along the path [px], and
+    ``separation_short_px`` how far a pair's falls short of what it must keep (0 when every pair
+    keeps it; :mod:`vsplan.separation`); ``None`` where the planner does not keep them apart.
     """
 
     problem: PlanningProblem
@@ -81,6 +84,8 @@ class Plan:
     configurations: Array | None = None  # (M, n) [rad]: the arm's joints at each waypoint
     joint_space: bool = False  # planned in the arm's joint space (vsplan.robot.joint_path)
     margin_excess_px: float | None = None  # [px]: its own margins over those kept (see above)
+    min_separation_px: float | None = None  # [px]: the least gap between two markers' images
+    separation_short_px: float | None = None  # [px]: how far a pair's gap falls short (see above)
 
     @cached_property
     def straight_rotations(self) -> Array:
@@ -214,6 +219,9 @@ def summary(plan: Plan) -> dict:
         "planning_margin_px": plan.problem.settings.planning_margin_px,
         "uncertainty_margin_px": _largest_extra(plan),
         "uncertainty_excess_px": plan.margin_excess_px,
+        "separation_px": plan.problem.settings.separation_px,
+        "min_separation_px": plan.min_separation_px,
+        "separation_short_px": plan.separation_short_px,
         "path_length_m": {"straight": path_length(straight), "planned": path_length(planned)},
         "max_turn_deg": {"straight": max_turn_deg(straight), "planned": max_turn_deg(planned)},
         "method": plan.problem.method,

@@ -39,6 +39,10 @@ with that rotation (``problem.rotation_path``; the plan's problem holds it), unt
 waypoint, and every waypoint the dense check inserts, has one. A geodesic that is feasible
 costs nothing more.
 
+Where the plan brings the images of two markers closer than ``[constraints] separation_px``,
+it is planned again with rows that keep them apart, linearized about the last plan, until the
+gaps hold (:mod:`vsplan.separation`); a plan that keeps them is unchanged.
+
 A waypoint with no feasible position raises :class:`~vsplan.errors.InfeasibleError` naming the
 waypoint and the constraint groups that cannot hold together.
 """
@@ -62,6 +66,7 @@ from vsplan.plan import Plan
 from vsplan.problem import PlanningProblem
 from vsplan.qp import VIOLATION_TOL, ProjectionQP, project_batch
 from vsplan.robot.planning import plan_configurations
+from vsplan.separation import separated
 from vsplan.support import support_points
 
 __all__ = ["plan"]
@@ -79,6 +84,22 @@ MAX_TURN_RETRIES = 5
 def plan(problem: PlanningProblem) -> Plan:
     """Plan the path of ``problem`` (see the module docstring)."""
     start = time.perf_counter()
+
+    def once(p: PlanningProblem, previous: Plan | None) -> Plan:
+        if previous is None or p.rotation != "adapt":
+            return _plan_rotation(start, p)
+        turned = p.replaced(adapted_rotation=previous.problem.adapted_rotation)  # not turned again
+        try:
+            return _plan(start, turned, turned.straight.sigmas(turned.step))
+        except _NoCentreError as e:
+            raise e.error from None
+
+    out = separated(problem, once)
+    return replace(out, plan_time_ms=(time.perf_counter() - start) * 1e3)
+
+
+def _plan_rotation(start: float, problem: PlanningProblem) -> Plan:
+    """:func:`plan` without the markers' separation rounds."""
     sig = problem.straight.sigmas(problem.step)
     if problem.rotation != "adapt":
         return _plan(start, problem, sig)

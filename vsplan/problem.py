@@ -15,6 +15,7 @@ from vsplan.constraints import (
     VisibilityConstraint,
     WorkspaceConstraint,
 )
+from vsplan.constraints.separation import Separation
 from vsplan.hull import hull_vertices
 from vsplan.poses import Pose
 from vsplan.robot.mount import ArmMount
@@ -101,6 +102,12 @@ class PlanningProblem:
     #: The arm's joint-space path of an earlier plan of this problem (its progress (M,) and
     #: configurations (M, n)): the planner starts there (vsplan.robot.joint_path).
     joint_seed: tuple[Array, Array] | None = None
+    #: The radius of the markers about the points [m] (0: point features); the rows that keep
+    #: pairs of their images apart, linearized about earlier plans (vsplan.separation), and
+    #: whether the planner keeps them apart (False once no path did).
+    marker_radius_m: float = 0.0
+    separation: tuple[Separation, ...] = ()
+    separate: bool = True
 
     @classmethod
     def from_scenario(
@@ -134,6 +141,7 @@ class PlanningProblem:
             method=scenario.planner_method,
             smoothing=scenario.smoothing,
             rotation=scenario.planner_rotation,
+            marker_radius_m=scenario.marker_radius_m,
         )
 
     def replaced(self, **changes: object) -> PlanningProblem:
@@ -187,4 +195,7 @@ class PlanningProblem:
         ]
         if s.workspace_min is not None:
             out.append(WorkspaceConstraint(s.workspace_min, s.workspace_max))
+        if sigma is not None:  # the markers' separation, linearized about earlier plans
+            sig = np.asarray(sigma, dtype=float)
+            out.extend(sep.constraint(self.camera, self.marker_radius_m, sig) for sep in self.separation)
         return (*out, *self.extra_constraints)

@@ -89,6 +89,8 @@ DEFAULT_SMOOTHING = 0.05
 #: Default relative uncertainties of the controller's calibration and depths, see ConstraintSettings.
 DEFAULT_CALIBRATION_UNCERTAINTY = 0.05
 DEFAULT_DEPTH_UNCERTAINTY = 0.10
+#: The least gap between two markers' images the planner keeps [px] (:mod:`vsplan.separation`).
+DEFAULT_SEPARATION_PX = 4.0
 QUAT_NORM_TOL = 1e-3
 
 
@@ -133,6 +135,8 @@ class ConstraintSettings:
             relative, each point on its own.
         depth_min_m: least depth of every point [m].
         workspace_min, workspace_max: optional box for the camera centre [m] (3,).
+        separation_px: the least gap between the images of two markers along the plan [px]
+            (less where an end view has less; see :mod:`vsplan.separation`).
     """
 
     margin_u_px: float = DEFAULT_MARGIN_PX
@@ -145,6 +149,7 @@ class ConstraintSettings:
     planning_margin_given: bool = False
     calibration_uncertainty: float = DEFAULT_CALIBRATION_UNCERTAINTY
     depth_uncertainty: float = DEFAULT_DEPTH_UNCERTAINTY
+    separation_px: float = DEFAULT_SEPARATION_PX
 
     @property
     def margin_px(self) -> float:
@@ -351,7 +356,7 @@ TABLE_KEYS: dict[str, tuple[str, ...]] = {
     "constraints": (
         "margin_px", "margin_u_px", "margin_v_px", "planning_margin_px", "planning_margin_u_px",
         "planning_margin_v_px", "calibration_uncertainty", "depth_uncertainty", "depth_min_m",
-        "workspace_min", "workspace_max",
+        "workspace_min", "workspace_max", "separation_px",
     ),
     "planner": ("step", "replan_period_s", "method", "smoothing", "rotation"),
     "servo": tuple(f.name for f in fields(ServoSettings)),
@@ -628,7 +633,10 @@ def _constraints(table: _Table | None, camera: Camera) -> ConstraintSettings:
     calibration = table.number("calibration_uncertainty", DEFAULT_CALIBRATION_UNCERTAINTY, **uncertainty)
     depth = table.number("depth_uncertainty", DEFAULT_DEPTH_UNCERTAINTY, **uncertainty)
     depth_error_bound(calibration, depth, table.field("depth_uncertainty"))
-    return ConstraintSettings(m_u, m_v, p_u, p_v, depth_min, lower, upper, given, calibration, depth)
+    separation = table.number("separation_px", DEFAULT_SEPARATION_PX, **nonneg)
+    return ConstraintSettings(
+        m_u, m_v, p_u, p_v, depth_min, lower, upper, given, calibration, depth, separation
+    )  # fmt: skip
 
 
 def _positive(table: _Table, key: str, default: float, unit: str) -> float:

@@ -311,8 +311,9 @@ def plan_with_uncertainty(
     profile = derived
     for round_ in range(MAX_ROUNDS):
         seed = (current.sigmas, current.configurations) if current.joint_space else None
+        sep = {"separation": current.problem.separation, "separate": current.problem.separate}
         try:
-            current = plan(base.replaced(margin_profile=profile, joint_seed=seed))
+            current = plan(base.replaced(margin_profile=profile, joint_seed=seed, **sep))
         except InfeasibleError as error:
             if round_ == 0:
                 raise _with_margins(error, profile, model) from None

@@ -21,6 +21,7 @@ from vsplan.io import check_output_dir, check_output_path, jsonable, write_json
 from vsplan.plan import Plan, plan_to_dict, summary
 from vsplan.scenario import SENSOR_TYPES, Scenario, TaughtImage, builtin_scenarios
 from vsplan.scenario import load_scenario as _load_scenario
+from vsplan.separation import SEPARATION_TOL_PX
 from vsplan.servo.trajectory import SPEED_SHARE
 from vsplan.uncertainty import MAX_ROUNDS, SETTLED_PX, plan_scenario, planned_trajectory
 from vsplan_cli import EXIT_ERROR, EXIT_OK
@@ -175,6 +176,14 @@ def _print_plan_summary(f: dict) -> None:
             f"  the margins did not settle in {MAX_ROUNDS} plans with them: this plan's own call for up to "
             f"{excess:.2f} px more than it keeps"
         )
+    gap, short, wanted = f["min_separation_px"], f["separation_short_px"], f["separation_px"]
+    if gap is not None:
+        kept = ""
+        if short > SEPARATION_TOL_PX:
+            kept = f"; no path keeps them apart: {short:.2f} px short"
+        elif gap < wanted - SEPARATION_TOL_PX:
+            kept = "; as close as an end view has them"
+        print(f"  markers' images at least {gap:.2f} px apart (separation {wanted:g} px){kept}")
     if f["qp_solves"] and f["method"] == "path":
         n = f["qp_solves"]
         print(
@@ -257,6 +266,12 @@ def _print_run_summary(f: dict) -> None:
     if excess is not None and excess > SETTLED_PX:
         print(
             f"  the plan's margins did not settle: its own call for up to {excess:.2f} px more than it keeps"
+        )
+    short = f["plan_separation_short_px"]
+    if short is not None and short > SEPARATION_TOL_PX:
+        print(
+            f"  the plan brings two markers' images {short:.2f} px closer than separation_px "
+            f"({f['plan_min_separation_px']:.2f} px apart): the detector may merge them"
         )
     r = f["replans"]
     if r is not None:
