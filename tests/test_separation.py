@@ -178,3 +178,21 @@ def test_a_target_of_many_points_is_not_checked():
     many = np.vstack([s.target_points, rng.uniform(lo, hi, size=(20, 3))])
     p = plan(PlanningProblem.from_scenario(replace(s, target_points=many)))
     assert p.min_separation_px is None and p.separation_short_px is None
+
+
+def test_vsplan_plan_says_how_far_apart_the_markers_stay(tmp_path, capsys):
+    import json
+
+    from vsplan_cli.main import main
+
+    assert main(["plan", "paper"]) == 0
+    assert "  markers' images at least 13.68 px apart (separation 4 px)\n" in capsys.readouterr().out
+    d = random_scenario(1, 7, "rail")
+    path = tmp_path / "rail.json"
+    path.write_text(json.dumps(d))
+    assert main(["plan", str(path), "--json"]) == 0
+    figures = json.loads(capsys.readouterr().out)
+    assert figures["separation_short_px"] > 4.0 and figures["min_separation_px"] < 0.0
+    assert main(["plan", str(path)]) == 0
+    short = figures["separation_short_px"]
+    assert f"; no path keeps them apart: {short:.2f} px short\n" in capsys.readouterr().out

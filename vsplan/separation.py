@@ -15,7 +15,16 @@ in the camera centre, so it enters the QP as rows linearized about a path, in ro
 3. Plan again with a :class:`~vsplan.constraints.separation.SeparationConstraint` of the
    separated pairs, linearized at the last plan's centre at each progress (its exact residual
    in the dense check), and go to 1: a Newton step on the gap per round, the plan's centres
-   moved until the true gaps hold (at most ``MAX_SEPARATION_ROUNDS`` plans more).
+   moved until the true gaps hold (at most ``MAX_SEPARATION_ROUNDS`` plans more). The rows of
+   every round stay (cuts about each round's path: with the last round's rows only, the path of
+   ``random_s22_001`` swung back and forth and its least gap did not settle in 6 rounds; with
+   all of them it rose in every round, -2.9, 1.8, 3.5, 3.9 px), and a round keeps the last
+   round's rotation (with ``rotation = "adapt"`` it is not turned again).
+4. Where a round has no solution, the last plan is kept, its shortfall said
+   (``Plan.separation_short_px``; ``vsplan plan`` prints it).
+
+The uncertainty margins' rounds (:mod:`vsplan.uncertainty`) start each plan from the rows of
+the last, and do not try again where no path kept the markers apart.
 
 A plan whose markers keep their gaps is the plan of step 1, to the last bit. The rounds apply
 to targets of at most ``SEPARATION_MAX_POINTS`` points (pairs grow as ``N^2``; a target of
@@ -26,6 +35,7 @@ pair alike, and is not added to it.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import replace
 
@@ -33,9 +43,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vsplan.camera import camera_points
-from vsplan.constraints.separation import Separation, image_radius, marker_gaps
+from vsplan.constraints.separation import Separation, image_radius
 from vsplan.errors import InfeasibleError, SolverError
-from vsplan.plan import Plan, dense_samples, path_poses
+from vsplan.plan import Plan, path_poses, samples_per_segment, segment_samples
 from vsplan.problem import PlanningProblem
 
 __all__ = [
@@ -52,62 +62,75 @@ Array = NDArray[np.float64]
 SEPARATION_TOL_PX = 0.1
 #: Plans with separation rows after the first, at most.
 MAX_SEPARATION_ROUNDS = 6
+#: What a segment's gap may dip below its chord beyond its second difference's share [px].
+SAMPLE_SLACK_PX = 0.01
 #: Targets of more points are not checked.
 SEPARATION_MAX_POINTS = 16
 
 
+@functools.cache
 def pairs(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
-    """The pairs ``(a, b)``, ``a < b``, of ``n`` points."""
-    return np.triu_indices(n, 1)
+    """The pairs ``(a, b)``, ``a < b``, of ``n`` points (read-only arrays)."""
+    a, b = np.triu_indices(n, 1)
+    a.setflags(write=False)
+    b.setflags(write=False)
+    return a, b
 
 
 def applies(problem: PlanningProblem) -> bool:
-    """Whether the separation rounds run for ``problem`` (see the module docstring)."""
-    return problem.separate and 2 <= len(problem.points_w) <= SEPARATION_MAX_POINTS
+    """Whether the planner keeps ``problem``'s markers apart (see the module docstring)."""
+    return 2 <= len(problem.points_w) <= SEPARATION_MAX_POINTS
 
 
 def least_gaps(plan: Plan) -> Array:
     """The least gap (P,) [px] of every pair of :func:`pairs` along ``plan``'s path (the planned
     features, the camera model of its problem): at the waypoints, and at the dense samples
-    (:func:`vsplan.plan.dense_samples`) of the segments where it could be less. Along a segment
-    a gap falls below the lesser of its ends' by at most what the two images move and grow over
-    it (twice their change between the ends, for the curve of the path between them)."""
+    (:func:`vsplan.plan.dense_samples`) of the segments where it may be less. A gap is smooth
+    along a segment: it leaves the chord between its ends' values by about an eighth of its
+    second difference there; a segment is sampled where a pair's lesser end, less the larger
+    second difference at its ends (eight times that) and ``SAMPLE_SLACK_PX``, is below the
+    pair's least gap so far (``tests/test_separation.py`` compares with every sample)."""
     problem = plan.problem
     sig, t = plan.sigmas, plan.planned_positions
-    a, b = pairs(len(problem.points_w))
     uv, rho = _images(problem, plan.rotations, t)
-    g = np.linalg.norm(uv[:, a] - uv[:, b], axis=-1) - rho[:, a] - rho[:, b]  # (M, P)
+    g = _gaps(uv, rho)  # (M, P)
     least = g.min(axis=0)
-    change = np.linalg.norm(np.diff(uv, axis=0), axis=-1) + np.abs(np.diff(rho, axis=0))  # (M - 1, N)
-    low = np.minimum(g[:-1], g[1:]) - 2.0 * (change[:, a] + change[:, b])  # (M - 1, P)
-    open_ = np.flatnonzero((low < least).any(axis=1))  # segments that may hold a pair's least gap
-    seg, lam = dense_samples(problem, sig, t)
-    inside = np.isin(seg, open_)
-    if inside.any():
-        s = sig[seg[inside]] + lam[inside] * (sig[seg[inside] + 1] - sig[seg[inside]])
-        R_s, t_s = path_poses(problem.rotation_path, sig, t, s)
-        least = np.minimum(least, _pair_gaps(problem, R_s, t_s).min(axis=0))
+    if len(g) > 2:
+        d2 = np.abs(g[2:] - 2.0 * g[1:-1] + g[:-2])  # at the interior waypoints
+        d2 = np.concatenate([d2[:1], d2, d2[-1:]])  # the ends take their neighbour's
+        low = np.minimum(g[:-1], g[1:]) - np.maximum(d2[:-1], d2[1:]) - SAMPLE_SLACK_PX  # (M - 1, P)
+        open_ = np.flatnonzero((low < least).any(axis=1))
+    else:
+        open_ = np.arange(len(g) - 1)
+    if len(open_):
+        seg, lam = segment_samples(samples_per_segment(uv), open_)  # those of dense_samples
+        s = sig[seg] + lam * (sig[seg + 1] - sig[seg])
+        least = np.minimum(
+            least, _gaps(*_images(problem, *path_poses(problem.rotation_path, sig, t, s))).min(axis=0)
+        )
     return least
-
-
-def _pair_gaps(problem: PlanningProblem, R: Array, t: Array) -> Array:
-    """The gaps (..., P) [px] of every pair of :func:`pairs` from the poses ``R``, ``t``."""
-    a, b = pairs(len(problem.points_w))
-    M = problem.points_w
-    return marker_gaps(problem.camera, M[a], M[b], problem.marker_radius_m, R, t)[0]
 
 
 def _images(problem: PlanningProblem, R: Array, t: Array) -> tuple[Array, Array]:
     """The markers' pixels (M, N, 2) and image radii (M, N) [px] from the poses ``R``, ``t``."""
-    uv, _ = problem.camera.project_batch(problem.points_w, R, t)
-    return uv, image_radius(problem.camera, camera_points(problem.points_w, R, t), problem.marker_radius_m)
+    X = camera_points(problem.points_w, R, t)
+    uv, _ = problem.camera.project_camera(X)
+    return uv, image_radius(problem.camera, X, problem.marker_radius_m)
+
+
+def _gaps(uv: Array, rho: Array) -> Array:
+    """The gaps (M, P) [px] of every pair of :func:`pairs` from the markers' pixels (M, N, 2) and
+    image radii (M, N) (:func:`vsplan.constraints.separation.marker_gaps`, for all points at once)."""
+    a, b = pairs(uv.shape[1])
+    d = uv[:, a] - uv[:, b]
+    return np.hypot(d[..., 0], d[..., 1]) - rho[:, a] - rho[:, b]
 
 
 def required_gaps(problem: PlanningProblem) -> Array:
     """What each pair (P,) must keep [px]: ``separation_px``, or an end view's gap where less."""
     ends = [problem.T_wc_initial, problem.T_wc_desired]
     R, t = np.array([T.R for T in ends]), np.array([T.t for T in ends])
-    return np.minimum(problem.settings.separation_px, _pair_gaps(problem, R, t).min(axis=0))
+    return np.minimum(problem.settings.separation_px, _gaps(*_images(problem, R, t)).min(axis=0))
 
 
 def separated(problem: PlanningProblem, plan_once: Callable[[PlanningProblem, Plan | None], Plan]) -> Plan:
@@ -121,7 +144,7 @@ def separated(problem: PlanningProblem, plan_once: Callable[[PlanningProblem, Pl
     required = required_gaps(problem)
     a, b = pairs(len(problem.points_w))
     kept, cuts = np.zeros(len(a), dtype=bool), problem.separation
-    for _ in range(MAX_SEPARATION_ROUNDS):
+    for _ in range(MAX_SEPARATION_ROUNDS if problem.separate else 0):  # (no path did, with less margin)
         gaps = least_gaps(current)
         short = gaps < required - SEPARATION_TOL_PX
         if not short.any():
