@@ -16,7 +16,7 @@ from vsplan.planner import plan
 from vsplan.problem import PlanningProblem
 from vsplan.rotations import exp_so3
 from vsplan.scenario import load_scenario, scenario_from_dict
-from vsplan.separation import SEPARATION_TOL_PX, least_gaps, pairs, required_gaps
+from vsplan.separation import GAP_TOL_PX, SEPARATION_TOL_PX, least_gaps, pairs, required_gaps
 
 CAM = Camera(640, 480, 600.0, 560.0, 330.0, 235.0, 1.5)
 
@@ -99,14 +99,14 @@ def test_random_s22_001_keeps_its_markers_apart_where_the_first_plan_merged_them
     problem = PlanningProblem.from_scenario(_scenario(22, 1))
     first = vsplan.planner._plan_rotation(0.0, problem)  # the plan without the rounds
     a, b = pairs(len(problem.points_w))
-    gaps = least_gaps(first)
-    np.testing.assert_allclose(gaps, _brute_least_gaps(first), atol=1e-12)
+    gaps, brute = least_gaps(first), _brute_least_gaps(first)
+    assert np.all(gaps >= brute - 1e-12) and np.all(gaps <= brute + GAP_TOL_PX)
     k = int(np.argmin(gaps))
     assert (a[k], b[k]) == (2, 4) and gaps[k] < 0.0  # they overlap
     p = plan(problem)
     kept = _brute_least_gaps(p)
     assert kept.min() >= problem.settings.separation_px - SEPARATION_TOL_PX
-    assert p.min_separation_px == pytest.approx(kept.min(), abs=1e-12)
+    assert kept.min() - 1e-12 <= p.min_separation_px <= kept.min() + GAP_TOL_PX
     assert p.separation_short_px <= SEPARATION_TOL_PX
     assert len(p.problem.separation) >= 1
     assert p.problem.camera.margins_batch(problem.points_w, *p.poses(p.sigmas)).min() >= 22.0 - 1e-6

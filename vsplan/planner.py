@@ -94,8 +94,13 @@ def plan(problem: PlanningProblem) -> Plan:
         except _NoCentreError as e:
             raise e.error from None
 
-    out = separated(problem, once)
-    return replace(out, plan_time_ms=(time.perf_counter() - start) * 1e3)
+    out, gap, short = separated(problem, once)
+    return replace(
+        out,
+        plan_time_ms=(time.perf_counter() - start) * 1e3,
+        min_separation_px=gap,
+        separation_short_px=short,
+    )
 
 
 def _plan_rotation(start: float, problem: PlanningProblem) -> Plan:

@@ -64,6 +64,8 @@ SEPARATION_TOL_PX = 0.1
 MAX_SEPARATION_ROUNDS = 6
 #: What a segment's gap may dip below its chord beyond its second difference's share [px].
 SAMPLE_SLACK_PX = 0.01
+#: :func:`least_gaps` is at most this above the least gap over the dense samples [px].
+GAP_TOL_PX = 0.05
 #: Targets of more points are not checked.
 SEPARATION_MAX_POINTS = 16
 
@@ -84,12 +86,13 @@ def applies(problem: PlanningProblem) -> bool:
 
 def least_gaps(plan: Plan) -> Array:
     """The least gap (P,) [px] of every pair of :func:`pairs` along ``plan``'s path (the planned
-    features, the camera model of its problem): at the waypoints, and at the dense samples
-    (:func:`vsplan.plan.dense_samples`) of the segments where it may be less. A gap is smooth
-    along a segment: it leaves the chord between its ends' values by about an eighth of its
-    second difference there; a segment is sampled where a pair's lesser end, less the larger
-    second difference at its ends (eight times that) and ``SAMPLE_SLACK_PX``, is below the
-    pair's least gap so far (``tests/test_separation.py`` compares with every sample)."""
+    features, the camera model of its problem), to ``GAP_TOL_PX``: at the waypoints, and at the
+    dense samples (:func:`vsplan.plan.dense_samples`) of the segments where it may be less by
+    more. A gap is smooth along a segment: it leaves the chord between its ends' values by about
+    an eighth of its second difference there; a segment is sampled where a pair's lesser end,
+    less the larger second difference at its ends (eight times that) and ``SAMPLE_SLACK_PX``,
+    is below the pair's least gap so far by more than ``GAP_TOL_PX`` (``tests/test_separation.py``
+    compares with every sample)."""
     problem = plan.problem
     sig, t = plan.sigmas, plan.planned_positions
     uv, rho = _images(problem, plan.rotations, t)
@@ -99,7 +102,7 @@ def least_gaps(plan: Plan) -> Array:
         d2 = np.abs(g[2:] - 2.0 * g[1:-1] + g[:-2])  # at the interior waypoints
         d2 = np.concatenate([d2[:1], d2, d2[-1:]])  # the ends take their neighbour's
         low = np.minimum(g[:-1], g[1:]) - np.maximum(d2[:-1], d2[1:]) - SAMPLE_SLACK_PX  # (M - 1, P)
-        open_ = np.flatnonzero((low < least).any(axis=1))
+        open_ = np.flatnonzero((low < least - GAP_TOL_PX).any(axis=1))
     else:
         open_ = np.arange(len(g) - 1)
     if len(open_):
@@ -133,19 +136,24 @@ def required_gaps(problem: PlanningProblem) -> Array:
     return np.minimum(problem.settings.separation_px, _gaps(*_images(problem, R, t)).min(axis=0))
 
 
-def separated(problem: PlanningProblem, plan_once: Callable[[PlanningProblem, Plan | None], Plan]) -> Plan:
+def separated(
+    problem: PlanningProblem, plan_once: Callable[[PlanningProblem, Plan | None], Plan]
+) -> tuple[Plan, float | None, float | None]:
     """The plan of ``problem`` by ``plan_once(problem, previous)``, in rounds with separation rows
     where markers come too close (module docstring; ``previous`` the last round's plan, whose
-    rotation a round keeps, ``None`` at first); its ``min_separation_px`` the least gap of any
-    pair (``None`` when the rounds do not apply)."""
+    rotation a round keeps, ``None`` at first), its least gap of any pair [px] and how far a
+    pair's falls short of what it must keep [px] (``None``, ``None`` when the planner does not
+    keep markers apart)."""
     current = plan_once(problem, None)
     if not applies(problem):
-        return current
+        return current, None, None
+    gaps, wanted = least_gaps(current), problem.settings.separation_px
+    if gaps.min() >= wanted - SEPARATION_TOL_PX:  # every pair keeps it (what a pair must keep is no more)
+        return current, float(gaps.min()), 0.0
     required = required_gaps(problem)
     a, b = pairs(len(problem.points_w))
     kept, cuts = np.zeros(len(a), dtype=bool), problem.separation
     for _ in range(MAX_SEPARATION_ROUNDS if problem.separate else 0):  # (no path did, with less margin)
-        gaps = least_gaps(current)
         short = gaps < required - SEPARATION_TOL_PX
         if not short.any():
             break
@@ -157,7 +165,5 @@ def separated(problem: PlanningProblem, plan_once: Callable[[PlanningProblem, Pl
         except (InfeasibleError, SolverError):  # no path keeps them apart: the last plan, its gap said
             current = replace(current, problem=current.problem.replaced(separate=False))
             break
-    else:
         gaps = least_gaps(current)
-    short = float(np.maximum(required - gaps, 0.0).max())
-    return replace(current, min_separation_px=float(gaps.min()), separation_short_px=short)
+    return current, float(gaps.min()), float(np.maximum(required - gaps, 0.0).max())
