@@ -186,7 +186,7 @@ def test_vsplan_plan_says_how_far_apart_the_markers_stay(tmp_path, capsys):
     from vsplan_cli.main import main
 
     assert main(["plan", "paper"]) == 0
-    assert "  markers' images at least 13.68 px apart (separation 4 px)\n" in capsys.readouterr().out
+    assert "  closest markers' images 13.68 px apart (separation 4 px)\n" in capsys.readouterr().out
     d = random_scenario(1, 7, "rail")
     path = tmp_path / "rail.json"
     path.write_text(json.dumps(d))

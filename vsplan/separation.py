@@ -7,8 +7,8 @@ markers 2 and 4 9.3 px apart, the plan made them overlap by 2.4 px, and the clos
 them). The gap between two markers' images (:mod:`vsplan.constraints.separation`) is not linear
 in the camera centre, so it enters the QP as rows linearized about a path, in rounds:
 
-1. Plan as usual. Evaluate the gap of every pair of markers along the plan (at the waypoints
-   and the dense samples between them, :func:`vsplan.plan.dense_samples`).
+1. Plan as usual. Evaluate the least gap of every pair of markers along the plan (at the
+   waypoints, and at the dense samples where a gap may dip between them: :func:`least_gaps`).
 2. A pair whose least gap is below what it must keep by more than ``SEPARATION_TOL_PX`` joins the
    separated pairs (and stays). What a pair must keep is ``[constraints] separation_px``, or
    less where an end view has less (the views are given; the detector took them).
@@ -27,8 +27,8 @@ The uncertainty margins' rounds (:mod:`vsplan.uncertainty`) start each plan from
 the last, and do not try again where no path kept the markers apart.
 
 A plan whose markers keep their gaps is the plan of step 1, to the last bit. The rounds apply
-to targets of at most ``SEPARATION_MAX_POINTS`` points (pairs grow as ``N^2``; a target of
-more is a pattern found otherwise than as separate blobs), and the gap is that of the planned
+to targets of at most ``SEPARATION_MAX_POINTS`` points (pairs grow as ``N^2``; the plan of a
+larger target reports no gaps), and the gap is that of the planned
 features: the tracking error the uncertainty margins allow for moves both markers of a close
 pair alike, and is not added to it.
 """
@@ -49,10 +49,14 @@ from vsplan.plan import Plan, path_poses, samples_per_segment, segment_samples
 from vsplan.problem import PlanningProblem
 
 __all__ = [
+    "GAP_TOL_PX",
     "MAX_SEPARATION_ROUNDS",
     "SEPARATION_MAX_POINTS",
     "SEPARATION_TOL_PX",
+    "applies",
     "least_gaps",
+    "pairs",
+    "required_gaps",
     "separated",
 ]
 

@@ -183,7 +183,7 @@ def _print_plan_summary(f: dict) -> None:
             kept = f"; no path keeps them apart: {short:.2f} px short"
         elif gap < wanted - SEPARATION_TOL_PX:
             kept = "; as close as an end view has them"
-        print(f"  markers' images at least {gap:.2f} px apart (separation {wanted:g} px){kept}")
+        print(f"  closest markers' images {gap:.2f} px apart (separation {wanted:g} px){kept}")
     if f["qp_solves"] and f["method"] == "path":
         n = f["qp_solves"]
         print(
