@@ -275,3 +275,29 @@ def test_an_arm_problem_from_estimated_poses_starts_where_the_arm_stands():
     now = PlanningProblem.from_scenario(s, T_wc_initial=T_est, q_initial=q_now)
     np.testing.assert_array_equal(now.q_initial, q_now)
     assert max(pose_error(now.mount, q_now, T_est)) < 1e-12
+
+
+def test_a_pose_beyond_reach_becomes_the_nearest_pose_the_arm_reaches():
+    """``within_reach`` keeps a reachable pose and moves one 5 cm beyond the arm's reach to the
+    nearest it reaches: reachable, in range, and nearer than 2000 sampled configurations' poses."""
+    from vsplan.robot.ik import nearest_reachable, within_reach
+
+    rng = np.random.default_rng(7)
+    q = _random_q(rng)
+    T = MOUNT.camera_pose(q)
+    assert within_reach(MOUNT, q, T) is T
+    base = MOUNT.T_wb.t
+    far = Pose(T.R, base + (T.t - base) / np.linalg.norm(T.t - base) * 1.25)  # beyond the Panda's reach
+    assert inverse_kinematics(MOUNT, far) is None
+    q_near, near = nearest_reachable(MOUNT, far, q)
+    assert np.all(q_near >= MOUNT.q_lower) and np.all(q_near <= MOUNT.q_upper)
+    assert max(pose_error(MOUNT, q_near, near)) < 1e-12
+    assert within_reach(MOUNT, q, far).t.tolist() == near.t.tolist()
+
+    def distance(q_):
+        dp, dR = pose_error(MOUNT, q_, far)
+        return np.hypot(dp, dR)
+
+    sampled = min(distance(_random_q(rng)) for _ in range(2000))
+    assert distance(q_near) < sampled
+    assert np.linalg.norm(near.t - far.t) > 0.01

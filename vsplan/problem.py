@@ -18,6 +18,7 @@ from vsplan.constraints import (
 from vsplan.constraints.separation import Separation
 from vsplan.hull import hull_vertices
 from vsplan.poses import Pose
+from vsplan.robot.ik import within_reach
 from vsplan.robot.mount import ArmMount
 from vsplan.rotation_path import KeyedRotation, RotationPath
 from vsplan.scenario import DEFAULT_SMOOTHING, ConstraintSettings, Scenario
@@ -124,10 +125,16 @@ class PlanningProblem:
         With an arm and a replaced ``T_wc_initial``, the arm's base is moved so that its
         initial configuration puts the camera there (:meth:`vsplan.robot.ArmMount.anchored`):
         the joints and the kinematics are known exactly, the camera's pose relative to the
-        target only as well as it was estimated, and the plan starts where the arm stands."""
+        target only as well as it was estimated, and the plan starts where the arm stands. A
+        replaced ``T_wc_desired`` that the arm cannot reach (an estimate a little beyond its
+        reach, where the true pose is not) becomes the nearest pose it reaches
+        (:func:`vsplan.robot.ik.within_reach`): the closed loop servoes to the desired image,
+        not to the estimate."""
         mount, q0 = scenario.robot.mount, scenario.robot.q_initial if q_initial is None else q_initial
         if mount is not None and T_wc_initial is not None:
             mount = mount.anchored(q0, T_wc_initial)
+        if mount is not None and T_wc_desired is not None and scenario.robot.plan_joints:
+            T_wc_desired = within_reach(mount, q0, T_wc_desired)
         return cls(
             camera=scenario.camera,
             points_w=scenario.target_points_world,

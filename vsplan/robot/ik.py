@@ -49,9 +49,11 @@ __all__ = [
     "POSE_CHECK_TOL",
     "inverse_kinematics",
     "joint_aware_step",
+    "nearest_reachable",
     "pose_error",
     "reach_pose",
     "reach_pose_in_range",
+    "within_reach",
 ]
 
 Array = NDArray[np.float64]
@@ -263,13 +265,23 @@ def _gauss_newton(
     mount: ArmMount, q0: Array, R: Array, t: Array, solver: DenseQP, tol: float
 ) -> Array | None:
     """Box-constrained Levenberg-Marquardt on the pose error until it is below ``tol``."""
+    q, size = _descend(mount, q0, R, t, solver, tol)
+    return q if size < tol else None
+
+
+def _descend(
+    mount: ArmMount, q0: Array, R: Array, t: Array, solver: DenseQP, tol: float
+) -> tuple[Array, float]:
+    """Box-constrained Levenberg-Marquardt steps on the pose error ``|[e_p; e_R]|`` from ``q0``
+    until it is below ``tol``, the steps stop (a bound, a local minimum, a failed step) or
+    ``MAX_ITERATIONS`` pass: the last configuration and its error."""
     q, n = np.clip(q0, mount.q_lower, mount.q_upper), len(q0)
-    for _ in range(MAX_ITERATIONS):
+    for k in range(MAX_ITERATIONS):
         e_p, e_R, J = _errors(mount, q, R, t)
         e = np.concatenate([e_p, e_R])
         size = float(np.linalg.norm(e))
-        if size < tol:
-            return q
+        if size < tol or k == MAX_ITERATIONS - 1:
+            break
         qp = QPData.make(
             J.T @ J + min(1e-4, size) * np.eye(n), -J.T @ e,
             lb=np.maximum(mount.q_lower - q, -TRUST), ub=np.minimum(mount.q_upper - q, TRUST),
@@ -277,8 +289,38 @@ def _gauss_newton(
         try:
             dq = solver.solve(qp, np.inf)
         except (InfeasibleError, SolverError):
-            return None
+            break
         if np.abs(dq).max() < 1e-12:
-            return None  # stuck at a bound or in a local minimum
+            break  # stuck at a bound or in a local minimum
         q = np.clip(q + dq, mount.q_lower, mount.q_upper)
-    return None
+    return q, size
+
+
+def within_reach(mount: ArmMount, q0: ArrayLike, T_wc: Pose) -> Pose:
+    """``T_wc`` where a configuration in ``[q_lower, q_upper]`` reaches it (from ``q0``, or by
+    :func:`inverse_kinematics`), else the nearest pose one does (:func:`nearest_reachable`)."""
+    if (
+        reach_pose(mount, q0, T_wc.R, T_wc.t) is not None
+        or inverse_kinematics(mount, T_wc, prefer=q0) is not None
+    ):
+        return T_wc
+    return nearest_reachable(mount, T_wc, q0)[1]
+
+
+def nearest_reachable(mount: ArmMount, T_wc: Pose, prefer: ArrayLike) -> tuple[Array, Pose]:
+    """The configuration in ``[q_lower, q_upper]`` whose camera pose is nearest to ``T_wc`` (the
+    least ``|[e_p; e_R]|``, metres and radians alike; box-constrained Levenberg-Marquardt from
+    ``prefer`` and the starts of :func:`inverse_kinematics`), and that pose: ``T_wc`` itself
+    where it is reachable, else the nearest pose the arm reaches (a pose estimated from an
+    image can lie beyond the arm's reach where the true one does not)."""
+    rng = np.random.default_rng(0)
+    random = rng.uniform(mount.q_lower, mount.q_upper, size=(IK_RANDOM_STARTS, mount.arm.dof))
+    solver = DenseQP()
+    best, best_size = None, np.inf
+    for q0 in np.vstack([np.asarray(prefer, dtype=float), mount.arm.q_neutral, random]):
+        q, size = _descend(mount, q0, T_wc.R, T_wc.t, solver, POSITION_TOL)
+        if size < best_size:
+            best, best_size = q, size
+    if best is None:
+        raise SolverError(f"no step of the {mount.arm.name}'s inverse kinematics succeeded")
+    return best, mount.camera_pose(best)
