@@ -30,8 +30,7 @@ camera twist ``[v_c; w_c] = J_c dq``, and the visibility and depth residuals are
 ``X_c``), with one elastic slack per waypoint (penalized by ``SLACK_PENALTY`` per metre, not
 weighted by progress: the QP always has a solution, and the iteration drives the slacks to
 zero), a trust region on each joint set to twice the last accepted step, and a backtracking
-line search on the exact-penalty merit (a step whose QP ProxQP does not finish is tried again
-with a quarter of the trust region). It starts from the joints interpolated linearly from
+line search on the exact-penalty merit. It starts from the joints interpolated linearly from
 ``q_0`` to a configuration of the desired view (the joint range is a box, so the start keeps
 it), which is what lets the wrist roll the long way. The rows aim at ``ROW_BUFFER`` inside
 their bounds; an iterate is feasible when they hold. It stops at a fixed point, or at the first
@@ -55,7 +54,7 @@ from numpy.typing import NDArray
 from vsplan.constraints import stack_residuals
 from vsplan.dense_check import segment_violations
 from vsplan.dense_qp import DenseQP, QPData
-from vsplan.errors import InfeasibleError, SolverError
+from vsplan.errors import InfeasibleError
 from vsplan.path_qp import second_difference
 from vsplan.problem import PlanningProblem
 from vsplan.robot.ik import reach_pose
@@ -235,13 +234,7 @@ def _sqp(problem: PlanningProblem, sig: Array, q: Array, solver: DenseQP, settle
     lin = _linearized(problem, sig, q, allowed)
     now = _merit(problem, t_hat, q, lin, D, w)
     for _ in range(ITERATIONS):
-        try:
-            dq = _step(problem, q, lin, D, w, t_hat, trust, solver)
-        except SolverError:  # ProxQP did not finish this step's QP: a smaller trust region
-            trust *= 0.25
-            if trust < MIN_TRUST:
-                break
-            continue
+        dq = _step(problem, q, lin, D, w, t_hat, trust, solver)
         feasible = lin.r.max() <= ROW_BUFFER
         if feasible and (not settle or np.abs(dq).max() < STEP_TOL):
             return q
