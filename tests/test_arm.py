@@ -181,7 +181,7 @@ def test_an_arm_plans_from_the_estimated_initial_pose_where_its_joints_stand():
     assert s["min_margin_px"]["true"] >= 20.0
     problem, q0 = result.plan.problem, result.plan.configurations[0]
     np.testing.assert_allclose(q0, result.scenario.robot.q_initial, atol=1e-9)
-    assert np.linalg.norm(problem.mount.T_wb.t - result.scenario.robot.T_wb.t) > 0.01  # moved 2.4 cm
+    assert np.linalg.norm(problem.mount.T_wb.t - result.scenario.robot.T_wb.t) > 0.01  # moved 2.3 cm
     np.testing.assert_allclose(problem.mount.camera_pose(q0).t, problem.T_wc_initial.t, atol=1e-9)
 
 

@@ -31,6 +31,9 @@ toward a target ``R*`` is ``e_R = log(R* R(q)^T)`` (world frame), the position e
   neutral configuration first, then seeded random ones in the joint range) by a box-constrained
   Gauss-Newton iteration on the pose error; of the distinct solutions found, the one nearest
   to a given configuration (the neutral one by default).
+- :func:`nearest_reachable`, :func:`within_reach`: where no configuration reaches a pose (one
+  estimated from an image can lie beyond the arm's reach), the nearest pose one does, by the
+  same iteration from the same starts, kept where it stops.
 """
 
 from __future__ import annotations
