@@ -64,12 +64,12 @@ def _image(camera: Camera, X: Array, radius_m: float, gradient: bool) -> tuple[A
     """Pixels ``uv`` (..., 2), image radius ``rho`` (...) [px] of markers at camera-frame ``X``
     (..., 3), and with ``gradient`` their Jacobians in ``X``: (..., 2, 3) and (..., 3)."""
     c, f = camera, max(camera.fx, camera.fy)
-    x, y, Z = X[..., 0], X[..., 1], X[..., 2]
-    uv = np.stack([(c.fx * x + c.skew * y) / Z + c.cx, c.fy * y / Z + c.cy], axis=-1)
-    norm = np.linalg.norm(X, axis=-1)
+    uv, _ = camera.project_camera(X)
     rho = image_radius(camera, X, radius_m)
     if not gradient:
         return uv, rho, np.zeros(0), np.zeros(0)
+    x, y, Z = X[..., 0], X[..., 1], X[..., 2]
+    norm = np.linalg.norm(X, axis=-1)
     J = np.zeros((*X.shape[:-1], 2, 3))
     J[..., 0, 0], J[..., 0, 1], J[..., 0, 2] = c.fx / Z, c.skew / Z, -(c.fx * x + c.skew * y) / Z**2
     J[..., 1, 1], J[..., 1, 2] = c.fy / Z, -c.fy * y / Z**2
