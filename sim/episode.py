@@ -61,6 +61,7 @@ from vsplan.controllers import CONTROLLERS as CONTROLLER_SPECS
 from vsplan.controllers import controller_spec
 from vsplan.controllers.base import ControlInput, ControlSetup
 from vsplan.errors import InfeasibleError, SensingError, SolverError, check_choice
+from vsplan.linalg import interp_columns
 from vsplan.plan import Plan
 from vsplan.planner import plan as make_plan
 from vsplan.poses import Pose
@@ -452,9 +453,8 @@ class _Loop:
         if plan is None or plan.configurations is None:
             return
         sigma = float(self.trajectory.progress(t)[0])
-        q = plan.configurations
         at_rest = t >= self.trajectory.duration
-        self.rig.set_posture([np.interp(sigma, plan.sigmas, q[:, j]) for j in range(q.shape[1])], at_rest)
+        self.rig.set_posture(interp_columns(sigma, plan.sigmas, plan.configurations), at_rest)
 
     def _push(self, t: float) -> None:
         """The ``[servo] push`` fault: at ``push_at_s``, displace the camera at once (camera frame)."""

@@ -4,7 +4,7 @@ reductions against numpy's own."""
 import numpy as np
 import pytest
 
-from vsplan.linalg import lstsq, row_max, row_min, row_norm, solve
+from vsplan.linalg import interp_columns, lstsq, row_max, row_min, row_norm, solve
 
 
 @pytest.mark.parametrize("shape", [(8, 6), (6, 6), (4, 6), (12, 6), (2, 3)])
@@ -62,3 +62,15 @@ def test_row_reductions_of_empty_rows_take_the_initial_value():
     np.testing.assert_array_equal(row_min(empty, initial=2.0), np.full(5, 2.0))
     with pytest.raises(ValueError):
         row_max(empty)  # as numpy: no identity without an initial value
+
+
+def test_interp_columns_is_the_piecewise_linear_path_through_the_rows():
+    xp = np.array([0.0, 0.25, 1.0])
+    fp = np.array([[0.0, 1.0, -2.0], [1.0, 3.0, 0.0], [4.0, 3.0, 6.0]])
+    x = np.array([[-0.5, 0.1], [0.625, 2.0]])
+    out = interp_columns(x, xp, fp)
+    assert out.shape == (2, 2, 3)
+    np.testing.assert_allclose(out[0, 0], fp[0])  # constant before the first knot
+    np.testing.assert_allclose(out[0, 1], 0.6 * fp[0] + 0.4 * fp[1])  # 0.1 of the way 0 -> 0.25
+    np.testing.assert_allclose(out[1, 0], 0.5 * fp[1] + 0.5 * fp[2])  # half way 0.25 -> 1
+    np.testing.assert_allclose(out[1, 1], fp[2])  # constant after the last

@@ -19,10 +19,10 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import lapack
 
-__all__ = ["lstsq", "row_max", "row_min", "row_norm", "solve"]
+__all__ = ["interp_columns", "lstsq", "row_max", "row_min", "row_norm", "solve"]
 
 Array = NDArray[np.float64]
 
@@ -87,3 +87,9 @@ def _first_axis_first(x: Array) -> Array:
 
 def _initial(initial: float | None) -> dict[str, float]:
     return {} if initial is None else {"initial": initial}
+
+
+def interp_columns(x: ArrayLike, xp: Array, fp: Array) -> Array:
+    """The piecewise-linear function through ``fp`` (K, m) at the increasing knots ``xp`` (K,),
+    at ``x`` (...): (..., m), constant beyond the ends (``numpy.interp`` per column)."""
+    return np.stack([np.interp(x, xp, fp[:, k]) for k in range(fp.shape[1])], axis=-1)

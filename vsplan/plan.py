@@ -17,7 +17,7 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vsplan.linalg import row_max, row_norm
+from vsplan.linalg import interp_columns, row_max, row_norm
 from vsplan.poses import Pose
 from vsplan.problem import PlanningProblem
 from vsplan.rotation_path import RotationPath
@@ -128,7 +128,7 @@ def path_poses(
     """Poses at progress ``sigma`` on the path through ``positions`` (M, 3) at ``sigmas`` (M,)
     with the rotation ``rotation`` (a problem's ``rotation_path``)."""
     sigma = np.clip(np.asarray(sigma, dtype=float), 0.0, 1.0)
-    t = np.stack([np.interp(sigma, sigmas, positions[:, k]) for k in range(3)], axis=-1)
+    t = interp_columns(sigma, sigmas, positions)
     return rotation.rotation(sigma), t
 
 

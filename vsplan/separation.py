@@ -94,9 +94,9 @@ def least_gaps(plan: Plan) -> Array:
     dense samples (:func:`vsplan.plan.dense_samples`) of the segments where it may be less by
     more. A gap is smooth along a segment: it leaves the chord between its ends' values by about
     an eighth of its second difference there; a segment is sampled where a pair's lesser end,
-    less the larger second difference at its ends (eight times that) and ``SAMPLE_SLACK_PX``,
-    is below the pair's least gap so far by more than ``GAP_TOL_PX`` (``tests/test_separation.py``
-    compares with every sample)."""
+    less the larger second difference at its ends (eight times that estimate) and
+    ``SAMPLE_SLACK_PX``, is below the pair's least gap so far by more than ``GAP_TOL_PX``
+    (``tests/test_separation.py`` compares with every sample)."""
     problem = plan.problem
     sig, t = plan.sigmas, plan.planned_positions
     uv, rho = _images(problem, plan.rotations, t)

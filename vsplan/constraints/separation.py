@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 
 from vsplan.camera import Camera
 from vsplan.constraints.base import LinearRows
+from vsplan.linalg import interp_columns
 
 __all__ = ["Separation", "SeparationConstraint", "image_radius", "marker_gaps"]
 
@@ -127,5 +128,5 @@ class Separation:
 
     def constraint(self, camera: Camera, radius_m: float, sigma: Array) -> SeparationConstraint:
         """The constraint at progress ``sigma`` (...): linearized at the path's centres there."""
-        t0 = np.stack([np.interp(sigma, self.sigma, self.t0[:, k]) for k in range(3)], axis=-1)
+        t0 = interp_columns(sigma, self.sigma, self.t0)
         return SeparationConstraint(camera, self.M_a, self.M_b, radius_m, self.gap_px, t0)

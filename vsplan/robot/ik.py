@@ -319,11 +319,8 @@ def nearest_reachable(mount: ArmMount, T_wc: Pose, prefer: ArrayLike) -> tuple[A
     rng = np.random.default_rng(0)
     random = rng.uniform(mount.q_lower, mount.q_upper, size=(IK_RANDOM_STARTS, mount.arm.dof))
     solver = DenseQP()
-    best, best_size = None, np.inf
-    for q0 in np.vstack([np.asarray(prefer, dtype=float), mount.arm.q_neutral, random]):
-        q, size = _descend(mount, q0, T_wc.R, T_wc.t, solver, POSITION_TOL)
-        if size < best_size:
-            best, best_size = q, size
-    if best is None:
-        raise SolverError(f"no step of the {mount.arm.name}'s inverse kinematics succeeded")
-    return best, mount.camera_pose(best)
+    starts = np.vstack([np.asarray(prefer, dtype=float), mount.arm.q_neutral, random])
+    q, _ = min(
+        (_descend(mount, q0, T_wc.R, T_wc.t, solver, POSITION_TOL) for q0 in starts), key=lambda r: r[1]
+    )
+    return q, mount.camera_pose(q)
