@@ -301,3 +301,39 @@ def test_a_pose_beyond_reach_becomes_the_nearest_pose_the_arm_reaches():
     sampled = min(distance(_random_q(rng)) for _ in range(2000))
     assert distance(q_near) < sampled
     assert np.linalg.norm(near.t - far.t) > 0.01
+
+
+def test_descents_that_stall_stop_early_with_the_verdict_and_nearly_the_error_of_all_steps(monkeypatch):
+    """The stall test of the box-constrained descent, on the descents that ``arm_joint_limit``'s
+    plan runs (its waypoints' poses, some beyond the joint range): each ends with the verdict
+    of all ``MAX_ITERATIONS`` steps and the least error they meet (to 1e-6 of it: a descent that
+    cycles stops after three rounds); most that fail stop early."""
+    import vsplan.robot.ik as ik
+    from vsplan.dense_qp import DenseQP
+
+    runs = []
+    descend = ik._descend
+    monkeypatch.setattr(ik, "_descend", lambda *a: runs.append(a) or descend(*a))
+    plan(PlanningProblem.from_scenario(load_scenario("arm_joint_limit")))
+    monkeypatch.setattr(ik, "_descend", descend)
+    steps = []
+    errors = ik._errors
+    monkeypatch.setattr(ik, "_errors", lambda *a: steps.append(1) or errors(*a))
+
+    def run(mount, q0, R, t, tol, stall):
+        monkeypatch.setattr(ik, "STALL_REL", stall)
+        steps.clear()
+        _, size = descend(mount, q0, R, t, DenseQP(), tol)
+        return size, len(steps)
+
+    saved = failed = 0
+    for mount, q0, R, t, _, tol in runs:
+        (early, n_early), (full, n_full) = (run(mount, q0, R, t, tol, s) for s in (1e-6, -1.0))
+        assert (early < tol) == (full < tol)
+        if full < tol:
+            assert (early, n_early) == (full, n_full)
+        else:
+            assert n_early <= n_full and abs(early - full) <= 1e-6 * full
+            failed += 1
+            saved += n_early < n_full / 2
+    assert failed >= 10 and saved >= failed / 2
