@@ -58,3 +58,29 @@ def test_dense_qp_reports_an_infeasible_problem():
         DenseQP().solve(qp)
     with pytest.raises(InfeasibleError):
         DenseQP().solve(qp, x0=np.zeros(2))
+
+
+@pytest.mark.parametrize("short", [2e-9, 5e-8])
+def test_a_qp_met_only_to_within_roundoff_is_solved_to_that(short):
+    """``x1 + x2 = 2 + short`` in the box ``[0, 1]^2``: the constraints hold only to within
+    ``short`` (below ``FEASIBILITY_TOL``). ProxQP asked for ``EPS_ABS`` does not solve it; the
+    wrapper then asks for ``NEAR_INFEASIBLE_EPS`` times the least violation, and the answer is
+    the box's corner to within that."""
+    from proxsuite import proxqp
+
+    from vsplan.dense_qp import EPS_ABS, FEASIBILITY_TOL, NEAR_INFEASIBLE_EPS, least_violation
+
+    qp = QPData.make(
+        np.eye(2), np.array([0.3, -0.2]), A=np.array([[1.0, 1.0]]), b=np.array([2.0 + short]),
+        lb=np.zeros(2), ub=np.ones(2),
+    )  # fmt: skip
+    assert EPS_ABS < least_violation(qp) < FEASIBILITY_TOL
+    first = DenseQP._solver(qp, careful=False)
+    first.solve()
+    assert first.results.info.status != proxqp.QPSolverOutput.PROXQP_SOLVED
+    x = DenseQP().solve(qp)
+    bound = NEAR_INFEASIBLE_EPS * least_violation(qp)
+    assert np.abs(x - 1.0).max() <= bound
+    assert abs(x.sum() - qp.b[0]) <= bound
+    with pytest.raises(InfeasibleError):
+        DenseQP().solve(dataclasses.replace(qp, b=np.array([2.0 + 1e-6])))

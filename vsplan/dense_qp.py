@@ -12,10 +12,12 @@ defaults stop too early (``eps_abs = 1e-5``) and can report a false ``PRIMAL_INF
 the joint box passed as ProxQP's native box constraints. An answer is accepted only when the KKT
 conditions hold (relative to the size of the data; an ill-conditioned ``H`` can leave a bound's
 multiplier of the wrong sign by 1e-6, so iterations that check their own convergence pass a
-looser tolerance); otherwise the QP is solved again cold with a
-larger iteration budget, and only then is a failure reported, after an independent test of
-feasibility (the elastic problem of :func:`least_violation`): :class:`~vsplan.errors.InfeasibleError`
-when no point meets the constraints, :class:`~vsplan.errors.SolverError` when one does.
+looser tolerance). Otherwise an independent test of feasibility follows (the elastic problem
+of :func:`least_violation`): :class:`~vsplan.errors.InfeasibleError` when no point meets the
+constraints to ``FEASIBILITY_TOL``; a QP whose constraints hold only to within ``v`` above
+``EPS_ABS`` is solved again to ``NEAR_INFEASIBLE_EPS v``; then the QP is solved again cold,
+preconditioned, with a larger iteration budget, and only then is a
+:class:`~vsplan.errors.SolverError` reported.
 """
 
 from __future__ import annotations
@@ -38,6 +40,14 @@ _NO_LOWER = -1e20
 KKT_REL_TOL = 1e-7
 #: A QP whose constraints cannot be met to within this is infeasible.
 FEASIBILITY_TOL = 1e-7
+#: ProxQP's absolute accuracy (primal and dual residuals, duality gap).
+EPS_ABS = 1e-10
+#: A QP whose constraints can be met only to within ``v`` (between ``EPS_ABS`` and
+#: ``FEASIBILITY_TOL``) is solved last to this many times ``v``, without the preconditioner:
+#: asked for more, ProxQP runs out its iterations (a joint-space step of ``random_panda_s6_000``
+#: under a 5 % calibration error, 344 variables, met to 1.6e-9 by its desired pose within the
+#: trust region: not solved at 1e-10, nor preconditioned at 1e-8; solved in 172 iterations at 1.6e-8).
+NEAR_INFEASIBLE_EPS = 10.0
 #: ProxQP's first proximal parameter of the inequalities for a warm start (its default 0.1 is
 #: for a cold start: from a guess near the answer, a small one lets the augmented Lagrangian
 #: keep the guessed active set; on vpc's QPs of 61 variables and 280 rows, 6 iterations instead
@@ -118,25 +128,9 @@ class DenseQP:
         :attr:`z` of a previous warm answer to a problem of the same shape. ProxQP 0.8 cannot
         warm-start a problem with its native box (it drops the box multipliers and refuses
         them as a guess), so a warm attempt passes the finite bounds as rows of ``G``."""
-        status = None
-        for careful in (False, True):
-            warm = x0 is not None and not careful
-            problem = _box_as_rows(qp) if warm else qp
-            solver = self._solver(problem, careful, warm)
-            if warm:
-                z_guess = z0 if z0 is not None and len(z0) == len(problem.h) else np.zeros(len(problem.h))
-                solver.solve(x0, np.zeros(len(qp.b)), z_guess)
-            else:
-                solver.solve()
-            res = solver.results
-            status = res.info.status
-            if status == _SOLVED:
-                x = res.x.copy()
-                z, z_box = _multipliers(qp, res.z, warm)
-                if tol == np.inf or kkt_error(qp, x, res.y, z, z_box) <= tol:
-                    if warm:
-                        self.z = res.z.copy()
-                    return x
+        x, status = self._attempt(qp, tol, False, x0, z0)
+        if x is not None:
+            return x
         violation = least_violation(qp)
         if violation > FEASIBILITY_TOL:
             raise InfeasibleError(
@@ -144,12 +138,44 @@ class DenseQP:
                 waypoint=None,
                 groups=(),
             )
-        raise SolverError(f"ProxQP returned {status.name} on a feasible QP of {len(qp.c)} variables")
+        if violation > EPS_ABS:  # its constraints hold only to within that: ask for no more
+            x, status = self._attempt(qp, tol, False, None, None, NEAR_INFEASIBLE_EPS * violation)
+        if x is None:
+            x, status = self._attempt(qp, tol, True, None, None)
+        if x is None:
+            raise SolverError(f"ProxQP returned {status.name} on a feasible QP of {len(qp.c)} variables")
+        return x
+
+    def _attempt(
+        self, qp: QPData, tol: float, careful: bool, x0: Array | None, z0: Array | None, eps: float = 0.0
+    ) -> tuple[Array | None, proxqp.QPSolverOutput]:
+        """One solve of ``qp`` (warm from ``x0`` when given; ``eps``: ProxQP's accuracy, if above
+        ``EPS_ABS``): the answer if ProxQP solved it and its KKT residual is at most ``tol``, and
+        ProxQP's status."""
+        warm = x0 is not None
+        problem = _box_as_rows(qp) if warm else qp
+        solver = self._solver(problem, careful, warm, eps)
+        if warm:
+            z_guess = z0 if z0 is not None and len(z0) == len(problem.h) else np.zeros(len(problem.h))
+            solver.solve(x0, np.zeros(len(qp.b)), z_guess)
+        else:
+            solver.solve()
+        res = solver.results
+        if res.info.status != _SOLVED:
+            return None, res.info.status
+        x = res.x.copy()
+        z, z_box = _multipliers(qp, res.z, warm)
+        if tol != np.inf and kkt_error(qp, x, res.y, z, z_box) > tol:
+            return None, res.info.status
+        if warm:
+            self.z = res.z.copy()
+        return x, res.info.status
 
     @staticmethod
-    def _solver(qp: QPData, careful: bool, warm: bool = False) -> proxqp.dense.QP:
+    def _solver(qp: QPData, careful: bool, warm: bool = False, eps: float = 0.0) -> proxqp.dense.QP:
         """A ProxQP object for ``qp``; ``warm``: for a warm start, without the native box (``qp``
-        has none then, see :func:`_box_as_rows`)."""
+        has none then, see :func:`_box_as_rows`); ``eps``: its absolute accuracy (at least
+        ``EPS_ABS``)."""
         n, m, k = len(qp.c), len(qp.b), len(qp.h)
         solver = proxqp.dense.QP(
             n, m, k, not warm, proxqp.dense.HessianType.Dense, proxqp.dense.DenseBackend.PrimalDualLDLT
@@ -158,10 +184,11 @@ class DenseQP:
         if warm:  # set before init (see vsplan.qp)
             s.initial_guess = proxqp.InitialGuess.WARM_START
             s.default_mu_in = WARM_MU_IN
-        s.eps_abs, s.eps_rel = 1e-10, 0.0
+        eps = max(eps, EPS_ABS)
+        s.eps_abs, s.eps_rel = eps, 0.0
         s.eps_primal_inf, s.eps_dual_inf = (1e-20 if careful else 1e-14), 1e-14
         s.check_duality_gap = True
-        s.eps_duality_gap_abs, s.eps_duality_gap_rel = 1e-10, 0.0
+        s.eps_duality_gap_abs, s.eps_duality_gap_rel = eps, 0.0
         s.max_iter = 20_000 if careful else 2_000
         s.nb_iterative_refinement = 3
         big = 1e20
