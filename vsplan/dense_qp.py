@@ -42,6 +42,11 @@ KKT_REL_TOL = 1e-7
 FEASIBILITY_TOL = 1e-7
 #: ProxQP's absolute accuracy (primal and dual residuals, duality gap).
 EPS_ABS = 1e-10
+#: ProxQP's outer iterations, at first and in the careful retry: the QPs of arm plans, the
+#: closed loop's differential IK and ``vpc`` took at most 19 (10,000 QPs of 7-416 variables);
+#: a QP that runs out the first budget is mostly one that cannot be solved to ``EPS_ABS`` (2000
+#: of them took 4.9 s on a joint-space step of 344 variables).
+MAX_ITER, CAREFUL_MAX_ITER = 200, 20_000
 #: A QP whose constraints can be met only to within ``v`` (between ``EPS_ABS`` and
 #: ``FEASIBILITY_TOL``) is solved last to this many times ``v``, without the preconditioner:
 #: asked for more, ProxQP runs out its iterations (a joint-space step of ``random_panda_s6_000``
@@ -189,7 +194,7 @@ class DenseQP:
         s.eps_primal_inf, s.eps_dual_inf = (1e-20 if careful else 1e-14), 1e-14
         s.check_duality_gap = True
         s.eps_duality_gap_abs, s.eps_duality_gap_rel = eps, 0.0
-        s.max_iter = 20_000 if careful else 2_000
+        s.max_iter = CAREFUL_MAX_ITER if careful else MAX_ITER
         s.nb_iterative_refinement = 3
         big = 1e20
         box = () if warm else (np.maximum(qp.lb, -big), np.minimum(qp.ub, big))
