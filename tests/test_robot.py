@@ -280,7 +280,7 @@ def test_an_arm_problem_from_estimated_poses_starts_where_the_arm_stands():
 def test_a_pose_beyond_reach_becomes_the_nearest_pose_the_arm_reaches():
     """``within_reach`` keeps a reachable pose and moves one 5 cm beyond the arm's reach to the
     nearest it reaches: reachable, in range, and nearer than 2000 sampled configurations' poses."""
-    from vsplan.robot.ik import nearest_reachable, within_reach
+    from vsplan.robot.ik import REACH_INSIDE_RAD, nearest_reachable, within_reach
 
     rng = np.random.default_rng(7)
     q = _random_q(rng)
@@ -290,7 +290,8 @@ def test_a_pose_beyond_reach_becomes_the_nearest_pose_the_arm_reaches():
     far = Pose(T.R, base + (T.t - base) / np.linalg.norm(T.t - base) * 1.25)  # beyond the Panda's reach
     assert inverse_kinematics(MOUNT, far) is None
     q_near, near = nearest_reachable(MOUNT, far, q)
-    assert np.all(q_near >= MOUNT.q_lower) and np.all(q_near <= MOUNT.q_upper)
+    inside = np.minimum(q_near - MOUNT.q_lower, MOUNT.q_upper - q_near)
+    assert inside.min() >= REACH_INSIDE_RAD - 1e-15  # not on a limit, which a path would press
     assert max(pose_error(MOUNT, q_near, near)) < 1e-12
     assert within_reach(MOUNT, q, far).t.tolist() == near.t.tolist()
 

@@ -14,10 +14,10 @@ conditions hold (relative to the size of the data; an ill-conditioned ``H`` can 
 multiplier of the wrong sign by 1e-6, so iterations that check their own convergence pass a
 looser tolerance). Otherwise an independent test of feasibility follows (the elastic problem
 of :func:`least_violation`): :class:`~vsplan.errors.InfeasibleError` when no point meets the
-constraints to ``FEASIBILITY_TOL``; a QP whose constraints hold only to within ``v`` above
-``EPS_ABS`` is solved again to ``NEAR_INFEASIBLE_EPS v``; then the QP is solved again cold,
-preconditioned, with a larger iteration budget, and only then is a
-:class:`~vsplan.errors.SolverError` reported.
+constraints to ``FEASIBILITY_TOL``; else the QP is solved again cold, to the accuracy its
+constraints allow and looser (``NEAR_INFEASIBLE_EPS``: double precision cannot meet
+``EPS_ABS`` on ill-conditioned data), then preconditioned, each within a bounded iteration
+budget, and only then is a :class:`~vsplan.errors.SolverError` reported.
 """
 
 from __future__ import annotations
@@ -42,17 +42,21 @@ KKT_REL_TOL = 1e-7
 FEASIBILITY_TOL = 1e-7
 #: ProxQP's absolute accuracy (primal and dual residuals, duality gap).
 EPS_ABS = 1e-10
-#: ProxQP's outer iterations, at first and in the careful retry: the QPs of arm plans, the
-#: closed loop's differential IK and ``vpc`` took at most 19 (10,000 QPs of 7-416 variables);
-#: a QP that runs out the first budget is mostly one that cannot be solved to ``EPS_ABS`` (2000
-#: of them took 4.9 s on a joint-space step of 344 variables).
-MAX_ITER, CAREFUL_MAX_ITER = 200, 20_000
-#: A QP whose constraints can be met only to within ``v`` (between ``EPS_ABS`` and
-#: ``FEASIBILITY_TOL``) is solved last to this many times ``v``, without the preconditioner:
-#: asked for more, ProxQP runs out its iterations (a joint-space step of ``random_panda_s6_000``
-#: under a 5 % calibration error, 344 variables, met to 1.6e-9 by its desired pose within the
-#: trust region: not solved at 1e-10, nor preconditioned at 1e-8; solved in 172 iterations at 1.6e-8).
-NEAR_INFEASIBLE_EPS = 10.0
+#: ProxQP's outer iterations at first and in a retry, and its inner ones per outer iteration:
+#: the QPs of arm plans, the closed loop's differential IK and ``vpc`` took at most 24 outer and
+#: 179 inner iterations in all (10,000 QPs of 7-416 variables). A QP that runs out the first
+#: budget is mostly one that cannot be solved to ``EPS_ABS``: joint-space steps whose Hessian
+#: reached 4e7-2e10 after many refinements of one segment (the joints' second difference over
+#: a tiny progress), where ProxQP's default budgets (1500 inner per outer) ran 1-250 s.
+MAX_ITER, RETRY_MAX_ITER, MAX_ITER_IN = 50, 200, 300
+#: A QP that the first attempt does not solve is solved again to ``NEAR_INFEASIBLE_EPS v``
+#: (``v``: how closely its constraints can be met, as the elastic problem of
+#: :func:`least_violation` measures it, itself to about 1e-9 where the data is ill-conditioned;
+#: at least ``EPS_ABS``), then to 10 and 100 times that (``LOOSER_STEPS``), then preconditioned:
+#: asked for more, ProxQP runs out its iterations (joint-space steps of ``random_panda_s6_000``
+#: under a 5 % calibration error, 344-384 variables, ``v`` 1.6-3.7e-9, Hessians to 2e10:
+#: solved to 1.6e-8 to 2.4e-6 in 0.1-1 s each).
+NEAR_INFEASIBLE_EPS, LOOSER_STEPS = 10.0, 3
 #: ProxQP's first proximal parameter of the inequalities for a warm start (its default 0.1 is
 #: for a cold start: from a guess near the answer, a small one lets the augmented Lagrangian
 #: keep the guessed active set; on vpc's QPs of 61 variables and 280 rows, 6 iterations instead
@@ -143,23 +147,33 @@ class DenseQP:
                 waypoint=None,
                 groups=(),
             )
-        if violation > EPS_ABS:  # its constraints hold only to within that: ask for no more
-            x, status = self._attempt(qp, tol, False, None, None, NEAR_INFEASIBLE_EPS * violation)
-        if x is None:
-            x, status = self._attempt(qp, tol, True, None, None)
+        base = max(EPS_ABS, NEAR_INFEASIBLE_EPS * violation)  # ask no more than the data allows
+        for eps in base * 10.0 ** np.arange(LOOSER_STEPS):
+            if eps > EPS_ABS or x0 is not None:  # (else the first attempt was this one)
+                x, status = self._attempt(qp, tol, False, None, None, eps, first=False)
+                if x is not None:
+                    return x
+        x, status = self._attempt(qp, tol, True, None, None, base, first=False)
         if x is None:
             raise SolverError(f"ProxQP returned {status.name} on a feasible QP of {len(qp.c)} variables")
         return x
 
     def _attempt(
-        self, qp: QPData, tol: float, careful: bool, x0: Array | None, z0: Array | None, eps: float = 0.0
+        self,
+        qp: QPData,
+        tol: float,
+        careful: bool,
+        x0: Array | None,
+        z0: Array | None,
+        eps: float = 0.0,
+        first: bool = True,
     ) -> tuple[Array | None, proxqp.QPSolverOutput]:
         """One solve of ``qp`` (warm from ``x0`` when given; ``eps``: ProxQP's accuracy, if above
-        ``EPS_ABS``): the answer if ProxQP solved it and its KKT residual is at most ``tol``, and
-        ProxQP's status."""
+        ``EPS_ABS``; ``first``: with the first attempt's iteration budget): the answer if ProxQP
+        solved it and its KKT residual is at most ``tol``, and ProxQP's status."""
         warm = x0 is not None
         problem = _box_as_rows(qp) if warm else qp
-        solver = self._solver(problem, careful, warm, eps)
+        solver = self._solver(problem, careful, warm, eps, first)
         if warm:
             z_guess = z0 if z0 is not None and len(z0) == len(problem.h) else np.zeros(len(problem.h))
             solver.solve(x0, np.zeros(len(qp.b)), z_guess)
@@ -177,10 +191,13 @@ class DenseQP:
         return x, res.info.status
 
     @staticmethod
-    def _solver(qp: QPData, careful: bool, warm: bool = False, eps: float = 0.0) -> proxqp.dense.QP:
-        """A ProxQP object for ``qp``; ``warm``: for a warm start, without the native box (``qp``
-        has none then, see :func:`_box_as_rows`); ``eps``: its absolute accuracy (at least
-        ``EPS_ABS``)."""
+    def _solver(
+        qp: QPData, careful: bool, warm: bool = False, eps: float = 0.0, first: bool = True
+    ) -> proxqp.dense.QP:
+        """A ProxQP object for ``qp``; ``careful``: preconditioned, with tight infeasibility
+        tests; ``warm``: for a warm start, without the native box (``qp`` has none then, see
+        :func:`_box_as_rows`); ``eps``: its absolute accuracy (at least ``EPS_ABS``); ``first``:
+        the first attempt's iteration budget, else a retry's."""
         n, m, k = len(qp.c), len(qp.b), len(qp.h)
         solver = proxqp.dense.QP(
             n, m, k, not warm, proxqp.dense.HessianType.Dense, proxqp.dense.DenseBackend.PrimalDualLDLT
@@ -194,7 +211,7 @@ class DenseQP:
         s.eps_primal_inf, s.eps_dual_inf = (1e-20 if careful else 1e-14), 1e-14
         s.check_duality_gap = True
         s.eps_duality_gap_abs, s.eps_duality_gap_rel = eps, 0.0
-        s.max_iter = CAREFUL_MAX_ITER if careful else MAX_ITER
+        s.max_iter, s.max_iter_in = MAX_ITER if first else RETRY_MAX_ITER, MAX_ITER_IN
         s.nb_iterative_refinement = 3
         big = 1e20
         box = () if warm else (np.maximum(qp.lb, -big), np.minimum(qp.ub, big))
@@ -243,7 +260,7 @@ def least_violation(qp: QPData) -> float:
     lb = np.concatenate([qp.lb, np.full(m + k, -np.inf)])
     ub = np.concatenate([qp.ub, np.full(m + k, np.inf)])
     elastic = QPData(H, np.zeros(N), A, qp.b, G, qp.h, lb, ub)
-    solver = DenseQP._solver(elastic, careful=True)
+    solver = DenseQP._solver(elastic, careful=True, first=False)
     solver.solve()
     x = solver.results.x
     return float(np.abs(x[n:]).max(initial=0.0))

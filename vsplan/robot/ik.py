@@ -96,6 +96,8 @@ MAX_ITERATIONS = 60
 #: arm plans and inverse kinematics: the 472 that converge changed by at least 5e-3 of their
 #: error in every such window; of the others' 80848 steps, 49134 are saved.
 STALL_STEPS, STALL_REL = 3, 1e-6
+#: The nearest reachable pose of a pose beyond reach is that of joints this far inside the range [rad].
+REACH_INSIDE_RAD = 1e-4
 #: Starts of :func:`inverse_kinematics` besides the neutral configuration, and the number of
 #: distinct solutions it compares.
 IK_RANDOM_STARTS, IK_SOLUTIONS = 40, 6
@@ -336,12 +338,17 @@ def nearest_reachable(mount: ArmMount, T_wc: Pose, prefer: ArrayLike) -> tuple[A
     least ``|[e_p; e_R]|``, metres and radians alike; box-constrained Levenberg-Marquardt from
     ``prefer`` and the starts of :func:`inverse_kinematics`), and that pose: ``T_wc`` itself
     where it is reachable, else the nearest pose the arm reaches (a pose estimated from an
-    image can lie beyond the arm's reach where the true one does not)."""
+    image can lie beyond the arm's reach where the true one does not) with every joint at least
+    ``REACH_INSIDE_RAD`` inside the range (the descent ends on a limit; a path planned to a pose
+    reached only there would press that limit at its last waypoint)."""
     rng = np.random.default_rng(0)
     random = rng.uniform(mount.q_lower, mount.q_upper, size=(IK_RANDOM_STARTS, mount.arm.dof))
     solver = DenseQP()
     starts = np.vstack([np.asarray(prefer, dtype=float), mount.arm.q_neutral, random])
-    q, _ = min(
+    q, size = min(
         (_descend(mount, q0, T_wc.R, T_wc.t, solver, POSITION_TOL) for q0 in starts), key=lambda r: r[1]
     )
+    if size < POSITION_TOL:
+        return q, T_wc
+    q = np.clip(q, mount.q_lower + REACH_INSIDE_RAD, mount.q_upper - REACH_INSIDE_RAD)
     return q, mount.camera_pose(q)
