@@ -99,3 +99,16 @@ def test_closed_loop_follows_a_joint_space_plan(wrist, tmp_path):
     free = summary(run_episode(blind, "planned"))
     assert free["status"] != "converged"
     assert free["min_joint_margin_rad"] < 0.03  # stopped at a limit by the IK (0.02 rad inside)
+
+
+def test_a_violation_between_waypoints_too_close_to_split_is_an_infeasible_error(wrist, monkeypatch):
+    """The joint-space path splits a violating segment in halves, but not below ``MIN_SEGMENT``
+    (its step QPs would be too ill-conditioned to solve): with the floor raised to 0.02 of
+    progress, the first split of ``wrist``'s path (27 segments of 0.037; with the default floor
+    it splits down to 4.6e-3) is refused with an error that says where."""
+    import vsplan.robot.joint_path as jp
+
+    goal = next(_goals(wrist))
+    monkeypatch.setattr(jp, "MIN_SEGMENT", 0.02)
+    with pytest.raises(InfeasibleError, match=r"waypoints 0\.02 of progress apart near progress"):
+        jp.joint_space_path(wrist, goal)

@@ -42,13 +42,14 @@ KKT_REL_TOL = 1e-7
 FEASIBILITY_TOL = 1e-7
 #: ProxQP's absolute accuracy (primal and dual residuals, duality gap).
 EPS_ABS = 1e-10
-#: ProxQP's outer iterations at first and in a retry, and its inner ones per outer iteration:
-#: the QPs of arm plans, the closed loop's differential IK and ``vpc`` took at most 24 outer and
-#: 179 inner iterations in all (10,000 QPs of 7-416 variables). A QP that runs out the first
-#: budget is mostly one that cannot be solved to ``EPS_ABS``: joint-space steps whose Hessian
-#: reached 4e7-2e10 after many refinements of one segment (the joints' second difference over
-#: a tiny progress), where ProxQP's default budgets (1500 inner per outer) ran 1-250 s.
-MAX_ITER, RETRY_MAX_ITER, MAX_ITER_IN = 50, 200, 300
+#: ProxQP's outer iterations and inner ones per outer iteration, at first and in a retry: the
+#: QPs of arm plans, the closed loop's differential IK and ``vpc`` took at most 24 outer and 179
+#: inner iterations in all (10,000 QPs of 7-416 variables); the retries that solved took at
+#: most 38 and 1125. A QP that runs out the first budget is mostly one that cannot be solved to
+#: ``EPS_ABS``: joint-space steps whose Hessian reached 4e7-2e10 after many refinements of one
+#: segment (the joints' second difference over a tiny progress), where ProxQP's default budgets
+#: (1500 inner per outer) ran 1-250 s.
+MAX_ITER, MAX_ITER_IN, RETRY_MAX_ITER, RETRY_MAX_ITER_IN = 50, 200, 60, 100
 #: A QP that the first attempt does not solve is solved again to ``NEAR_INFEASIBLE_EPS v``
 #: (``v``: how closely its constraints can be met, as the elastic problem of
 #: :func:`least_violation` measures it, itself to about 1e-9 where the data is ill-conditioned;
@@ -211,7 +212,7 @@ class DenseQP:
         s.eps_primal_inf, s.eps_dual_inf = (1e-20 if careful else 1e-14), 1e-14
         s.check_duality_gap = True
         s.eps_duality_gap_abs, s.eps_duality_gap_rel = eps, 0.0
-        s.max_iter, s.max_iter_in = MAX_ITER if first else RETRY_MAX_ITER, MAX_ITER_IN
+        s.max_iter, s.max_iter_in = (MAX_ITER, MAX_ITER_IN) if first else (RETRY_MAX_ITER, RETRY_MAX_ITER_IN)
         s.nb_iterative_refinement = 3
         big = 1e20
         box = () if warm else (np.maximum(qp.lb, -big), np.minimum(qp.ub, big))

@@ -40,7 +40,8 @@ arm's self-motion, where the cost is flat). Then the dense check between waypoin
 the camera path (centres on segments, the rotation geodesic between neighbouring waypoints'
 rotations); each segment with a violating sample is split in halves (a waypoint inserted close
 to another made the second difference, and so the iteration, stiff), and the new waypoints are
-made feasible, until no sample violates.
+made feasible, until no sample violates (an :class:`~vsplan.errors.InfeasibleError` where a
+violating segment is narrower than ``2 MIN_SEGMENT``).
 """
 
 from __future__ import annotations
@@ -84,6 +85,11 @@ SETTLE = 1e-2
 #: Damping of the joint steps [m^2 / rad^2], against an exactly singular cost (negligible else).
 DAMPING = 1e-9
 MAX_REFINEMENT_ROUNDS = 20
+#: A violating segment is not split below this much progress: the joints' second difference over
+#: it enters the cost as ``1 / segment^3`` and the step QPs become too ill-conditioned to solve
+#: (Hessians to 2e10 on ``random_panda_s6_000`` under a 5 % calibration error, whose path did
+#: not clear the violation); the 8 joint-space plans of 46 arm scenarios tried split to 1.6e-3 at least.
+MIN_SEGMENT = 1e-4
 #: The first grid: a waypoint per this much of the largest joint's travel [rad] (8 to 40).
 KNOT_TRAVEL = 0.15
 
@@ -129,6 +135,14 @@ def joint_space_path(
         if len(new) == 0:
             return path
         k = np.unique(np.searchsorted(sig, new) - 1)  # the violating segments: split in halves
+        narrow = k[sig[k + 1] - sig[k] < 2.0 * MIN_SEGMENT]
+        if len(narrow):
+            raise InfeasibleError(
+                f"the joint-space path kept a violation between waypoints {MIN_SEGMENT:g} of progress "
+                f"apart near progress {sig[narrow[0]]:.4f}: no path of these joints keeps the rows there",
+                waypoint=int(narrow[0]),
+                groups=("visibility", "joints"),
+            )
         new, lam = 0.5 * (sig[k] + sig[k + 1]), 0.5
         order = np.argsort(np.concatenate([sig, new]), kind="stable")
         sig = np.concatenate([sig, new])[order]
