@@ -110,5 +110,5 @@ def test_a_violation_between_waypoints_too_close_to_split_is_an_infeasible_error
 
     goal = next(_goals(wrist))
     monkeypatch.setattr(jp, "MIN_SEGMENT", 0.02)
-    with pytest.raises(InfeasibleError, match=r"waypoints 0\.02 of progress apart near progress"):
+    with pytest.raises(InfeasibleError, match=r"waypoints less than 0\.04 of progress apart near progress"):
         jp.joint_space_path(wrist, goal)

@@ -138,8 +138,9 @@ def joint_space_path(
         narrow = k[sig[k + 1] - sig[k] < 2.0 * MIN_SEGMENT]
         if len(narrow):
             raise InfeasibleError(
-                f"the joint-space path kept a violation between waypoints {MIN_SEGMENT:g} of progress "
-                f"apart near progress {sig[narrow[0]]:.4f}: no path of these joints keeps the rows there",
+                f"the joint-space path kept a violation between waypoints less than {2 * MIN_SEGMENT:g} "
+                f"of progress apart near progress {sig[narrow[0]]:.4f}: no path of these joints keeps "
+                "the rows there",
                 waypoint=int(narrow[0]),
                 groups=("visibility", "joints"),
             )
