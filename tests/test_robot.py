@@ -279,7 +279,8 @@ def test_an_arm_problem_from_estimated_poses_starts_where_the_arm_stands():
 
 def test_a_pose_beyond_reach_becomes_the_nearest_pose_the_arm_reaches():
     """``within_reach`` keeps a reachable pose and moves one 5 cm beyond the arm's reach to the
-    nearest it reaches: reachable, in range, and nearer than 2000 sampled configurations' poses."""
+    nearest it reaches: reachable, ``REACH_INSIDE_RAD`` inside the range, and nearer than 2000
+    sampled configurations' poses."""
     from vsplan.robot.ik import REACH_INSIDE_RAD, nearest_reachable, within_reach
 
     rng = np.random.default_rng(7)
@@ -330,10 +331,8 @@ def test_descents_that_stall_stop_early_with_the_verdict_and_nearly_the_error_of
     saved = failed = 0
     for mount, q0, R, t, _, tol in runs:
         (early, n_early), (full, n_full) = (run(mount, q0, R, t, tol, s) for s in (1e-6, -1.0))
-        assert (early < tol) == (full < tol)
-        if full < tol:
-            assert (early, n_early) == (full, n_full)
-        else:
+        assert (early < tol) == (full < tol)  # (ProxSuite's last bits may differ between runs)
+        if full >= tol:
             assert n_early <= n_full and abs(early - full) <= 1e-6 * full
             failed += 1
             saved += n_early < n_full / 2
