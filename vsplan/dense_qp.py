@@ -134,7 +134,7 @@ class DenseQP:
         verdict is enough, for the steps of an iteration that checks its own convergence);
         raises on infeasible or unsolved problems.
 
-        ``x0`` (n,) warm-starts the first attempt (the careful retry is cold), with ``z0`` the
+        ``x0`` (n,) warm-starts the first attempt (every retry is cold), with ``z0`` the
         :attr:`z` of a previous warm answer to a problem of the same shape. ProxQP 0.8 cannot
         warm-start a problem with its native box (it drops the box multipliers and refuses
         them as a guess), so a warm attempt passes the finite bounds as rows of ``G``."""
