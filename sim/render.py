@@ -32,6 +32,7 @@ import importlib
 import os
 import threading
 import time
+import warnings
 
 import cv2
 import mujoco
@@ -39,7 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sim.scene import EYE, OUTSIDE, RIG_GROUP, SCENERY_GROUP, Scene
-from vsplan.errors import DependencyError, InputError
+from vsplan.errors import DependencyError, check_choice
 from vsplan.io import deferred_interrupts
 
 __all__ = [
@@ -55,25 +56,41 @@ DEFAULT_GL = "egl"
 def gl_backend() -> str:
     """The OpenGL backend ``MUJOCO_GL`` names (``egl`` when unset), or :class:`InputError`."""
     name = os.environ.get("MUJOCO_GL", "").strip().lower() or DEFAULT_GL
-    if name not in GL_BACKENDS:
-        raise InputError("MUJOCO_GL", name, f"one of {', '.join(GL_BACKENDS)} (or unset: {DEFAULT_GL})")
-    return name
+    return check_choice("MUJOCO_GL", name, tuple(GL_BACKENDS))
 
 
 #: Mesa's llvmpipe worker threads, unless the user set LP_NUM_THREADS (module docstring).
 LLVMPIPE_THREADS = "0"
 
 
-def _gl_context(width: int, height: int):
+#: What each backend needs on the machine, for the error when it cannot make a context.
+GL_NEEDS = {
+    "egl": "libEGL and Mesa's OpenGL (Debian: libegl1 libgl1)",
+    "osmesa": "libOSMesa (Debian: libosmesa6)",
+    "glfw": "a display (DISPLAY or WAYLAND_DISPLAY) and libGL (Debian: libgl1); headless, use MUJOCO_GL=egl",
+}
+
+
+def _contexts(width: int, height: int, model: mujoco.MjModel):
+    """The OpenGL context of ``gl_backend()`` (current) and MuJoCo's context in it, or one
+    :class:`DependencyError` that names the backend and what it needs. Warnings the backend
+    gives on the way (GLFW warns of a missing display, then fails later) name the cause."""
     name = gl_backend()
     os.environ.setdefault("LP_NUM_THREADS", LLVMPIPE_THREADS)
-    try:
-        return importlib.import_module(GL_BACKENDS[name]).GLContext(width, height)
-    except Exception as e:  # a missing system library shows up here, as ImportError or OSError
-        raise DependencyError(
-            f"no OpenGL context through {name} (MUJOCO_GL={name}): {type(e).__name__}: {e}; "
-            "see the README for the system libraries headless rendering needs"
-        ) from None
+    gl_class = importlib.import_module(GL_BACKENDS[name]).GLContext
+    gl = gl_class.__new__(gl_class)
+    with warnings.catch_warnings(record=True) as warned:
+        warnings.simplefilter("always")
+        try:
+            gl.__init__(width, height)
+            gl.make_current()
+            return gl, mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
+        except Exception as e:  # a missing library or display: ImportError, OSError, FatalError ...
+            gl.free = lambda: None  # a half-made context cannot free itself (its __del__ calls this)
+            cause = str(warned[0].message) if warned else f"{type(e).__name__}: {e}"
+    raise DependencyError(
+        f"no OpenGL context through {name} (MUJOCO_GL={name}): {cause.strip()}; it needs {GL_NEEDS[name]}"
+    )
 
 
 #: Windows of the detector's frame are drawn through their part of the camera's frustum, in a
@@ -107,9 +124,8 @@ class SceneRenderer:
         self._model = model
         self._width, self._height = scene.camera.width, scene.camera.height
         with deferred_interrupts():
-            self._gl = _gl_context(self._width, self._height)
-            self._make_current()
-            self._context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
+            self._gl, self._context = _contexts(self._width, self._height, model)
+            SceneRenderer._current.gl = self._gl
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._context)
         self._scene = mujoco.MjvScene(model, maxgeom=max(100, 2 * model.ngeom))
         self._rect = mujoco.MjrRect(0, 0, self._width, self._height)
@@ -360,10 +376,8 @@ def floor_frame_ms(width: int, height: int, frames: int = 300) -> NDArray[np.flo
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     with deferred_interrupts():
-        gl = _gl_context(width, height)
-        gl.make_current()
+        gl, context = _contexts(width, height, model)
         SceneRenderer._current.gl = gl
-        context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
     try:
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, context)
         scene, option = mujoco.MjvScene(model, maxgeom=100), mujoco.MjvOption()

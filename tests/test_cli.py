@@ -1,4 +1,5 @@
 import json
+import os
 import re
 import subprocess
 import sys
@@ -497,3 +498,23 @@ def test_snapshot_writes_the_camera_image_of_the_view(tmp_path, view):
         scenario.camera, T_wc.inverse().transform(scene.points_w), scene.marker_radius
     )
     assert np.abs(detection.uv - expected).max() <= 0.3
+
+
+@pytest.mark.parametrize("backend", ["glfw", "osmesa"])
+def test_a_renderer_that_cannot_start_is_one_line_and_exit_2(tmp_path, backend):
+    """Without a display (glfw) or without libOSMesa (osmesa), rendering fails in one line that
+    names the backend and what it needs, with no traceback and nothing printed after it."""
+    if backend == "osmesa":
+        import ctypes.util
+
+        if ctypes.util.find_library("OSMesa"):
+            pytest.skip("libOSMesa is installed here: osmesa makes a context")
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    args = ["snapshot", "paper", "--view", "initial", "--out", str(tmp_path / "s.png")]
+    command = [sys.executable, "-m", "vsplan_cli.main", *args]
+    result = subprocess.run(command, capture_output=True, text=True, env=env | {"MUJOCO_GL": backend})
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.count("\n") == 1, result.stderr
+    expected = f"vsplan: error: no OpenGL context through {backend} (MUJOCO_GL={backend})"
+    assert result.stderr.startswith(expected)
+    assert "it needs" in result.stderr and not (tmp_path / "s.png").exists()

@@ -61,6 +61,10 @@ def test_bad_scenario_gives_one_line_and_exit_2(tmp_path, capsys, name, data, me
     ("args", "message"),
     [
         (["run", "paper", "--sensor", "camera"], "--sensor = 'camera': expected one of render, projection"),
+        # a misspelled name gets the closest one
+        (["run", "paper", "--controller", "ibvss"], "--controller = 'ibvss': expected one of planned, straight, ibvs, pbvs, cbf, vpc (did you mean ibvs?)"),
+        (["bench", "paper", "--controllers", "planed", "--out", "{dir}/b"], "(did you mean planned?)"),
+        (["plan", "papr"], "SCENARIO = 'papr': expected a scenario file or a built-in scenario name (did you mean paper?)"),
         (["bench", "paper", "--controllers", "planned,mpc", "--out", "{dir}/b"], "--controllers = 'mpc': expected one of planned, straight, ibvs, pbvs"),
         (["bench", "paper", "--sweep", "sensor.noise_px", "--out", "{dir}/b"], "--sweep = 'sensor.noise_px': expected FIELD=V1,V2"),
         (["bench", "paper", "--sweep", "sensor.noise_px=-1", "--out", "{dir}/b"], "builtin:paper: sensor.noise_px = -1: expected a finite number >= 0"),

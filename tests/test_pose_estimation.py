@@ -7,7 +7,7 @@ import pytest
 import sim.pose_estimation
 from sim.pose_estimation import REFINE_STEP_TOL, estimate_pose, refine_pose
 from vsplan.camera import Camera
-from vsplan.poses import Pose, exp_se3
+from vsplan.poses import Pose, after_camera_motion, exp_se3
 from vsplan.rotations import exp_so3, log_so3, look_at
 
 CAMERA = Camera(640, 480, 800.0, 760.0, 300.5, 250.25)
@@ -45,6 +45,21 @@ def squared_error(T_co, uv):
     return float(np.square(CAMERA.project(POINTS, T_co.inverse())[0] - uv).sum())
 
 
+#: How near the optimum ``refine_pose(..., REFINE_STEP_TOL)`` ends [m, rad] (module docstring).
+REFINED_WITHIN = 1e-8
+
+
+def pixel_jacobian_norm(T_co, h=1e-6):
+    """The spectral norm of the pixels' Jacobian [px per m or rad] in the camera's twist at
+    ``T_co``, by central differences (an independent computation of ``J = K2 L``)."""
+
+    def uv(xi):
+        return CAMERA.project(POINTS, after_camera_motion(T_co, xi).inverse())[0].ravel()
+
+    J = np.column_stack([(uv(h * e) - uv(-h * e)) / (2 * h) for e in np.eye(6)])
+    return float(np.linalg.norm(J, 2))
+
+
 @pytest.mark.parametrize("noise", [0.0, 0.5])
 def test_refinement_from_a_frame_away_reaches_the_least_squares_pose(noise):
     """From the true pose moved by a control period's worth of motion (2 mm, 5 mrad), the
@@ -61,7 +76,10 @@ def test_refinement_from_a_frame_away_reaches_the_least_squares_pose(noise):
         tol = 1e-8 if noise == 0.0 else 1e-5
         np.testing.assert_allclose(refined.t, reference.t, atol=tol)
         np.testing.assert_allclose(refined.R, reference.R, atol=tol)
-        assert squared_error(refined, uv) <= squared_error(reference, uv) + 1e-12
+        # The refinement ends within about 1e-8 m or rad of the optimum (module docstring), where
+        # the squared error is flat to first order: it may exceed the optimum's by |J dx|^2.
+        slack = (pixel_jacobian_norm(refined) * REFINED_WITHIN) ** 2
+        assert squared_error(refined, uv) <= squared_error(reference, uv) + slack
 
 
 @pytest.mark.parametrize("noise", [0.0, 0.5])

@@ -294,7 +294,9 @@ def test_a_pose_beyond_reach_becomes_the_nearest_pose_the_arm_reaches():
     inside = np.minimum(q_near - MOUNT.q_lower, MOUNT.q_upper - q_near)
     assert inside.min() >= REACH_INSIDE_RAD - 1e-15  # not on a limit, which a path would press
     assert max(pose_error(MOUNT, q_near, near)) < 1e-12
-    assert within_reach(MOUNT, q, far).t.tolist() == near.t.tolist()
+    # The same descent from the same starts: ProxSuite's last bits move its end by about 1e-16 m,
+    # another local optimum would be centimetres away.
+    np.testing.assert_allclose(within_reach(MOUNT, q, far).t, near.t, rtol=0, atol=1e-9)
 
     def distance(q_):
         dp, dR = pose_error(MOUNT, q_, far)

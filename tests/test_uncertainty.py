@@ -216,32 +216,32 @@ def test_the_plan_says_how_far_its_own_margins_exceed_those_it_keeps(monkeypatch
 
 
 def test_when_the_margins_grow_past_a_solution_the_last_plan_that_had_one_is_kept(monkeypatch):
-    """``random_rail_s3_022`` does not settle: with 12 rounds allowed, the margins of the 12th
-    have no solution (the 13th plan fails). The plan returned is the 11th round's, the last one
-    planned, with its own excess (it raised the round's error before)."""
+    """``random_rail_s3_022`` does not settle in its first rounds (its margins grow by about 1 px
+    from the second round's plan to the third's). When a round's margins have no solution, the
+    plan returned is the last one that had one, with its own excess (it raised the round's error
+    before). Where along its rounds the real scenario meets a round without solution depends on
+    the fixed point's last bits (the 12th round on one OpenBLAS kernel, none in 30 on another),
+    so the test makes the third round's plan the one without solution."""
     import vsplan.uncertainty
     from vsplan.generate import random_scenario
     from vsplan.scenario import scenario_from_dict
 
     d = random_scenario(3, 22, "rail")
     scenario = scenario_from_dict(d, name=d["name"], source=d["name"])
-    planned, failed = [], []
+    planned = []
 
     def recorded(problem):
-        try:
-            planned.append(plan(problem))
-        except InfeasibleError as e:
-            failed.append(e)
-            raise
+        if len(planned) == 3:  # the plain plan and two rounds with margins had a solution
+            raise InfeasibleError("no position keeps the margins", waypoint=7, groups=("visibility",))
+        planned.append(plan(problem))
         return planned[-1]
 
     monkeypatch.setattr(vsplan.uncertainty, "plan", recorded)
-    monkeypatch.setattr(vsplan.uncertainty, "MAX_ROUNDS", 12)
     p = plan_scenario(scenario)
-    assert len(planned) == 12 and len(failed) == 1  # the plain plan, 11 rounds with margins, then none
+    assert len(planned) == 3
     assert p.planned_positions is planned[-1].planned_positions
     own = _own_excess(p, TrackingModel.from_scenario(scenario))
-    assert p.margin_excess_px == pytest.approx(own, abs=1e-12)
+    assert p.margin_excess_px == pytest.approx(own, abs=1e-9)  # the same quantity computed again [px]
     assert p.margin_excess_px > SETTLED_PX
 
 

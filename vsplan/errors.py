@@ -15,6 +15,7 @@ Every error the library raises on purpose derives from :class:`VsplanError`, so 
 
 from __future__ import annotations
 
+import difflib
 from typing import Any
 
 __all__ = [
@@ -26,6 +27,7 @@ __all__ = [
     "SolverError",
     "VsplanError",
     "check_choice",
+    "did_you_mean",
 ]
 
 
@@ -107,10 +109,17 @@ class DependencyError(VsplanError):
     """An installed package is not a version vsplan works with; the message says which is needed."""
 
 
+def did_you_mean(value: object, choices: tuple[str, ...]) -> str:
+    """`` (did you mean ibvs?)`` for the choice closest to a misspelled ``value``, else ``""``."""
+    close = difflib.get_close_matches(str(value), choices, n=1, cutoff=0.6)
+    return f" (did you mean {close[0]}?)" if close else ""
+
+
 def check_choice(field: str, value: object, choices: tuple[str, ...]) -> str:
-    """``value`` if it is one of ``choices``, else :class:`InputError` naming ``field``."""
+    """``value`` if it is one of ``choices``, else :class:`InputError` naming ``field`` (with
+    the closest choice suggested)."""
     if value not in choices:
-        raise InputError(field, value, f"one of {', '.join(choices)}")
+        raise InputError(field, value, f"one of {', '.join(choices)}{did_you_mean(value, choices)}")
     return value  # type: ignore[return-value]
 
 

@@ -31,7 +31,6 @@ field, the value and what was expected.
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import json
 import math
 import tomllib
@@ -46,7 +45,7 @@ from numpy.typing import NDArray
 
 from vsplan.camera import Camera
 from vsplan.controllers.settings import CBFSettings, VPCSettings
-from vsplan.errors import InputError, check_choice
+from vsplan.errors import InputError, check_choice, did_you_mean
 from vsplan.poses import Pose, pose_vector
 from vsplan.robot.ik import POSE_CHECK_TOL, inverse_kinematics, pose_error, reach_pose
 from vsplan.robot.panda import ROBOT_MODELS
@@ -398,11 +397,11 @@ class _Table:
         self.data, self.prefix = data, prefix
         for key in data:
             if key not in known:
-                close = difflib.get_close_matches(str(key), known, n=1, cutoff=0.6)
-                hint = f" (did you mean {close[0]}?)" if close else ""
                 what = "table or key" if not prefix else "key"
                 raise InputError(
-                    self.field(key), data[key], f"a known {what}{hint}: one of {', '.join(known)}"
+                    self.field(key),
+                    data[key],
+                    f"a known {what}{did_you_mean(key, known)}: one of {', '.join(known)}",
                 )
 
     def field(self, key: str) -> str:
@@ -1059,10 +1058,12 @@ def load_scenario(
         name = str(spec)
         resource = resources.files("vsplan.scenarios") / f"{name}.toml"
         if not resource.is_file():
+            names = tuple(builtin_scenarios())
             raise InputError(
                 "SCENARIO",
                 name,
-                f"a scenario file or a built-in scenario name ({', '.join(builtin_scenarios())})",
+                f"a scenario file or a built-in scenario name{did_you_mean(name, names)} "
+                f"({', '.join(names)})",
             )
         data, source = tomllib.loads(resource.read_text(encoding="utf-8")), f"builtin:{name}"
     return scenario_from_dict(
