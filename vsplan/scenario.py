@@ -63,10 +63,12 @@ __all__ = [
     "ServoSettings",
     "TaughtImage",
     "builtin_scenarios",
+    "builtin_text",
     "depth_error_bound",
     "load_scenario",
     "scenario_from_dict",
     "scenario_to_toml",
+    "toml_value",
 ]
 
 Array = NDArray[np.float64]
@@ -1035,6 +1037,22 @@ def builtin_scenarios() -> dict[str, str]:
     return out
 
 
+def builtin_text(
+    name: str, field: str = "SCENARIO", expected: str = "a scenario file or a built-in scenario name"
+) -> str:
+    """The TOML text of the built-in scenario ``name``, or :class:`InputError` naming ``field``
+    (with the closest built-in name suggested)."""
+    resource = resources.files("vsplan.scenarios") / f"{name}.toml"
+    if not resource.is_file():
+        names = tuple(builtin_scenarios())
+        raise InputError(
+            field,
+            name,
+            f"{expected}{did_you_mean(name, names)} ({', '.join(names)})",
+        )
+    return resource.read_text(encoding="utf-8")
+
+
 def load_scenario(
     spec: str | Path, overrides: Mapping[str, Any] | None = None, teach: Teacher | None = None
 ) -> Scenario:
@@ -1056,16 +1074,7 @@ def load_scenario(
         data, name, source = _parse_file(path), path.stem, str(path)
     else:
         name = str(spec)
-        resource = resources.files("vsplan.scenarios") / f"{name}.toml"
-        if not resource.is_file():
-            names = tuple(builtin_scenarios())
-            raise InputError(
-                "SCENARIO",
-                name,
-                f"a scenario file or a built-in scenario name{did_you_mean(name, names)} "
-                f"({', '.join(names)})",
-            )
-        data, source = tomllib.loads(resource.read_text(encoding="utf-8")), f"builtin:{name}"
+        data, source = tomllib.loads(builtin_text(name)), f"builtin:{name}"
     return scenario_from_dict(
         _with_overrides(data, overrides or {}, source), name=name, source=source, teach=teach
     )
@@ -1091,7 +1100,8 @@ def _with_overrides(data: Any, overrides: Mapping[str, Any], source: str) -> Any
 # --------------------------------------------------------------------------- writing
 
 
-def _toml_value(value: Any) -> str:
+def toml_value(value: Any) -> str:
+    """``value`` (a number, string, list or inline table) written as a TOML value."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, int | np.integer):
@@ -1101,16 +1111,16 @@ def _toml_value(value: Any) -> str:
     if isinstance(value, str):
         return json.dumps(value)  # a TOML basic string
     if isinstance(value, list | tuple | np.ndarray):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
     if isinstance(value, Mapping):  # an inline table, e.g. [target] apriltag
-        return "{" + ", ".join(f"{k} = {_toml_value(v)}" for k, v in value.items()) + "}"
+        return "{" + ", ".join(f"{k} = {toml_value(v)}" for k, v in value.items()) + "}"
     raise TypeError(f"cannot write {type(value).__name__} to TOML")
 
 
 def scenario_to_toml(data: Mapping[str, Any]) -> str:
     """TOML text of a scenario mapping (top-level keys, then one level of tables)."""
-    lines = [f"{k} = {_toml_value(v)}" for k, v in data.items() if not isinstance(v, Mapping)]
+    lines = [f"{k} = {toml_value(v)}" for k, v in data.items() if not isinstance(v, Mapping)]
     for name, table in data.items():
         if isinstance(table, Mapping):
-            lines += ["", f"[{name}]", *(f"{k} = {_toml_value(v)}" for k, v in table.items())]
+            lines += ["", f"[{name}]", *(f"{k} = {toml_value(v)}" for k, v in table.items())]
     return "\n".join(lines) + "\n"

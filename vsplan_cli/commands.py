@@ -17,12 +17,13 @@ from pathlib import Path
 
 from vsplan.errors import DependencyError, InputError, VsplanError, check_choice
 from vsplan.generate import ROBOT_FAMILIES, write_random_scenarios
-from vsplan.io import check_output_dir, check_output_path, jsonable, write_json
+from vsplan.io import atomic_write, check_output_dir, check_output_path, jsonable, write_json
 from vsplan.plan import Plan, plan_to_dict, summary
-from vsplan.scenario import SENSOR_TYPES, Scenario, TaughtImage, builtin_scenarios
+from vsplan.scenario import SENSOR_TYPES, Scenario, TaughtImage, builtin_scenarios, builtin_text
 from vsplan.scenario import load_scenario as _load_scenario
 from vsplan.separation import SEPARATION_TOL_PX
 from vsplan.servo.trajectory import SPEED_SHARE
+from vsplan.starter import starter_scenario
 from vsplan.uncertainty import MAX_ROUNDS, SETTLED_PX, plan_scenario, planned_trajectory
 from vsplan_cli import EXIT_ERROR, EXIT_OK
 
@@ -73,6 +74,10 @@ def load_scenario(spec: str, overrides: dict | None = None) -> Scenario:
 
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:
+    if args.show is not None:
+        _refuse_given(args, ("--random", "--seed", "--robot", "--out"), "nothing with --show NAME")
+        print(builtin_text(args.show, "--show", "a built-in scenario name"), end="")
+        return EXIT_OK
     if args.random is None:
         _refuse_given(
             args, ("--seed", "--robot", "--out"), "only with --random N (without it the built-ins are listed)"
@@ -85,6 +90,18 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
     out = check_output_dir(args.out or "scenarios", "--out")
     for path in write_random_scenarios(count, args.seed or 0, out, robot):
         print(path)
+    return EXIT_OK
+
+
+def _cmd_new(args: argparse.Namespace) -> int:
+    out = check_output_path(args.file, "FILE", (".toml",), "the scenario is written as TOML")
+    if out.exists():
+        raise InputError(
+            "FILE", str(out), "a file that does not exist yet (vsplan new never overwrites: remove it first)"
+        )
+    text = starter_scenario(out.stem, args.robot or "free")
+    atomic_write(out, lambda f: f.write(text.encode()))
+    print(f"scenario written to {out}: try vsplan plan {out}, then vsplan run {out} --video {out.stem}.mp4")
     return EXIT_OK
 
 
@@ -482,6 +499,7 @@ def _cmd_snapshot(args: argparse.Namespace) -> int:
 
 COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "scenarios": _cmd_scenarios,
+    "new": _cmd_new,
     "plan": _cmd_plan,
     "run": _cmd_run,
     "bench": _cmd_bench,

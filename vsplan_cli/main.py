@@ -76,6 +76,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, metavar="S", help="seed of the random scenarios (default 0)")
     p.add_argument("--out", metavar="DIR", help="directory for the random scenarios (default ./scenarios)")
     p.add_argument("--robot", metavar="MODEL", help=f"random scenarios {ROBOT_FAMILIES_HELP}")
+    p.add_argument(
+        "--show", metavar="NAME", help="print the file of the built-in scenario NAME, to start from"
+    )
+    p = sub.add_parser(
+        "new",
+        help="write a starter scenario file: every table and key, with its default and a line of doc",
+        description="Write a commented scenario file that plans and runs as written: the required "
+        "tables active, every optional key commented out with its default. Never overwrites a file.",
+    )
+    p.add_argument(
+        "file", metavar="FILE.toml", help="the scenario file to write (its stem names the scenario)"
+    )
+    p.add_argument(
+        "--robot", metavar="MODEL", help="free (the free-flying camera, default) or a built-in arm (panda)"
+    )
     p = sub.add_parser("plan", help="plan the camera path of a scenario")
     p.add_argument("scenario", metavar="SCENARIO", help="a built-in scenario name or a .toml/.json file")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")

@@ -1,0 +1,282 @@
+"""A starter scenario file (``vsplan new FILE [--robot MODEL]``): every table and every key, with
+its default and a line of doc; the required tables active, with values that plan and run as
+written, the optional keys commented out. Uncommenting an optional key changes nothing until its
+value is changed (its default is the one the reader uses: tested); a key without a default shows
+an example and says what leaving it unset means.
+
+The defaults come from the settings themselves (:class:`~vsplan.scenario.ServoSettings`,
+:class:`~vsplan.scenario.SensorSettings`, the controllers' and the arm's settings, the
+constants of :mod:`vsplan.scenario`), so the file cannot drift from them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Any
+
+from vsplan.controllers.settings import BUFFER_PX, CBFSettings, VPCSettings
+from vsplan.errors import check_choice
+from vsplan.robot.panda import ROBOT_MODELS
+from vsplan.robot.settings import DEFAULT_HAND_EYE, DEFAULT_JOINT_MARGIN_RAD
+from vsplan.scenario import (
+    DEFAULT_CALIBRATION_UNCERTAINTY,
+    DEFAULT_DEPTH_MIN_M,
+    DEFAULT_DEPTH_UNCERTAINTY,
+    DEFAULT_MARGIN_PX,
+    DEFAULT_SEPARATION_PX,
+    DEFAULT_SMOOTHING,
+    DEFAULT_STEP,
+    PLANNER_METHODS,
+    PLANNER_ROTATIONS,
+    PLANNING_MARGIN_OFFSET_PX,
+    SENSOR_TYPES,
+    TIMINGS,
+    SensorSettings,
+    ServoSettings,
+    toml_value,
+)
+
+__all__ = ["STARTER_ROBOTS", "OptionalKey", "optional_keys", "starter_scenario"]
+
+#: ``--robot`` of ``vsplan new``: the free camera or a built-in arm.
+STARTER_ROBOTS = ("free", *ROBOT_MODELS)
+
+
+@dataclass(frozen=True)
+class OptionalKey:
+    """One optional key of the starter: ``value`` is its default (``has_default``) or, for a key
+    that is unset by default, an example; ``doc`` one line, with the unit."""
+
+    table: str
+    key: str
+    value: Any
+    doc: str
+    has_default: bool = True
+
+
+def _defaults(settings: type) -> dict[str, Any]:
+    return {f.name: f.default for f in fields(settings)}
+
+
+def optional_keys(robot: str = "free") -> list[OptionalKey]:
+    """Every optional key of a scenario, table by table, as the starter writes them."""
+    servo, sensor, cbf, vpc = (
+        _defaults(c) for c in (ServoSettings, SensorSettings, CBFSettings, VPCSettings)
+    )
+    planning = DEFAULT_MARGIN_PX + PLANNING_MARGIN_OFFSET_PX
+
+    def unset(table: str, key: str, example: Any, doc: str) -> OptionalKey:
+        return OptionalKey(table, key, example, doc, has_default=False)
+
+    keys = [
+        OptionalKey("constraints", "margin_px", DEFAULT_MARGIN_PX, "every feature this far inside the image [px]"),
+        unset("constraints", "margin_u_px", DEFAULT_MARGIN_PX, "left/right margin [px]; unset: margin_px"),
+        unset("constraints", "margin_v_px", DEFAULT_MARGIN_PX, "top/bottom margin [px]; unset: margin_px"),
+        unset(
+            "constraints", "planning_margin_px", planning,
+            "the margin the planner keeps, exactly [px]; unset: margin + 2 px + what the uncertainties call for",
+        ),
+        unset("constraints", "planning_margin_u_px", planning, "its left/right part [px]; unset: planning_margin_px"),
+        unset("constraints", "planning_margin_v_px", planning, "its top/bottom part [px]; unset: planning_margin_px"),
+        OptionalKey(
+            "constraints", "calibration_uncertainty", DEFAULT_CALIBRATION_UNCERTAINTY,
+            "how far fx, fy, cx, cy may be off, relative (0.05: 5 %)",
+        ),
+        OptionalKey(
+            "constraints", "depth_uncertainty", DEFAULT_DEPTH_UNCERTAINTY,
+            "how far the controller's depths may be off, relative",
+        ),
+        OptionalKey("constraints", "depth_min_m", DEFAULT_DEPTH_MIN_M, "least depth of every point [m]"),
+        unset("constraints", "workspace_min", [-3.0, -3.0, -3.0], "a box for the camera centre [m]; unset: none"),
+        unset("constraints", "workspace_max", [3.0, 3.0, 3.0], "its far corner [m], with workspace_min"),
+        OptionalKey(
+            "constraints", "separation_px", DEFAULT_SEPARATION_PX, "least gap between two markers' images [px]"
+        ),
+        OptionalKey("planner", "step", DEFAULT_STEP, "gamma of eq. (11): the straight path's step"),
+        OptionalKey(
+            "planner", "method", PLANNER_METHODS[0],
+            f"{' | '.join(PLANNER_METHODS)}: each waypoint projected (the paper), or one smooth QP",
+        ),
+        OptionalKey("planner", "smoothing", DEFAULT_SMOOTHING, "path method: progress over which it smooths"),
+        OptionalKey(
+            "planner", "rotation", PLANNER_ROTATIONS[0],
+            f"{' | '.join(PLANNER_ROTATIONS)}: the geodesic, or turned toward the target where needed",
+        ),
+        unset("planner", "replan_period_s", 0.1, "replan in the loop this often [s]; unset: never"),
+        OptionalKey("servo", "gain", servo["gain"], "lambda_ of the control law [1/s]"),
+        OptionalKey("servo", "dt", servo["dt"], "control period and simulation step [s]"),
+        unset("servo", "max_steps", 3000, "step budget; unset: the trajectory's duration plus 15 s"),
+        OptionalKey("servo", "convergence_px", servo["convergence_px"], "converged within this of s_star [px]"),
+        OptionalKey("servo", "convergence_window", servo["convergence_window"], "frames averaged by that test"),
+        unset(
+            "servo", "interaction", "desired",
+            "current | desired | mean: where L is evaluated; unset: desired (planned, straight), mean (ibvs, cbf)",
+        ),
+        OptionalKey("servo", "max_linear_speed", servo["max_linear_speed"], "twist saturation [m/s]"),
+        OptionalKey("servo", "max_angular_speed", servo["max_angular_speed"], "twist saturation [rad/s]"),
+        OptionalKey(
+            "servo", "waypoint_period_s", servo["waypoint_period_s"], "time between waypoints, timing = waypoints [s]"
+        ),
+        OptionalKey(
+            "servo", "timing", servo["timing"],
+            f"{' | '.join(TIMINGS)}: a quintic over the waypoints' time, or as fast as the limits allow",
+        ),
+        OptionalKey("servo", "max_linear_acceleration", servo["max_linear_acceleration"], "limits [m/s^2]"),
+        OptionalKey("servo", "max_angular_acceleration", servo["max_angular_acceleration"], "limits [rad/s^2]"),
+        OptionalKey(
+            "servo", "feature_filter_gain", servo["feature_filter_gain"],
+            "planned, straight: share of each detection in the filtered features (1: no filter)",
+        ),
+        unset(
+            "servo", "feedback_damping", 0.0,
+            "mu of the damped feedback; unset: 0.1 per px of sensor noise (0: the pseudo-inverse)",
+        ),
+        OptionalKey("servo", "calibration_error", servo["calibration_error"], "fault: fx, fy, cx, cy off by this fraction"),
+        OptionalKey("servo", "depth_error", servo["depth_error"], "fault: the depths in L off by this fraction"),
+        OptionalKey("servo", "actuation_noise_linear", servo["actuation_noise_linear"], "fault: twist noise [m/s]"),
+        OptionalKey("servo", "actuation_noise_angular", servo["actuation_noise_angular"], "fault: twist noise [rad/s]"),
+        OptionalKey("servo", "actuation_delay_steps", servo["actuation_delay_steps"], "fault: twist applied late [steps]"),
+        unset("servo", "push_at_s", 2.0, "fault: the camera displaced at this time [s]"),
+        unset("servo", "push_position_m", [0.05, 0.0, 0.0], "by this much, camera frame [m]; unset: no push"),
+        OptionalKey("servo", "seed", servo["seed"], "seed of the actuation noise"),
+        OptionalKey("sensor", "type", sensor["type"], f"{' | '.join(SENSOR_TYPES)}: OpenCV on the image, or analytic"),
+        unset("sensor", "marker_radius_m", 0.01, "the markers' radius [m]; unset: 2 % of the target's size"),
+        OptionalKey("sensor", "noise_px", sensor["noise_px"], "Gaussian pixel noise on every feature [px]"),
+        OptionalKey("sensor", "drop_rate", sensor["drop_rate"], "probability that a frame is lost"),
+        OptionalKey("sensor", "max_lost_frames", sensor["max_lost_frames"], "frames a loss is bridged before stopping"),
+        OptionalKey("sensor", "teaching_frames", sensor["teaching_frames"], "frames averaged at each taught view"),
+        OptionalKey("sensor", "seed", sensor["seed"], "seed of the noise and the drops"),
+        OptionalKey("cbf", "alpha", cbf["alpha"], "barrier rate: dh/dt >= -alpha h [1/s]"),
+        unset("cbf", "margin_px", DEFAULT_MARGIN_PX + BUFFER_PX, f"margin kept [px]; unset: margin + {BUFFER_PX:g} px + 3 noise_px"),
+        OptionalKey("cbf", "slack_weight", cbf["slack_weight"], "exact penalty on the barrier rows' slack"),
+        OptionalKey("vpc", "horizon", vpc["horizon"], "predicted steps"),
+        OptionalKey("vpc", "step_periods", vpc["step_periods"], "control periods per predicted step"),
+        OptionalKey("vpc", "effort_weight", vpc["effort_weight"], "cost of the twist [per (m/s)^2]"),
+        OptionalKey("vpc", "smoothness_weight", vpc["smoothness_weight"], "cost of its change [per (m/s)^2]"),
+        OptionalKey("vpc", "iterations", vpc["iterations"], "sequential-QP iterations per period"),
+        unset("vpc", "margin_px", DEFAULT_MARGIN_PX + BUFFER_PX, f"margin kept [px]; unset: margin + {BUFFER_PX:g} px + 3 noise_px"),
+        OptionalKey("vpc", "slack_weight", vpc["slack_weight"], "exact penalty on the image rows' slack"),
+    ]  # fmt: skip
+    return keys + _robot_keys(robot)
+
+
+def _robot_keys(robot: str) -> list[OptionalKey]:
+    """The optional ``[robot]`` keys of an arm (the free camera takes none but ``model``)."""
+    if robot == "free":
+        return []
+    arm = ROBOT_MODELS[robot]
+    return [
+        OptionalKey("robot", "base_position", [0.0, 0.0, 0.0], "the arm's base in the world [m]"),
+        OptionalKey("robot", "base_rotvec", [0.0, 0.0, 0.0], "its orientation (or base_rpy, base_quat_wxyz)"),
+        OptionalKey(
+            "robot", "hand_eye_position", DEFAULT_HAND_EYE.t.tolist(), "the camera in the flange frame [m]"
+        ),
+        OptionalKey(
+            "robot", "hand_eye_rotvec", [0.0, 0.0, 0.0], "its orientation (or hand_eye_rpy, hand_eye_quat_wxyz)"
+        ),
+        OptionalKey("robot", "joint_margin_rad", DEFAULT_JOINT_MARGIN_RAD, "every joint this far inside its range"),
+        OptionalKey("robot", "plan_joints", True, "plan in joint space where the camera's plan binds a joint"),
+        OptionalKey(
+            "robot", "q_initial", arm.q_neutral.round(3).tolist(),
+            "the initial joints [rad]; unset: inverse kinematics of [initial]", has_default=False,
+        ),
+    ]  # fmt: skip
+
+
+#: The required tables: the paper's camera, a four-point target and two views from which the
+#: straight path loses a point (the plan keeps it); for an arm, a tabletop target in its reach.
+_FREE_VIEWS = """\
+[camera]                  # the pinhole camera [px]
+width = 512
+height = 512
+fx = 1000.0
+fy = 1000.0
+cx = 256.0
+cy = 256.0
+# skew = 0.0                        # the skew of K [px]
+
+[target]                  # points in the object frame [m] (at least 4, not on one line)
+points = [[0.25, 0.25, 0.0], [-0.25, 0.25, 0.0], [-0.25, -0.25, 0.0], [-0.2, -0.2, 0.1]]
+position = [0.0, 0.0, 0.0]          # the object frame in the world [m]
+rotvec = [1.5707963267948966, 0.0, 0.0]  # its orientation: rotvec, rpy or quat_wxyz
+# apriltag = { family = "36h11", id = 7, size_m = 0.16 }  # a tag instead of points
+
+[initial]                 # the camera's initial pose in the world
+position = [0.0, -1.5, 0.0]
+look_at = [0.0, 0.0, 0.0]           # or rotvec, rpy, quat_wxyz
+up = [0.0, 0.0, 1.0]                # the world direction up in the image (look_at only)
+# image = "initial.png"             # or taught from an image of the target
+
+[desired]                 # the camera's desired pose, with the keys of [initial]:
+#                           position; rotvec, rpy, quat_wxyz or look_at with up; or image
+position = [-2.1521, -2.0901, 0.0]
+rotvec = [-1.724, -0.1175, -1.2774]
+"""
+
+_ARM_VIEWS = """\
+[camera]                  # the pinhole camera [px]
+width = 512
+height = 512
+fx = 700.0
+fy = 700.0
+cx = 256.0
+cy = 256.0
+# skew = 0.0                        # the skew of K [px]
+
+[target]                  # points in the object frame [m] (at least 4, not on one line)
+points = [[0.08, 0.08, 0.0], [-0.08, 0.08, 0.0], [-0.08, -0.08, 0.0], [-0.06, -0.06, 0.04]]
+position = [0.55, 0.0, 0.0]         # the object frame in the world [m], on the table
+# rotvec = [0.0, 0.0, 0.0]          # its orientation: rotvec, rpy or quat_wxyz
+# apriltag = { family = "36h11", id = 7, size_m = 0.16 }  # a tag instead of points
+
+[initial]                 # the camera's initial pose in the world, where the arm reaches
+position = [0.35, 0.25, 0.45]
+look_at = [0.55, 0.0, 0.0]          # or rotvec, rpy, quat_wxyz
+# up = [0.0, 0.0, 1.0]              # the world direction up in the image (look_at only)
+# image = "initial.png"             # or taught from an image of the target
+
+[desired]                 # the camera's desired pose, with the keys of [initial]:
+#                           position; rotvec, rpy, quat_wxyz or look_at with up; or image
+position = [0.6, -0.05, 0.4]
+look_at = [0.56, 0.0, 0.0]
+up = [1.0, 1.0, 0.0]
+"""
+
+
+def starter_scenario(name: str, robot: str = "free") -> str:
+    """The starter file's text for a scenario called ``name`` on ``robot`` (``free`` or a
+    built-in arm, :data:`STARTER_ROBOTS`)."""
+    robot = check_choice("--robot", robot, STARTER_ROBOTS)
+    where = "the free-flying camera" if robot == "free" else f"a camera on the {robot} arm's flange"
+    lines = [
+        f"# A vsplan scenario: {where}.",
+        "# Lengths in metres, angles in radians, pixels in px, poses in the world frame.",
+        "# The commented keys are optional, shown with their defaults.",
+        f'name = "{name}"',
+        'description = "my scenario"',
+        "",
+        (_FREE_VIEWS if robot == "free" else _ARM_VIEWS).rstrip("\n"),
+    ]
+    table = None
+    for k in optional_keys(robot):
+        if k.table != table:
+            table = k.table
+            lines += ["", f"[{table}]"]
+            if table == "robot":
+                lines.append(_commented(f'model = "{robot}"', f"free | {' | '.join(ROBOT_MODELS)}"))
+        lines.append(_commented(f"# {k.key} = {toml_value(k.value)}", k.doc))
+    if robot == "free":
+        models = " | ".join(ROBOT_MODELS)
+        lines += [
+            "",
+            "# [robot]",
+            _commented('# model = "free"', f"free | {models}: an arm carries the camera"),
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def _commented(assignment: str, doc: str, column: int = 36, width: int = 100) -> str:
+    """``assignment`` with ``doc`` as a comment beside it, or above it where the line would be
+    wider than ``width``."""
+    line = f"{assignment:<{column - 1}} # {doc}"
+    return line if len(line) <= width else f"# {doc}:\n{assignment}"
