@@ -10,6 +10,7 @@ a benchmark with the time left (on a terminal in place, elsewhere one line every
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from typing import TextIO
@@ -18,7 +19,7 @@ import numpy as np
 
 from sim.episode import EpisodeContext, StepRecord
 
-__all__ = ["BenchProgress", "EpisodeProgress", "StatusLine"]
+__all__ = ["BenchProgress", "EpisodeProgress", "StatusLine", "expected_steps"]
 
 ERASE_LINE = "\x1b[K"
 
@@ -52,8 +53,23 @@ class StatusLine:
             self._shown = False
 
 
+def expected_steps(step: int, error_px: float, context: EpisodeContext) -> int:
+    """The step at which the episode is expected to end, as seen at ``step`` with the feature
+    error ``error_px`` [px]: the trajectory's end while it lasts (tracking ends there), then the
+    steps the feedback's exponential decay ``e exp(-lambda_ t)`` needs to bring the error to
+    ``servo.convergence_px`` (a lower estimate where the speed limits slow it; it grows as the
+    episode goes on); never beyond the step budget ``max_steps``."""
+    servo = context.scenario.servo
+    end = 0 if context.trajectory is None else math.ceil(context.trajectory.duration / servo.dt)
+    if step < end:
+        return min(end + 1, context.max_steps)
+    decay_s = math.log(max(error_px, servo.convergence_px) / servo.convergence_px) / servo.gain
+    return min(step + math.ceil(decay_s / servo.dt) + 1, context.max_steps)
+
+
 class EpisodeProgress:
-    """``on_step`` callback: ``step 412/2522  t 4.12 s  error 31.20 px  margin 24.1 px``."""
+    """``on_step`` callback: ``step 412/~1009  t 4.12 s  error 31.20 px  margin 24.1 px``, the
+    step counted toward the episode's expected end (:func:`expected_steps`)."""
 
     def __init__(self, line: StatusLine | None = None) -> None:
         self.line = line or StatusLine()
@@ -66,10 +82,14 @@ class EpisodeProgress:
             error = np.linalg.norm(record.uv_detected - context.uv_star, axis=1)
             margin = cam.margin(record.uv_detected)
         step = round(record.t / context.scenario.servo.dt)
-        worst = f"{np.nanmax(error):6.2f} px" if np.isfinite(error).any() else "     - px"
+        measured = np.isfinite(error).any()
+        worst = f"{np.nanmax(error):6.2f} px" if measured else "     - px"
         least = f"{np.nanmin(margin):5.1f} px" if np.isfinite(margin).any() else "    - px"
+        e = float(np.nanmax(error)) if measured else 0.0
+        expected = expected_steps(step, e, context)
+        of = f"{expected}" if expected == context.max_steps else f"~{expected}"
         self.line.show(
-            f"{context.scenario.name} {context.controller}: step {step}/{context.max_steps}  "
+            f"{context.scenario.name} {context.controller}: step {step}/{of}  "
             f"t {record.t:6.2f} s  error {worst}  margin {least}"
         )
 

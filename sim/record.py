@@ -44,6 +44,9 @@ def record_episode(
             recorder.close(keep=False)
         if log and interrupted.result.steps:
             write_json(log, episode_to_dict(interrupted.result, complete=False))
+            interrupted.add_note(
+                f"the {len(interrupted.result.steps)} steps done are in {log} (complete: false)"
+            )
         raise
     except BaseException:
         if recorder is not None:

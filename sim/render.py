@@ -77,16 +77,18 @@ def _contexts(width: int, height: int, model: mujoco.MjModel):
     gives on the way (GLFW warns of a missing display, then fails later) name the cause."""
     name = gl_backend()
     os.environ.setdefault("LP_NUM_THREADS", LLVMPIPE_THREADS)
-    gl_class = importlib.import_module(GL_BACKENDS[name]).GLContext
-    gl = gl_class.__new__(gl_class)
+    gl = None
     with warnings.catch_warnings(record=True) as warned:
         warnings.simplefilter("always")
-        try:
+        try:  # MuJoCo's backend module itself may refuse (PYOPENGL_PLATFORM set to another)
+            gl_class = importlib.import_module(GL_BACKENDS[name]).GLContext
+            gl = gl_class.__new__(gl_class)
             gl.__init__(width, height)
             gl.make_current()
             return gl, mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
         except Exception as e:  # a missing library or display: ImportError, OSError, FatalError ...
-            gl.free = lambda: None  # a half-made context cannot free itself (its __del__ calls this)
+            if gl is not None:
+                gl.free = lambda: None  # a half-made context cannot free itself (its __del__ calls this)
             cause = str(warned[0].message) if warned else f"{type(e).__name__}: {e}"
     raise DependencyError(
         f"no OpenGL context through {name} (MUJOCO_GL={name}): {cause.strip()}; it needs {GL_NEEDS[name]}"

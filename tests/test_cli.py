@@ -509,7 +509,9 @@ def test_a_renderer_that_cannot_start_is_one_line_and_exit_2(tmp_path, backend):
 
         if ctypes.util.find_library("OSMesa"):
             pytest.skip("libOSMesa is installed here: osmesa makes a context")
-    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env = {
+        k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "PYOPENGL_PLATFORM")
+    }
     args = ["snapshot", "paper", "--view", "initial", "--out", str(tmp_path / "s.png")]
     command = [sys.executable, "-m", "vsplan_cli.main", *args]
     result = subprocess.run(command, capture_output=True, text=True, env=env | {"MUJOCO_GL": backend})
@@ -518,3 +520,16 @@ def test_a_renderer_that_cannot_start_is_one_line_and_exit_2(tmp_path, backend):
     expected = f"vsplan: error: no OpenGL context through {backend} (MUJOCO_GL={backend})"
     assert result.stderr.startswith(expected)
     assert "it needs" in result.stderr and not (tmp_path / "s.png").exists()
+
+
+def test_a_backend_that_pyopengl_is_not_set_for_is_one_line_and_exit_2(tmp_path):
+    """``MUJOCO_GL=osmesa`` with ``PYOPENGL_PLATFORM=egl`` (MuJoCo's osmesa module refuses to
+    load): one line naming the backend, exit 2."""
+    args = ["snapshot", "paper", "--view", "initial", "--out", str(tmp_path / "s.png")]
+    env = os.environ | {"MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "egl"}
+    result = subprocess.run(
+        [sys.executable, "-m", "vsplan_cli.main", *args], capture_output=True, text=True, env=env
+    )
+    assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
+    assert result.stderr.startswith("vsplan: error: no OpenGL context through osmesa (MUJOCO_GL=osmesa): ")
+    assert "PYOPENGL_PLATFORM" in result.stderr

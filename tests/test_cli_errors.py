@@ -115,3 +115,19 @@ def test_a_write_that_fails_after_the_work_is_one_line_and_leaves_nothing(tmp_pa
     err = capsys.readouterr().err
     assert err == f"vsplan: error: could not write {out}: No space left on device\n"
     assert list(tmp_path.iterdir()) == []  # neither the file nor its temporary
+
+
+def test_an_earlier_benchmark_is_never_overwritten_silently(tmp_path, capsys):
+    out = tmp_path / "b"
+    out.mkdir()
+    (out / "episodes.jsonl").write_text('{"earlier": 1}\n')
+    args = ["bench", "paper", "--controllers", "ibvs", "--sensor", "projection", "--out", str(out)]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert f"--out = '{out}': expected a directory without an earlier benchmark (it holds episodes.jsonl)" in err
+    assert f"--resume {out}" in err and "--overwrite" in err
+    assert (out / "episodes.jsonl").read_text() == '{"earlier": 1}\n'
+    assert main([*args, "--overwrite", "--json"]) == 0
+    assert "earlier" not in (out / "episodes.jsonl").read_text()
+    assert json.loads(capsys.readouterr().out)["episodes"] == 1

@@ -95,6 +95,10 @@ class Terminal:
         return [line for line in re.split(r"[\r\n]+", text) if line.strip()]
 
 
+def _steps_in(data, log):
+    return f"the {len(data['steps'])} steps done are in {log} (complete: false)"
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_interrupted_episode_leaves_a_complete_partial_log_and_no_video(tmp_path, sig):
     log, video = tmp_path / "log.json", tmp_path / "video.mp4"
@@ -108,9 +112,13 @@ def test_interrupted_episode_leaves_a_complete_partial_log_and_no_video(tmp_path
     terminal.read()
     assert proc.returncode == 130, terminal.text
     lines = terminal.lines()
-    assert lines[-1] == "vsplan: interrupted"  # the progress line was cleared first
-    assert all(re.fullmatch(r"paper planned: step \d+/\d+ .*", line) for line in lines[:-1]), lines
     data = json.loads(log.read_text())  # parses: complete as a file
+    # the progress line was cleared first; the line says where the steps done went
+    assert (
+        lines[-1]
+        == f"vsplan: interrupted; the {len(data['steps'])} steps done are in {log} (complete: false)"
+    )
+    assert all(re.fullmatch(r"paper planned: step \d+/~?\d+ .*", line) for line in lines[:-1]), lines
     assert data["complete"] is False and data["status"] == "interrupted"
     shown = max(int(n) for n in re.findall(r"step (\d+)/", terminal.text))
     assert shown < len(data["steps"]) < 1000
@@ -146,10 +154,16 @@ def test_an_interrupt_at_any_moment_prints_one_line_and_leaves_no_partial_file(t
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
-    assert err == "vsplan: interrupted\n" and out == ""
+    assert out == ""
     if log.exists():
         data = json.loads(log.read_text())
         assert data["complete"] is False and data["status"] == "interrupted" and len(data["steps"]) >= 1
+        assert (
+            err
+            == f"vsplan: interrupted; the {len(data['steps'])} steps done are in {log} (complete: false)\n"
+        )
+    else:
+        assert err == "vsplan: interrupted\n"
     assert not video.exists()
     assert [p.name for p in tmp_path.iterdir()] in ([], ["log.json"])
 
@@ -185,6 +199,10 @@ def test_interrupted_benchmark_resumes_without_counting_twice(tmp_path):
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     done = Journal(journal).rows()  # a line cut short by the signal would be skipped
+    assert err.endswith(
+        f"vsplan: interrupted; the {len(done)} episodes done are in {out} (complete: false); "
+        f"finish with vsplan bench --resume {out}\n"
+    ), err
     assert 1 <= len(done) < 6
     summary = json.loads((out / "summary.json").read_text())
     assert summary["complete"] is False and summary["episodes"] == len(done)

@@ -7,6 +7,7 @@ EXIT_OK = 0
 EXIT_ERROR = 1  # run: not converged; bench: an episode raised an error
 EXIT_INPUT = 2  # bad input: one line on stderr, no traceback
 EXIT_INTERRUPTED = 130  # Ctrl-C or SIGTERM
+EXIT_PIPE = 141  # the output's reader went away (128 + SIGPIPE, as a shell reports a Unix tool's)
 #: How long ``bench --scheduler`` waits for the Dask scheduler to answer [s].
 SCHEDULER_TIMEOUT_S = 10.0
 #: The controllers' names, for the help texts (the CLI parses its arguments before it imports

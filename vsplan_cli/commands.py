@@ -320,7 +320,14 @@ def _scenario_sources(specs: Sequence[str]) -> list[str]:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from sim.bench import BenchSpec, run_benchmark, summary_markdown, sweep_levels
+    from sim.bench import (
+        BenchSpec,
+        earlier_outputs,
+        remove_outputs,
+        run_benchmark,
+        summary_markdown,
+        sweep_levels,
+    )
     from sim.episode import CONTROLLERS
 
     if args.workers is not None and args.workers < 1:
@@ -335,6 +342,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             "--sensor",
             "--out",
             "--sweep",
+            "--overwrite",
         )
         _refuse_given(args, defining, "nothing with --resume (it runs the benchmark its bench.json defines)")
         out = Path(args.resume)
@@ -354,6 +362,15 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             _refuse_given(args, ("--seed", "--robot"), "only with --random N (it sets the random scenarios)")
         robot = _robot(args.robot or "free")
         out = check_output_dir(args.out or "bench_results", "--out")
+        earlier = earlier_outputs(out)
+        if earlier and not args.overwrite:
+            raise InputError(
+                "--out", str(out),
+                f"a directory without an earlier benchmark (it holds {earlier[0]}): finish that one with "
+                f"--resume {out}, or replace its results with --overwrite",
+            )  # fmt: skip
+        if args.overwrite:
+            remove_outputs(out)
         if count:
             scenario_dir = check_output_dir(out / "scenarios", "--out")
             sources += [str(p) for p in write_random_scenarios(count, args.seed or 0, scenario_dir, robot)]

@@ -8,8 +8,9 @@ Exit codes (the same for every command):
   sensing failed); ``bench``: at least one episode raised an error (a row with status ``error``);
 - 2: bad input (a scenario, an option, an output path that cannot be written, a missing extra):
   one line on stderr, ``vsplan: error: ...``, without a traceback;
-- 130: interrupted (Ctrl-C or SIGTERM): one line, ``vsplan: interrupted``; what was complete is
-  written (see ``vsplan run --help``).
+- 130: interrupted (Ctrl-C or SIGTERM): one line, ``vsplan: interrupted``, and where what was
+  complete is written (see ``vsplan run --help``);
+- 141: the output's reader went away (``vsplan plan paper | head -2``): nothing more is printed.
 
 This module imports only the standard library, and the numerical libraries are loaded with
 SIGINT and SIGTERM held, so that an interrupt at any moment ends with that one line; the
@@ -20,11 +21,12 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 import signal
 import sys
 from collections.abc import Iterator, Sequence
 
-from vsplan_cli import CONTROLLER_NAMES, EXIT_INPUT, EXIT_INTERRUPTED, SCHEDULER_TIMEOUT_S
+from vsplan_cli import CONTROLLER_NAMES, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_PIPE, SCHEDULER_TIMEOUT_S
 
 __all__ = ["build_parser", "main"]
 
@@ -65,7 +67,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="vsplan",
         description=__doc__.splitlines()[0],
         epilog="exit codes: 0 done (run: converged), 1 run: not converged / bench: an episode "
-        "raised an error, 2 bad input, 130 interrupted",
+        "raised an error, 2 bad input, 130 interrupted, 141 output pipe closed",
     )
     parser.add_argument(
         "--version", action=_Version, nargs=0, help="show the versions of vsplan and its dependencies"
@@ -147,7 +149,14 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"how long to wait for the scheduler to answer (default {SCHEDULER_TIMEOUT_S:g} s)",
     )  # fmt: skip
     p.add_argument("--sensor", help="render (default) or projection")
-    p.add_argument("--out", metavar="DIR", help="output directory (default ./bench_results)")
+    p.add_argument(
+        "--out", metavar="DIR", help="output directory (default ./bench_results); one holding an earlier "
+        "benchmark is refused (see --resume, --overwrite)",
+    )  # fmt: skip
+    p.add_argument(
+        "--overwrite", action="store_true", default=None,
+        help="replace the results of an earlier benchmark in --out (they are removed before it starts)",
+    )  # fmt: skip
     p.add_argument(
         "--sweep",
         action="append",
@@ -216,9 +225,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         except VsplanError as e:
             print(f"vsplan: error: {e}", file=sys.stderr)
             return EXIT_INPUT
-    except KeyboardInterrupt:
-        print("vsplan: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as e:  # its notes say where what was complete went
+        print("; ".join(["vsplan: interrupted", *getattr(e, "__notes__", ())]), file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:  # the reader went away (| head): end quietly, as Unix tools do
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # Python's last flush too
+        return EXIT_PIPE
 
 
 if __name__ == "__main__":

@@ -8,12 +8,13 @@ finished episodes), :mod:`~sim.bench.stats` (per-controller statistics),
 
 from sim.bench.journal import Journal
 from sim.bench.reports import episodes_csv, summary_markdown, write_outputs
-from sim.bench.run import run_benchmark
+from sim.bench.run import earlier_outputs, remove_outputs, run_benchmark
 from sim.bench.runners import run_tasks
 from sim.bench.stats import summarize
 from sim.bench.tasks import COLUMNS, BenchSpec, EpisodeTask, Sweep, row_key, run_task, sweep_levels, tasks_for
 
 __all__ = [
-    "COLUMNS", "BenchSpec", "EpisodeTask", "Journal", "Sweep", "episodes_csv", "row_key", "run_benchmark",
+    "COLUMNS", "BenchSpec", "EpisodeTask", "Journal", "Sweep", "earlier_outputs", "episodes_csv",
+    "remove_outputs", "row_key", "run_benchmark",
     "run_task", "run_tasks", "summarize", "summary_markdown", "sweep_levels", "tasks_for", "write_outputs",
 ]  # fmt: skip

@@ -22,7 +22,21 @@ from sim.bench.tasks import BenchSpec, row_key
 from sim.progress import BenchProgress
 from vsplan.io import write_json
 
-__all__ = ["run_benchmark"]
+__all__ = ["OUTPUT_FILES", "earlier_outputs", "remove_outputs", "run_benchmark"]
+
+#: The files a benchmark writes in its directory (the random scenarios go to ``scenarios/``).
+OUTPUT_FILES = ("bench.json", "episodes.jsonl", "episodes.csv", "summary.json", "summary.md", "summary.png")
+
+
+def earlier_outputs(out: Path) -> list[str]:
+    """The names of :data:`OUTPUT_FILES` that an earlier benchmark left in ``out``."""
+    return [name for name in OUTPUT_FILES if (out / name).exists()]
+
+
+def remove_outputs(out: Path) -> None:
+    """Remove an earlier benchmark's :data:`OUTPUT_FILES` from ``out`` (``--overwrite``)."""
+    for name in OUTPUT_FILES:
+        (out / name).unlink(missing_ok=True)
 
 
 def run_benchmark(
@@ -67,8 +81,13 @@ def run_benchmark(
         run_tasks(
             todo, workers=workers, scheduler=scheduler, scheduler_timeout_s=scheduler_timeout_s, on_row=on_row
         )
-    except KeyboardInterrupt:
-        _write(out, rows(), spec, info | {"complete": False, "wall_time_s": time.perf_counter() - start})
+    except KeyboardInterrupt as interrupted:
+        done = rows()
+        _write(out, done, spec, info | {"complete": False, "wall_time_s": time.perf_counter() - start})
+        interrupted.add_note(
+            f"the {len(done)} episodes done are in {out} (complete: false); "
+            f"finish with vsplan bench --resume {out}"
+        )
         raise
     finally:
         if bar is not None:
