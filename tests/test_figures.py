@@ -109,3 +109,16 @@ def test_a_figure_is_written_in_the_format_of_its_suffix(logs, tmp_path):
     ):
         run_figure(logs, tmp_path / "f.jpg")
     assert not (tmp_path / "f.jpg").exists()
+
+
+def test_every_run_gets_a_label_of_its_own():
+    """Controllers label their runs; where one repeats, the scenarios, else the names given
+    (the logs' file stems), else the order tell its runs apart."""
+    from vsplan.figures import run_labels
+
+    a, b, c = {"controller": "planned", "scenario": "paper"}, {"controller": "ibvs", "scenario": "paper"}, {
+        "controller": "planned", "scenario": "oblique"}  # fmt: skip
+    assert run_labels([a, b, c]) == ["planned (paper)", "ibvs", "planned (oblique)"]
+    assert run_labels([a, b, a], ["slow", "x", "fast"]) == ["planned (slow)", "ibvs", "planned (fast)"]
+    assert run_labels([a, b, a]) == ["planned #1", "ibvs", "planned #2"]
+    assert run_labels([a, b, a], ["same", "x", "same"]) == ["planned #1", "ibvs", "planned #2"]

@@ -21,7 +21,15 @@ from vsplan.errors import DependencyError
 from vsplan.io import atomic_write, check_suffix
 from vsplan.plan import Plan
 
-__all__ = ["bench_figure", "fig7", "fig7_figure", "require_matplotlib", "run_figure", "run_figure_axes"]
+__all__ = [
+    "bench_figure",
+    "fig7",
+    "fig7_figure",
+    "require_matplotlib",
+    "run_figure",
+    "run_figure_axes",
+    "run_labels",
+]
 
 
 def require_matplotlib() -> None:
@@ -190,11 +198,33 @@ def _frustum(camera: dict, position: np.ndarray, rotvec: np.ndarray, depth: floa
     return np.array(spokes + rim)
 
 
-def run_figure_axes(logs: Sequence[dict], *, title: str = ""):
+def run_labels(logs: Sequence[dict], names: Sequence[str] | None = None) -> list[str]:
+    """One label per log, each its own: the controller, and where controllers repeat what tells
+    those runs apart: their scenarios, else ``names`` (e.g. the logs' file stems), else their
+    order (``planned #2``)."""
+    base = [log.get("controller", f"log {k}") for k, log in enumerate(logs)]
+    labels = []
+    for k, who in enumerate(base):
+        same = [j for j, c in enumerate(base) if c == who]
+        scenarios = [logs[j].get("scenario") for j in same]
+        if len(same) == 1:
+            labels.append(who)
+        elif None not in scenarios and len(set(scenarios)) == len(same):
+            labels.append(f"{who} ({logs[k]['scenario']})")
+        elif names is not None and len({names[j] for j in same}) == len(same):
+            labels.append(f"{who} ({names[k]})")
+        else:
+            labels.append(f"{who} #{same.index(k) + 1}")
+    return labels
+
+
+def run_figure_axes(logs: Sequence[dict], *, title: str = "", labels: Sequence[str] | None = None):
     """The matplotlib figure of :func:`run_figure` and its axes ``{"image", "path", "error",
-    "linear", "angular"}``; the lines carry labels (``"<controller> point k"``, ``"<controller>
-    desired point k"``, ``"<controller>"``, ``"<controller> vx"``, ...) for whoever checks them."""
+    "linear", "angular"}``; the lines carry labels (``"<who> point k"``, ``"<who> desired point
+    k"``, ``"<who>"``, ``"<who> vx"``, ...; ``who`` from ``labels``, default :func:`run_labels`)
+    for whoever checks them."""
     plt = _pyplot()
+    labels = run_labels(logs) if labels is None else labels
     from matplotlib.gridspec import GridSpec
     from matplotlib.lines import Line2D
 
@@ -212,7 +242,7 @@ def run_figure_axes(logs: Sequence[dict], *, title: str = ""):
     }
     extent = [np.asarray(first["target_points_world"], float)]
     for k, log in enumerate(logs):
-        style, who = LOG_STYLES[k % len(LOG_STYLES)], log.get("controller", f"log {k}")
+        style, who = LOG_STYLES[k % len(LOG_STYLES)], labels[k]
         tint = f"C{k % 10}"
         d = _steps(log)
         for n, colour in enumerate(colours):
@@ -254,8 +284,7 @@ def run_figure_axes(logs: Sequence[dict], *, title: str = ""):
     ax["image"].set(xlabel="u [px]", ylabel="v [px]", title="image plane: detected (thick), desired (thin)")
     handles = [Line2D([], [], color=c, lw=2, label=f"point {n}") for n, c in enumerate(colours)]
     handles += [
-        Line2D([], [], color="k", ls=LOG_STYLES[k % 4], label=log.get("controller", f"log {k}"))
-        for k, log in enumerate(logs)
+        Line2D([], [], color="k", ls=LOG_STYLES[k % 4], label=label) for k, label in enumerate(labels)
     ]
     handles += [
         Line2D([], [], color="k", marker="o", mfc="none", ls="none", label="start"),
@@ -284,11 +313,13 @@ def run_figure_axes(logs: Sequence[dict], *, title: str = ""):
     return fig, ax
 
 
-def run_figure(logs: Sequence[dict], path: str | Path, *, title: str = "") -> None:
+def run_figure(
+    logs: Sequence[dict], path: str | Path, *, title: str = "", labels: Sequence[str] | None = None
+) -> None:
     """The episodes of ``logs`` (``vsplan run --log`` documents), overlaid, written to ``path``
-    (PNG, PDF or SVG by its suffix)."""
+    (PNG, PDF or SVG by its suffix); ``labels`` name them (default :func:`run_labels`)."""
     plt = _pyplot()
-    fig, _ = run_figure_axes(logs, title=title)
+    fig, _ = run_figure_axes(logs, title=title, labels=labels)
     _save(fig, path)
     plt.close(fig)
 

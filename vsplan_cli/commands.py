@@ -462,7 +462,7 @@ def _bench_figure(summary: dict, path: Path) -> Path | None:
 
 
 def _cmd_figure(args: argparse.Namespace) -> int:
-    from vsplan.figures import FIGURE_SUFFIXES, fig7, require_matplotlib, run_figure
+    from vsplan.figures import FIGURE_SUFFIXES, fig7, require_matplotlib, run_figure, run_labels
 
     out = check_output_path(args.out, "--out", FIGURE_SUFFIXES, "the figure's format follows it")
     require_matplotlib()
@@ -474,8 +474,9 @@ def _cmd_figure(args: argparse.Namespace) -> int:
             raise InputError(
                 "SCENARIO|LOG.json", scenario, "logs only (a scenario's Fig. 7 is a figure of its own)"
             )
-        names = ", ".join(f"{log.get('scenario')} {log.get('controller')}" for log in logs)
-        run_figure(logs, out, title=names)
+        labels = run_labels(logs, [Path(spec).stem for spec, _ in found])
+        scenarios = dict.fromkeys(str(log.get("scenario")) for log in logs)  # in order, once each
+        run_figure(logs, out, title=f"{', '.join(scenarios)}: {', '.join(labels)}", labels=labels)
     else:
         if len(args.inputs) > 1:
             raise InputError("SCENARIO", " ".join(args.inputs), "one scenario (or several logs)")
