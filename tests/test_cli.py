@@ -533,3 +533,24 @@ def test_a_backend_that_pyopengl_is_not_set_for_is_one_line_and_exit_2(tmp_path)
     assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
     assert result.stderr.startswith("vsplan: error: no OpenGL context through osmesa (MUJOCO_GL=osmesa): ")
     assert "PYOPENGL_PLATFORM" in result.stderr
+
+
+def test_plan_says_how_the_arm_was_planned_and_how_long_it_took(tmp_path, capsys):
+    from vsplan.generate import random_scenario
+    from vsplan.scenario import scenario_to_toml
+
+    assert main(["plan", "arm_elbow_limit"]) == 0
+    assert re.search(
+        r"^  arm: the camera's plan, realized by the joints; .* plan \d+\.\d\d s$",
+        capsys.readouterr().out,
+        re.M,
+    )
+    path = tmp_path / "s1_001.toml"
+    path.write_text(scenario_to_toml(random_scenario(1, 1, "panda")))  # its plan presses a joint limit
+    assert main(["plan", str(path)]) == 0
+    line = re.search(
+        r"^  arm: planned in joint space .* at least (\d\.\d+) rad .* plan (\d+\.\d\d) s$",
+        capsys.readouterr().out,
+        re.M,
+    )
+    assert line and float(line.group(1)) >= 0.05 - 1e-6 and float(line.group(2)) > 0.0

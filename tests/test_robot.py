@@ -4,6 +4,7 @@ plans, and the [robot] table's errors."""
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 
 import mujoco
@@ -224,6 +225,25 @@ def test_robot_table_errors(data, field, words):
         scenario_from_dict(data, name="arm", source="test")
     assert e.value.field == field
     assert words in str(e.value)
+
+
+def test_a_view_beyond_reach_says_how_far_and_a_base_position_that_reaches_both():
+    """The base 0.45 m back: both views are beyond reach. The error gives the gap to the
+    nearest pose the arm reaches, and a base position from which it reaches both views; that
+    scenario then loads (its views reached with the joints inside the margin)."""
+    import re
+
+    with pytest.raises(InputError) as e:
+        scenario_from_dict(_with("robot", base_position=[-0.45, 0.0, 0.0]), name="arm", source="test")
+    message = str(e.value)
+    gap = re.search(r"it is (\d+) mm and ([\d.]+) deg from the nearest pose it reaches", message)
+    assert gap and 5 < int(gap.group(1)) < 300, message
+    base = re.search(r"robot\.base_position = (\[[^]]+\]) reaches both views", message)
+    assert base, message
+    moved = scenario_from_dict(
+        _with("robot", base_position=json.loads(base.group(1))), name="arm", source="t"
+    )
+    assert max(pose_error(moved.robot.mount, moved.robot.q_initial, moved.T_wc_initial)) < 1e-9
 
 
 def test_robot_table_resolves_the_initial_configuration():

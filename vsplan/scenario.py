@@ -47,7 +47,7 @@ from vsplan.camera import Camera
 from vsplan.controllers.settings import CBFSettings, VPCSettings
 from vsplan.errors import InputError, check_choice, did_you_mean
 from vsplan.poses import Pose, pose_vector
-from vsplan.robot.ik import POSE_CHECK_TOL, inverse_kinematics, pose_error, reach_pose
+from vsplan.robot.ik import POSE_CHECK_TOL, beyond_reach, inverse_kinematics, pose_error, reach_pose
 from vsplan.robot.panda import ROBOT_MODELS
 from vsplan.robot.settings import DEFAULT_JOINT_MARGIN_RAD, FREE_CAMERA, ROBOT_KEYS, RobotSettings
 from vsplan.rotations import exp_so3, from_quat_wxyz, from_rpy, look_at
@@ -868,7 +868,6 @@ def _with_arm_configuration(s: Scenario) -> Scenario:
     mount = robot.mount
     if mount is None:
         return s
-    within = f"with every joint {robot.joint_margin_rad:g} rad inside its limits"
     if robot.q_initial is not None:
         dp, dR = pose_error(mount, robot.q_initial, s.T_wc_initial)
         if dp > POSE_CHECK_TOL[0] or dR > POSE_CHECK_TOL[1]:
@@ -882,15 +881,41 @@ def _with_arm_configuration(s: Scenario) -> Scenario:
     else:
         q0 = inverse_kinematics(mount, s.T_wc_initial)
         if q0 is None:
-            raise InputError(
-                "initial", s.T_wc_initial.t.tolist(), f"a camera pose the {robot.model} reaches {within}"
-            )
+            raise _beyond_reach(s, "initial", mount.arm.q_neutral)
     desired = s.T_wc_desired
     if reach_pose(mount, q0, desired.R, desired.t) is None and inverse_kinematics(mount, desired) is None:
-        raise InputError(
-            "desired", s.T_wc_desired.t.tolist(), f"a camera pose the {robot.model} reaches {within}"
-        )
+        raise _beyond_reach(s, "desired", q0)
     return replace(s, robot=replace(robot, q_initial=q0))
+
+
+#: The base moves tried for a view beyond reach, in shares of its gap to the nearest pose reached.
+BASE_MOVES = (1.5, 2.0, 3.0)
+
+
+def _beyond_reach(s: Scenario, view: str, prefer: Array) -> InputError:
+    """The error of an arm scenario whose ``view`` the arm does not reach: how far beyond reach
+    it is, which joints bind, and what to change (a base position from which the arm reaches
+    both views, where moving the base along the views' gaps finds one)."""
+    robot, mount = s.robot, s.robot.mount
+    views = {"initial": s.T_wc_initial, "desired": s.T_wc_desired}
+    T_wc = views[view]
+    dp, dR, binding, near = beyond_reach(mount, T_wc, prefer)
+    gap = T_wc.t - near.t
+    if view == "initial" and inverse_kinematics(mount, s.T_wc_desired) is None:  # both beyond reach
+        gap = gap + s.T_wc_desired.t - beyond_reach(mount, s.T_wc_desired, prefer)[3].t
+    at_limit = f" ({', '.join(binding)} at the end of its range there)" if binding else ""
+    fix = "move the view nearer the arm's base or change its orientation"
+    for share in BASE_MOVES:  # the base moved along the gap, past it into the workspace
+        moved = replace(mount, T_wb=Pose(mount.T_wb.R, mount.T_wb.t + share * gap))
+        if all(inverse_kinematics(moved, T) is not None for T in views.values()):
+            fix = f"robot.base_position = {np.round(moved.T_wb.t, 3).tolist()} reaches both views, or {fix}"
+            break
+    return InputError(
+        view, T_wc.t.tolist(),
+        f"a camera pose the {robot.model} reaches with every joint {robot.joint_margin_rad:g} rad inside its "
+        f"limits: it is {dp * 1e3:.0f} mm and {np.degrees(dR):.1f} deg from the nearest pose it reaches"
+        f"{at_limit}; {fix}",
+    )  # fmt: skip
 
 
 #: Target points whose spread across their line is below this share of the spread along it

@@ -180,6 +180,16 @@ def _print_plan_summary(f: dict) -> None:
         f"  path length straight {length['straight']:.3f} m   planned {length['planned']:.3f} m   "
         f"(method {f['method']}; largest turn between segments {f['max_turn_deg']['planned']:.2f} deg)"
     )
+    if f["min_joint_margin_rad"] is not None:
+        how = (
+            "planned in joint space (the camera's plan would press a joint limit)"
+            if f["joint_space"]
+            else "the camera's plan, realized by the joints"
+        )
+        print(
+            f"  arm: {how}; every joint at least {f['min_joint_margin_rad']:.3f} rad inside its limits; "
+            f"plan {f['plan_time_ms'] / 1e3:.2f} s"
+        )
     if f["rotation"] == "adapt":
         print(f"  rotation adapt: the camera turned from the geodesic by up to {f['turned_deg']:.2f} deg")
     law = f["trajectory_law"]

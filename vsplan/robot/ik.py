@@ -50,6 +50,7 @@ from vsplan.rotations import log_so3
 
 __all__ = [
     "POSE_CHECK_TOL",
+    "beyond_reach",
     "inverse_kinematics",
     "joint_aware_step",
     "nearest_reachable",
@@ -352,3 +353,17 @@ def nearest_reachable(mount: ArmMount, T_wc: Pose, prefer: ArrayLike) -> tuple[A
         return q, T_wc
     q = np.clip(q, mount.q_lower + REACH_INSIDE_RAD, mount.q_upper - REACH_INSIDE_RAD)
     return q, mount.camera_pose(q)
+
+
+def beyond_reach(
+    mount: ArmMount, T_wc: Pose, prefer: ArrayLike
+) -> tuple[float, float, tuple[str, ...], Pose]:
+    """How far ``T_wc`` lies beyond what ``mount`` reaches with its joints in ``[q_lower,
+    q_upper]``: the position [m] and rotation [rad] from the nearest pose it reaches
+    (:func:`nearest_reachable` from ``prefer``), the joints at their range's end there (the
+    ones that bind), and that pose."""
+    q, near = nearest_reachable(mount, T_wc, prefer)
+    inside = np.minimum(q - mount.q_lower, mount.q_upper - q)
+    names = mount.arm.joint_names
+    binding = tuple(n for n, d in zip(names, inside, strict=True) if d <= 2 * REACH_INSIDE_RAD)
+    return (*pose_error(mount, q, T_wc), binding, near)
