@@ -125,7 +125,9 @@ def test_an_earlier_benchmark_is_never_overwritten_silently(tmp_path, capsys):
     assert main(args) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1
-    assert f"--out = '{out}': expected a directory without an earlier benchmark (it holds episodes.jsonl)" in err
+    assert (
+        f"--out = '{out}': expected a directory without an earlier benchmark (it holds episodes.jsonl)" in err
+    )
     assert f"--resume {out}" in err and "--overwrite" in err
     assert (out / "episodes.jsonl").read_text() == '{"earlier": 1}\n'
     assert main([*args, "--overwrite", "--json"]) == 0

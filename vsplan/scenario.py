@@ -80,8 +80,12 @@ DEFAULT_DEPTH_MIN_M = 0.05
 DEFAULT_STEP = 0.01
 #: ``[servo] timing``: the time law of a planned trajectory (see vsplan.servo.timing).
 TIMINGS = ("waypoints", "limits")
+#: The time law of a scenario that sets none: the paper's (the quintic over the waypoints' time).
+DEFAULT_TIMING = "waypoints"
 #: ``[planner] method``: the paper's waypoint-by-waypoint projection, or the whole-path QP.
 PLANNER_METHODS = ("waypoint", "path")
+#: The planning method of a scenario that sets none: the paper's, each waypoint projected.
+DEFAULT_METHOD = "waypoint"
 #: ``[planner] rotation``: the straight path's geodesic (the paper), or turned where a waypoint
 #: has no feasible position for it (see vsplan.adapt).
 PLANNER_ROTATIONS = ("geodesic", "adapt")
@@ -232,7 +236,7 @@ class ServoSettings:
     max_linear_speed: float = 0.5
     max_angular_speed: float = 1.0
     waypoint_period_s: float = 0.04
-    timing: str = "waypoints"
+    timing: str = DEFAULT_TIMING
     max_linear_acceleration: float = 1.0
     max_angular_acceleration: float = 2.0
     feature_filter_gain: float = 0.1
@@ -296,7 +300,7 @@ class Scenario:
     servo: ServoSettings = ServoSettings()
     sensor: SensorSettings = SensorSettings()
     replan_period_s: float | None = None  # [planner]: replan every so often in the loop; None: never
-    planner_method: str = "waypoint"  # [planner] method: "waypoint" (the paper) or "path" (one QP)
+    planner_method: str = DEFAULT_METHOD  # [planner] method: "waypoint" (the paper) or "path" (one QP)
     smoothing: float = DEFAULT_SMOOTHING  # [planner] smoothing: the whole-path QP's length [progress]
     planner_rotation: str = "geodesic"  # [planner] rotation: "geodesic" (the paper) or "adapt"
     robot: RobotSettings = FREE_CAMERA  # [robot]: the free camera, or an arm carrying it
@@ -992,7 +996,9 @@ def scenario_from_dict(data: Any, *, name: str, source: str, teach: Teacher | No
         replan = None
         if planner.has("replan_period_s"):
             replan = _positive(planner, "replan_period_s", 1.0, "s")
-        method = check_choice(planner.field("method"), planner.string("method", "waypoint"), PLANNER_METHODS)
+        method = check_choice(
+            planner.field("method"), planner.string("method", DEFAULT_METHOD), PLANNER_METHODS
+        )
         smoothing = planner.number(
             "smoothing", DEFAULT_SMOOTHING, check=lambda x: 0.0 < x <= 1.0, expected="a progress in (0, 1]"
         )

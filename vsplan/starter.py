@@ -23,9 +23,11 @@ from vsplan.scenario import (
     DEFAULT_DEPTH_MIN_M,
     DEFAULT_DEPTH_UNCERTAINTY,
     DEFAULT_MARGIN_PX,
+    DEFAULT_METHOD,
     DEFAULT_SEPARATION_PX,
     DEFAULT_SMOOTHING,
     DEFAULT_STEP,
+    DEFAULT_TIMING,
     PLANNER_METHODS,
     PLANNER_ROTATIONS,
     PLANNING_MARGIN_OFFSET_PX,
@@ -94,7 +96,7 @@ def optional_keys(robot: str = "free") -> list[OptionalKey]:
         ),
         OptionalKey("planner", "step", DEFAULT_STEP, "gamma of eq. (11): the straight path's step"),
         OptionalKey(
-            "planner", "method", PLANNER_METHODS[0],
+            "planner", "method", DEFAULT_METHOD,
             f"{' | '.join(PLANNER_METHODS)}: each waypoint projected (the paper), or one smooth QP",
         ),
         OptionalKey("planner", "smoothing", DEFAULT_SMOOTHING, "path method: progress over which it smooths"),
@@ -118,8 +120,8 @@ def optional_keys(robot: str = "free") -> list[OptionalKey]:
             "servo", "waypoint_period_s", servo["waypoint_period_s"], "time between waypoints, timing = waypoints [s]"
         ),
         OptionalKey(
-            "servo", "timing", servo["timing"],
-            f"{' | '.join(TIMINGS)}: a quintic over the waypoints' time, or as fast as the limits allow",
+            "servo", "timing", DEFAULT_TIMING,
+            f"{' | '.join(TIMINGS)}: a quintic over the waypoints' time (the paper), or as fast as the limits allow",
         ),
         OptionalKey("servo", "max_linear_acceleration", servo["max_linear_acceleration"], "limits [m/s^2]"),
         OptionalKey("servo", "max_angular_acceleration", servo["max_angular_acceleration"], "limits [rad/s^2]"),
