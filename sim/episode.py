@@ -147,11 +147,11 @@ class EpisodeInterrupted(KeyboardInterrupt):
 
 def controller_camera(scenario: Scenario) -> Camera:
     """The camera model the controller uses: the scenario's, with ``servo.calibration_error``."""
-    e = scenario.servo.calibration_error
+    e = scenario.servo.calibration_error  # fx, fy, cx, cy
     c = scenario.camera
-    if e == 0.0:
+    if not any(e):
         return c
-    return replace(c, fx=c.fx * (1 + e), fy=c.fy * (1 + e), cx=c.cx * (1 + e), cy=c.cy * (1 + e))
+    return replace(c, fx=c.fx * (1 + e[0]), fy=c.fy * (1 + e[1]), cx=c.cx * (1 + e[2]), cy=c.cy * (1 + e[3]))
 
 
 #: The parts of a control step that are timed (``EpisodeResult.timings_s``): the eye's render

@@ -1,5 +1,7 @@
 """Faults of the loop, one by one: each is applied, and reproducible."""
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -7,6 +9,7 @@ from sim.actuation import Actuator
 from sim.detect import Detection
 from sim.episode import controller_camera, convergence_threshold_px, run_episode, summary
 from sim.sensors import FaultySensor
+from vsplan.errors import InputError
 from vsplan.scenario import ServoSettings, load_scenario
 
 
@@ -50,6 +53,22 @@ def test_calibration_error_scales_the_controllers_intrinsics():
     assert (cam.fx, cam.fy, cam.cx, cam.cy) == pytest.approx((1050.0, 1050.0, 268.8, 268.8))
     plain = load_scenario("paper")
     assert controller_camera(plain) == plain.camera
+    each = controller_camera(load_scenario("paper", {"servo.calibration_error": [0.05, -0.05, 0.03, -0.02]}))
+    assert (each.fx, each.fy, each.cx, each.cy) == pytest.approx((1050.0, 950.0, 263.68, 250.88))
+
+
+@pytest.mark.parametrize(
+    ("value", "message"),
+    [
+        ([0.05, -0.05, 0.05], "servo.calibration_error = [0.05, -0.05, 0.05]: expected a fraction"),
+        ([0.05, -0.05, 0.6, 0.0], "servo.calibration_error[2] = 0.6: expected a fraction in (-0.5, 0.5)"),
+        ("x", "servo.calibration_error = 'x': expected a fraction in (-0.5, 0.5), e.g. 0.05, or a list of 4"),
+    ],
+)
+def test_a_calibration_error_is_one_fraction_or_four(value, message):
+    with pytest.raises(InputError) as e:
+        load_scenario("paper", {"servo.calibration_error": value})
+    assert message in str(e.value)
 
 
 @pytest.mark.parametrize(
@@ -108,3 +127,36 @@ def test_under_noise_the_episode_ends_where_the_statistics_say():
     true_error = np.linalg.norm(np.mean([r.uv_true for r in result.steps[-n:]], axis=0) - uv_goal, axis=1)
     assert true_error.max() <= bound
     assert bound < 2.0 * sigma + 1.0  # tighter than the old max(convergence_px, 2 sigma) test allowed
+
+
+def test_planned_paper_keeps_the_margin_at_every_sign_corner_of_the_calibration_error():
+    """fx, fy, cx, cy each 5 % off, at the 16 sign corners (aspect-ratio errors among them), with
+    the depths 10 % too small: the margins derived from the stated uncertainties (5 % on each,
+    10 %) keep every true feature 20 px inside, and the episode converges."""
+    worst = np.inf
+    for signs in itertools.product((-0.05, 0.05), repeat=4):
+        override = {
+            "servo.calibration_error": list(signs),
+            "servo.depth_error": -0.1,
+            "sensor.type": "projection",
+        }
+        f = summary(run_episode(load_scenario("paper", override), "planned"))
+        assert f["status"] == "converged", (signs, f["message"])
+        worst = min(worst, f["min_margin_px"]["true"])
+    assert worst >= 20.0
+
+
+def test_at_rest_the_damped_feedback_gives_way_to_the_classic_law():
+    """``random_varied_s0_013`` (a planar target) under an aspect-ratio calibration error (fx
+    -5 %, fy +5 %, cx -5 %, cy +5 %), depths 10 % too small and 1 px of noise: damped at the
+    goal too, the error stayed near 2 px, the camera 0.49 m from its goal, until the step
+    budget ran out; with the trajectory's end the feedback is the classic law, and it converges."""
+    from vsplan.generate import random_scenario
+    from vsplan.scenario import scenario_from_dict
+
+    d = random_scenario(0, 13, "varied")
+    d["servo"] = d.get("servo", {}) | {"calibration_error": [-0.05, 0.05, -0.05, 0.05], "depth_error": -0.1}
+    d["sensor"] = d.get("sensor", {}) | {"noise_px": 1.0, "type": "projection"}
+    f = summary(run_episode(scenario_from_dict(d, name=d["name"], source=d["name"]), "planned"))
+    assert f["status"] == "converged", f["message"]
+    assert f["final_position_error_m"] < 0.1 and f["min_margin_px"]["true"] >= 20.0

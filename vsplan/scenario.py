@@ -214,8 +214,9 @@ class ServoSettings:
             ``pbvs`` and ``cbf`` are never damped (the classic laws).
 
     Faults (all off by default):
-        calibration_error: the controller's K has fx, fy, cx, cy off by this fraction (0.05: 5 %
-            too large); it plans, estimates poses and computes features with it.
+        calibration_error: the controller's K has fx, fy, cx, cy off by these fractions (4,)
+            (0.05: 5 % too large; one number in the file sets all four, a list of 4 each); it
+            plans, estimates poses and computes features with it.
         depth_error: the depths in the interaction matrix are off by this fraction.
         actuation_noise_linear, actuation_noise_angular: standard deviation of Gaussian noise
             added to each component of the applied twist [m/s], [rad/s].
@@ -241,7 +242,7 @@ class ServoSettings:
     max_angular_acceleration: float = 2.0
     feature_filter_gain: float = 0.1
     feedback_damping: float | None = None
-    calibration_error: float = 0.0
+    calibration_error: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     depth_error: float = 0.0
     actuation_noise_linear: float = 0.0
     actuation_noise_angular: float = 0.0
@@ -662,6 +663,27 @@ def _fraction(table: _Table, key: str) -> float:
     )
 
 
+#: The intrinsics ``servo.calibration_error`` puts off, in the order of its list.
+INTRINSICS = ("fx", "fy", "cx", "cy")
+
+
+def _calibration_error(table: _Table) -> tuple[float, float, float, float]:
+    """``[servo] calibration_error``: one fraction for fx, fy, cx, cy, or a list of 4, each in
+    (-0.5, 0.5)."""
+    key, expected = (
+        "calibration_error",
+        "a fraction in (-0.5, 0.5), e.g. 0.05, or a list of 4 (fx, fy, cx, cy)",
+    )
+    value = table.raw(key, expected, 0.0)
+    listed = isinstance(value, list | tuple)
+    if listed and len(value) != len(INTRINSICS):
+        raise InputError(table.field(key), value, expected)
+    for k, e in enumerate(value if listed else [value]):
+        if not _is_number(e) or not math.isfinite(e) or not -0.5 < e < 0.5:
+            raise InputError(f"{table.field(key)}[{k}]" if listed else table.field(key), e, expected)
+    return tuple(float(e) for e in value) if listed else (float(value),) * 4  # type: ignore[return-value]
+
+
 def _count(table: _Table, key: str, default: int) -> int:
     if not table.has(key):
         return default
@@ -712,7 +734,7 @@ def _servo(table: _Table | None) -> ServoSettings:
             if table.has("feedback_damping")
             else None
         ),
-        calibration_error=_fraction(table, "calibration_error"),
+        calibration_error=_calibration_error(table),
         depth_error=_fraction(table, "depth_error"),
         actuation_noise_linear=_nonnegative(table, "actuation_noise_linear", "m/s"),
         actuation_noise_angular=_nonnegative(table, "actuation_noise_angular", "rad/s"),

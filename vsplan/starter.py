@@ -133,7 +133,7 @@ def optional_keys(robot: str = "free") -> list[OptionalKey]:
             "servo", "feedback_damping", 0.0,
             "mu of the damped feedback; unset: 0.1 per px of sensor noise (0: the pseudo-inverse)",
         ),
-        OptionalKey("servo", "calibration_error", servo["calibration_error"], "fault: fx, fy, cx, cy off by this fraction"),
+        OptionalKey("servo", "calibration_error", 0.0, "fault: fx, fy, cx, cy off by this fraction (or a list of 4)"),
         OptionalKey("servo", "depth_error", servo["depth_error"], "fault: the depths in L off by this fraction"),
         OptionalKey("servo", "actuation_noise_linear", servo["actuation_noise_linear"], "fault: twist noise [m/s]"),
         OptionalKey("servo", "actuation_noise_angular", servo["actuation_noise_angular"], "fault: twist noise [rad/s]"),
