@@ -264,6 +264,39 @@ def _largest_extra(plan: Plan) -> dict | None:
     return {"u": float(u), "v": float(v)}
 
 
+#: The constraints of eq. (12-16) (visibility with the waypoint's margins, depth); the plan file
+#: declares every other row a corrected waypoint was projected with.
+PAPER_GROUPS = ("visibility", "depth")
+
+
+def projection_rows(plan: Plan) -> dict[int, dict]:
+    """For each corrected waypoint of ``plan`` (by index): the margins [px] its visibility rows
+    kept (``margins_px``: the planning margins plus the uncertainty margins at its progress) and
+    every row beyond eq. (12-16) it was projected with (``rows``: a list of ``{"group", "G" (k,
+    3), "h" (k,)}``, ``G t <= h`` in the camera centre ``t`` [m], world frame: the workspace box,
+    the markers' separation rows linearized about earlier plans, any extra constraint), so that
+    an independent QP reproduces its centre as the projection of the straight one."""
+    index = np.flatnonzero(plan.corrected)
+    if len(index) == 0:
+        return {}
+    sig, R = plan.sigmas[index], plan.rotations[index]
+    out: dict[int, dict] = {int(i): {"rows": []} for i in index}
+    for c in plan.problem.constraints(sig):
+        if c.group == "visibility":
+            m_u, m_v = np.broadcast_to(c.margin_u, sig.shape), np.broadcast_to(c.margin_v, sig.shape)
+            for k, i in enumerate(index):
+                out[int(i)]["margins_px"] = {"u": float(m_u[k]), "v": float(m_v[k])}
+        elif c.group not in PAPER_GROUPS:
+            rows = c.rows(R)
+            G, h = (
+                np.broadcast_to(rows.G, (len(index), *rows.G.shape[-2:])),
+                np.broadcast_to(rows.h, (len(index), rows.h.shape[-1])),
+            )
+            for k, i in enumerate(index):
+                out[int(i)]["rows"].append({"group": c.group, "G": G[k].tolist(), "h": h[k].tolist()})
+    return out
+
+
 def plan_to_dict(plan: Plan) -> dict:
     """The plan file written by ``vsplan plan --out``: camera, target, margins and waypoints."""
     s = plan.problem.settings
@@ -299,6 +332,7 @@ def plan_to_dict(plan: Plan) -> dict:
             "hand_eye": mount.T_fc.to_dict(),
         }
     q = plan.configurations
+    projected = projection_rows(plan)
     out["waypoints"] = [
         {
             "index": w.index,
@@ -308,6 +342,7 @@ def plan_to_dict(plan: Plan) -> dict:
             "corrected": w.corrected,
             "inserted": w.inserted,
             **({"q": q[w.index].tolist()} if q is not None else {}),
+            **projected.get(w.index, {}),
         }
         for w in plan.waypoints
     ]
