@@ -53,6 +53,7 @@ def test_calibration_error_scales_the_controllers_intrinsics():
     assert (cam.fx, cam.fy, cam.cx, cam.cy) == pytest.approx((1050.0, 1050.0, 268.8, 268.8))
     plain = load_scenario("paper")
     assert controller_camera(plain) == plain.camera
+    assert ServoSettings(calibration_error=0.05).calibration_error == (0.05, 0.05, 0.05, 0.05)
     each = controller_camera(load_scenario("paper", {"servo.calibration_error": [0.05, -0.05, 0.03, -0.02]}))
     assert (each.fx, each.fy, each.cx, each.cy) == pytest.approx((1050.0, 950.0, 263.68, 250.88))
 

@@ -251,6 +251,11 @@ class ServoSettings:
     push_position_m: tuple[float, float, float] | None = None
     seed: int = 0
 
+    def __post_init__(self) -> None:
+        e = self.calibration_error  # one number from Python means all four, as in a file
+        if np.ndim(e) == 0:
+            object.__setattr__(self, "calibration_error", (float(e),) * 4)
+
 
 SENSOR_TYPES = ("render", "projection")
 
