@@ -172,6 +172,8 @@ class _Worker:
                 self._process.wait()
                 if self._tmp is not None:
                     self._tmp.unlink(missing_ok=True)
+                    for left in self._tmp.parent.glob(f".{self._tmp.name}.*"):  # the worker's own, if
+                        left.unlink(missing_ok=True)  # it ended without removing them
                 self._log.close()
 
     def _reason(self, what: str) -> str:

@@ -90,6 +90,8 @@ class VideoWriter:
         if h % 2 or w % 2:  # yuv420p needs even sizes
             frame = np.pad(frame, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")
         size = (frame.shape[1], frame.shape[0])
+        if self._closed:  # a closed writer never starts another encoder (and file)
+            raise OutputError(str(self.path), "a frame was written after the video was closed")
         if self._process is None:
             self._start(*size)
         elif size != self._size:

@@ -99,13 +99,15 @@ def check_output_dir(path: str | Path, option: str) -> Path:
 
 
 def _probe(directory: Path, option: str, value: str, expected: str) -> None:
-    """Create and remove a temporary file in ``directory``, or raise :class:`InputError`."""
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=".vsplan-probe.", dir=directory)
-    except OSError as e:
-        raise InputError(option, value, f"{expected} ({directory}: {_reason(e)})") from None
-    os.close(fd)
-    os.unlink(tmp)
+    """Create and remove a temporary file in ``directory``, or raise :class:`InputError`; an
+    interrupt waits until the file is gone."""
+    with deferred_interrupts():
+        try:
+            fd, tmp = tempfile.mkstemp(prefix=".vsplan-probe.", dir=directory)
+        except OSError as e:
+            raise InputError(option, value, f"{expected} ({directory}: {_reason(e)})") from None
+        os.close(fd)
+        os.unlink(tmp)
 
 
 def _reason(e: OSError) -> str:
