@@ -254,7 +254,7 @@ def starter_scenario(name: str, robot: str = "free") -> str:
         f"# A vsplan scenario: {where}.",
         "# Lengths in metres, angles in radians, pixels in px, poses in the world frame.",
         "# The commented keys are optional, shown with their defaults.",
-        f'name = "{name}"',
+        f"name = {toml_value(name)}",
         'description = "my scenario"',
         "",
         (_FREE_VIEWS if robot == "free" else _ARM_VIEWS).rstrip("\n"),
