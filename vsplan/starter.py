@@ -185,18 +185,22 @@ def _robot_keys(robot: str) -> list[OptionalKey]:
     ]  # fmt: skip
 
 
-#: The required tables: the paper's camera, a four-point target and two views from which the
-#: straight path loses a point (the plan keeps it); for an arm, a tabletop target in its reach.
-_FREE_VIEWS = """\
+#: The camera table of a starter: 512 x 512 px, the principal point at the centre.
+_CAMERA = """\
 [camera]                  # the pinhole camera [px]
 width = 512
 height = 512
-fx = 1000.0
-fy = 1000.0
+fx = {f}
+fy = {f}
 cx = 256.0
 cy = 256.0
 # skew = 0.0                        # the skew of K [px]
 
+"""
+
+#: The required tables: the paper's camera, a four-point target and two views from which the
+#: straight path loses a point (the plan keeps it); for an arm, a tabletop target in its reach.
+_FREE_VIEWS = """\
 [target]                  # points in the object frame [m] (at least 4, not on one line)
 points = [[0.25, 0.25, 0.0], [-0.25, 0.25, 0.0], [-0.25, -0.25, 0.0], [-0.2, -0.2, 0.1]]
 position = [0.0, 0.0, 0.0]          # the object frame in the world [m]
@@ -216,15 +220,6 @@ rotvec = [-1.724, -0.1175, -1.2774]
 """
 
 _ARM_VIEWS = """\
-[camera]                  # the pinhole camera [px]
-width = 512
-height = 512
-fx = 700.0
-fy = 700.0
-cx = 256.0
-cy = 256.0
-# skew = 0.0                        # the skew of K [px]
-
 [target]                  # points in the object frame [m] (at least 4, not on one line)
 points = [[0.08, 0.08, 0.0], [-0.08, 0.08, 0.0], [-0.08, -0.08, 0.0], [-0.06, -0.06, 0.04]]
 position = [0.55, 0.0, 0.0]         # the object frame in the world [m], on the table
@@ -250,6 +245,7 @@ def starter_scenario(name: str, robot: str = "free") -> str:
     built-in arm, :data:`STARTER_ROBOTS`)."""
     robot = check_choice("--robot", robot, STARTER_ROBOTS)
     where = "the free-flying camera" if robot == "free" else f"a camera on the {robot} arm's flange"
+    focal, views = (1000.0, _FREE_VIEWS) if robot == "free" else (700.0, _ARM_VIEWS)
     lines = [
         f"# A vsplan scenario: {where}.",
         "# Lengths in metres, angles in radians, pixels in px, poses in the world frame.",
@@ -257,7 +253,7 @@ def starter_scenario(name: str, robot: str = "free") -> str:
         f"name = {toml_value(name)}",
         'description = "my scenario"',
         "",
-        (_FREE_VIEWS if robot == "free" else _ARM_VIEWS).rstrip("\n"),
+        _CAMERA.format(f=focal) + views.rstrip("\n"),
     ]
     table = None
     for k in optional_keys(robot):

@@ -80,10 +80,10 @@ def ibvs_twist(servo: ServoSettings, cam: Camera, inp: ControlInput, damping: fl
     """The IBVS twist (6,) for ``inp``'s features toward ``uv_s`` moving at ``duv_s``; while a
     trajectory's desired features move (``duv_s`` given and not 0), the feedback damped by
     ``damping`` (``mu``, :func:`vsplan.servo.damped_times`); classic IBVS (no ``duv_s``) and the
-    tracking law at the trajectory's end, where ``s_star`` holds still, are not: damped there
-    too, a weak direction's error was corrected so slowly that under an aspect-ratio calibration
-    error (fx +5 %, fy -5 %) the camera stayed 0.49 m from its goal until the step budget ran
-    out (``random_varied_s0_013``, tested)."""
+    tracking law at the trajectory's end, where ``s_star`` holds still, are not: damping there
+    corrects a weak direction's error so slowly that under an aspect-ratio calibration error
+    (fx -5 %, fy +5 %) the camera stays 0.49 m from its goal until the step budget runs out
+    (``random_varied_s0_013``, tested)."""
     xy, xy_s = cam.xy_from_uv(inp.uv), cam.xy_from_uv(inp.uv_s)
     L_s = point_interaction(xy_s, inp.Z_s)
     L = interaction_matrix(interaction_kind(servo, inp.duv_s is not None), xy, inp.Z, xy_s, inp.Z_s, L_s)
