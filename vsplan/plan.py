@@ -17,6 +17,7 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from vsplan.constraints import stack_rows
 from vsplan.linalg import interp_columns, row_max, row_norm
 from vsplan.poses import Pose
 from vsplan.problem import PlanningProblem
@@ -287,13 +288,10 @@ def projection_rows(plan: Plan) -> dict[int, dict]:
             for k, i in enumerate(index):
                 out[int(i)]["margins_px"] = {"u": float(m_u[k]), "v": float(m_v[k])}
         elif c.group not in PAPER_GROUPS:
-            rows = c.rows(R)
-            G, h = (
-                np.broadcast_to(rows.G, (len(index), *rows.G.shape[-2:])),
-                np.broadcast_to(rows.h, (len(index), rows.h.shape[-1])),
-            )
+            rows = stack_rows([c], R)  # one row set per waypoint: (K, k, 3), (K, k)
+            G, h = rows.G.tolist(), rows.h.tolist()
             for k, i in enumerate(index):
-                out[int(i)]["rows"].append({"group": c.group, "G": G[k].tolist(), "h": h[k].tolist()})
+                out[int(i)]["rows"].append({"group": c.group, "G": G[k], "h": h[k]})
     return out
 
 
