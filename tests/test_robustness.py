@@ -218,6 +218,21 @@ def test_interrupted_benchmark_resumes_without_counting_twice(tmp_path):
     assert len(journal.read_text().splitlines()) == 6  # each episode ran once
 
 
+def test_an_interrupt_while_a_journal_line_is_written_waits_for_the_line(tmp_path, monkeypatch):
+    journal = Journal(tmp_path / "episodes.jsonl")
+    row = {"source": "paper", "controller": "planned", "sensor": "render", "success": True}
+
+    def interrupted_open(*args, **kwargs):  # Ctrl-C once the file exists, before its line is in
+        f = open(*args, **kwargs)  # noqa: SIM115 (the caller closes it)
+        os.kill(os.getpid(), signal.SIGINT)
+        return f
+
+    monkeypatch.setattr("sim.bench.journal.open", interrupted_open, raising=False)
+    with pytest.raises(KeyboardInterrupt):
+        journal.append(row)
+    assert journal.rows() == [row]
+
+
 def test_resume_of_a_finished_benchmark_runs_nothing(tmp_path):
     out = tmp_path / "b"
     base = [sys.executable, "-m", "vsplan_cli.main", "bench"]

@@ -11,7 +11,7 @@ import os
 from pathlib import Path
 
 from sim.bench.tasks import row_key
-from vsplan.io import jsonable
+from vsplan.io import deferred_interrupts, jsonable
 
 __all__ = ["Journal"]
 
@@ -36,7 +36,10 @@ class Journal:
         return list(rows.values())
 
     def append(self, row: dict) -> None:
-        with open(self.path, "a", encoding="utf-8") as f:
-            f.write(json.dumps(jsonable(row)) + "\n")
+        """Append ``row`` as one line, synced; an interrupt waits until the line is written (the
+        file must never exist without the finished episode's line)."""
+        line = (json.dumps(jsonable(row)) + "\n").encode()
+        with deferred_interrupts(), open(self.path, "ab") as f:
+            f.write(line)
             f.flush()
             os.fsync(f.fileno())
