@@ -48,6 +48,21 @@ def test_the_active_set_answer_is_proxsuites(paper):
     assert 50 < active.sum() < len(active)  # a real contact, not all rows
 
 
+def test_proxqp_solves_an_ill_conditioned_path_qp(paper):
+    """A long smoothing length (0.2) makes ``H``'s condition number about 1e8 and ``|H x|``
+    about 1e5: ProxQP's dual residual cannot reach an absolute 1e-10 there (it ran out of
+    iterations), its relative tolerance ends it. Its answer has the objective of the active-set
+    method's, whose KKT conditions were checked; the centres themselves agree only to about
+    1e-5 m, the objective being that flat along ``H``'s weakest direction."""
+    *_, qp = paper_qp(paper, smoothing=0.2)
+    x = solve_proxqp(qp)  # raises SolverError where ProxQP does not end SOLVED
+    answer = solve_active_set(qp, None)
+    assert answer.solved
+    assert qp.objective(x) == pytest.approx(qp.objective(answer.x), rel=1e-12)
+    assert (qp.C @ x - qp.u).max() <= 1e-9
+    assert answer.active.sum() > 10  # a real contact
+
+
 def test_a_warm_start_that_misleads_proxqp_is_solved_cold(paper, monkeypatch):
     """Where the active-set method stops far off and ProxQP, warm-started there, fails (seen
     with dependent rows on a thin rail), ProxQP solved cold gives the answer."""

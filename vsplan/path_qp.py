@@ -53,6 +53,15 @@ Array = NDArray[np.float64]
 
 #: ProxQP's tolerance [m]: the rows hold to this; the planner's violation tolerance is 1e-9 m.
 EPS_ABS = 1e-10
+#: ProxQP's relative tolerance: the dual residual ``H x + g + C^T z`` cannot go below rounding,
+#: about 1e-16 of ``|H x|``, which reaches 1e4 where the smoothing weights are large (``H``'s
+#: condition number about 1e9): with an absolute tolerance alone ProxQP ran its 10,000
+#: iterations (8 s) at an answer it cannot improve.
+EPS_REL = 1e-13
+#: ProxQP's infeasibility tolerance: the QP is feasible by construction (each waypoint's rows
+#: were solved on their own, and no row couples two waypoints), and ProxQP's default 1e-4 gave
+#: false ``PRIMAL_INFEASIBLE`` verdicts at its first iteration.
+EPS_INFEASIBLE = 1e-12
 MAX_ITER = 10_000
 #: Rows are met to this [m] by the answer, else it is refused; multipliers are >= -ROW_TOL.
 ROW_TOL = 1e-9
@@ -261,7 +270,8 @@ def solve_proxqp(path: PathQP, start: ActiveSetAnswer | None = None) -> Array:
     n, offset = H.shape[0], C.shape[0]
     qp = proxsuite.proxqp.sparse.QP(n, 0, offset)
     qp.settings.eps_abs = EPS_ABS
-    qp.settings.eps_rel = 0.0
+    qp.settings.eps_rel = EPS_REL
+    qp.settings.eps_primal_inf = qp.settings.eps_dual_inf = EPS_INFEASIBLE
     qp.settings.max_iter = MAX_ITER
     qp.settings.verbose = False
     if start is not None:
