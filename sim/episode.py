@@ -14,7 +14,8 @@
    from the pose estimated in each image.
 3. Every control step: measure (:mod:`sim.sensors`), track (:mod:`sim.tracking`: pose estimate,
    short losses bridged; a feature lost for longer stops the camera with status
-   ``feature_lost``), filter the features with the twist sent (``planned`` and ``straight``:
+   ``feature_lost``), filter the features with the camera's motion (the twist sent; an arm's
+   encoders where it has them) (``planned`` and ``straight``:
    :class:`vsplan.servo.FeatureObserver`, ``[servo] feature_filter_gain``), compute the
    controller's twist (:mod:`vsplan.controllers`, one object per episode behind one call; e.g.
    ``v = -lambda_ L+ (s - s_star(t)) + L_star+ ds_star/dt`` for the plan trackers), saturate it,
@@ -64,7 +65,7 @@ from vsplan.errors import InfeasibleError, SensingError, SolverError, check_choi
 from vsplan.linalg import interp_columns
 from vsplan.plan import Plan
 from vsplan.planner import plan as make_plan
-from vsplan.poses import Pose
+from vsplan.poses import Pose, log_se3
 from vsplan.problem import PlanningProblem
 from vsplan.rotations import rotation_angle
 from vsplan.scenario import SENSOR_TYPES, Scenario
@@ -96,8 +97,9 @@ DIVERGENCE_FACTOR = 10.0
 class StepRecord:
     """One control step: time [s], true camera pose, features [px] (N, 2) and the twist (6,).
 
-    ``uv_detected`` are the measured features (NaN where a point was not measured: its feature
-    was bridged, see ``bridged``); ``velocity`` is the twist applied to the camera."""
+    ``uv_detected`` are the measured features the controller was given (the observer's estimate
+    for ``planned`` and ``straight``; NaN where a point was not measured: its feature was bridged,
+    see ``bridged``); ``velocity`` is the twist applied to the camera."""
 
     t: float
     T_wc: Pose
@@ -363,6 +365,7 @@ class _Loop:
         )
         self.actuator = Actuator(scenario.servo)
         self.observer = feature_observer(scenario, controller, cam)
+        self.sensed = rig.sensed_pose()  # the pose the rig's own sensors give at the last frame
         self.Z_star = T_co_star.transform(scene.points_o)[:, 2]
         self.distance_0 = float(np.linalg.norm(T_co_0.t))
         self.timings = dict.fromkeys(TIMED, 0.0)
@@ -386,7 +389,8 @@ class _Loop:
             self._push(t)
             detection = self.eye.measure(self.timings)
             clock.start()
-            tracked = self.tracker.update(detection, sent, servo.dt)
+            moved = self._motion(sent, servo.dt)
+            tracked = self.tracker.update(detection, moved, servo.dt)
             clock.lap("pose")
             due = self.next_replan is not None and t >= self.next_replan - servo.dt / 2
             if due and tracked.lost is None:
@@ -401,8 +405,8 @@ class _Loop:
                 finished = t >= duration and (servo.push_at_s is None or self.pushed_at is not None)
                 status, message = self._status(tracked.uv, error, error_0, finished, tracked.T_co)
                 Z = self._depths(tracked)
-                if self.observer is not None:  # the features filtered with the motion sent
-                    tracked = replace(tracked, uv=self.observer.update(tracked.uv, Z, sent, servo.dt))
+                if self.observer is not None:  # the features filtered with the camera's motion
+                    tracked = replace(tracked, uv=self.observer.update(tracked.uv, Z, moved, servo.dt))
                 command = (
                     self._command(ControlInput(t, tracked.uv, Z, tracked.T_co, uv_s, duv_s, Z_s))
                     if status == "running"
@@ -432,6 +436,17 @@ class _Loop:
             self.rig.move(applied, servo.dt)
             clock.lap("simulate")
         return "max_steps", f"not converged after {max_steps} steps"
+
+    def _motion(self, sent: Array, dt: float) -> Array:
+        """The camera's twist (6,) [m/s, rad/s] (its own frame) since the last frame, with which the
+        tracker and the observer predict: from the rig's motion sensors where it has them (an arm's
+        encoders: the motion the servos really made, which lags the command), else the twist
+        ``sent`` over the period ``dt`` [s]."""
+        now = self.rig.sensed_pose()
+        if now is None or self.sensed is None:
+            return sent
+        before, self.sensed = self.sensed, now
+        return log_se3(before.inverse() @ now) / dt
 
     def _desired(self, k: int, t: float) -> tuple[Array, Array | None, Array]:
         """``uv_star``, ``d uv_star / dt`` and ``Z_star`` at step ``k`` (time ``t``): from a table of

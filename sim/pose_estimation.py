@@ -5,7 +5,7 @@ centres of the spheres' images, not the projections of the sphere centres (:mod:
 So a first pose gives the depths that move the centroids to the centres' projections, and the
 pose is then refined from those (``SOLVEPNP_ITERATIVE``, Levenberg-Marquardt from the first pose).
 
-With a guess (in the loop: the previous frame's pose moved by the twist sent since), the pose
+With a guess (in the loop: the previous frame's pose moved by the camera's motion since), the pose
 is refined from it by Gauss-Newton on the reprojection error [px] (the interaction matrix of
 the points is the Jacobian of their pixels in the camera's twist; :func:`refine_pose`). Measured
 along ``paper`` (rendered): the steps shrink about 1000-fold each (median 2e-3, 3e-6, 3e-9 m or

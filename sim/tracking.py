@@ -60,7 +60,7 @@ class FeatureTracker:
         self.failed_frames = 0  # consecutive frames in which pose estimation failed
 
     def update(self, detection: Detection, v_last: Array, dt: float) -> TrackedFeatures:
-        """The features of this frame, given the twist [m/s, rad/s] applied since the last one."""
+        """The features of this frame, given the camera's twist [m/s, rad/s] since the last one."""
         predicted = after_camera_motion(self.T_co, np.asarray(v_last, dtype=float) * dt)
         found = detection.found
         self.missing_frames = np.where(found, 0, self.missing_frames + 1)

@@ -129,6 +129,13 @@ def test_arm_episode_converges_with_joints_in_range_and_logs_them(tmp_path):
     assert s["min_joint_margin_rad"] == pytest.approx(mount.arm.limit_margin(q).min())
     assert s["min_joint_margin_rad"] > 0.0
     assert result.plan.configurations is not None
+    # The features the controller is given are as close to the truth as the free camera's
+    # (tests/test_episode.py): the observer predicts with the motion the encoders sensed, not the
+    # command, which the servos follow with a lag (with the command: 0.58 px, mean 0.25).
+    error = np.linalg.norm(
+        np.array([r.uv_detected for r in result.steps]) - np.array([r.uv_true for r in result.steps]), axis=-1
+    )
+    assert error.mean() < 0.1 and error.max() < 0.3
     log = json.loads(json.dumps(episode_to_dict(result)))
     assert log["robot"]["model"] == "panda" and log["robot"]["joint_names"][0] == "joint1"
     np.testing.assert_array_equal(log["robot"]["q_min"], mount.arm.q_min)

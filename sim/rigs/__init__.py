@@ -7,7 +7,9 @@
 
 Both give the episode the same calls: place the camera at a pose (setting up a view), move it by
 a twist for one control period, read the camera pose and the clock, the joints (``None``
-for the free camera), and the configuration toward which a redundant arm is drawn.
+for the free camera), the camera pose its own motion sensors give (an arm's encoders through its
+kinematic model; ``None`` for the free camera, which has none: the controller knows only the
+twists it sent), and the configuration toward which a redundant arm is drawn.
 """
 
 from __future__ import annotations
@@ -34,6 +36,8 @@ class Rig(Protocol):
     def pose(self) -> Pose: ...
 
     def commanded_pose(self) -> Pose: ...
+
+    def sensed_pose(self) -> Pose | None: ...
 
     def place(self, T_wc: Pose) -> None: ...
 

@@ -59,6 +59,10 @@ class FreeCameraRig:
         self.data.mocap_pos[self._mocap] = T_wc.t
         self.data.mocap_quat[self._mocap] = mujoco_quat(T_wc.R)
 
+    def sensed_pose(self) -> None:
+        """The free camera has no motion sensors: the controller knows only the twist it sent."""
+        return None
+
     def joints(self) -> None:
         """The free camera has no joints."""
         return None

@@ -125,6 +125,11 @@ class ArmRig:
         """The camera pose of the joint reference."""
         return self.mount.camera_pose(self.q_ref)
 
+    def sensed_pose(self) -> Pose:
+        """The camera pose ``T_wc`` the arm senses: its joint encoders through its kinematic model
+        (the motion between two frames is what the camera really did, lag of the servos included)."""
+        return self.mount.camera_pose(self.joints())
+
     def set_posture(self, q: ArrayLike, at_rest: bool = False) -> None:
         """The configuration the redundant joint is drawn to (the plan's, at the current
         progress), with ``POSTURE_COST``; ``at_rest``: the plan's last one, once its path is

@@ -1,6 +1,7 @@
-"""A feature observer: detections filtered with the commanded camera motion.
+"""A feature observer: detections filtered with the camera motion.
 
-Each control period the features are predicted from the twist sent in the previous one,
+Each control period the features are predicted from the camera's twist over the previous one
+(the twist sent, or the motion the rig sensed where it has sensors: an arm's encoders),
 through the controller's own model (its camera and depths), and corrected by a fraction ``K``
 of the detection (an alpha filter with the motion as input, as trackers do):
 
@@ -46,7 +47,7 @@ class FeatureObserver:
 
     def update(self, uv: Array, Z: Array, v: Array, dt: float) -> Array:
         """The features (N, 2) [px] after the detection ``uv`` (N, 2) [px], with the depths ``Z``
-        (N,) [m] and the twist ``v`` (6,) sent over the last period ``dt`` [s]."""
+        (N,) [m] and the camera's twist ``v`` (6,) over the last period ``dt`` [s]."""
         uv = np.asarray(uv, dtype=float)
         if self.uv_hat is None or self.K >= 1.0:
             self.uv_hat = uv.copy()
