@@ -2,6 +2,7 @@
 
 import csv
 import json
+import math
 import subprocess
 import sys
 from importlib import resources
@@ -204,12 +205,25 @@ def test_dask_cluster_gives_the_same_episodes(tmp_path):
         dask, summary = _bench(tmp_path, "dask", *args, "--scheduler", cluster.scheduler_address)
     assert summary["scheduler"] == cluster.scheduler_address
 
-    def strip(rows):  # but for the timings
-        timed = ("wall_time_s", "control_ms_median", "control_ms_max")
-        return [{k: v for k, v in r.items() if k not in timed} for r in rows]
+    timed = ("wall_time_s", "control_ms_median", "control_ms_max")
+    rows_local, rows_dask = _episodes(local), _episodes(dask)
+    assert len(rows_local) == len(rows_dask) == 4
+    for a, b in zip(rows_local, rows_dask, strict=True):
+        assert a.keys() == b.keys()
+        for key in a.keys() - set(timed):
+            assert _same_figure(a[key], b[key]), (a["scenario"], a["controller"], key, a[key], b[key])
 
-    assert strip(_episodes(local)) == strip(_episodes(dask))
-    assert len(_episodes(dask)) == 4
+
+def _same_figure(a: str, b: str) -> bool:
+    """Equal words and counts; figures [m, rad, px] within 1e-4 (relative or absolute): Dask's
+    workers run BLAS on one thread, so other last bits, and the whole-path QP's optimum (its
+    smoothing is ill-conditioned) is determined to about 1e-6 m; measured on ``rotation180``:
+    the paths 3e-6 m apart, the final errors where the loop stopped 4e-6 m and 5e-6 px."""
+    try:
+        x, y = float(a), float(b)
+    except ValueError:
+        return a == b
+    return a == b or math.isclose(x, y, rel_tol=1e-4, abs_tol=1e-4)
 
 
 def test_projection_sensor_is_stated_in_every_output(tmp_path):

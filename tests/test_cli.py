@@ -72,11 +72,15 @@ def test_plan_json_prints_exactly_one_object_that_agrees_with_the_plan_file(tmp_
         assert figures["path_length_m"][which] == pytest.approx(length, rel=1e-12)
 
 
-def test_plan_reports_the_trajectory_and_its_time_law(capsys):
-    """`vsplan plan` gives the duration of the trajectory `planned` will track: on `oblique` the
-    paper's, ``(||P_0|| / gamma) waypoint_period_s``, on the quintic; on `paper` (whose path
-    asks 0.49 m/s of the centre at the quintic's peak) longer, the quintic slowed, and said so."""
-    for name, law in (("oblique", "quintic"), ("paper", "slowed quintic")):
+def test_plan_reports_the_trajectory_and_its_time_law(capsys, tmp_path):
+    """`vsplan plan` gives the duration of the trajectory `planned` will track: on `oblique` with
+    the paper's time law the paper's, ``(||P_0|| / gamma) waypoint_period_s``, on the quintic; on
+    `paper` (whose path asks 0.49 m/s of the centre at the quintic's peak) longer, the quintic
+    slowed, and said so; on `oblique` as it is (the default time law), the limits law."""
+    oblique = tmp_path / "oblique.toml"
+    text = (resources.files("vsplan.scenarios") / "oblique.toml").read_text()
+    oblique.write_text(text + '\n[servo]\ntiming = "waypoints"\n')
+    for name, law in ((str(oblique), "quintic"), ("paper", "slowed quintic")):
         assert main(["plan", name, "--json"]) == 0
         figures = json.loads(capsys.readouterr().out)
         s = load_scenario(name)
@@ -92,6 +96,9 @@ def test_plan_reports_the_trajectory_and_its_time_law(capsys):
         "time law slowed quintic (slowed where the camera centre would pass 95 % of"
         in capsys.readouterr().out
     )
+    assert main(["plan", "oblique", "--json"]) == 0
+    figures = json.loads(capsys.readouterr().out)
+    assert figures["trajectory_law"] == "limits" and figures["time_scale"] == 1.0
 
 
 def test_plan_out_writes_the_plan_file(tmp_path, capsys):
@@ -217,11 +224,8 @@ def test_infeasible_plan_exits_2(tmp_path):
 
 
 def _short_paper(tmp_path, extra=""):
-    text = (
-        (resources.files("vsplan.scenarios") / "paper.toml").read_text()
-        + "\n[servo]\nmax_steps = 20\n"
-        + extra
-    )
+    paper = (resources.files("vsplan.scenarios") / "paper.toml").read_text()
+    text = paper.replace("[servo]\n", "[servo]\nmax_steps = 20\n") + extra  # into paper's own table
     path = tmp_path / "short.toml"
     path.write_text(text)
     return path

@@ -16,7 +16,8 @@ from vsplan.uncertainty import TrackingModel, plan_with_uncertainty
 def _cases():
     for name in ("paper", "oblique", "rotate_translate", "rotation180", "near_margin"):
         scenario = load_scenario(name)
-        problem = PlanningProblem.from_scenario(scenario)
+        # the paper's per-waypoint plans: cutting their corners (below) makes segments violate rows
+        problem = dataclasses.replace(PlanningProblem.from_scenario(scenario), method="waypoint")
         yield name, problem, plan(problem)
         if name in ("paper", "rotation180"):  # margins that vary along the path
             p = plan_with_uncertainty(problem, TrackingModel.from_scenario(scenario))

@@ -55,15 +55,39 @@ def reproduce(plan_file):
 @pytest.mark.parametrize("name", ["paper", "random_s22_001"])
 def test_an_independent_qp_reproduces_every_corrected_waypoint_from_the_plan_file(tmp_path, capsys, name):
     """``random_s22_001``: the plan keeps markers 2 and 4 apart with separation rows (without
-    them, its corrected centres are up to 0.46 m from the paper's projection); ``paper``: none."""
+    them, its corrected centres are up to 0.46 m from the paper's projection); ``paper``: none.
+    Both with the paper's method (each waypoint projected on its own)."""
     spec = name
     if name.startswith("random"):
         spec = str(tmp_path / f"{name}.toml")
         (tmp_path / f"{name}.toml").write_text(scenario_to_toml(random_scenario(22, 1)))
     out = tmp_path / "plan.json"
-    assert main(["plan", spec, "--out", str(out)]) == 0
+    assert main(["plan", spec, "--method", "waypoint", "--out", str(out)]) == 0
     capsys.readouterr()
     plan_file = json.loads(out.read_text())
+    assert plan_file["summary"]["method"] == "waypoint"
     worst, declared = reproduce(plan_file)
     assert worst < 1e-6  # the planner's projections are exact (KKT-verified) to far below this
     assert (declared > 0) == (name != "paper")
+
+
+def test_a_whole_path_plan_keeps_every_row_its_file_declares(tmp_path, capsys):
+    """With ``method = "path"`` (the default) a corrected centre is the whole-path QP's optimum, not
+    a projection of its own; it still keeps, to the QP's accuracy, the paper's rows with the
+    margins the file gives and every declared row (``random_s22_001``: the separation rows)."""
+    path = tmp_path / "random_s22_001.toml"
+    path.write_text(scenario_to_toml(random_scenario(22, 1)))
+    out = tmp_path / "plan.json"
+    assert main(["plan", str(path), "--out", str(out)]) == 0
+    capsys.readouterr()
+    plan_file = json.loads(out.read_text())
+    assert plan_file["summary"]["method"] == "path"
+    corrected = [w for w in plan_file["waypoints"] if w["corrected"]]
+    assert corrected and any(w["rows"] for w in corrected)
+    for w in corrected:
+        G, h = paper_rows(plan_file, w)
+        for rows in w["rows"]:
+            G, h = np.vstack([G, rows["G"]]), np.concatenate([h, rows["h"]])
+        t = np.array(w["planned"]["position"], dtype=float)
+        # rows of unit-scale normals in metres: the QP's primal tolerance is far below 1e-6
+        assert np.all(G @ t - h <= 1e-6 * np.maximum(1.0, np.linalg.norm(G, axis=1))), w["index"]

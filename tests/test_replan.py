@@ -51,13 +51,14 @@ def test_replanning_keeps_the_margin_where_the_fixed_plan_loses_it_after_a_push(
 
 
 def test_replans_on_a_rail_are_slowed_where_their_centres_jump():
-    """``rail_turn`` replanning every second: each replanned path's centre slides along the rail
+    """``rail_turn`` replanning every second (4 times in its 5.5 s trajectory on the limits time law,
+    not in its last period): each replanned path's centre slides along the rail
     where the turning camera's feasible stretch moves, at other progresses than the first
     plan's; its trajectory is slowed there too (``FeatureTrajectory.replanned``), so no control
     period saturates (21 did while replans kept the episode's law as it was), and the features
     keep the margin."""
     s = summary(run_episode(load_scenario("rail_turn", {"planner.replan_period_s": 1.0}), "planned"))
-    assert s["status"] == "converged" and s["replans"]["count"] >= 5 and s["replans"]["failed"] == 0
+    assert s["status"] == "converged" and s["replans"]["count"] >= 4 and s["replans"]["failed"] == 0
     assert s["saturated_steps"] == 0
     assert s["min_margin_px"]["true"] >= 20.0
 

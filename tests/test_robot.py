@@ -13,6 +13,7 @@ import pytest
 from scipy.optimize import minimize
 
 from vsplan.constraints import stack_rows
+from vsplan.dense_qp import EPS_ABS
 from vsplan.errors import InputError
 from vsplan.plan import path_min_margin
 from vsplan.planner import plan
@@ -131,7 +132,8 @@ def test_joint_aware_step_is_the_optimum_where_a_joint_binds():
     q0[3] = mount.q_upper[3]
     q = joint_aware_step(mount, q0, R, t_hat, rows)
     T = mount.camera_pose(q)
-    assert np.all(q <= mount.q_upper + 1e-12) and np.all(q >= mount.q_lower - 1e-12)
+    tol = 10 * EPS_ABS  # the step QPs' primal tolerance (on the bounds too), with room for the SQP
+    assert np.all(q <= mount.q_upper + tol) and np.all(q >= mount.q_lower - tol)
     assert rows.residual(T.t).max() < 1e-9
     assert np.linalg.norm(log_so3(R @ T.R.T)) < 1e-9
     cost = float(np.sum((T.t - t_hat) ** 2))

@@ -28,8 +28,8 @@ def _without_timings(log: dict) -> dict:
 
 def test_same_scenario_options_and_seed_give_identical_logs(tmp_path):
     text = (resources.files("vsplan.scenarios") / "paper.toml").read_text()
+    text = text.replace("[servo]\n", "[servo]\nmax_steps = 150\nactuation_noise_linear = 0.002\nseed = 4\n")
     text += "\n[sensor]\nnoise_px = 0.5\ndrop_rate = 0.05\nseed = 3\n"
-    text += "[servo]\nmax_steps = 150\nactuation_noise_linear = 0.002\nseed = 4\n"
     path = tmp_path / "noisy.toml"
     path.write_text(text)
     logs = []
@@ -169,7 +169,11 @@ def test_an_interrupt_at_any_moment_prints_one_line_and_leaves_no_partial_file(t
 
 
 def test_progress_line_only_on_a_terminal_and_never_with_json(tmp_path):
-    text = (resources.files("vsplan.scenarios") / "paper.toml").read_text() + "\n[servo]\nmax_steps = 30\n"
+    text = (
+        (resources.files("vsplan.scenarios") / "paper.toml")
+        .read_text()
+        .replace("[servo]\n", "[servo]\nmax_steps = 30\n")
+    )
     path = tmp_path / "short.toml"
     path.write_text(text)
     piped = subprocess.run([sys.executable, "-m", "vsplan_cli.main", "run", str(path)], capture_output=True,

@@ -294,11 +294,14 @@ def test_the_bound_covers_the_closed_loop_tracking_error(calibration, depth):
         )
         result = run_episode(scenario, "planned")
         assert result.status == "converged"
-        traj = FeatureTrajectory.from_plan(
-            result.plan, planned=True, camera=controller_camera(scenario),
-            waypoint_period_s=scenario.servo.waypoint_period_s,
-            uv_start=result.steps[0].uv_desired, uv_end=result.uv_star,
-        )  # fmt: skip
+        traj = FeatureTrajectory.timed(
+            result.plan,
+            planned=True,
+            camera=controller_camera(scenario),
+            servo=scenario.servo,
+            uv_start=result.steps[0].uv_desired,
+            uv_end=result.uv_star,
+        )  # fmt: skip  (the episode's own trajectory: paper's time law, oblique's the limits law)
         tb = tracking_bound(traj, TrackingModel.from_scenario(scenario))
         steps = [st for st in result.steps if st.t <= traj.duration]
         k = np.minimum(
@@ -355,3 +358,32 @@ def test_the_blocked_filter_is_the_recurrence():
             b = a * b + c[k]
             expected.append(b)
         np.testing.assert_allclose(first_order_filter(a, c), np.array(expected), rtol=1e-12)
+
+
+def test_the_limits_law_is_slowed_where_the_margins_at_full_speed_have_no_solution(monkeypatch):
+    """``random_panda_s1_001`` on the limits time law: at full speed the margins for its stated
+    uncertainties have no solution (the tracking bound grows with the features' speed); at half
+    the speed limits they have one, and the plan says so (``time_scale``), keeps the margins
+    derived from its own slowed trajectory, and is tracked over a longer time."""
+    from vsplan.generate import random_scenario
+    from vsplan.scenario import scenario_from_dict
+
+    d = random_scenario(1, 1, "panda")
+    scenario = scenario_from_dict(d, name=d["name"], source=d["name"])
+    assert scenario.servo.timing == "limits"
+    slowed = plan_scenario(scenario)
+    assert slowed.time_scale == 0.5
+    assert slowed.margin_excess_px <= SETTLED_PX
+    cam, points = scenario.camera, scenario.target_points_world
+    ends = {
+        "uv_start": cam.project(points, scenario.T_wc_initial)[0],
+        "uv_end": cam.project(points, scenario.T_wc_desired)[0],
+    }
+    timed = {"planned": True, "camera": cam, "servo": scenario.servo, **ends}
+    full = FeatureTrajectory.timed(replace(slowed, time_scale=1.0), **timed)
+    half = FeatureTrajectory.timed(slowed, **timed)
+    # speeds halved and accelerations quartered: the same path in twice the time
+    assert half.duration == pytest.approx(2.0 * full.duration, rel=1e-6)
+    monkeypatch.setattr("vsplan.uncertainty.SLOWER_SCALES", (1.0,))
+    with pytest.raises(InfeasibleError, match="for the stated uncertainties"):
+        plan_scenario(scenario)

@@ -71,6 +71,10 @@ class Plan:
     ``min_separation_px``: the least gap between two markers' images along the path [px], and
     ``separation_short_px`` how far a pair's falls short of what it must keep (0 when every pair
     keeps it; :mod:`vsplan.separation`); ``None`` where the planner does not keep them apart.
+    ``time_scale`` (0, 1]: the ``limits`` time law tracks this plan with its speed limits times
+    ``time_scale`` and its acceleration limits times its square (the same path, slower), where
+    the margins for the uncertainties at full speed had no solution
+    (:func:`vsplan.uncertainty.plan_with_uncertainty`); 1 elsewhere.
     """
 
     problem: PlanningProblem
@@ -87,6 +91,7 @@ class Plan:
     margin_excess_px: float | None = None  # [px]: its own margins over those kept (see above)
     min_separation_px: float | None = None  # [px]: the least gap between two markers' images
     separation_short_px: float | None = None  # [px]: how far a pair's gap falls short (see above)
+    time_scale: float = 1.0  # the "limits" time law slowed by this (see above)
 
     @cached_property
     def straight_rotations(self) -> Array:
@@ -235,6 +240,7 @@ def summary(plan: Plan) -> dict:
         },
         "min_joint_margin_rad": _joint_margin(plan),
         "joint_space": plan.joint_space,
+        "time_scale": plan.time_scale,
         "plan_time_ms": plan.plan_time_ms,
     }
 
@@ -276,7 +282,8 @@ def projection_rows(plan: Plan) -> dict[int, dict]:
     every row beyond eq. (12-16) it was projected with (``rows``: a list of ``{"group", "G" (k,
     3), "h" (k,)}``, ``G t <= h`` in the camera centre ``t`` [m], world frame: the workspace box,
     the markers' separation rows linearized about earlier plans, any extra constraint), so that
-    an independent QP reproduces its centre as the projection of the straight one."""
+    an independent QP reproduces its centre as the projection of the straight one (``method =
+    "waypoint"``; with ``"path"`` the centre keeps these rows, but is the whole-path QP's optimum)."""
     index = np.flatnonzero(plan.corrected)
     if len(index) == 0:
         return {}

@@ -80,12 +80,16 @@ DEFAULT_DEPTH_MIN_M = 0.05
 DEFAULT_STEP = 0.01
 #: ``[servo] timing``: the time law of a planned trajectory (see vsplan.servo.timing).
 TIMINGS = ("waypoints", "limits")
-#: The time law of a scenario that sets none: the paper's (the quintic over the waypoints' time).
-DEFAULT_TIMING = "waypoints"
+#: The time law of a scenario that sets none: as fast as the servo's limits allow (slowed where
+#: the margins at full speed have no solution). The paper's quintic over the waypoints' time is
+#: ``timing = "waypoints"`` (the ``paper`` built-in states it).
+DEFAULT_TIMING = "limits"
 #: ``[planner] method``: the paper's waypoint-by-waypoint projection, or the whole-path QP.
 PLANNER_METHODS = ("waypoint", "path")
-#: The planning method of a scenario that sets none: the paper's, each waypoint projected.
-DEFAULT_METHOD = "waypoint"
+#: The planning method of a scenario that sets none: the whole-path QP (smooth, the margins kept
+#: between waypoints too). The paper's, each waypoint projected on its own, is ``method =
+#: "waypoint"`` (the ``paper`` built-in states it).
+DEFAULT_METHOD = "path"
 #: ``[planner] rotation``: the straight path's geodesic (the paper), or turned where a waypoint
 #: has no feasible position for it (see vsplan.adapt).
 PLANNER_ROTATIONS = ("geodesic", "adapt")
@@ -196,13 +200,15 @@ class ServoSettings:
         timing: the time law of a planned trajectory: ``waypoints`` (the quintic over the
             duration above, slowed where the camera would pass its speed limits) or ``limits``
             (as fast as the speed limits and the accelerations below allow on the path, from
-            rest to rest; :mod:`vsplan.servo.timing`).
+            rest to rest; :mod:`vsplan.servo.timing`; slowed down where the margins for the
+            uncertainties at full speed have no solution, :attr:`vsplan.plan.Plan.time_scale`).
         max_linear_acceleration, max_angular_acceleration: the camera's acceleration limits
             [m/s^2], [rad/s^2] of the ``limits`` time law.
         feature_filter_gain: the trajectory-tracking controllers (``planned``, ``straight``)
-            use features filtered with the commanded motion, corrected by this fraction of the
-            detection each period (:class:`vsplan.servo.FeatureObserver`); 1 uses the detections
-            as they are. ``ibvs`` and ``pbvs`` never filter (the classic laws).
+            use features filtered with the camera motion (commanded; an arm's sensed), corrected
+            by this fraction of the detection each period (:class:`vsplan.servo.FeatureObserver`);
+            1 uses the detections as they are. ``ibvs`` and ``pbvs`` never filter (the classic
+            laws).
         feedback_damping: ``mu`` of the trajectory-tracking controllers' (``planned``,
             ``straight``) damped feedback [normalized units, those of the singular values of
             ``L``]: ``-lambda_ (L^T L + mu^2 I)^-1 L^T e`` instead of ``-lambda_ L+ e``

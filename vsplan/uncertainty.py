@@ -91,6 +91,10 @@ NOISE_Z = 3.0
 MAX_ROUNDS = 6
 #: A plan keeps the margins derived from itself when none exceeds those it was planned with by more [px].
 SETTLED_PX = 0.05
+#: The ``limits`` time law's scales tried in turn where the margins at full speed have no
+#: solution (the tracking bound grows with the features' speed): speeds times the scale,
+#: accelerations times its square (:attr:`vsplan.plan.Plan.time_scale`).
+SLOWER_SCALES = (1.0, 0.5, 0.25)
 
 
 @dataclass(frozen=True)
@@ -289,12 +293,47 @@ def plan_with_uncertainty(
     without solution under the first margins is an :class:`~vsplan.errors.InfeasibleError`
     that names the uncertainties); the plan's ``plan_time_ms`` is the time of all rounds, its
     ``margin_excess_px`` how far its own margins exceed those it keeps (at most ``SETTLED_PX``
-    when the rounds settled). Without a model (a scenario that sets its planning
-    margin), the plain plan.
+    when the rounds settled). Under the ``limits`` time law (and not a replan, whose duration
+    is given), where the first round's margins have no solution, the rounds start again on the
+    law slowed down by each of ``SLOWER_SCALES`` in turn: the plan's ``time_scale``. Without a
+    model (a scenario that sets its planning margin), the plain plan.
     """
     if model is None:
         return plan(problem)
     start = time.perf_counter()
+    base = problem.replaced(margin_profile=None)  # its rounds share what it derives (hull, straight path)
+    slower = model.servo.timing == "limits" and duration_s is None  # a replan keeps its duration
+    scales = SLOWER_SCALES if slower else (1.0,)
+    for k, scale in enumerate(scales):
+        try:
+            current = _rounds(base, model, scale, uv_start, uv_end, start_s, duration_s, law)
+            break
+        except _NoMarginsError as e:
+            if k == len(scales) - 1:
+                raise _with_margins(e.error, e.profile, model, scales[1:]) from None
+    return replace(current, plan_time_ms=(time.perf_counter() - start) * 1e3)
+
+
+class _NoMarginsError(Exception):
+    """The first round's margins had no solution (``error``, with those margins ``profile``)."""
+
+    def __init__(self, error: InfeasibleError, profile: MarginProfile) -> None:
+        super().__init__(str(error))
+        self.error, self.profile = error, profile
+
+
+def _rounds(
+    base: PlanningProblem,
+    model: TrackingModel,
+    scale: float,
+    uv_start: Array | None,
+    uv_end: Array | None,
+    start_s: float,
+    duration_s: float | None,
+    law: TimeLaw | None,
+) -> Plan:
+    """The rounds of :func:`plan_with_uncertainty` for a trajectory with ``time_scale`` ``scale``;
+    :class:`_NoMarginsError` where the first round's margins have no solution."""
 
     def trajectory(p: Plan) -> FeatureTrajectory:  # the one that will track p
         if duration_s is None:
@@ -305,18 +344,19 @@ def plan_with_uncertainty(
             uv_end=ends[1], start_s=start_s, law=law,
         )  # fmt: skip
 
-    base = problem.replaced(margin_profile=None)  # its rounds share what it derives (hull, straight path)
-    current = plan(base)
+    current = replace(plan(base), time_scale=scale)
     derived = margin_profile(trajectory(current), model)
     profile = derived
     for round_ in range(MAX_ROUNDS):
         seed = (current.sigmas, current.configurations) if current.joint_space else None
         sep = {"separation": current.problem.separation, "separate": current.problem.separate}
         try:
-            current = plan(base.replaced(margin_profile=profile, joint_seed=seed, **sep))
+            current = replace(
+                plan(base.replaced(margin_profile=profile, joint_seed=seed, **sep)), time_scale=scale
+            )
         except InfeasibleError as error:
             if round_ == 0:
-                raise _with_margins(error, profile, model) from None
+                raise _NoMarginsError(error, profile) from None
             break  # the margins grew past what has a solution: the last plan that had one
         derived = margin_profile(trajectory(current), model)
         kept = profile.at(derived.sigma)
@@ -324,16 +364,22 @@ def plan_with_uncertainty(
         if np.all(derived.extra <= kept + SETTLED_PX):
             break
         profile = MarginProfile(derived.sigma, np.maximum(derived.extra, kept))
-    return replace(current, plan_time_ms=(time.perf_counter() - start) * 1e3, margin_excess_px=excess)
+    return replace(current, margin_excess_px=excess)
 
 
-def _with_margins(error: InfeasibleError, profile: MarginProfile, model: TrackingModel) -> InfeasibleError:
+def _with_margins(
+    error: InfeasibleError, profile: MarginProfile, model: TrackingModel, slowed: tuple[float, ...] = ()
+) -> InfeasibleError:
     """``error`` of a plan with the margins ``profile``, saying that they come from ``model``'s
-    stated uncertainties and how to change them (the user may have set no margin at all)."""
+    stated uncertainties and how to change them (the user may have set no margin at all), and
+    at which ``slowed`` time scales it was tried too."""
     u, v = profile.largest
+    also = ""
+    if slowed:
+        also = f" (with the time law slowed down to {slowed[-1]:g} of the speed limits too)"
     return InfeasibleError(
         f"{error}; the margins included up to {u:.1f} / {v:.1f} px (u / v) for the stated "
-        f"uncertainties (constraints.calibration_uncertainty = {model.calibration_uncertainty:g}, "
+        f"uncertainties{also} (constraints.calibration_uncertainty = {model.calibration_uncertainty:g}, "
         f"constraints.depth_uncertainty = {model.depth_uncertainty:g}, sensor.noise_px = "
         f"{model.noise_px:g}): lower them, or set constraints.planning_margin_px",
         waypoint=error.waypoint,

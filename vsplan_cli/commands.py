@@ -196,6 +196,11 @@ def _print_plan_summary(f: dict) -> None:
     why = ""
     if law == "slowed quintic":
         why = f" (slowed where the camera centre would pass {SPEED_SHARE * 100:g} % of its speed limit)"
+    elif law == "limits" and f["time_scale"] < 1.0:
+        why = (
+            f" at {f['time_scale'] * 100:g} % of the speed limits (at full speed the margins for the "
+            "uncertainties had no solution)"
+        )
     print(f"  trajectory {f['trajectory_duration_s']:.2f} s, time law {law}{why}")
     excess = f["uncertainty_excess_px"]
     if excess is not None and excess > SETTLED_PX:

@@ -83,7 +83,9 @@ class FeatureTrajectory:
         speed along the path would exceed ``SPEED_SHARE`` of the servo's limit (a path that
         turns much more than the geodesic, as the arm's joint-space paths can); and where the
         camera centre would move faster than that share of ``max_linear_speed``, the quintic
-        slowed there (:func:`~vsplan.servo.timing.slowed_quintic`, the trajectory's ``law``)."""
+        slowed there (:func:`~vsplan.servo.timing.slowed_quintic`, the trajectory's ``law``).
+        With ``"limits"``, the fastest law under the servo's limits, speeds scaled by the plan's
+        ``time_scale`` and accelerations by its square."""
         if servo.timing == "waypoints":
             out = cls.from_plan(
                 plan, planned=planned, camera=camera, waypoint_period_s=servo.waypoint_period_s,
@@ -92,9 +94,10 @@ class FeatureTrajectory:
             duration = max(out.duration, _speed_floor(plan, planned, servo))
             law = slowed_quintic(plan, duration, SPEED_SHARE * servo.max_linear_speed, planned)
             return replace(out, duration=duration if law is None else law.duration, law=law)
+        k = plan.time_scale  # slowed for the margins (vsplan.uncertainty.plan_with_uncertainty)
         law = limits_time_law(
-            plan, servo.max_linear_speed, servo.max_angular_speed, servo.max_linear_acceleration,
-            servo.max_angular_acceleration, planned,
+            plan, k * servo.max_linear_speed, k * servo.max_angular_speed,
+            k * k * servo.max_linear_acceleration, k * k * servo.max_angular_acceleration, planned,
         )  # fmt: skip
         return cls(plan, planned, camera, law.duration, np.asarray(uv_start), np.asarray(uv_end), 0.0, law)
 
