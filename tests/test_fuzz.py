@@ -14,9 +14,12 @@ from vsplan.planner import plan
 from vsplan.problem import PlanningProblem
 from vsplan.scenario import load_scenario, scenario_to_toml
 
+# The mutated files plan with the paper's method: a mutation can make the step tiny (11,202
+# waypoints were seen), which the per-waypoint projection takes in its stride and the whole-path
+# QP in a minute; the nudged ones (step >= 0.005) plan with the default, the whole-path QP.
 BASE = test_scenario.BASE | {
     "constraints": {"margin_px": 20.0},
-    "planner": {"step": 0.02},
+    "planner": {"step": 0.02, "method": "waypoint"},
     "servo": {"gain": 4.0},
     "sensor": {"noise_px": 0.0},
 }
@@ -120,7 +123,7 @@ def nudged(draw):
         if isinstance(parent[path[-1]], float) and path[0] in ("target", "initial", "desired"):
             parent[path[-1]] += draw(st.floats(-0.3, 0.3))
     data["constraints"]["margin_px"] = draw(st.floats(0.0, 60.0))
-    data["planner"]["step"] = draw(st.floats(0.005, 0.5))
+    data["planner"] = {"step": draw(st.floats(0.005, 0.5))}  # the default method
     return data
 
 

@@ -34,7 +34,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import proxsuite
-import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
@@ -72,7 +71,7 @@ ACTIVE_TOL = 1e-9
 #: row changes sides (without it, degenerate rows were seen to cycle).
 MAX_ACTIVE_SET_ITER = 2000
 SETTLE_TOL = 1e-12
-#: Steps of iterative refinement of each equality-constrained solve (its Schur complement can
+#: Steps of iterative refinement of each equality-constrained solve (its KKT matrix can
 #: be ill-conditioned where rows of neighbouring waypoints are nearly dependent).
 REFINE_STEPS = 2
 
@@ -186,45 +185,30 @@ def solve_active_set(qp: PathQP, guess: NDArray[np.bool_] | None) -> ActiveSetAn
     """``qp`` by the primal-dual active-set method, from the rows ``guess`` (default: the most
     violated row of each waypoint at the unconstrained minimum): each iteration solves the
     equality-constrained QP of the active rows, keeps the active rows whose multiplier is
-    positive and adds the most violated row of each waypoint, until that set repeats. ``H`` is
-    factored once, ``H^-1 C_k^T`` is kept for the rows ``k`` ever active and their Schur
-    complement ``C_k H^-1 C_k^T`` formed again when rows join them, so an iteration costs one
-    dense LU of the active rows' block (most of the time: 1.2 of 2.1 s on ``rotation180``),
-    used for the solve and its refinement. Not ``solved`` when an active set comes back (the
+    positive and adds the most violated row of each waypoint, until that set repeats. Each
+    solve is one sparse LU of the KKT matrix ``[[H, C_A^T], [C_A, 0]]`` (``H`` is banded, each
+    active row acts on one waypoint: its cost grows with the waypoints, not with the cube of the
+    active rows, as a dense Schur complement's did: 65 s for ``paper`` at ``step = 0.001``, 1737
+    active rows), refined iteratively. Not ``solved`` when an active set comes back (the
     method cycles, which degenerate rows were seen to make it do), it does not settle in
-    :data:`MAX_ACTIVE_SET_ITER` iterations, or the answer fails the KKT conditions: then ProxQP
-    decides, warm-started from its last iterate, or cold where that start makes it fail (a
-    waypoint's dependent active rows, two box faces and two borders at one vertex, left the
-    method's last iterate far off, and ProxQP warm-started there reported the feasible QP
-    primal infeasible)."""
+    :data:`MAX_ACTIVE_SET_ITER` iterations, the KKT matrix is singular (a waypoint's dependent
+    active rows, two box faces and two borders at one vertex), or the answer fails the KKT
+    conditions: then ProxQP decides, warm-started from its last iterate, or cold where that start
+    makes it fail (dependent rows left the method's last iterate far off, and ProxQP
+    warm-started there reported the feasible QP primal infeasible)."""
     H, g, C, u, group = qp.H, qp.g, qp.C, qp.u, qp.group
-    factor = spla.splu(H)
-    x0 = -factor.solve(g)
-    r0 = C @ x0 - u
-    active = _worst_per_group(r0, group, 0.0) if guess is None else guess.copy()
-    known = np.zeros(0, dtype=np.int64)  # the rows whose columns H^-1 C_k^T are kept
-    HinvCt = np.zeros((len(g), 0))
+    x0 = -spla.splu(H).solve(g)
+    active = _worst_per_group(C @ x0 - u, group, 0.0) if guess is None else guess.copy()
     seen: set[bytes] = set()
     x, lam = x0, np.zeros(len(u))
     for _ in range(MAX_ACTIVE_SET_ITER):
-        fresh = np.setdiff1d(np.flatnonzero(active), known)
-        if len(fresh):
-            known = np.concatenate([known, fresh])
-            HinvCt = np.hstack([HinvCt, factor.solve(C[fresh].T.toarray())])
-            S = C[known] @ HinvCt
-        where = np.flatnonzero(active[known])  # the active rows among the known ones
+        rows = np.flatnonzero(active)
         lam, x = np.zeros(len(u)), x0
-        if len(where):
-            rows_A, HinvCt_A = known[where], HinvCt[:, where]
-            lu = _lu(S[np.ix_(where, where)])  # factored once for the solve and its refinement
-            if lu is None:
+        if len(rows):
+            solved = _kkt_solve(H, g, C[rows], u[rows])
+            if solved is None:
                 return ActiveSetAnswer(x0, np.zeros(len(u)), active, False)
-            lam_A = sla.lu_solve(lu, r0[rows_A])
-            x = x0 - HinvCt_A @ lam_A
-            for _ in range(REFINE_STEPS):  # iterative refinement: the active rows exactly met
-                delta = sla.lu_solve(lu, C[rows_A] @ x - u[rows_A])
-                lam_A, x = lam_A + delta, x - HinvCt_A @ delta
-            lam[rows_A] = lam_A
+            x, lam[rows] = solved
         r = C @ x - u
         new = active & (lam > -SETTLE_TOL)  # keep the rows of positive multipliers
         new |= _worst_per_group(np.where(active, -np.inf, r), group, SETTLE_TOL)  # add violated ones
@@ -239,15 +223,24 @@ def solve_active_set(qp: PathQP, guess: NDArray[np.bool_] | None) -> ActiveSetAn
     return ActiveSetAnswer(x, np.maximum(lam, 0.0), active, False)
 
 
-def _lu(S: Array) -> tuple[Array, NDArray[np.int32]] | None:
-    """The LU factors of ``S`` (LAPACK's ``getrf``, as ``np.linalg.solve``), ``None`` when it is
-    singular."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", sla.LinAlgWarning)
-        lu, piv = sla.lu_factor(S, check_finite=False)
-    if not np.all(np.diag(lu)):
+def _kkt_solve(H: sp.csc_matrix, g: Array, C_A: sp.csr_matrix, u_A: Array) -> tuple[Array, Array] | None:
+    """``x`` and the multipliers ``lam`` of ``min 1/2 x^T H x + g^T x`` subject to ``C_A x = u_A``:
+    ``[[H, C_A^T], [C_A, 0]] [x, lam] = [-g, u_A]`` by a sparse LU (SuperLU) with
+    :data:`REFINE_STEPS` steps of iterative refinement; ``None`` when the matrix is singular."""
+    K = sp.bmat([[H, C_A.T], [C_A, None]], format="csc")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", spla.MatrixRankWarning)
+            lu = spla.splu(K)
+    except RuntimeError:  # exactly singular: dependent active rows
         return None
-    return lu, piv
+    rhs = np.concatenate([-g, u_A])
+    z = lu.solve(rhs)
+    for _ in range(REFINE_STEPS):
+        z = z + lu.solve(rhs - K @ z)
+    if not np.all(np.isfinite(z)):
+        return None
+    return z[: len(g)], z[len(g) :]
 
 
 def _worst_per_group(r: Array, group: NDArray[np.int64], tol: float) -> NDArray[np.bool_]:
