@@ -168,6 +168,7 @@ def test_vpc_prediction_equals_composed_poses_and_its_jacobian_finite_difference
             ) / (2 * h)
     assert np.abs(p.J - J_fd).max() <= 1e-7 * np.abs(J_fd).max()
     assert np.all(J_fd[0, :, 1:] == 0.0)  # a later twist does not move an earlier step
+    np.testing.assert_allclose(p.P[-1], X, atol=1e-13)  # the points too (the marker rows use them)
 
 
 def test_vpc_qp_equals_daqp():
@@ -176,12 +177,88 @@ def test_vpc_qp_equals_daqp():
     inp = _input(setup, PAPER.T_wc_initial)
     P0 = inp.T_co.transform(PAPER.target_points)
     U = np.tile([0.05, -0.02, 0.1, 0.01, 0.02, -0.03], (vpc.settings.horizon, 1))
-    H, c, G, h, G_m, h_m, _ = vpc.problem(predict(P0, U, vpc.tau), U, np.zeros((len(P0), 2)), inp.uv, inp.Z)
+    d = np.zeros((len(P0), 2))
+    H, c, G, h, G_m, h_m, _ = vpc.problem(predict(P0, U, vpc.tau), U, d, vpc.reference(P0, d), inp.uv, inp.Z)
     qp = QPData.make(H, c, G=np.vstack([G, G_m]), h=np.concatenate([h, h_m]), lb=vpc.lb, ub=vpc.ub)
     x = DenseQP().solve(qp)
     ref = _daqp(qp)
     assert np.abs(x - ref).max() <= 1e-6 * max(1.0, np.abs(ref).max())
     assert x.shape == (6 * vpc.settings.horizon + 1,)
+
+
+def test_vpc_rows_keep_a_marker_wider_than_the_margin_whole_inside():
+    """Markers of 0.15 m seen from ``paper``'s desired view: their images (radius ``rho`` =
+    ``image_radius``, 48-54 px) are wider than the 22 px margin, and each row's distance is the
+    margin's less ``rho + 2 px - 22 px``; with point markers (radius 0) the margin's alone."""
+    from vsplan.constraints.separation import image_radius
+
+    near = dataclasses.replace(PAPER, sensor=dataclasses.replace(PAPER.sensor, marker_radius_m=0.15))
+    point = dataclasses.replace(PAPER, sensor=dataclasses.replace(PAPER.sensor, marker_radius_m=0.0))
+    T_wc = PAPER.T_wc_desired
+    rows = {}
+    for name, s in (("near", near), ("point", point)):
+        vpc = VPC(_setup(s))
+        inp = _input(vpc.setup, T_wc)
+        P0 = inp.T_co.transform(s.target_points)
+        U = np.zeros((vpc.settings.horizon, 6))
+        p = predict(P0, U, vpc.tau)
+        rows[name] = vpc._image_rows(p, U, np.zeros((len(P0), 2)))[1].reshape(len(U), len(P0), 4)
+    rho = image_radius(PAPER.camera, p.P, 0.15)
+    assert rho.min() > 22.0 + 10.0  # wider than the margin: the case
+    np.testing.assert_allclose(
+        rows["point"] - rows["near"], (rho + 2.0 - 22.0)[..., None] * np.ones(4), atol=1e-9
+    )
+
+
+def test_vpc_reference_is_the_ibvs_rollout_and_its_answer_ibvs_twist_where_no_row_binds():
+    """The reference over the horizon is classic IBVS rolled out through the model (composed here
+    step by step with ``exp_se3``); far from every border and solved to convergence (10 SQP
+    iterations, no smoothness or effort cost), the first twist is IBVS's own (the ``ibvs``
+    controller's, saturated as the loop does)."""
+    from vsplan.controllers.ibvs import IBVS
+    from vsplan.servo import saturate
+
+    s = dataclasses.replace(
+        EXACT, vpc=dataclasses.replace(EXACT.vpc, iterations=10, smoothness_weight=0.0, effort_weight=1e-12)
+    )
+    setup = _setup(s)
+    vpc = VPC(setup)
+    T_wc = s.T_wc_desired @ exp_se3([0.05, -0.03, 0.04, 0.1, -0.05, 0.2])  # near the goal: inside
+    inp = _input(setup, T_wc)
+    P0 = inp.T_co.transform(s.target_points)
+    d = np.zeros((len(P0), 2))
+    ref = vpc.reference(P0, d)
+    C, servo = Pose.identity(), s.servo
+    for k in range(len(ref)):
+        X = C.inverse().transform(P0)
+        uv = s.camera.uv_from_xy(X[:, :2] / X[:, 2:3])
+        step = dataclasses.replace(inp, uv=uv, Z=X[:, 2], T_co=C.inverse() @ inp.T_co)
+        u = saturate(IBVS(setup).velocity(step), servo.max_linear_speed, servo.max_angular_speed)
+        C = C @ exp_se3(vpc.tau * u)
+        X = C.inverse().transform(P0)
+        np.testing.assert_allclose(ref[k], X[:, :2] / X[:, 2:3], atol=1e-12)
+    v = vpc.velocity(inp)
+    v_ibvs = saturate(IBVS(setup).velocity(inp), servo.max_linear_speed, servo.max_angular_speed)
+    assert np.linalg.norm(v - v_ibvs) <= 1e-4 * np.linalg.norm(v_ibvs)
+
+
+@pytest.mark.parametrize("index", [18, 19])
+def test_vpc_paths_are_as_short_as_cbf_s_where_the_image_error_alone_went_astray(index):
+    """``random_varied_s0_018`` (a 0.19 m move with a large turn) and ``_019``: tracking the image
+    error itself, ``vpc`` took 12.9 times the straight line on the first (``cbf`` 1.24: lateral
+    translations taken back later) and stopped with 94 px of error on the second (a stationary
+    point of that cost); tracking IBVS's rollout, both converge with paths within 5 % of ``cbf``'s."""
+    from sim.episode import run_episode, summary
+
+    d = random_scenario(0, index, "varied")
+    s = scenario_from_dict(d, name=d["name"], source="test")
+    out = {c: summary(run_episode(s, c, sensor="projection")) for c in ("cbf", "vpc")}
+    for c in out:
+        assert out[c]["status"] == "converged" and out[c]["min_margin_px"]["true"] >= 20.0, (
+            c,
+            out[c]["message"],
+        )
+    assert out["vpc"]["path_length_m"] <= 1.05 * out["cbf"]["path_length_m"], out
 
 
 @pytest.mark.parametrize(

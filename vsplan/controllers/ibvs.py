@@ -22,6 +22,7 @@ __all__ = [
     "DAMPING_PER_PX",
     "IBVS",
     "TRACKING_INTERACTION",
+    "classic_twist",
     "ibvs_twist",
     "interaction_kind",
     "tracking_damping",
@@ -86,12 +87,23 @@ def ibvs_twist(servo: ServoSettings, cam: Camera, inp: ControlInput, damping: fl
     (``random_varied_s0_013``, tested)."""
     xy, xy_s = cam.xy_from_uv(inp.uv), cam.xy_from_uv(inp.uv_s)
     L_s = point_interaction(xy_s, inp.Z_s)
-    L = interaction_matrix(interaction_kind(servo, inp.duv_s is not None), xy, inp.Z, xy_s, inp.Z_s, L_s)
     if inp.duv_s is None:
-        return ibvs_velocity(xy.ravel(), xy_s.ravel(), L, servo.gain)
+        return classic_twist(servo, xy, inp.Z, xy_s, inp.Z_s, L_s)
+    L = interaction_matrix(interaction_kind(servo, True), xy, inp.Z, xy_s, inp.Z_s, L_s)
     ds = (cam.xy_from_uv(inp.uv_s + inp.duv_s) - xy_s).ravel()
     mu = damping if np.any(inp.duv_s) else 0.0  # at the trajectory's end s_star holds still
     return ibvs_velocity(xy.ravel(), xy_s.ravel(), L, servo.gain, ds, L_s, damping=mu)
+
+
+def classic_twist(
+    servo: ServoSettings, xy: Array, Z: Array, xy_star: Array, Z_star: Array, L_star: Array | None = None
+) -> Array:
+    """Classic IBVS's twist (6,) [m/s, rad/s], ``-lambda_ L+ (s - s_star)``, from the features
+    ``xy`` (N, 2) (normalized) at depths ``Z`` (N,) [m] toward fixed ones ``xy_star`` at
+    ``Z_star``, ``L`` as :func:`interaction_kind` chooses it (``L_star``: at the desired features,
+    if already computed)."""
+    L = interaction_matrix(interaction_kind(servo, False), xy, Z, xy_star, Z_star, L_star)
+    return ibvs_velocity(xy.ravel(), xy_star.ravel(), L, servo.gain)
 
 
 class IBVS:

@@ -47,7 +47,9 @@ class VPCSettings:
         step_periods: control periods per predicted step (the twist is held over each step):
             the prediction covers ``horizon * step_periods * servo.dt`` seconds (default 0.5 s).
         effort_weight: cost of the twist [per (m/s)^2 and (rad/s)^2] against the predicted
-            feature error (normalized coordinates, squared, summed over the horizon).
+            feature error (normalized coordinates, squared, summed over the horizon); small, so
+            that a weak direction of the interaction matrix (a small planar target) is still
+            corrected (at 1e-5 the camera stopped 0.3 px short of converging).
         iterations: sequential-QP iterations per control period (1: the real-time iteration,
             warm-started from the previous period's solution shifted by one period).
         margin_px: the margin kept at every predicted step [px]; ``None``: see the module docstring.
@@ -57,7 +59,7 @@ class VPCSettings:
 
     horizon: int = 10
     step_periods: int = 5
-    effort_weight: float = 1e-5
+    effort_weight: float = 1e-8
     smoothness_weight: float = 1e-3
     iterations: int = 1
     margin_px: float | None = None

@@ -11,16 +11,39 @@ et al.), so that the image constraints hold on the measured pixels.
 
 Cost and constraints, in ``U = [u_0, ..., u_{N-1}]`` (6N,)::
 
-    min  sum_k |xy_k(U) + d - xy_star|^2 + r |U|^2 + q sum_m |u_m - u_{m-1}|^2
-    s.t. A K (xy_k(U) + d) <= b            (every predicted step k = 1..N, point, border)
+    min  sum_k |xy_k(U) + d - xy_ref_k|^2 + r |U|^2 + q sum_m |u_m - u_{m-1}|^2
+    s.t. A K (xy_k(U) + d) <= b - max(0, rho_k + BUFFER_PX - m)   (every step k = 1..N, point, border)
          |v_j| <= max_linear_speed, |w_j| <= max_angular_speed   (every step)
+         D v_0 <= max_linear_speed, D w_0 <= max_angular_speed    (the first step)
 
-with ``r`` = ``effort_weight``, ``q`` = ``smoothness_weight`` (``u_{-1}``: the twist sent last
-period; without it the answer jumps between corners of the speed box from one period to the
-next, which doubled the camera path) and the rows of
-:func:`vsplan.controllers.base.visibility_rows`. The box bounds each component; the loop's
-saturation then scales the twist down as a whole to the norms, which keeps the first step's
-image rows (the present features are inside, and the rows are convex).
+The reference ``xy_ref_k`` is the image trajectory classic IBVS would give from the present
+features (:func:`vsplan.controllers.ibvs.classic_twist`, ``L`` the mean of the current and
+desired ones unless ``[servo] interaction`` says otherwise, saturated as the loop saturates),
+rolled out through the same model over the horizon, one step per predicted step: unconstrained,
+the answer is IBVS's motion, and the horizon's rows bend it only where a feature would leave.
+Where IBVS itself stalls, so does ``vpc`` (``rotation180``: a half turn about the optical axis,
+where IBVS retreats along the axis; the image error as the reference turned the camera there,
+but stopped at its own stationary points elsewhere, and a switch between the two on IBVS's lack
+of progress over the horizon brought those back); ``planned`` is the controller for it.
+Tracking ``xy_star`` itself instead (the image error, as Allibert et al.) has stationary points
+away from the goal (``L^T e = 0``: the camera stopped with 94 px of error in 7 of 32 varied
+scenarios, no row binding), and over a horizon under speed limits the error falls fastest with
+lateral translations that the camera takes back later (paths 1.8 times the straight line,
+median, where IBVS's are 1.08). With ``r`` = ``effort_weight`` (1e-8: a weak direction of ``L``,
+of a small planar target, is still corrected; at 1e-5 the camera stopped 0.3 px short of
+converging), ``q`` = ``smoothness_weight`` (``u_{-1}``: the twist sent last period; without it
+the answer jumps between corners of the speed box from one period to the next) and the rows of
+:func:`vsplan.controllers.base.visibility_rows` (margin ``m``). A marker is a sphere of radius
+``marker_radius_m``: where its image radius ``rho_k``
+(:func:`vsplan.constraints.separation.image_radius`, at the predicted step) exceeds the margin,
+the rows keep its whole image inside (near the target a marker grew wider than the margin and
+was clipped at the border while its centre kept it). The box bounds each component, and the
+first step's twist, the one the loop executes, also keeps the norms within the limits up to
+13 % (``D``: the 26 unit directions of a cube's faces, edges and corners): without these rows
+the optimum sat on the box's corners, all three components at the limit, and the loop's
+saturation, which scales the twist down as a whole to the norms, turned it into a corner's
+direction. Scaling down keeps the first step's image rows (the present features are inside, and
+the rows are convex).
 The image rows are soft, as ``cbf``'s (:func:`vsplan.controllers.base.soft_rows`, exact penalty
 ``rho delta``, ``rho`` = ``slack_weight``): a feature that cannot be kept inside the margin over
 the horizon gives the least violation instead of no answer (counted: ``slack_steps``, with the
@@ -45,9 +68,12 @@ iteration, plus those of the first step's model rows that bind (added as cuts,
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 from numpy.typing import NDArray
 
+from vsplan.constraints.separation import image_radius
 from vsplan.controllers.base import (
     ControlInput,
     ControlSetup,
@@ -60,8 +86,10 @@ from vsplan.controllers.base import (
     speed_limits,
     visibility_rows,
 )
+from vsplan.controllers.ibvs import classic_twist
+from vsplan.controllers.settings import BUFFER_PX
 from vsplan.dense_qp import DenseQP, QPData
-from vsplan.servo import point_interaction
+from vsplan.servo import point_interaction, saturation_scale
 
 __all__ = ["VPC", "Prediction", "adjoint", "exp_twists", "predict"]
 
@@ -128,9 +156,10 @@ def exp_twists(xi: Array) -> tuple[Array, Array]:
 
 
 class Prediction:
-    """The predicted features ``xy`` (N_steps, n, 2) of camera-frame points ``P0`` (n, 3) under
-    the twists ``U`` (N_steps, 6) held for ``tau`` [s] each, and their Jacobian ``J``
-    (N_steps, 2n, N_steps, 6): ``J[k, :, m]`` is ``d xy_{k+1} / d u_m``."""
+    """The predicted points ``P`` (N_steps, n, 3) [m] (camera frame) and features ``xy``
+    (N_steps, n, 2) of camera-frame points ``P0`` (n, 3) under the twists ``U`` (N_steps, 6) held
+    for ``tau`` [s] each, and the features' Jacobian ``J`` (N_steps, 2n, N_steps, 6):
+    ``J[k, :, m]`` is ``d xy_{k+1} / d u_m``."""
 
     def __init__(self, P0: Array, U: Array, tau: float) -> None:
         steps = len(U)
@@ -141,7 +170,7 @@ class Prediction:
             t_m, R_m = t_m + R_m @ t_step[m], R_m @ R_step[m]
             R[m], t[m] = R_m, t_m
         P = np.einsum("kni,kij->knj", P0[None] - t[:, None], R)  # C_k^-1 P0, (steps, n, 3)
-        self.xy = P[..., :2] / P[..., 2:3]
+        self.P, self.xy = P, P[..., :2] / P[..., 2:3]
         R_inv = R.swapaxes(-1, -2)
         A = point_interaction(self.xy, P[..., 2]) @ adjoint(R_inv, -np.einsum("kij,kj->ki", R_inv, t))
         B = adjoint(R, t) @ (tau * _right_jacobian(tau * U))
@@ -157,6 +186,25 @@ def predict(P0: Array, U: Array, tau: float) -> Prediction:
     return Prediction(np.asarray(P0, dtype=float), np.asarray(U, dtype=float), tau)
 
 
+def _cube_directions() -> Array:
+    """Unit directions (26, 3) of a cube's faces, edges and corners."""
+    D = np.array([p for p in itertools.product((-1.0, 0.0, 1.0), repeat=3) if any(p)])
+    return D / np.linalg.norm(D, axis=1, keepdims=True)
+
+
+#: ``D x <= c`` along each of these directions keeps ``|x| <= c`` up to 13 %.
+BALL_DIRECTIONS = _cube_directions()
+
+
+def first_step_speed_rows(steps: int, max_linear: float, max_angular: float) -> tuple[Array, Array]:
+    """``G [U, delta] <= h``: the first step's ``v`` and ``w`` within ``max_linear`` [m/s] and
+    ``max_angular`` [rad/s] along every :data:`BALL_DIRECTIONS`; ``G`` (52, 6 steps + 1)."""
+    n = len(BALL_DIRECTIONS)
+    G = np.zeros((2 * n, 6 * steps + 1))
+    G[:n, :3], G[n:, 3:6] = BALL_DIRECTIONS, BALL_DIRECTIONS
+    return G, np.repeat([max_linear, max_angular], n)
+
+
 class VPC:
     """Visual predictive control (see the module docstring)."""
 
@@ -164,10 +212,15 @@ class VPC:
         self.setup, self.settings = setup, setup.scenario.vpc
         servo, N = setup.scenario.servo, setup.scenario.vpc.horizon
         self.tau = self.settings.step_periods * servo.dt
-        self.A, self.b = visibility_rows(setup.camera, *online_margins(setup, self.settings.margin_px))
+        self.margins = online_margins(setup, self.settings.margin_px)
+        self.A, self.b = visibility_rows(setup.camera, *self.margins)
         self.xy_star = setup.camera.xy_from_uv(setup.uv_star)
+        P_star = (1.0 + servo.depth_error) * setup.T_co_star.transform(setup.scenario.target_points)
+        self.Z_star = P_star[:, 2]
+        self.L_star = point_interaction(self.xy_star, self.Z_star)
         limits = np.tile(speed_limits(setup), N)
         self.lb, self.ub = np.append(-limits, 0.0), np.append(limits, np.inf)
+        self.G_speed, self.h_speed = first_step_speed_rows(N, limits[:3].max(), limits[3:6].max())
         cam = setup.camera
         self.K2 = np.array([[cam.fx, cam.skew], [0.0, cam.fy]])
         self.solver = DenseQP()
@@ -183,8 +236,9 @@ class VPC:
         P0 = (1.0 + s.servo.depth_error) * inp.T_co.transform(s.target_points)
         d = self.setup.camera.xy_from_uv(inp.uv) - P0[:, :2] / P0[:, 2:3]
         U, delta = self._shifted(), 0.0
+        xy_ref = self.reference(P0, d)
         for _ in range(self.settings.iterations):
-            x = self.solve(predict(P0, U, self.tau), U, d, inp.uv, inp.Z)
+            x = self.solve(predict(P0, U, self.tau), U, d, xy_ref, inp.uv, inp.Z)
             U, delta = x[:-1].reshape(U.shape), float(x[-1])
         self.U = U
         if delta > SLACK_TOL:
@@ -194,6 +248,21 @@ class VPC:
         self.u_sent = U[0].copy()
         return self.u_sent.copy()
 
+    def reference(self, P0: Array, d: Array) -> Array:
+        """``xy_ref`` (N, n, 2): the features classic IBVS would give over the horizon from the
+        points ``P0`` (n, 3) [m] (camera frame, the model's) with the model's present error ``d``
+        (n, 2), its twist saturated as the loop saturates it and held over each predicted step."""
+        servo = self.setup.scenario.servo
+        P, out = P0, np.empty((self.settings.horizon, len(P0), 2))
+        for k in range(len(out)):
+            xy = P[:, :2] / P[:, 2:3] + d
+            u = classic_twist(servo, xy, P[:, 2], self.xy_star, self.Z_star, self.L_star)
+            u = u / saturation_scale(u, servo.max_linear_speed, servo.max_angular_speed)
+            R, t = exp_twists(self.tau * u[None])
+            P = (P - t[0]) @ R[0]  # the points seen from the moved camera: R^T (P - t)
+            out[k] = P[:, :2] / P[:, 2:3] + d
+        return out
+
     def _shifted(self) -> Array:
         """The previous solution moved on by one control period (of ``step_periods`` per step)."""
         f = 1.0 / self.settings.step_periods
@@ -202,20 +271,22 @@ class VPC:
         return U
 
     def problem(
-        self, p: Prediction, U: Array, d: Array, uv_now: Array, Z_now: Array
+        self, p: Prediction, U: Array, d: Array, xy_ref: Array, uv_now: Array, Z_now: Array
     ) -> tuple[Array, Array, Array, Array, Array]:
         """One sequential-QP iteration linearized at ``U`` (see the module docstring): the cost
-        ``H`` (6N+1, 6N+1), ``c``; the soft rows of the horizon ``G``, ``h``; and those of the first
+        ``H`` (6N+1, 6N+1), ``c`` toward the reference ``xy_ref`` (N, n, 2); the soft rows of the
+        horizon and the first step's speed rows ``G``, ``h``; and those of the first
         step under every model of the uncertainty, ``G_m``, ``h_m``, with their (point, border)
         index ``group`` (added as cuts by :meth:`solve`)."""
         steps, n = len(p), p.xy.shape[1]
         w = self.settings
         J = p.J.reshape(steps * 2 * n, steps * 6)
-        e = (p.xy + d - self.xy_star).ravel() - J @ U.ravel()  # residual = e + J U
+        e = (p.xy + d - xy_ref).ravel() - J @ U.ravel()  # residual = e + J U
         H = np.zeros((6 * steps + 1,) * 2)
         H[:-1, :-1] = J.T @ J + w.effort_weight * np.eye(6 * steps) + w.smoothness_weight * self.DtD
         c = np.append(J.T @ e - w.smoothness_weight * self.Dt0 @ self.u_sent, w.slack_weight)
         G, h = soft_rows(*self._image_rows(p, U, d))
+        G, h = np.vstack([G, self.G_speed]), np.concatenate([h, self.h_speed])
         # the first step under every model of the stated uncertainty, to first order in tau
         rates, rhs, group = robust_rate_rows(
             self.setup.camera, self.models, self.A, self.b, uv_now, Z_now, self.ub[:6], 1.0 / self.tau
@@ -224,9 +295,9 @@ class VPC:
         G_m[:, :6] = rates
         return (H, c, G, h, *soft_rows(G_m, rhs), group)
 
-    def solve(self, p: Prediction, U: Array, d: Array, uv_now: Array, Z_now: Array) -> Array:
+    def solve(self, p: Prediction, U: Array, d: Array, xy_ref: Array, uv_now: Array, Z_now: Array) -> Array:
         """``[U, delta]`` of one iteration: the horizon's rows always, the models' as cuts."""
-        H, c, G, h, G_m, h_m, group = self.problem(p, U, d, uv_now, Z_now)
+        H, c, G, h, G_m, h_m, group = self.problem(p, U, d, xy_ref, uv_now, Z_now)
 
         def qp(G_s: Array, h_s: Array) -> QPData:
             return QPData.make(
@@ -242,7 +313,11 @@ class VPC:
         uv = (p.xy + d) @ self.K2.T + np.array([self.setup.camera.cx, self.setup.camera.cy])
         Ju = np.einsum("ab,knbm->knam", self.K2, p.J.reshape(steps, n, 2, -1))  # (steps, n, 2, 6N)
         G = np.einsum("ra,knam->knrm", self.A, Ju).reshape(-1, 6 * steps)
-        return G, margin_distances(self.A, self.b, uv).ravel() + G @ U.ravel()
+        h = margin_distances(self.A, self.b, uv).reshape(steps, n, 4)
+        m_u, m_v = self.margins  # a marker's image wider than the margin kept whole inside
+        rho = image_radius(self.setup.camera, p.P, self.setup.scenario.marker_radius_m)
+        h = h - np.maximum(0.0, rho[..., None] + BUFFER_PX - np.array([m_u, m_u, m_v, m_v]))
+        return G, h.ravel() + G @ U.ravel()
 
     def stats(self) -> dict[str, float | int]:
         return {"slack_steps": self.slack_steps, "max_violation_px": self.max_slack}
