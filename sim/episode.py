@@ -14,8 +14,8 @@
    from the pose estimated in each image.
 3. Every control step: measure (:mod:`sim.sensors`), track (:mod:`sim.tracking`: pose estimate,
    short losses bridged; a feature lost for longer stops the camera with status
-   ``feature_lost``), filter the features with the camera's motion (the twist sent; an arm's
-   encoders where it has them) (``planned`` and ``straight``:
+   ``feature_lost``), filter the features with the camera's motion, the twist sent or what an
+   arm's encoders sensed (``planned`` and ``straight``:
    :class:`vsplan.servo.FeatureObserver`, ``[servo] feature_filter_gain``), compute the
    controller's twist (:mod:`vsplan.controllers`, one object per episode behind one call; e.g.
    ``v = -lambda_ L+ (s - s_star(t)) + L_star+ ds_star/dt`` for the plan trackers), saturate it,

@@ -62,7 +62,7 @@ period, with the exact Jacobian of the propagation::
 the adjoint of SE(3) on twists ``[v, w]``, ``J_r`` SE(3)'s right Jacobian, its series to fifth
 order). The first twist ``u_0`` is applied. One ProxSuite QP
 (:class:`vsplan.dense_qp.DenseQP`) of ``6 N + 1`` variables and ``4 N`` rows per point per
-iteration, plus those of the first step's model rows that bind (added as cuts,
+iteration and the first step's 52 speed rows, plus those of its model rows that bind (added as cuts,
 :func:`vsplan.controllers.base.solve_with_cuts`), warm-started from the shifted solution.
 """
 
