@@ -19,8 +19,8 @@ method, the straight pose at the worst sample of each violating segment becomes 
 (here a new variable of the QP, smoothed with the others), until no sample violates.
 
 Solved by a primal-dual active-set method from the paper's projection's active rows
-(:func:`solve_active_set`: ``H`` is factored once, each iteration solves the active rows' Schur
-complement), its answer verified by the KKT conditions; where it cycles (an active set comes
+(:func:`solve_active_set`: each iteration one sparse LU of the KKT matrix of the active rows),
+its answer verified by the KKT conditions; where it cycles (an active set comes
 back), does not settle or fails them, ProxSuite's sparse ProxQP decides, warm-started from its
 last iterate. A waypoint with no feasible position is named by the paper's
 projection (the rows of single waypoints are the only ones in the QP, so they are the only ones
@@ -246,7 +246,7 @@ def _kkt_solve(H: sp.csc_matrix, g: Array, C_A: sp.csr_matrix, u_A: Array) -> tu
 def _worst_per_group(r: Array, group: NDArray[np.int64], tol: float) -> NDArray[np.bool_]:
     """The row of largest residual ``r`` of each group, where it exceeds ``tol``: rows added to
     the active set one per waypoint at a time (several rows of one waypoint added at once can be
-    dependent, its 3 coordinates bound by 4 rows, and the Schur complement singular)."""
+    dependent, its 3 coordinates bound by 4 rows, and the KKT matrix singular)."""
     order = np.lexsort((-r, group))  # by group, largest residual first
     first = np.ones(len(order), dtype=bool)
     first[1:] = group[order[1:]] != group[order[:-1]]
