@@ -232,8 +232,14 @@ def test_an_interrupt_while_a_journal_line_is_written_waits_for_the_line(tmp_pat
         return f
 
     monkeypatch.setattr("sim.bench.journal.open", interrupted_open, raising=False)
-    with pytest.raises(KeyboardInterrupt):
-        journal.append(row)
+    # Ctrl-C as a Python program starts with it (in the whole suite, some earlier test or plugin
+    # left another handler: the interrupt then raised nothing, on two CI-like runs)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            journal.append(row)
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert journal.rows() == [row]
 
 
