@@ -1,5 +1,5 @@
 """Accuracy of the AprilTag corners found in rendered images, against their analytic projection:
-random views of a tag (:mod:`sim.tag_study`), the error of every corner [px], and how it depends
+random views of a tag (:mod:`vsplan_sim.tag_study`), the error of every corner [px], and how it depends
 on the tag's size in the image.
 
     python scripts/bench_apriltag.py [--views 100] [--seed 0] [--family 36h11] [--size 0.16]
@@ -17,11 +17,11 @@ import time
 
 import numpy as np
 
-from sim.tag_study import corner_errors, random_views, tag_scenario
 from vsplan.camera import Camera
 from vsplan.machine import describe_machine
 from vsplan.target import AprilTag
 from vsplan_cli.script import positive_int, run_script
+from vsplan_sim.tag_study import corner_errors, random_views, tag_scenario
 
 #: Bins of the tag's size in the image [px] (the square root of its area).
 SIZE_BINS = (0, 20, 30, 45, 60, 100, 150, 250, 10_000)

@@ -22,12 +22,12 @@ import tempfile
 
 import numpy as np
 
-from sim.episode import run_episode
 from vsplan.controllers import CONTROLLERS
 from vsplan.generate import write_random_scenarios
 from vsplan.machine import describe_machine
 from vsplan.scenario import load_scenario
 from vsplan_cli.script import choices_list, positive_int, run_script
+from vsplan_sim.episode import run_episode
 
 COLUMNS = ("steps", "median", "p99", "max", "max>1st", "max(min)")
 

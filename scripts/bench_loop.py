@@ -2,7 +2,7 @@
 split into render (with the read-back of the pixels), detection, pose estimation, control,
 logging (with the video, when one is written) and simulation; beside it the floor, a bare MuJoCo
 scene (a camera and four spheres, same image size, no multisampling, the same OpenGL backend;
-:func:`sim.render.floor_frame_ms`) measured in the same run, before every episode; and their ratio.
+:func:`vsplan_sim.render.floor_frame_ms`) measured in the same run, before every episode; and their ratio.
 
 The floor is the fastest of three fresh contexts (the median frame of each): on this project's
 machine a context's frames are either all about 1.05 ms or all about 1.6 ms (seen in one
@@ -21,13 +21,13 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.episode import TIMED
-from sim.record import record_episode
-from sim.render import floor_frame_ms
 from vsplan.controllers import CONTROLLERS
 from vsplan.machine import describe_machine
 from vsplan.scenario import load_scenario
 from vsplan_cli.script import positive_int, run_script
+from vsplan_sim.episode import TIMED
+from vsplan_sim.record import record_episode
+from vsplan_sim.render import floor_frame_ms
 
 
 def main() -> None:

@@ -1,5 +1,5 @@
 """Convergence under pixel noise: the final pose error and the steps of episodes at several noise
-levels, with the statistical convergence test (``sim.episode.convergence_threshold_px``).
+levels, with the statistical convergence test (``vsplan_sim.episode.convergence_threshold_px``).
 
     python scripts/bench_noise.py [SCENARIO] [--sigmas 0.5,1,2] [--seeds 5] [--sensor render]
 
@@ -14,11 +14,11 @@ import argparse
 
 import numpy as np
 
-from sim.episode import convergence_threshold_px, run_episode, summary
 from vsplan.controllers import CONTROLLERS
 from vsplan.machine import describe_machine
 from vsplan.scenario import SENSOR_TYPES, load_scenario
 from vsplan_cli.script import float_list, positive_int, run_script
+from vsplan_sim.episode import convergence_threshold_px, run_episode, summary
 
 
 def main() -> None:

@@ -27,14 +27,14 @@ import json
 import time
 from pathlib import Path
 
-from sim.bench.runners import run_tasks
-from sim.bench.stats import summarize
-from sim.bench.tasks import EpisodeTask
 from vsplan.controllers import CONTROLLERS
 from vsplan.generate import ROBOT_FAMILIES, write_random_scenarios
 from vsplan.io import atomic_write
 from vsplan.scenario import SENSOR_TYPES
 from vsplan_cli.script import choices_list, positive_int, run_script
+from vsplan_sim.bench.runners import run_tasks
+from vsplan_sim.bench.stats import summarize
+from vsplan_sim.bench.tasks import EpisodeTask
 
 CONDITIONS: dict[str, tuple[tuple[str, object], ...]] = {
     "none": (),

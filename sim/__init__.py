@@ -1,7 +1,7 @@
 """The MuJoCo world, built on :mod:`vsplan`: scene, camera motion, rendering, detection, episodes.
 
 Importing it changes nothing in the environment: the OpenGL backend is chosen when the first
-renderer is made (:mod:`sim.render`: ``MUJOCO_GL``, EGL when unset). MuJoCo itself is imported
+renderer is made (:mod:`vsplan_sim.render`: ``MUJOCO_GL``, EGL when unset). MuJoCo itself is imported
 here first, so that a MuJoCo that cannot load (a bad ``MUJOCO_GL``, a missing system library)
 is one :class:`~vsplan.errors.DependencyError`, not a traceback from deep inside it.
 """

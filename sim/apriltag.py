@@ -2,7 +2,7 @@
 
 The texture (:func:`tag_image`) is OpenCV's drawing of the tag (``cv2.aruco.generateImageMarker``,
 the black square with its code) inside a white border of one cell, the layout of
-:mod:`vsplan.target`; the scene puts it on the front face of a plate (:mod:`sim.scene`).
+:mod:`vsplan.target`; the scene puts it on the front face of a plate (:mod:`vsplan_sim.scene`).
 
 :class:`TagDetector` finds it with ``cv2.aruco.ArucoDetector`` (the tag's dictionary) and refines
 the corners to sub-pixel accuracy (:func:`refine_corners`). The four corners are the features,
@@ -24,9 +24,9 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from sim.detect import Detection
 from vsplan.errors import SensingError
 from vsplan.target import AprilTag
+from vsplan_sim.detect import Detection
 
 __all__ = ["TagDetector", "quad_area", "refine_corners", "tag_image"]
 
@@ -103,7 +103,7 @@ class TagDetector:
 
     def detect_from(self, read: Callable, width: int, height: int) -> Detection:
         """The tag in an image ``width`` x ``height`` read through ``read(windows)`` (the sensors'
-        interface, see :meth:`sim.detect.TrackingDetector.detect_from`): in the tracker's window
+        interface, see :meth:`vsplan_sim.detect.TrackingDetector.detect_from`): in the tracker's window
         when it decides, else in the whole image."""
         self.frames += 1
         window = self.window(width, height)

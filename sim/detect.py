@@ -1,6 +1,6 @@
 """Detection of the target's markers in a rendered image, with OpenCV.
 
-Each target point carries a sphere of its own hue (:func:`sim.scene.marker_colors`). A pixel
+Each target point carries a sphere of its own hue (:func:`vsplan_sim.scene.marker_colors`). A pixel
 belongs to marker k when it is saturated (HSV saturation >= 128 of 255, value >= 48) and its
 hue is nearest to marker k's (within half the spacing of the hues, at most 40 degrees). Each
 connected blob (8-connectivity, at least
@@ -286,7 +286,7 @@ class TrackingDetector:
     def detect_from(self, read: Callable, width: int, height: int) -> Detection:
         """The markers in an image ``width`` x ``height`` read through ``read(windows)``: the
         pixels of ``windows`` (K, 4) as one array each, or (``None``) the whole image (a
-        renderer's :meth:`~sim.render.SceneRenderer.read`, which reads the windows only)."""
+        renderer's :meth:`~vsplan_sim.render.SceneRenderer.read`, which reads the windows only)."""
         self.frames += 1
         windows = self.windows(width, height)
         detection = (

@@ -3,7 +3,7 @@
 1. Teach by showing: the camera is put at the desired pose, the desired image rendered and its
    markers detected (``uv_star``) and the target's pose estimated; then it is put at the initial
    pose and the same is done there. These two placements set the episode up; from then on the
-   camera moves only by the commanded twist, integrated through MuJoCo (:mod:`sim.motion`).
+   camera moves only by the commanded twist, integrated through MuJoCo by the rig (:mod:`vsplan_sim.rigs`).
 2. The plan (controllers ``planned`` and ``straight``) is made from the two pose estimates
    (the paper's ``*T_0 = *T_o (0T_o)^-1``, expressed in the world through the target's pose),
    and tracked as the time-varying desired features of :mod:`vsplan.servo.trajectory`, which
@@ -12,19 +12,19 @@
    period from the current pose estimate and image, in the time that remains. ``ibvs`` servoes
    straight to ``uv_star``; ``pbvs`` moves the camera on the straight line to the desired pose
    from the pose estimated in each image.
-3. Every control step: measure (:mod:`sim.sensors`), track (:mod:`sim.tracking`: pose estimate,
+3. Every control step: measure (:mod:`vsplan_sim.sensors`), track (:mod:`vsplan_sim.tracking`: pose estimate,
    short losses bridged; a feature lost for longer stops the camera with status
    ``feature_lost``), filter the features with the camera's motion, the twist sent or what an
    arm's encoders sensed (``planned`` and ``straight``:
    :class:`vsplan.servo.FeatureObserver`, ``[servo] feature_filter_gain``), compute the
    controller's twist (:mod:`vsplan.controllers`, one object per episode behind one call; e.g.
    ``v = -lambda_ L+ (s - s_star(t)) + L_star+ ds_star/dt`` for the plan trackers), saturate it,
-   send it (:mod:`sim.actuation`), move the camera by
+   send it (:mod:`vsplan_sim.actuation`), move the camera by
    the applied twist for ``dt`` and step MuJoCo (the ``[servo] push`` fault displaces it at once,
    at ``push_at_s``; an episode does not end converged before it, and its default step limit
    leaves the settling time after it).
 
-With an arm (``[robot] model``, :mod:`sim.rigs.panda`) the twist moves the arm through its
+With an arm (``[robot] model``, :mod:`vsplan_sim.rigs.panda`) the twist moves the arm through its
 differential IK and dynamics; the plan then carries a configuration per waypoint, toward which
 the arm's redundant joint is drawn at the trajectory's progress, and a replan starts from the
 arm's current joints. A plan's arm stands where its joints put the camera at the initial pose
@@ -49,14 +49,6 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from sim.actuation import Actuator
-from sim.detect import MIN_AREA_PX, border_loss, ellipse_area_px, sphere_image_bounds
-from sim.pose_estimation import estimate_pose
-from sim.render import SceneRenderer, render_state
-from sim.rigs import Rig, make_rig
-from sim.scene import Scene, build_scene
-from sim.sensors import Sensor, make_sensor
-from sim.tracking import FeatureTracker, TrackedFeatures
 from vsplan.camera import Camera
 from vsplan.controllers import CONTROLLERS as CONTROLLER_SPECS
 from vsplan.controllers import controller_spec
@@ -71,6 +63,14 @@ from vsplan.rotations import rotation_angle
 from vsplan.scenario import SENSOR_TYPES, Scenario
 from vsplan.servo import FeatureObserver, FeatureTrajectory, saturation_scale
 from vsplan.uncertainty import SETTLED_PX, TrackingModel, plan_with_uncertainty
+from vsplan_sim.actuation import Actuator
+from vsplan_sim.detect import MIN_AREA_PX, border_loss, ellipse_area_px, sphere_image_bounds
+from vsplan_sim.pose_estimation import estimate_pose
+from vsplan_sim.render import SceneRenderer, render_state
+from vsplan_sim.rigs import Rig, make_rig
+from vsplan_sim.scene import Scene, build_scene
+from vsplan_sim.sensors import Sensor, make_sensor
+from vsplan_sim.tracking import FeatureTracker, TrackedFeatures
 
 __all__ = [
     "CONTROLLERS",
@@ -563,7 +563,7 @@ class EpisodeContext:
     trajectory: FeatureTrajectory | None
     uv_star: Array
     max_steps: int
-    state: Callable[[], NDArray[np.float64]]  # what images depend on, now: sim.render.render_state
+    state: Callable[[], NDArray[np.float64]]  # what images depend on, now: vsplan_sim.render.render_state
 
 
 def _least(values: Array) -> float | None:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim.episode import EpisodeResult, summary
+from vsplan_sim.episode import EpisodeResult, summary
 
 __all__ = ["episode_to_dict"]
 

@@ -1,7 +1,7 @@
 """Pose of the target in the camera from detected markers, with OpenCV's ``solvePnP``.
 
 ``T_co`` maps the object frame to the camera frame (OpenCV axes). The marker centroids are the
-centres of the spheres' images, not the projections of the sphere centres (:mod:`sim.detect`).
+centres of the spheres' images, not the projections of the sphere centres (:mod:`vsplan_sim.detect`).
 So a first pose gives the depths that move the centroids to the centres' projections, and the
 pose is then refined from those (``SOLVEPNP_ITERATIVE``, Levenberg-Marquardt from the first pose).
 
@@ -32,13 +32,13 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from sim.detect import sphere_centre_uv
 from vsplan.camera import Camera
 from vsplan.errors import SensingError
 from vsplan.linalg import solve
 from vsplan.poses import Pose, after_camera_motion
 from vsplan.rotations import exp_so3, log_so3
 from vsplan.servo import point_interaction
+from vsplan_sim.detect import sphere_centre_uv
 
 __all__ = ["estimate_pose", "refine_pose"]
 

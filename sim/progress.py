@@ -3,7 +3,7 @@
 :class:`StatusLine` writes ``\\r`` + text + "erase to the end of the line", at most every
 ``interval_s``; :meth:`StatusLine.clear` removes it, so that what follows (a summary, or
 ``vsplan: interrupted``) starts on a clean line. :class:`EpisodeProgress` is the ``on_step``
-callback of :func:`sim.episode.run_episode` that shows the step, the simulated time, the
+callback of :func:`vsplan_sim.episode.run_episode` that shows the step, the simulated time, the
 feature error and the least margin of an episode; :class:`BenchProgress` counts the episodes of
 a benchmark with the time left (on a terminal in place, elsewhere one line every tenth).
 """
@@ -17,7 +17,7 @@ from typing import TextIO
 
 import numpy as np
 
-from sim.episode import EpisodeContext, StepRecord
+from vsplan_sim.episode import EpisodeContext, StepRecord
 
 __all__ = ["BenchProgress", "EpisodeProgress", "StatusLine", "expected_steps"]
 

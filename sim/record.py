@@ -10,11 +10,11 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
-from sim.episode import EpisodeContext, EpisodeInterrupted, EpisodeResult, StepRecord, run_episode
-from sim.log import episode_to_dict
-from sim.video import EpisodeVideo
 from vsplan.io import write_json
 from vsplan.scenario import Scenario
+from vsplan_sim.episode import EpisodeContext, EpisodeInterrupted, EpisodeResult, StepRecord, run_episode
+from vsplan_sim.log import episode_to_dict
+from vsplan_sim.video import EpisodeVideo
 
 __all__ = ["record_episode"]
 
@@ -28,8 +28,8 @@ def record_episode(
     log: str | Path | None = None,
     progress: Callable[[StepRecord, EpisodeContext, bool], None] | None = None,
 ) -> EpisodeResult:
-    """:func:`sim.episode.run_episode`, writing a video (one frame per step) and a JSON log;
-    ``progress`` is called after every step too (e.g. :class:`sim.progress.EpisodeProgress`)."""
+    """:func:`vsplan_sim.episode.run_episode`, writing a video (one frame per step) and a JSON log;
+    ``progress`` is called after every step too (e.g. :class:`vsplan_sim.progress.EpisodeProgress`)."""
     recorder = EpisodeVideo(video, dt=scenario.servo.dt) if video else None
     observers = [f for f in (recorder, progress) if f is not None]
 

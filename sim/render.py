@@ -39,9 +39,9 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from sim.scene import EYE, OUTSIDE, RIG_GROUP, SCENERY_GROUP, Scene
 from vsplan.errors import DependencyError, check_choice
 from vsplan.io import deferred_interrupts
+from vsplan_sim.scene import EYE, OUTSIDE, RIG_GROUP, SCENERY_GROUP, Scene
 
 __all__ = [
     "RENDER_STATE", "SceneRenderer", "floor_frame_ms", "gl_backend", "render_state", "set_render_state",
@@ -111,7 +111,7 @@ class SceneRenderer:
     """Renders the eye camera and the outside camera of ``scene``; close it (or use ``with``).
 
     Two eye views: :meth:`eye`, the image for people (figures, snapshots), shows the scenery (the
-    backdrop, :data:`sim.scene.SCENERY_GROUP`); :meth:`draw_eye`, the detector's frame, does
+    backdrop, :data:`vsplan_sim.scene.SCENERY_GROUP`); :meth:`draw_eye`, the detector's frame, does
     not. The markers' pixels, and so every detection, are the same in both (the detector ignores
     unsaturated pixels; no multisampling blends the edges; ``tests/test_render.py``), and the
     software renderer draws a frame without a board filling it in half to two thirds of the time

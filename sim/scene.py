@@ -33,7 +33,6 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from sim.apriltag import tag_image
 from vsplan.camera import Camera
 from vsplan.colors import marker_colors
 from vsplan.errors import DependencyError, InputError
@@ -41,6 +40,7 @@ from vsplan.poses import Pose
 from vsplan.rotations import look_at, to_quat_wxyz
 from vsplan.scenario import Scenario
 from vsplan.target import AprilTag
+from vsplan_sim.apriltag import tag_image
 
 __all__ = [
     "FLIP",
@@ -127,7 +127,7 @@ def build_scene(scenario: Scenario) -> Scene:
             "0: the MuJoCo renderer cannot show a skewed pixel grid",
             source=scenario.source,
         )
-    spec = mujoco.MjSpec.from_string((resources.files("models") / "scene.xml").read_text())
+    spec = mujoco.MjSpec.from_string((resources.files("vsplan_models") / "scene.xml").read_text())
     substeps = math.ceil(scenario.servo.dt / PHYSICS_STEP_S - 1e-9) if scenario.robot.is_arm else 1
     spec.option.timestep = scenario.servo.dt / substeps
     if scenario.robot.is_arm:  # the servos' damping is stiff: integrated implicitly
@@ -202,7 +202,7 @@ TAG_PLATE_THICKNESS_M = 0.004
 
 def _add_tag(spec: mujoco.MjSpec, target: mujoco.MjsBody, tag: AprilTag) -> None:
     """The plate carrying ``tag``: a thin box whose front face (``z = 0``, facing ``+z``) shows
-    the tag's texture (:func:`sim.apriltag.tag_image`), top row toward ``+y``."""
+    the tag's texture (:func:`vsplan_sim.apriltag.tag_image`), top row toward ``+y``."""
     image = tag_image(tag, TAG_TEXELS_PER_CELL, TAG_BLACK, TAG_WHITE)
     texture = spec.add_texture(
         name="apriltag", type=mujoco.mjtTexture.mjTEXTURE_2D, width=image.shape[1], height=image.shape[0],
@@ -226,7 +226,7 @@ def _mount_arm(spec: mujoco.MjSpec, scenario: Scenario) -> None:
         (g.name, g.type, np.array(g.size), T_fc.t + (T_fc.R @ FLIP) @ np.array(g.pos)) for g in housing
     ]
     spec.delete(spec.body(RIG))
-    arm = mujoco.MjSpec.from_string((resources.files("models") / f"{robot.model}.xml").read_text())
+    arm = mujoco.MjSpec.from_string((resources.files("vsplan_models") / f"{robot.model}.xml").read_text())
     frame = spec.worldbody.add_frame(pos=robot.T_wb.t, quat=to_quat_wxyz(robot.T_wb.R))
     frame.attach_body(arm.body("link0"), ARM_PREFIX, "")
     flange = spec.body(ARM_PREFIX + "flange")

@@ -1,21 +1,21 @@
 """Sensors: how the loop measures the features at the camera's current pose.
 
 - :class:`RenderSensor` renders the eye image offscreen and detects the markers in it with
-  OpenCV (:mod:`sim.detect`), in regions of interest around where they were last seen
-  (:class:`~sim.detect.TrackingDetector`: the whole image's answer, found faster); an
-  AprilTag's corners likewise in a window around them (:class:`sim.apriltag.TagDetector`). Its
+  OpenCV (:mod:`vsplan_sim.detect`), in regions of interest around where they were last seen
+  (:class:`~vsplan_sim.detect.TrackingDetector`: the whole image's answer, found faster); an
+  AprilTag's corners likewise in a window around them (:class:`vsplan_sim.apriltag.TagDetector`). Its
   centroids are the centres of the spheres' images, so pose estimation undoes that bias with
   ``marker_radius``.
 - :class:`ProjectionSensor` replaces render and detection by the analytic projection of the
   target points at the true pose, a perfect detector: for large studies. It loses a marker by
-  the detector's border rule (:func:`sim.detect.border_loss`), from the exact image of its
+  the detector's border rule (:func:`vsplan_sim.detect.border_loss`), from the exact image of its
   sphere: clipped when that image reaches the border pixels, not found outside the image. It
   does not model markers hiding each other (the detector reports them merged). An AprilTag's
-  corners (:mod:`sim.apriltag`) are lost all together when one is lost by that rule.
+  corners (:mod:`vsplan_sim.apriltag`) are lost all together when one is lost by that rule.
 - :class:`FaultySensor` adds seeded faults to either: Gaussian pixel noise and lost frames.
 
-A sensor returns a :class:`~sim.detect.Detection` in pixels; pose estimation and tracking are the
-controller's side (:mod:`sim.tracking`), done with the controller's camera model.
+A sensor returns a :class:`~vsplan_sim.detect.Detection` in pixels; pose estimation and tracking are the
+controller's side (:mod:`vsplan_sim.tracking`), done with the controller's camera model.
 """
 
 from __future__ import annotations
@@ -27,8 +27,10 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from sim.apriltag import TagDetector
-from sim.detect import (
+from vsplan.scenario import SensorSettings
+from vsplan.target import AprilTag
+from vsplan_sim.apriltag import TagDetector
+from vsplan_sim.detect import (
     Detection,
     MarkerDetector,
     TrackingDetector,
@@ -36,11 +38,9 @@ from sim.detect import (
     opencv_one_thread,
     sphere_image_bounds,
 )
-from sim.render import SceneRenderer
-from sim.rigs import Rig
-from sim.scene import Scene
-from vsplan.scenario import SensorSettings
-from vsplan.target import AprilTag
+from vsplan_sim.render import SceneRenderer
+from vsplan_sim.rigs import Rig
+from vsplan_sim.scene import Scene
 
 __all__ = ["FaultySensor", "ProjectionSensor", "RenderSensor", "Sensor", "make_sensor", "target_detector"]
 
@@ -57,8 +57,8 @@ class Sensor(Protocol):
 class RenderSensor:
     """Render + OpenCV detection (the default): the detector's frame in the tracker's windows
     only, each drawn alone when they are few and small
-    (:meth:`sim.render.SceneRenderer.eye_windows`), else drawn whole
-    (:meth:`~sim.render.SceneRenderer.draw_eye`) and read in the windows; drawn and read whole
+    (:meth:`vsplan_sim.render.SceneRenderer.eye_windows`), else drawn whole
+    (:meth:`~vsplan_sim.render.SceneRenderer.draw_eye`) and read in the windows; drawn and read whole
     when the windows do not decide."""
 
     name = "render"

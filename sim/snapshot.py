@@ -1,9 +1,9 @@
 """The camera image of a scenario's taught view, as a file: ``vsplan snapshot``.
 
 The rig is put at the ``initial`` or ``desired`` camera pose exactly as an episode teaches
-there (:meth:`sim.rigs.Rig.place`: an arm reaches it from its initial configuration), and the
+there (:meth:`vsplan_sim.rigs.Rig.place`: an arm reaches it from its initial configuration), and the
 eye image is rendered for people (with the backdrop; the detector finds the same markers in it,
-:class:`sim.render.SceneRenderer`). The PNG is written to a temporary file and renamed.
+:class:`vsplan_sim.render.SceneRenderer`). The PNG is written to a temporary file and renamed.
 """
 
 from __future__ import annotations
@@ -15,12 +15,12 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from sim.render import SceneRenderer
-from sim.rigs import make_rig
-from sim.scene import build_scene
 from vsplan.errors import OutputError, check_choice
 from vsplan.io import atomic_write, check_suffix
 from vsplan.scenario import Scenario
+from vsplan_sim.render import SceneRenderer
+from vsplan_sim.rigs import make_rig
+from vsplan_sim.scene import build_scene
 
 __all__ = ["VIEWS", "render_view", "write_png"]
 

@@ -1,5 +1,5 @@
 """How accurately the AprilTag's corners are found in rendered images: random views of a tag,
-each rendered (the detector's frame), detected (:class:`sim.apriltag.TagDetector`) and compared
+each rendered (the detector's frame), detected (:class:`vsplan_sim.apriltag.TagDetector`) and compared
 with the analytic projection of the corners (``scripts/bench_apriltag.py``, ``tests/test_apriltag.py``).
 
 A view puts the camera at a distance drawn uniformly from ``distance_m``, at an angle of up to
@@ -16,15 +16,15 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from sim.apriltag import TagDetector, quad_area
-from sim.render import SceneRenderer
-from sim.rigs import make_rig
-from sim.scene import build_scene
 from vsplan.camera import Camera
 from vsplan.poses import Pose
 from vsplan.rotations import exp_so3, look_at
 from vsplan.scenario import Scenario, scenario_from_dict
 from vsplan.target import AprilTag
+from vsplan_sim.apriltag import TagDetector, quad_area
+from vsplan_sim.render import SceneRenderer
+from vsplan_sim.rigs import make_rig
+from vsplan_sim.scene import build_scene
 
 __all__ = ["CornerErrors", "corner_errors", "random_views", "tag_scenario"]
 

@@ -2,10 +2,10 @@
 
 A scenario's ``[initial]`` or ``[desired]`` may be ``image = "IMAGE.png"`` instead of a camera
 pose (the path relative to the scenario file): the target's markers are detected in the image
-(:class:`sim.detect.MarkerDetector`, the colours the scene gives the points; an AprilTag's
-corners by :class:`sim.apriltag.TagDetector`) and the pose of
+(:class:`vsplan_sim.detect.MarkerDetector`, the colours the scene gives the points; an AprilTag's
+corners by :class:`vsplan_sim.apriltag.TagDetector`) and the pose of
 the target in the camera estimated from them with the scenario's camera
-(:func:`sim.pose_estimation.estimate_pose`, the global solvers, the markers' image bias undone),
+(:func:`vsplan_sim.pose_estimation.estimate_pose`, the global solvers, the markers' image bias undone),
 so the camera pose is ``T_wc = T_wo T_co^-1``. An image that cannot be read, is not the
 camera's size, or in which a target point is not found is an :class:`InputError` naming the
 field and the file.
@@ -19,13 +19,13 @@ from typing import Any
 
 import cv2
 
-from sim.pose_estimation import estimate_pose
-from sim.scene import marker_colors
-from sim.sensors import target_detector
 from vsplan import scenario as _scenario
 from vsplan.errors import InputError, SensingError
 from vsplan.poses import Pose
 from vsplan.scenario import Scenario, TaughtImage
+from vsplan_sim.pose_estimation import estimate_pose
+from vsplan_sim.scene import marker_colors
+from vsplan_sim.sensors import target_detector
 
 __all__ = ["load_scenario", "pose_from_image"]
 

@@ -23,11 +23,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from sim.detect import Detection
-from sim.pose_estimation import estimate_pose
 from vsplan.camera import Camera
 from vsplan.errors import SensingError
 from vsplan.poses import Pose, after_camera_motion
+from vsplan_sim.detect import Detection
+from vsplan_sim.pose_estimation import estimate_pose
 
 __all__ = ["FeatureTracker", "TrackedFeatures"]
 

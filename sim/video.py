@@ -1,8 +1,8 @@
 """Episode videos: MP4, in real time (:data:`VIDEO_FPS`), drawn and encoded by a worker process.
 
 :class:`EpisodeVideo` is the ``on_step`` callback; the frames are drawn by
-:mod:`sim.video_drawing` (what they show is described there) in :mod:`sim.video_worker`, and
-written by :class:`~sim.video_writer.VideoWriter` under a temporary name in the same directory,
+:mod:`vsplan_sim.video_drawing` (what they show is described there) in :mod:`vsplan_sim.video_worker`, and
+written by :class:`~vsplan_sim.video_writer.VideoWriter` under a temporary name in the same directory,
 renamed when complete.
 """
 
@@ -22,13 +22,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from sim.video_drawing import VideoFrame, VideoInputs
-from sim.video_writer import VIDEO_FORMAT, VIDEO_SUFFIXES, VideoWriter, last_line
 from vsplan.errors import OutputError
 from vsplan.io import check_suffix, commit, deferred_interrupts, temporary_path
+from vsplan_sim.video_drawing import VideoFrame, VideoInputs
+from vsplan_sim.video_writer import VIDEO_FORMAT, VIDEO_SUFFIXES, VideoWriter, last_line
 
 if TYPE_CHECKING:
-    from sim.episode import EpisodeContext, StepRecord
+    from vsplan_sim.episode import EpisodeContext, StepRecord
 
 __all__ = ["VIDEO_FPS", "EpisodeVideo", "VideoWriter"]
 
@@ -38,12 +38,12 @@ VIDEO_FPS = 25.0
 
 
 class EpisodeVideo:
-    """An ``on_step`` callback for :func:`sim.episode.run_episode` that writes the video: a frame
+    """An ``on_step`` callback for :func:`vsplan_sim.episode.run_episode` that writes the video: a frame
     every :attr:`stride` steps of ``dt`` [s] (``fps`` frames per second of episode time, real time;
     every step when ``dt`` is longer than a frame).
 
     The frames are rendered, drawn and encoded by a process of their own (``python -m
-    sim.video_worker``, started here so that its start overlaps the episode's setup): the loop
+    vsplan_sim.video_worker``, started here so that its start overlaps the episode's setup): the loop
     only copies the state the images depend on and the step (:class:`VideoFrame`, pickled to
     the worker's stdin by a thread) and goes on. The worker builds the same scene from the
     scenario, sets the state and renders (the same model and state give the same pixels in any
@@ -92,7 +92,7 @@ class EpisodeVideo:
 
 
 class _Worker:
-    """vsplan's end of ``python -m sim.video_worker``: messages pickled to its stdin by a feeder
+    """vsplan's end of ``python -m vsplan_sim.video_worker``: messages pickled to its stdin by a feeder
     thread (the loop never waits for the pipe), its messages to a temporary file. The worker
     writes the finished video to a temporary file made here, renamed to ``path`` here (so that
     an interrupt at any moment leaves either no file or the whole video)."""
@@ -109,7 +109,7 @@ class _Worker:
         with deferred_interrupts():
             try:
                 self._process = subprocess.Popen(
-                    [sys.executable, "-m", "sim.video_worker"], stdin=subprocess.PIPE,
+                    [sys.executable, "-m", "vsplan_sim.video_worker"], stdin=subprocess.PIPE,
                     stdout=subprocess.DEVNULL, stderr=self._log, env=env, start_new_session=True,
                 )  # fmt: skip
             except OSError as e:

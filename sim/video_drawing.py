@@ -1,4 +1,4 @@
-"""The frames of an episode's video, drawn in the video worker (:mod:`sim.video_worker`).
+"""The frames of an episode's video, drawn in the video worker (:mod:`vsplan_sim.video_worker`).
 
 Left panel, the camera image as the detector saw it (its black background painted grey), with
 the margin box, the desired image trajectory of every point (thin, in the point's colour), the
@@ -23,13 +23,13 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from sim.render import SceneRenderer, set_render_state
-from sim.scene import build_scene
 from vsplan.poses import Pose
+from vsplan_sim.render import SceneRenderer, set_render_state
+from vsplan_sim.scene import build_scene
 
 if TYPE_CHECKING:
-    from sim.episode import EpisodeContext
     from vsplan.scenario import Scenario
+    from vsplan_sim.episode import EpisodeContext
 
 __all__ = ["FrameDrawer", "VideoFrame", "VideoInputs"]
 
@@ -137,7 +137,7 @@ class VideoInputs:
 class VideoFrame:
     """What one frame is drawn from: the step's time [s], true camera pose and measured features
     (N, 2) [px] (NaN: not measured), the state the images depend on
-    (:func:`sim.render.render_state`) and the camera's positions (K, 3) [m] since the previous
+    (:func:`vsplan_sim.render.render_state`) and the camera's positions (K, 3) [m] since the previous
     frame's (that one included)."""
 
     t: float

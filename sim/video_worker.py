@@ -1,7 +1,7 @@
-"""The process that draws and encodes an episode's video: ``python -m sim.video_worker``, started by
-:class:`sim.video.EpisodeVideo`. Reads pickled messages from stdin: ``(path, fps, inputs)``
-(:class:`~sim.video_drawing.VideoInputs`), then :class:`~sim.video_drawing.VideoFrame` s until
-``None`` (the end mark), and writes the video to ``path`` (:class:`~sim.video_writer.VideoWriter`,
+"""The process that draws and encodes an episode's video: ``python -m vsplan_sim.video_worker``, started by
+:class:`vsplan_sim.video.EpisodeVideo`. Reads pickled messages from stdin: ``(path, fps, inputs)``
+(:class:`~vsplan_sim.video_drawing.VideoInputs`), then :class:`~vsplan_sim.video_drawing.VideoFrame` s until
+``None`` (the end mark), and writes the video to ``path`` (:class:`~vsplan_sim.video_writer.VideoWriter`,
 atomically; vsplan renames it into place).
 
 The worker runs on the CPUs other than the one vsplan's loop was on when it started it (Linux;
@@ -21,9 +21,9 @@ import signal
 import sys
 from pathlib import Path
 
-from sim.video_drawing import FrameDrawer
-from sim.video_writer import VideoWriter
 from vsplan.errors import OutputError
+from vsplan_sim.video_drawing import FrameDrawer
+from vsplan_sim.video_writer import VideoWriter
 
 __all__ = ["serve"]
 

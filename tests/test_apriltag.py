@@ -10,21 +10,21 @@ import mujoco
 import numpy as np
 import pytest
 
-from sim.apriltag import TagDetector, quad_area, refine_corners, tag_image
-from sim.episode import summary
-from sim.record import record_episode
-from sim.rigs import make_rig
-from sim.scene import build_scene
-from sim.sensors import ProjectionSensor
-from sim.snapshot import render_view, write_png
-from sim.tag_study import corner_errors, random_views, tag_scenario
-from sim.teach import load_scenario as teach_load
 from vsplan.camera import Camera
 from vsplan.errors import InputError
 from vsplan.poses import Pose
 from vsplan.rotations import exp_so3, rotation_angle
 from vsplan.scenario import load_scenario, scenario_from_dict, scenario_to_toml
 from vsplan.target import TAG_FAMILIES, AprilTag
+from vsplan_sim.apriltag import TagDetector, quad_area, refine_corners, tag_image
+from vsplan_sim.episode import summary
+from vsplan_sim.record import record_episode
+from vsplan_sim.rigs import make_rig
+from vsplan_sim.scene import build_scene
+from vsplan_sim.sensors import ProjectionSensor
+from vsplan_sim.snapshot import render_view, write_png
+from vsplan_sim.tag_study import corner_errors, random_views, tag_scenario
+from vsplan_sim.teach import load_scenario as teach_load
 
 TAG = AprilTag("36h11", 7, 0.16)
 CAMERA = Camera(512, 512, 800.0, 800.0, 256.0, 256.0)
@@ -285,9 +285,9 @@ def test_the_tracker_window_gives_the_whole_images_corners():
     corners found in the tracker's window are those of the whole image to 0.01 px (ArUco's start
     differs a little in a crop, the edge fit does not), and the whole image is searched only at
     the first frame and after the jump, where the window no longer holds the tag."""
-    from sim.detect import window_pixels
-    from sim.render import SceneRenderer
     from vsplan.uncertainty import plan_scenario
+    from vsplan_sim.detect import window_pixels
+    from vsplan_sim.render import SceneRenderer
 
     scenario = load_scenario("apriltag")
     scene = build_scene(scenario)

@@ -11,15 +11,15 @@ import numpy as np
 import pytest
 import qpsolvers
 
-from sim.episode import run_episode, summary
-from sim.log import episode_to_dict
-from sim.rigs import ArmRig, make_rig
-from sim.scene import build_scene
 from vsplan.dense_qp import DenseQP, QPData
 from vsplan.generate import random_scenario
 from vsplan.poses import exp_se3
 from vsplan.rotations import log_so3
 from vsplan.scenario import load_scenario, scenario_from_dict
+from vsplan_sim.episode import run_episode, summary
+from vsplan_sim.log import episode_to_dict
+from vsplan_sim.rigs import ArmRig, make_rig
+from vsplan_sim.scene import build_scene
 
 
 @pytest.fixture(scope="module")

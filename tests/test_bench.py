@@ -9,11 +9,11 @@ from importlib import resources
 
 import pytest
 
-from sim.bench import COLUMNS, BenchSpec, EpisodeTask, run_task, run_tasks, sweep_levels
-from sim.episode import run_episode
-from sim.episode import summary as episode_summary
 from vsplan.generate import CATEGORIES, random_scenario, write_random_scenarios
 from vsplan.scenario import builtin_scenarios, load_scenario
+from vsplan_sim.bench import COLUMNS, BenchSpec, EpisodeTask, run_task, run_tasks, sweep_levels
+from vsplan_sim.episode import run_episode
+from vsplan_sim.episode import summary as episode_summary
 
 HARD = ("paper", "rotation180", "rotate_translate", "oblique", "near_margin")
 
@@ -180,8 +180,8 @@ def test_a_grid_of_two_fields_runs_every_combination_as_run_alone(tmp_path):
 def test_the_report_says_how_far_the_camera_left_the_rail():
     """``rail_turn`` has a workspace box: the summary gives each controller's farthest excursion
     out of it, the table a column for it (absent without a box, as on ``paper``)."""
-    from sim.bench.reports import summary_markdown
-    from sim.bench.stats import summarize
+    from vsplan_sim.bench.reports import summary_markdown
+    from vsplan_sim.bench.stats import summarize
 
     tasks = [EpisodeTask(s, c, "projection") for s in ("rail_turn", "paper") for c in ("planned", "ibvs")]
     rows = run_tasks(tasks, workers=2)
@@ -296,13 +296,13 @@ def test_bench_exits_1_when_an_episode_raised_an_error(tmp_path):
 
 
 def test_an_episode_whose_teaching_failed_is_an_outcome_not_an_error(monkeypatch):
-    import sim.episode
+    import vsplan_sim.episode
     from vsplan.errors import SensingError
 
     def no_pose(*args, **kwargs):
         raise SensingError("pose estimate puts a target point behind the camera")
 
-    monkeypatch.setattr(sim.episode, "estimate_pose", no_pose)
+    monkeypatch.setattr(vsplan_sim.episode, "estimate_pose", no_pose)
     row = run_task(EpisodeTask("paper", "planned", "projection"))
     assert row["status"] == "sensing_failed" and row["success"] is False and row["steps"] == 0
     assert row["error"] == "desired image: pose estimate puts a target point behind the camera"

@@ -483,8 +483,8 @@ def test_snapshot_writes_the_camera_image_of_the_view(tmp_path, view):
     the analytic projection of the spheres puts them."""
     import cv2
 
-    from sim.detect import MarkerDetector, sphere_image_centre
-    from sim.scene import build_scene
+    from vsplan_sim.detect import MarkerDetector, sphere_image_centre
+    from vsplan_sim.scene import build_scene
 
     out = tmp_path / f"{view}.png"
     result = run("snapshot", "paper", "--view", view, "--out", str(out))

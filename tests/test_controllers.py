@@ -248,7 +248,7 @@ def test_vpc_paths_are_as_short_as_cbf_s_where_the_image_error_alone_went_astray
     error itself, ``vpc`` took 12.9 times the straight line on the first (``cbf`` 1.24: lateral
     translations taken back later) and stopped with 94 px of error on the second (a stationary
     point of that cost); tracking IBVS's rollout, both converge with paths within 5 % of ``cbf``'s."""
-    from sim.episode import run_episode, summary
+    from vsplan_sim.episode import run_episode, summary
 
     d = random_scenario(0, index, "varied")
     s = scenario_from_dict(d, name=d["name"], source="test")
@@ -275,7 +275,7 @@ def test_bad_controller_settings_name_the_field(table, key, value):
 def test_a_feature_inside_the_margin_uses_the_slack_and_is_reported():
     """With ``cbf.margin_px = 120`` the initial view of ``paper`` has features inside it: the
     filter cannot keep every barrier, takes the least violation, and says so."""
-    from sim.episode import run_episode, summary
+    from vsplan_sim.episode import run_episode, summary
 
     s = load_scenario("paper", {"cbf.margin_px": 120.0, "servo.max_steps": 30})
     out = summary(run_episode(s, "cbf", sensor="projection"))
@@ -286,7 +286,7 @@ def test_a_feature_inside_the_margin_uses_the_slack_and_is_reported():
 @pytest.fixture(scope="module")
 def ibvs_loses_a_feature():
     """``random_s1_009``: classic IBVS loses a feature at the border (rendered images)."""
-    from sim.episode import run_episode, summary
+    from vsplan_sim.episode import run_episode, summary
 
     s = scenario_from_dict(random_scenario(1, 9), name="random_s1_009", source="test")
     return s, {c: summary(run_episode(s, c)) for c in ("ibvs", "cbf", "vpc")}
@@ -335,7 +335,7 @@ def test_planned_tracks_a_nearly_singular_planar_target_under_calibration_error(
     has singular values down to 0.0014) under a 5 % calibration error, rendered images: with the
     mean of the current and desired features' ``L`` in the feedback the twist saturated 5.5 s in
     and the camera went 9 m around (``max_steps``); with the desired features' it tracks the plan."""
-    from sim.episode import run_episode, summary
+    from vsplan_sim.episode import run_episode, summary
 
     d = random_scenario(1, 15, "varied")
     d["servo"] = {"calibration_error": 0.05}

@@ -5,7 +5,8 @@ import sys
 import numpy as np
 import pytest
 
-from sim.detect import (
+from vsplan.camera import Camera
+from vsplan_sim.detect import (
     MarkerDetector,
     TrackingDetector,
     border_loss,
@@ -14,8 +15,7 @@ from sim.detect import (
     sphere_image_bounds,
     sphere_image_centre,
 )
-from sim.scene import marker_colors
-from vsplan.camera import Camera
+from vsplan_sim.scene import marker_colors
 
 RGB = marker_colors(4)
 
@@ -165,6 +165,6 @@ def test_opencv_runs_on_one_thread_unless_the_user_chose(user, expected):
     env = {k: v for k, v in os.environ.items() if k != "OPENCV_FOR_THREADS_NUM"}
     if user is not None:
         env["OPENCV_FOR_THREADS_NUM"] = user
-    code = "import cv2, sim.detect; sim.detect.opencv_one_thread(); print(cv2.getNumThreads())"
+    code = "import cv2, vsplan_sim.detect; vsplan_sim.detect.opencv_one_thread(); print(cv2.getNumThreads())"
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
     assert int(out.stdout) == expected

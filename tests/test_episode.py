@@ -5,14 +5,14 @@ import json
 import numpy as np
 import pytest
 
-from sim.episode import run_episode, summary
-from sim.record import record_episode
-from sim.render import SceneRenderer
-from sim.sensors import RenderSensor
 from vsplan.errors import SensingError
 from vsplan.rotations import rotation_angle
 from vsplan.scenario import load_scenario
 from vsplan.uncertainty import plan_scenario
+from vsplan_sim.episode import run_episode, summary
+from vsplan_sim.record import record_episode
+from vsplan_sim.render import SceneRenderer
+from vsplan_sim.sensors import RenderSensor
 
 
 @pytest.fixture(scope="module")
@@ -147,9 +147,9 @@ def test_plan_from_estimated_poses_matches_plan_from_true_poses(planned, scenari
 
 
 def test_pose_estimation_failure_is_bridged_then_ends_the_episode_with_sensing_failed(monkeypatch, tmp_path):
-    import sim.tracking
+    import vsplan_sim.tracking
 
-    original, calls = sim.tracking.estimate_pose, {"n": 0}
+    original, calls = vsplan_sim.tracking.estimate_pose, {"n": 0}
 
     def flaky(*args, **kwargs):
         calls["n"] += 1
@@ -157,7 +157,7 @@ def test_pose_estimation_failure_is_bridged_then_ends_the_episode_with_sensing_f
             raise SensingError("solvePnP found no pose for the detected markers")
         return original(*args, **kwargs)
 
-    monkeypatch.setattr(sim.tracking, "estimate_pose", flaky)
+    monkeypatch.setattr(vsplan_sim.tracking, "estimate_pose", flaky)
     scenario = load_scenario("paper", {"sensor.type": "projection"})
     log = tmp_path / "log.json"
     result = record_episode(scenario, "planned", log=log)
@@ -173,12 +173,12 @@ def test_pose_estimation_failure_is_bridged_then_ends_the_episode_with_sensing_f
 
 
 def test_a_failed_teaching_ends_the_episode_with_zero_steps_and_a_log(monkeypatch, tmp_path):
-    import sim.episode
+    import vsplan_sim.episode
 
     def no_pose(*args, **kwargs):
         raise SensingError("pose estimate puts a target point behind the camera")
 
-    monkeypatch.setattr(sim.episode, "estimate_pose", no_pose)
+    monkeypatch.setattr(vsplan_sim.episode, "estimate_pose", no_pose)
     log = tmp_path / "log.json"
     result = record_episode(load_scenario("paper", {"sensor.type": "projection"}), "planned", log=log)
     assert result.status == "sensing_failed" and result.steps == ()
@@ -207,9 +207,9 @@ def test_a_marker_too_small_to_detect_is_said_to_be_so():
 def test_only_a_small_marker_in_view_is_called_small():
     from types import SimpleNamespace
 
-    from sim.episode import _too_small
-    from sim.scene import build_scene
     from vsplan.poses import Pose
+    from vsplan_sim.episode import _too_small
+    from vsplan_sim.scene import build_scene
 
     scenario = load_scenario("paper")
     scene = build_scene(scenario)

@@ -5,12 +5,12 @@ import itertools
 import numpy as np
 import pytest
 
-from sim.actuation import Actuator
-from sim.detect import Detection
-from sim.episode import controller_camera, convergence_threshold_px, run_episode, summary
-from sim.sensors import FaultySensor
 from vsplan.errors import InputError
 from vsplan.scenario import ServoSettings, load_scenario
+from vsplan_sim.actuation import Actuator
+from vsplan_sim.detect import Detection
+from vsplan_sim.episode import controller_camera, convergence_threshold_px, run_episode, summary
+from vsplan_sim.sensors import FaultySensor
 
 
 class _Fixed:

@@ -10,14 +10,14 @@ import pytest
 
 pytest.importorskip("matplotlib")
 
-from sim.episode import run_episode
-from sim.log import episode_to_dict
 from vsplan.camera import Camera
 from vsplan.errors import InputError
 from vsplan.figures import run_figure, run_figure_axes
 from vsplan.poses import Pose
 from vsplan.rotations import exp_so3
 from vsplan.scenario import ServoSettings, load_scenario
+from vsplan_sim.episode import run_episode
+from vsplan_sim.log import episode_to_dict
 
 
 @pytest.fixture(scope="module")

@@ -85,8 +85,8 @@ def test_closed_loop_follows_a_joint_space_plan(wrist, tmp_path):
     """The arm, servoed on the rendered image, rolls the wrist the long way with the plan and
     converges, every true feature 20 px inside and every joint inside its limits; followed with
     the free plan (joints ignored), the arm stops at a joint limit and the episode fails."""
-    from sim.episode import run_episode, summary
     from vsplan.scenario import load_scenario, scenario_to_toml
+    from vsplan_sim.episode import run_episode, summary
 
     path = tmp_path / "wrist.toml"
     path.write_text(scenario_to_toml(random_scenario(1, 10, "panda")))

@@ -3,6 +3,7 @@
 import re
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -13,7 +14,7 @@ def test_library_imports_without_mujoco_or_the_simulator():
         "import sys\n"
         "class Block:\n"
         "    def find_spec(self, name, path=None, target=None):\n"
-        "        if name.split('.')[0] in ('mujoco', 'sim', 'vsplan_cli', 'cv2', 'imageio'):\n"
+        "        if name.split('.')[0] in ('mujoco', 'vsplan_sim', 'vsplan_cli', 'cv2', 'imageio'):\n"
         "            raise ImportError('blocked ' + name)\n"
         "sys.meta_path.insert(0, Block())\n"
         "import vsplan, vsplan.planner, vsplan.plan, vsplan.qp, vsplan.scenario, vsplan.io\n"
@@ -28,9 +29,27 @@ def test_library_imports_without_mujoco_or_the_simulator():
 def test_lower_layers_never_import_higher_ones():
     for path in (ROOT / "vsplan").rglob("*.py"):
         text = path.read_text()
-        assert not re.search(r"^\s*(from|import)\s+(sim|vsplan_cli|mujoco)\b", text, re.M), path
+        assert not re.search(r"^\s*(from|import)\s+(vsplan_sim|vsplan_cli|mujoco)\b", text, re.M), path
     for path in (ROOT / "sim").rglob("*.py"):
         assert not re.search(r"^\s*(from|import)\s+vsplan_cli\b", path.read_text(), re.M), path
+
+
+def test_every_installed_import_name_is_vsplans_own():
+    """The folders map to import names in pyproject.toml (sim/ -> vsplan_sim, models/ -> vsplan_models);
+    every package folder is installed, under a name that starts with vsplan."""
+    setuptools = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    folders = {name: Path(folder) for name, folder in setuptools["package-dir"].items()}
+    expected = set()
+    for top in ("vsplan", "vsplan_cli", *folders):
+        root = ROOT / folders.get(top, Path(top))
+        for init in root.rglob("__init__.py"):
+            expected.add(".".join((top, *init.parent.relative_to(root).parts)))
+    assert set(setuptools["packages"]) == expected
+    assert all(name.split(".")[0].startswith("vsplan") for name in expected)
+    for path in ROOT.glob("*/**/*.py"):
+        if path.parts[len(ROOT.parts)] in ("vsplan", "sim", "vsplan_cli", "tests", "scripts", "models"):
+            text = path.read_text()
+            assert not re.search(r"^\s*(from|import)\s+(sim|models)\b", text, re.M), path
 
 
 def test_ci_runs_the_readme_test_command():

@@ -6,7 +6,6 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from sim.episode import run_episode, summary
 from vsplan.errors import InputError, SolverError
 from vsplan.path_qp import path_qp, smooth_positions, solve_active_set, solve_proxqp
 from vsplan.plan import max_turn_deg, path_min_margin
@@ -15,6 +14,7 @@ from vsplan.planner import plan
 from vsplan.problem import PlanningProblem
 from vsplan.scenario import load_scenario
 from vsplan.uncertainty import plan_scenario
+from vsplan_sim.episode import run_episode, summary
 
 
 @pytest.fixture(scope="module")

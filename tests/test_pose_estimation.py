@@ -4,11 +4,11 @@ import cv2
 import numpy as np
 import pytest
 
-import sim.pose_estimation
-from sim.pose_estimation import REFINE_STEP_TOL, estimate_pose, refine_pose
+import vsplan_sim.pose_estimation
 from vsplan.camera import Camera
 from vsplan.poses import Pose, after_camera_motion, exp_se3
 from vsplan.rotations import exp_so3, log_so3, look_at
+from vsplan_sim.pose_estimation import REFINE_STEP_TOL, estimate_pose, refine_pose
 
 CAMERA = Camera(640, 480, 800.0, 760.0, 300.5, 250.25)
 POINTS = np.array([[-0.1, -0.1, 0.0], [0.1, -0.1, 0.02], [0.1, 0.1, 0.0], [-0.1, 0.1, -0.03], [0, 0, 0.05]])
@@ -115,7 +115,7 @@ def test_estimate_pose_falls_back_to_opencv_when_the_refinement_gives_up(monkeyp
     uv = pixels(T_co, 0.3, rng)
     guess = exp_se3(np.full(6, 1e-3)) @ T_co
     fast, _ = estimate_pose(CAMERA, POINTS, uv, 0.0, guess)
-    monkeypatch.setattr(sim.pose_estimation, "refine_pose", lambda *args: None)
+    monkeypatch.setattr(vsplan_sim.pose_estimation, "refine_pose", lambda *args: None)
     fallback, _ = estimate_pose(CAMERA, POINTS, uv, 0.0, guess)
     np.testing.assert_allclose(fallback.t, fast.t, atol=1e-5)  # OpenCV's LM stops less close
     np.testing.assert_allclose(fallback.R, fast.R, atol=1e-5)
@@ -140,6 +140,6 @@ def test_the_point_reflection_of_a_planar_pose_is_never_chosen(monkeypatch):
         [P.t.reshape(3, 1) for P in (mirror, T_co)],
     )
     monkeypatch.setattr(cv2, "solvePnPGeneric", lambda *a, **k: (2, *candidates, None))
-    best = sim.pose_estimation._best_pose(planar.reshape(-1, 1, 3), uv.reshape(-1, 1, 2), CAMERA.K)
+    best = vsplan_sim.pose_estimation._best_pose(planar.reshape(-1, 1, 3), uv.reshape(-1, 1, 2), CAMERA.K)
     np.testing.assert_allclose(best.t, T_co.t, atol=1e-6)
     np.testing.assert_allclose(best.R, T_co.R, atol=1e-6)

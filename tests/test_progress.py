@@ -5,9 +5,9 @@ import re
 
 import pytest
 
-from sim.progress import EpisodeProgress, StatusLine
-from sim.record import record_episode
 from vsplan.scenario import load_scenario
+from vsplan_sim.progress import EpisodeProgress, StatusLine
+from vsplan_sim.record import record_episode
 
 
 def shown_steps(controller):

@@ -1,6 +1,8 @@
 """The README's "From Python" section: its code blocks run as written."""
 
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 README = Path(__file__).resolve().parents[1] / "README.md"
@@ -12,11 +14,20 @@ def _blocks() -> list[str]:
     return re.findall(r"```python\n(.*?)```", section, flags=re.S)
 
 
-def test_the_from_python_blocks_run(tmp_path, monkeypatch, capsys):
-    monkeypatch.chdir(tmp_path)  # the example writes its video and log here
+def test_the_from_python_blocks_run(tmp_path):
+    """The first block as a user's script, in a folder that also holds a ``models.py``, a ``sim.py``
+    and a ``models/`` of their own (first on ``sys.path``): vsplan imports none of them."""
     calls, tests = _blocks()
-    exec(compile(calls, "README.md (From Python, 1)", "exec"), {})
-    assert "256 waypoints (256, 3)" in capsys.readouterr().out  # paper's plan, as `vsplan plan` says
+    (tmp_path / "example.py").write_text(calls)
+    (tmp_path / "models.py").write_text("raise ImportError('a user models.py was imported')\n")
+    (tmp_path / "sim.py").write_text("raise ImportError('a user sim.py was imported')\n")
+    (tmp_path / "models").mkdir()
+    (tmp_path / "models" / "scene.xml").write_text("<mujoco><worldbody/></mujoco>\n")
+    result = subprocess.run(
+        [sys.executable, "example.py"], cwd=tmp_path, capture_output=True, text=True, timeout=600
+    )
+    assert result.returncode == 0, result.stderr
+    assert "256 waypoints (256, 3)" in result.stdout  # paper's plan, as `vsplan plan` says
     assert (tmp_path / "ibvs.mp4").stat().st_size > 10_000 and (tmp_path / "ibvs.json").stat().st_size > 0
     namespace: dict = {}
     exec(compile(tests, "README.md (From Python, 2)", "exec"), namespace)

@@ -6,17 +6,17 @@ import mujoco
 import numpy as np
 import pytest
 
-from sim.detect import MarkerDetector, TrackingDetector, sphere_image_bounds, sphere_image_centre
-from sim.episode import TIMED, run_episode
-from sim.render import WINDOW_BUFFER_PX, SceneRenderer, window_draws
-from sim.rigs import FreeCameraRig
-from sim.scene import build_scene
-from sim.sensors import ProjectionSensor, RenderSensor
 from vsplan.camera import Camera
 from vsplan.errors import InputError
 from vsplan.poses import Pose
 from vsplan.rotations import exp_so3, look_at
 from vsplan.scenario import load_scenario
+from vsplan_sim.detect import MarkerDetector, TrackingDetector, sphere_image_bounds, sphere_image_centre
+from vsplan_sim.episode import TIMED, run_episode
+from vsplan_sim.render import WINDOW_BUFFER_PX, SceneRenderer, window_draws
+from vsplan_sim.rigs import FreeCameraRig
+from vsplan_sim.scene import build_scene
+from vsplan_sim.sensors import ProjectionSensor, RenderSensor
 
 CAMERAS = [
     Camera(512, 512, 1000.0, 1000.0, 256.0, 256.0),

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from sim.episode import run_episode, summary
 from vsplan.scenario import load_scenario
+from vsplan_sim.episode import run_episode, summary
 
 PUSH = {"servo.push_at_s": 3.0, "servo.push_position_m": [0.2, 0.0, 0.0]}
 

@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim.bench import Journal
-from sim.record import record_episode
 from vsplan.scenario import load_scenario
+from vsplan_sim.bench import Journal
+from vsplan_sim.record import record_episode
 
 TIMINGS = ("wall_time_s", "ms_per_step", "ms_per_step_split", "control_law_ms")
 
@@ -231,7 +231,7 @@ def test_an_interrupt_while_a_journal_line_is_written_waits_for_the_line(tmp_pat
         os.kill(os.getpid(), signal.SIGINT)
         return f
 
-    monkeypatch.setattr("sim.bench.journal.open", interrupted_open, raising=False)
+    monkeypatch.setattr("vsplan_sim.bench.journal.open", interrupted_open, raising=False)
     # Ctrl-C as a Python program starts with it (in the whole suite, some earlier test or plugin
     # left another handler: the interrupt then raised nothing, on two CI-like runs)
     previous = signal.signal(signal.SIGINT, signal.default_int_handler)

@@ -4,12 +4,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from sim.rigs import FreeCameraRig
-from sim.scene import EYE, build_scene, marker_colors
 from vsplan.camera import Camera
 from vsplan.poses import Pose
 from vsplan.rotations import exp_so3
 from vsplan.scenario import load_scenario
+from vsplan_sim.rigs import FreeCameraRig
+from vsplan_sim.scene import EYE, build_scene, marker_colors
 
 
 def _variants():
@@ -66,9 +66,9 @@ def test_marker_colours_are_distinct_hues():
 
 
 def test_an_old_mujoco_is_refused_with_the_version_needed(monkeypatch, capsys):
-    from sim.scene import MUJOCO_MIN_VERSION, require_mujoco
     from vsplan.errors import DependencyError
     from vsplan_cli.main import main
+    from vsplan_sim.scene import MUJOCO_MIN_VERSION, require_mujoco
 
     assert MUJOCO_MIN_VERSION == (3, 6, 0)
     require_mujoco("3.6.0")

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 import vsplan.planner
-from sim.episode import run_episode, summary
 from vsplan.camera import Camera
 from vsplan.constraints.separation import SeparationConstraint, image_radius, marker_gaps
 from vsplan.generate import random_scenario
@@ -17,6 +16,7 @@ from vsplan.problem import PlanningProblem
 from vsplan.rotations import exp_so3
 from vsplan.scenario import load_scenario, scenario_from_dict
 from vsplan.separation import GAP_TOL_PX, SEPARATION_TOL_PX, least_gaps, pairs, required_gaps
+from vsplan_sim.episode import run_episode, summary
 
 CAM = Camera(640, 480, 600.0, 560.0, 330.0, 235.0, 1.5)
 

@@ -76,8 +76,8 @@ def test_the_starters_show_every_key_of_every_table():
 
 def test_the_starter_runs_as_written(tmp_path):
     """The free camera's starter, in the closed loop with rendered images: converged, margin kept."""
-    from sim.episode import run_episode
-    from sim.episode import summary as episode_summary
+    from vsplan_sim.episode import run_episode
+    from vsplan_sim.episode import summary as episode_summary
 
     path = tmp_path / "mine.toml"
     path.write_text(starter_scenario("mine"))

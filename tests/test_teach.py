@@ -9,12 +9,12 @@ import cv2
 import numpy as np
 import pytest
 
-from sim.snapshot import render_view, write_png
-from sim.teach import load_scenario
 from vsplan.errors import InputError
 from vsplan.rotations import rotation_angle
 from vsplan.scenario import load_scenario as library_load_scenario
 from vsplan.uncertainty import plan_scenario
+from vsplan_sim.snapshot import render_view, write_png
+from vsplan_sim.teach import load_scenario
 
 
 def taught_paper(tmp_path, initial='image = "initial.png"', desired='image = "desired.png"'):

@@ -6,7 +6,6 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from sim.episode import run_episode, summary
 from vsplan.errors import InputError
 from vsplan.planner import plan
 from vsplan.poses import Pose
@@ -17,6 +16,7 @@ from vsplan.servo import FeatureTrajectory
 from vsplan.servo.timing import TIME_LAW_SHARE, limits_time_law, quintic, quintic_inverse
 from vsplan.servo.trajectory import SPEED_SHARE
 from vsplan.uncertainty import plan_scenario
+from vsplan_sim.episode import run_episode, summary
 
 
 def backward(paper, length):

@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 from reference import random_rotation
 
-from sim.episode import controller_camera, run_episode, summary
 from vsplan.camera import Camera
 from vsplan.errors import InfeasibleError, InputError
 from vsplan.plan import dense_samples, path_poses
@@ -29,6 +28,7 @@ from vsplan.uncertainty import (
     tracking_bound,
     worst_velocity_error,
 )
+from vsplan_sim.episode import controller_camera, run_episode, summary
 
 CAM = Camera(640, 480, 600.0, 560.0, 330.0, 235.0, 1.5)
 

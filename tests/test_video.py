@@ -7,14 +7,14 @@ import mujoco
 import numpy as np
 import pytest
 
-from sim.record import record_episode
-from sim.render import SceneRenderer, render_state, set_render_state
-from sim.rigs import make_rig
-from sim.scene import build_scene
-from sim.video import VideoWriter, _Worker
-from sim.video_drawing import VideoFrame, VideoInputs
 from vsplan.errors import InputError, OutputError
 from vsplan.scenario import ServoSettings, load_scenario
+from vsplan_sim.record import record_episode
+from vsplan_sim.render import SceneRenderer, render_state, set_render_state
+from vsplan_sim.rigs import make_rig
+from vsplan_sim.scene import build_scene
+from vsplan_sim.video import VideoWriter, _Worker
+from vsplan_sim.video_drawing import VideoFrame, VideoInputs
 
 
 def test_episode_video_plays_in_real_time_and_has_the_expected_size(tmp_path):
@@ -55,7 +55,7 @@ def test_video_writer_pads_odd_sizes_and_is_atomic(tmp_path):
 
 
 def test_a_video_or_snapshot_is_named_as_what_it_is(tmp_path):
-    from sim.snapshot import write_png
+    from vsplan_sim.snapshot import write_png
 
     with pytest.raises(
         InputError, match=r"video = '.*v\.avi': expected a file ending in \.mp4 \(the video is H\.264"
@@ -144,7 +144,7 @@ def test_the_video_worker_leaves_the_loops_cpu_to_the_loop():
     import subprocess
     import sys
 
-    code = "import json, os; from sim.video_worker import _leave_the_loops_cpu as f; f(); "
+    code = "import json, os; from vsplan_sim.video_worker import _leave_the_loops_cpu as f; f(); "
     code += "print(json.dumps(sorted(os.sched_getaffinity(0))))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     allowed = os.sched_getaffinity(0)

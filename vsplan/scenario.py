@@ -185,7 +185,7 @@ class ServoSettings:
             feature, averaged over the last ``convergence_window`` frames, is within this distance
             of its final desired position [px]; with sensor noise of sigma px, within
             ``convergence_px + 3 sigma / sqrt(convergence_window)``, 3 standard deviations of that
-            mean (see :func:`sim.episode.convergence_threshold_px`).
+            mean (see :func:`vsplan_sim.episode.convergence_threshold_px`).
         convergence_window: frames averaged by the convergence test.
         interaction: the interaction matrix of the feedback: at the ``current`` features (depth
             from the pose estimate), at the ``desired`` ones (depth from the plan), or their
@@ -346,7 +346,7 @@ def _marker_radius(sensor: SensorSettings, points: Array, tag: AprilTag | None) 
 @dataclass(frozen=True, eq=False)
 class TaughtImage:
     """A view given as an image (``[initial]`` or ``[desired]`` ``image = "..."``): what a
-    teacher needs to estimate the camera pose from it (the simulator's, :mod:`sim.teach`)."""
+    teacher needs to estimate the camera pose from it (the simulator's, :mod:`vsplan_sim.teach`)."""
 
     field: str  # "initial.image": the field errors name
     path: Path  # resolved against the scenario file's directory
@@ -574,7 +574,7 @@ def _view(table: _Table, source: str, teach: Teacher | None, taught: Callable[[P
         raise InputError(
             table.field("image"), str(path),
             "a pose: a view is taught from an image by the simulator (the vsplan command line, or "
-            "sim.teach.load_scenario)",
+            "vsplan_sim.teach.load_scenario)",
         )  # fmt: skip
     return teach(taught(path))
 
@@ -1121,7 +1121,7 @@ def load_scenario(
     spec: str | Path, overrides: Mapping[str, Any] | None = None, teach: Teacher | None = None
 ) -> Scenario:
     """A scenario from a file path (``.toml`` or ``.json``) or a built-in name (``"paper"``).
-    A view given as an image needs ``teach`` (:func:`sim.teach.load_scenario` passes the
+    A view given as an image needs ``teach`` (:func:`vsplan_sim.teach.load_scenario` passes the
     simulator's).
 
     ``overrides`` maps dotted fields to values, e.g. ``{"sensor.noise_px": 0.5}``; they are set

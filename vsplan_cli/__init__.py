@@ -1,4 +1,4 @@
-"""The ``vsplan`` command line, on top of the library (:mod:`vsplan`) and the simulator (:mod:`sim`).
+"""The ``vsplan`` command line, on top of the library (:mod:`vsplan`) and the simulator (:mod:`vsplan_sim`).
 
 Exit codes (documented in :mod:`vsplan_cli.main` and the README).
 """

@@ -46,10 +46,10 @@ def load(command: str) -> VsplanError | None:
     interrupts are handled again."""
     try:
         if command in ("run", "bench"):
-            import sim.bench
-            import sim.record
+            import vsplan_sim.bench
+            import vsplan_sim.record
         if command == "snapshot":
-            import sim.snapshot  # noqa: F401
+            import vsplan_sim.snapshot  # noqa: F401
         if command in ("bench", "figure"):
             from vsplan.figures import require_matplotlib
 
@@ -63,13 +63,13 @@ def load(command: str) -> VsplanError | None:
 
 def _teach(view: TaughtImage):
     """The simulator's teacher of views given as images, loaded only when one is."""
-    from sim.teach import pose_from_image
+    from vsplan_sim.teach import pose_from_image
 
     return pose_from_image(view)
 
 
 def load_scenario(spec: str, overrides: dict | None = None) -> Scenario:
-    """:func:`vsplan.scenario.load_scenario`, with views given as images taught (:mod:`sim.teach`)."""
+    """:func:`vsplan.scenario.load_scenario`, with views given as images taught (:mod:`vsplan_sim.teach`)."""
     return _load_scenario(spec, overrides, teach=_teach)
 
 
@@ -250,13 +250,13 @@ def _angle(rad: float | None) -> str:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from sim.episode import CONTROLLERS, summary  # the simulator loads MuJoCo: only for `run`
-    from sim.video_writer import VIDEO_FORMAT, VIDEO_SUFFIXES
+    from vsplan_sim.episode import CONTROLLERS, summary  # the simulator loads MuJoCo: only for `run`
+    from vsplan_sim.video_writer import VIDEO_FORMAT, VIDEO_SUFFIXES
 
     video = check_output_path(args.video, "--video", VIDEO_SUFFIXES, VIDEO_FORMAT) if args.video else None
     log = check_output_path(args.log, "--log", JSON_SUFFIXES, LOG_FORMAT) if args.log else None
-    from sim.progress import EpisodeProgress
-    from sim.record import record_episode
+    from vsplan_sim.progress import EpisodeProgress
+    from vsplan_sim.record import record_episode
 
     check_choice("--controller", args.controller, CONTROLLERS)
     if args.sensor:
@@ -335,7 +335,7 @@ def _scenario_sources(specs: Sequence[str]) -> list[str]:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from sim.bench import (
+    from vsplan_sim.bench import (
         BenchSpec,
         earlier_outputs,
         remove_outputs,
@@ -343,7 +343,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         summary_markdown,
         sweep_levels,
     )
-    from sim.episode import CONTROLLERS
+    from vsplan_sim.episode import CONTROLLERS
 
     if args.workers is not None and args.workers < 1:
         raise InputError("--workers", args.workers, "a number of worker processes >= 1")
@@ -521,7 +521,7 @@ def _log_in(spec: str) -> dict | None:
 
 
 def _cmd_snapshot(args: argparse.Namespace) -> int:
-    from sim.snapshot import PNG_FORMAT, PNG_SUFFIXES, VIEWS, render_view, write_png
+    from vsplan_sim.snapshot import PNG_FORMAT, PNG_SUFFIXES, VIEWS, render_view, write_png
 
     view = check_choice("--view", args.view, VIEWS)
     out = check_output_path(args.out, "--out", PNG_SUFFIXES, PNG_FORMAT)

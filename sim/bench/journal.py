@@ -10,8 +10,8 @@ import json
 import os
 from pathlib import Path
 
-from sim.bench.tasks import row_key
 from vsplan.io import deferred_interrupts, jsonable
+from vsplan_sim.bench.tasks import row_key
 
 __all__ = ["Journal"]
 

@@ -7,9 +7,9 @@ import io
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
-from sim.bench.stats import sorted_rows
-from sim.bench.tasks import COLUMNS
 from vsplan.io import atomic_write, write_json
+from vsplan_sim.bench.stats import sorted_rows
+from vsplan_sim.bench.tasks import COLUMNS
 
 __all__ = ["episodes_csv", "summary_markdown", "write_outputs"]
 

@@ -1,8 +1,8 @@
-"""A benchmark run: the tasks of a :class:`~sim.bench.tasks.BenchSpec` into an output directory.
+"""A benchmark run: the tasks of a :class:`~vsplan_sim.bench.tasks.BenchSpec` into an output directory.
 
 Crash safety: every finished episode is appended at once to the journal ``episodes.jsonl``
-(:mod:`sim.bench.journal`), the run's definition is kept in ``bench.json``, and the reports
-(:mod:`sim.bench.reports`) are derived from the journal, at the end or, marked
+(:mod:`vsplan_sim.bench.journal`), the run's definition is kept in ``bench.json``, and the reports
+(:mod:`vsplan_sim.bench.reports`) are derived from the journal, at the end or, marked
 ``"complete": false``, when the run is interrupted. ``vsplan bench --resume DIR`` runs only the
 episodes that are not in the journal yet.
 """
@@ -14,13 +14,13 @@ import sys
 import time
 from pathlib import Path
 
-from sim.bench.journal import Journal
-from sim.bench.reports import write_outputs
-from sim.bench.runners import run_tasks
-from sim.bench.stats import summarize
-from sim.bench.tasks import BenchSpec, row_key
-from sim.progress import BenchProgress
 from vsplan.io import write_json
+from vsplan_sim.bench.journal import Journal
+from vsplan_sim.bench.reports import write_outputs
+from vsplan_sim.bench.runners import run_tasks
+from vsplan_sim.bench.stats import summarize
+from vsplan_sim.bench.tasks import BenchSpec, row_key
+from vsplan_sim.progress import BenchProgress
 
 __all__ = ["OUTPUT_FILES", "earlier_outputs", "remove_outputs", "run_benchmark"]
 

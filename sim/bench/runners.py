@@ -13,8 +13,8 @@ import os
 import signal
 from collections.abc import Callable, Iterator, Sequence
 
-from sim.bench.tasks import EpisodeTask, run_task
 from vsplan.errors import DependencyError, InputError
+from vsplan_sim.bench.tasks import EpisodeTask, run_task
 
 __all__ = ["run_tasks"]
 

@@ -56,8 +56,8 @@ def row_key(row: dict) -> tuple[str, str, str, str]:
 
 def run_task(task: EpisodeTask) -> dict:
     """Run one episode and return its row; an exception becomes the row's ``error``."""
-    from sim.episode import run_episode, summary
-    from sim.teach import load_scenario
+    from vsplan_sim.episode import run_episode, summary
+    from vsplan_sim.teach import load_scenario
 
     start = time.perf_counter()
     row = {c: None for c in COLUMNS} | {

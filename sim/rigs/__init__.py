@@ -1,7 +1,7 @@
 """Camera rigs: what carries the eye camera in MuJoCo, behind one interface (:class:`Rig`).
 
-- :class:`FreeCameraRig` (:mod:`sim.rigs.free`): the free-flying camera, a kinematic mocap body.
-- :class:`ArmRig` (:mod:`sim.rigs.panda`): an arm carrying the camera on its flange, its joints
+- :class:`FreeCameraRig` (:mod:`vsplan_sim.rigs.free`): the free-flying camera, a kinematic mocap body.
+- :class:`ArmRig` (:mod:`vsplan_sim.rigs.panda`): an arm carrying the camera on its flange, its joints
   driven by servos and its dynamics integrated by MuJoCo; twists become joint velocities by a
   differential-IK QP with joint position and speed limits.
 
@@ -20,11 +20,11 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from sim.rigs.free import FreeCameraRig
-from sim.rigs.panda import ArmRig
-from sim.scene import Scene
 from vsplan.poses import Pose
 from vsplan.scenario import Scenario
+from vsplan_sim.rigs.free import FreeCameraRig
+from vsplan_sim.rigs.panda import ArmRig
+from vsplan_sim.scene import Scene
 
 __all__ = ["ArmRig", "FreeCameraRig", "Rig", "make_rig"]
 

@@ -15,9 +15,9 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike
 
-from sim.scene import EYE, FLIP, RIG, Scene, mujoco_quat
 from vsplan.poses import Pose, exp_se3
 from vsplan.rotations import from_quat_wxyz
+from vsplan_sim.scene import EYE, FLIP, RIG, Scene, mujoco_quat
 
 __all__ = ["FreeCameraRig"]
 

@@ -36,12 +36,12 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from sim.scene import ARM_PREFIX, EYE, EYE_SITE, FLIP, Scene
 from vsplan.dense_qp import DenseQP, QPData
 from vsplan.errors import InfeasibleError, InputError, SolverError
 from vsplan.poses import Pose, exp_se3
 from vsplan.robot.ik import inverse_kinematics, reach_pose
 from vsplan.robot.settings import RobotSettings
+from vsplan_sim.scene import ARM_PREFIX, EYE, EYE_SITE, FLIP, Scene
 
 __all__ = ["IK_LIMIT_MARGIN_RAD", "ArmRig"]
 

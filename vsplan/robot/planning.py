@@ -26,7 +26,7 @@ configuration):
 
 Between two waypoints the arm's joints move by the small difference of their configurations,
 and stay inside the joint range, which is convex (the closed loop's differential IK realizes
-the camera path, drawn toward these configurations: :mod:`sim.rigs.panda`).
+the camera path, drawn toward these configurations: :mod:`vsplan_sim.rigs.panda`).
 """
 
 from __future__ import annotations

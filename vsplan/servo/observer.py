@@ -42,7 +42,7 @@ class FeatureObserver:
 
     camera: Camera
     K: float
-    reset_px: float  # no default: it must sit above the sensor's noise (sim.episode: 2 px + 5 sigma)
+    reset_px: float  # no default: it must sit above the sensor's noise (vsplan_sim.episode: 2 px + 5 sigma)
     uv_hat: Array | None = field(default=None, init=False)
 
     def update(self, uv: Array, Z: Array, v: Array, dt: float) -> Array:
