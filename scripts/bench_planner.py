@@ -1,5 +1,5 @@
 """The two planning methods side by side on random scenarios: the paper's waypoint-by-waypoint
-projection (``waypoint``) and the whole-path QP (``path``, :mod:`vsplan.path_qp`).
+projection (``waypoint``) and the whole-path QP (``path``, :mod:`vsplan.planning.path_qp`).
 
     python scripts/bench_planner.py [--n 100] [--seed 1] [--robot free] [--smoothing 0.05]
                                     [--rotation geodesic|adapt]
@@ -21,9 +21,9 @@ import numpy as np
 from vsplan.errors import VsplanError
 from vsplan.generate import ROBOT_FAMILIES, random_scenario
 from vsplan.machine import describe_machine
-from vsplan.plan import summary
+from vsplan.planning.result import summary
+from vsplan.planning.uncertainty import plan_scenario
 from vsplan.scenario import scenario_from_dict
-from vsplan.uncertainty import plan_scenario
 from vsplan_cli.script import positive_int, run_script
 
 METHODS = ("waypoint", "path")

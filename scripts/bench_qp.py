@@ -29,9 +29,9 @@ import numpy as np
 from vsplan import PlanningProblem, load_scenario, plan
 from vsplan.constraints import LinearRows, stack_rows
 from vsplan.machine import describe_machine
+from vsplan.planning.support import support_points
+from vsplan.planning.uncertainty import plan_scenario
 from vsplan.qp import ProjectionQP, project_batch
-from vsplan.support import support_points
-from vsplan.uncertainty import plan_scenario
 from vsplan_cli.script import positive_int, run_script
 
 
@@ -123,7 +123,7 @@ def main() -> None:
             P.mean(axis=0) + (rng.random((n - len(P), 3)) - 0.5) * np.maximum(np.ptp(P, axis=0), 0.05) * 0.98
         )
         many[n] = dataclasses.replace(problem, points_w=np.vstack([P, extra]))
-    print("points (kept by vsplan.support) and plan time, constant margin, in turns:")
+    print("points (kept by vsplan.planning.support) and plan time, constant margin, in turns:")
     ms = _plan_ms(list(many.values()), args.repeat)
     for (n, p), row in zip(many.items(), ms, strict=True):
         print(f"  {n:4d} points ({len(support_points(p)):3d} kept): {_ms_stats(row)}")

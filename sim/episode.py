@@ -6,9 +6,9 @@
    camera moves only by the commanded twist, integrated through MuJoCo by the rig (:mod:`vsplan_sim.rigs`).
 2. The plan (controllers ``planned`` and ``straight``) is made from the two pose estimates
    (the paper's ``*T_0 = *T_o (0T_o)^-1``, expressed in the world through the target's pose),
-   and tracked as the time-varying desired features of :mod:`vsplan.servo.trajectory`, which
+   and tracked as the time-varying desired features of :mod:`vsplan.planning.trajectory`, which
    end exactly at ``uv_star``; ``planned`` keeps the margins that the stated uncertainties call
-   for (:mod:`vsplan.uncertainty`) and, with ``[planner] replan_period_s``, plans again every
+   for (:mod:`vsplan.planning.uncertainty`) and, with ``[planner] replan_period_s``, plans again every
    period from the current pose estimate and image, in the time that remains. ``ibvs`` servoes
    straight to ``uv_star``; ``pbvs`` moves the camera on the straight line to the desired pose
    from the pose estimated in each image.
@@ -55,14 +55,15 @@ from vsplan.controllers import controller_spec
 from vsplan.controllers.base import ControlInput, ControlSetup
 from vsplan.errors import InfeasibleError, SensingError, SolverError, check_choice
 from vsplan.linalg import interp_columns
-from vsplan.plan import Plan
-from vsplan.planner import plan as make_plan
+from vsplan.planning.planner import plan as make_plan
+from vsplan.planning.problem import PlanningProblem
+from vsplan.planning.result import Plan
+from vsplan.planning.trajectory import FeatureTrajectory
+from vsplan.planning.uncertainty import SETTLED_PX, TrackingModel, plan_with_uncertainty
 from vsplan.poses import Pose, log_se3
-from vsplan.problem import PlanningProblem
 from vsplan.rotations import rotation_angle
 from vsplan.scenario import SENSOR_TYPES, Scenario
-from vsplan.servo import FeatureObserver, FeatureTrajectory, saturation_scale
-from vsplan.uncertainty import SETTLED_PX, TrackingModel, plan_with_uncertainty
+from vsplan.servo import FeatureObserver, saturation_scale
 from vsplan_sim.actuation import Actuator
 from vsplan_sim.detect import MIN_AREA_PX, border_loss, ellipse_area_px, sphere_image_bounds
 from vsplan_sim.pose_estimation import estimate_pose

@@ -1,4 +1,5 @@
-"""Turning the camera where the geodesic has no feasible centre (vsplan.adapt, [planner] rotation)."""
+"""Turning the camera where the geodesic has no feasible centre (vsplan.planning.adapt, [planner]
+rotation)."""
 
 import dataclasses
 
@@ -6,13 +7,13 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog
 
-from vsplan.adapt import ACCEPT, ADAPT_SLACK_M, feasibility_depth, smallest_turns
 from vsplan.constraints import LinearRows, normalized_rows, stack_rows
 from vsplan.errors import InfeasibleError
-from vsplan.plan import path_min_margin, summary
-from vsplan.planner import plan
+from vsplan.planning.adapt import ACCEPT, ADAPT_SLACK_M, feasibility_depth, smallest_turns
+from vsplan.planning.planner import plan
+from vsplan.planning.problem import PlanningProblem
+from vsplan.planning.result import path_min_margin, summary
 from vsplan.poses import Pose
-from vsplan.problem import PlanningProblem
 from vsplan.rotations import exp_so3, look_at, rotation_angle
 from vsplan.scenario import load_scenario
 

@@ -285,7 +285,7 @@ def test_the_tracker_window_gives_the_whole_images_corners():
     corners found in the tracker's window are those of the whole image to 0.01 px (ArUco's start
     differs a little in a crop, the edge fit does not), and the whole image is searched only at
     the first frame and after the jump, where the window no longer holds the tag."""
-    from vsplan.uncertainty import plan_scenario
+    from vsplan.planning.uncertainty import plan_scenario
     from vsplan_sim.detect import window_pixels
     from vsplan_sim.render import SceneRenderer
 

@@ -8,9 +8,9 @@ from importlib import resources
 import numpy as np
 import pytest
 
+from vsplan.planning.straight import StraightPath
 from vsplan.poses import Pose
 from vsplan.scenario import load_scenario
-from vsplan.straight import StraightPath
 from vsplan_cli.main import main
 
 
@@ -341,8 +341,8 @@ def test_fig7_shows_the_paths_of_the_plan():
     paths from the initial to the desired centre."""
     pytest.importorskip("matplotlib")
     from vsplan.figures import fig7_figure
-    from vsplan.planner import plan as make_plan
-    from vsplan.problem import PlanningProblem
+    from vsplan.planning.planner import plan as make_plan
+    from vsplan.planning.problem import PlanningProblem
 
     scenario = load_scenario("paper")
     p = make_plan(PlanningProblem.from_scenario(scenario))
@@ -421,8 +421,8 @@ def test_scenarios_random_varied_cameras_and_planar_targets(tmp_path):
     planar targets in every other scenario; valid (every point inside the margin in both views),
     reproducible, and each plans with the default margins keeping 20 px along the path."""
     from vsplan.generate import VARIED_SIZES
-    from vsplan.plan import summary
-    from vsplan.uncertainty import plan_scenario
+    from vsplan.planning.result import summary
+    from vsplan.planning.uncertainty import plan_scenario
 
     out = tmp_path / "varied"
     done = run("scenarios", "--random", "6", "--seed", "5", "--robot", "varied", "--out", str(out))
@@ -456,7 +456,7 @@ def test_scenarios_random_varied_cameras_and_planar_targets(tmp_path):
 def test_scenarios_random_on_a_rail(tmp_path):
     """Random rails: a 2 cm box around the chord between the views, rotation adapt; every one
     plans inside its box and 20 px inside the image, reproducibly."""
-    from vsplan.uncertainty import plan_scenario
+    from vsplan.planning.uncertainty import plan_scenario
 
     out = tmp_path / "rail"
     done = run("scenarios", "--random", "3", "--seed", "5", "--robot", "rail", "--out", str(out))

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from reference import naive_segment_violations
 
-from vsplan.dense_check import segment_violations
-from vsplan.planner import plan
-from vsplan.problem import PlanningProblem
+from vsplan.planning.dense_check import segment_violations
+from vsplan.planning.planner import plan
+from vsplan.planning.problem import PlanningProblem
+from vsplan.planning.uncertainty import TrackingModel, plan_with_uncertainty
 from vsplan.scenario import load_scenario
-from vsplan.uncertainty import TrackingModel, plan_with_uncertainty
 
 
 def _cases():
@@ -57,7 +57,7 @@ def test_many_points_plan_as_with_all_points_and_keep_every_point_inside(monkeyp
     assert margins.min() >= min(problem.settings.margin_px, margins[0], margins[-1]) - 1e-6
     assert margins[200:-200].min() >= problem.settings.margin_px
     # the same plan with every point in every step (no support points)
-    monkeypatch.setattr("vsplan.planner.support_points", lambda q: np.arange(len(q.points_w)))
+    monkeypatch.setattr("vsplan.planning.planner.support_points", lambda q: np.arange(len(q.points_w)))
     every = plan(problem)
     assert len(every.sigmas) == len(p.sigmas)
     np.testing.assert_allclose(every.planned_positions, p.planned_positions, rtol=0, atol=1e-9)
@@ -69,7 +69,7 @@ def test_a_row_stays_within_the_second_order_bound_of_its_chord(name, stride):
     """The rise of every point row above its chord along a segment, sampled finely with poses
     from matrix exponentials, stays below the bound the dense check clears pairs with, and the
     depth below its smaller end by at most ``depth_drop``; with margins that vary along the path."""
-    from vsplan.dense_check import _Segments
+    from vsplan.planning.dense_check import _Segments
 
     scenario = load_scenario(name)
     p = plan_with_uncertainty(PlanningProblem.from_scenario(scenario), TrackingModel.from_scenario(scenario))
@@ -92,7 +92,7 @@ def test_a_row_stays_within_the_second_order_bound_of_its_chord(name, stride):
 
 
 def test_a_segment_across_a_key_of_a_turned_rotation_is_left_to_the_samples():
-    from vsplan.dense_check import _Segments
+    from vsplan.planning.dense_check import _Segments
     from vsplan.rotation_path import KeyedRotation
 
     problem = PlanningProblem.from_scenario(load_scenario("paper"))
@@ -113,7 +113,7 @@ def test_the_check_with_support_points_finds_what_the_plain_one_finds_with_every
     bound and then one by one) against the plain check of every row of every point (with the
     samples counted from the support points' image motion, as the planner counts them); points
     in a box, and on a sphere (every point a vertex of the hull)."""
-    from vsplan.support import support_points
+    from vsplan.planning.support import support_points
 
     base = PlanningProblem.from_scenario(load_scenario(name))
     P = base.points_w
@@ -147,7 +147,7 @@ def test_every_point_excess_is_bounded_by_the_hull_vertices_and_exact_where_it_i
     margin) against every point's excess computed plainly: an upper bound everywhere, below the
     tolerance's bound where it clears, and the exact excess where nothing is cleared."""
     from vsplan.constraints import stack_residuals
-    from vsplan.dense_check import _every_point, _Samples, _Segments
+    from vsplan.planning.dense_check import _every_point, _Samples, _Segments
 
     full = _box_points(PlanningProblem.from_scenario(load_scenario(name)), 120, 7)
     p = plan(full)
@@ -202,7 +202,7 @@ def _box_points(problem: PlanningProblem, n: int, seed: int) -> PlanningProblem:
 def test_the_hull_vertex_bound_is_the_largest_excess_of_the_vertices_computed_plainly(name):
     """``_vertex_bound`` (one matrix product with the points per row) against the residuals of
     every vertex at every sample from the rows, and their chords from the ends' residuals."""
-    from vsplan.dense_check import _Samples, _vertex_bound
+    from vsplan.planning.dense_check import _Samples, _vertex_bound
 
     scenario = load_scenario(name)
     p = plan_with_uncertainty(
@@ -236,7 +236,7 @@ def test_no_point_of_many_rises_above_its_chord_by_more_than_the_bound_of_any_po
     """``_rise_of_any``, from the hull vertices only, bounds the rise above its chord of every
     row of every point of a target of 124 points on finely sampled segments (poses from matrix
     exponentials), with margins that vary along the path."""
-    from vsplan.dense_check import _rise_of_any, _Segments
+    from vsplan.planning.dense_check import _rise_of_any, _Segments
 
     scenario = load_scenario(name)
     p = plan_with_uncertainty(

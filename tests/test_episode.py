@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from vsplan.errors import SensingError
+from vsplan.planning.uncertainty import plan_scenario
 from vsplan.rotations import rotation_angle
 from vsplan.scenario import load_scenario
-from vsplan.uncertainty import plan_scenario
 from vsplan_sim.episode import run_episode, summary
 from vsplan_sim.record import record_episode
 from vsplan_sim.render import SceneRenderer

@@ -80,7 +80,7 @@ def test_a_calibration_error_is_one_fraction_or_four(value, message):
         {"servo.actuation_delay_steps": 1},
         {"sensor.noise_px": 0.5},
         # a 10 % depth error biases the tracking by about 2.7 px toward the border on paper: the
-        # margins derived from the default uncertainties (vsplan.uncertainty) keep it
+        # margins derived from the default uncertainties (vsplan.planning.uncertainty) keep it
         {"servo.depth_error": 0.1},
         {"servo.depth_error": -0.1},
     ],

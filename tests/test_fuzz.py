@@ -10,8 +10,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from vsplan.errors import InputError
-from vsplan.planner import plan
-from vsplan.problem import PlanningProblem
+from vsplan.planning.planner import plan
+from vsplan.planning.problem import PlanningProblem
 from vsplan.scenario import load_scenario, scenario_to_toml
 
 # The mutated files plan with the paper's method: a mutation can make the step tiny (11,202

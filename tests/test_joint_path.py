@@ -1,4 +1,4 @@
-"""vsplan.robot.joint_path: the rows' joint gradients against finite differences, and a plan in
+"""vsplan.planning.joint_path: the rows' joint gradients against finite differences, and a plan in
 joint space where every waypoint keeping its rotation has no configuration (the wrist must roll
 the long way), checked densely by projecting the target from the planned poses."""
 
@@ -11,12 +11,12 @@ import pytest
 
 from vsplan.errors import InfeasibleError
 from vsplan.generate import random_scenario
-from vsplan.planner import plan
+from vsplan.planning.joint_path import _allowed, _linearized
+from vsplan.planning.joints import _goals, _with_configurations
+from vsplan.planning.planner import plan
+from vsplan.planning.problem import PlanningProblem
 from vsplan.poses import Pose
-from vsplan.problem import PlanningProblem
 from vsplan.robot.ik import pose_error
-from vsplan.robot.joint_path import _allowed, _linearized
-from vsplan.robot.planning import _goals, _with_configurations
 from vsplan.scenario import scenario_from_dict
 
 
@@ -106,7 +106,7 @@ def test_a_violation_between_waypoints_too_close_to_split_is_an_infeasible_error
     (its step QPs would be too ill-conditioned to solve): with the floor raised to 0.02 of
     progress, the first split of ``wrist``'s path (27 segments of 0.037; with the default floor
     it splits down to 4.6e-3) is refused with an error that says where."""
-    import vsplan.robot.joint_path as jp
+    import vsplan.planning.joint_path as jp
 
     goal = next(_goals(wrist))
     monkeypatch.setattr(jp, "MIN_SEGMENT", 0.02)

@@ -17,7 +17,8 @@ def test_library_imports_without_mujoco_or_the_simulator():
         "        if name.split('.')[0] in ('mujoco', 'vsplan_sim', 'vsplan_cli', 'cv2', 'imageio'):\n"
         "            raise ImportError('blocked ' + name)\n"
         "sys.meta_path.insert(0, Block())\n"
-        "import vsplan, vsplan.planner, vsplan.plan, vsplan.qp, vsplan.scenario, vsplan.io\n"
+        "import vsplan, vsplan.planning.planner, vsplan.planning.result, vsplan.qp\n"
+        "import vsplan.scenario, vsplan.io\n"
         "vsplan.plan(vsplan.PlanningProblem.from_scenario(vsplan.load_scenario('paper')))\n"
         "print('ok')\n"
     )

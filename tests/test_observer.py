@@ -54,7 +54,7 @@ def test_with_a_wrong_model_the_lag_stays_within_its_bound():
             image_velocity(real, uv[None], Z[None], v[None])[0]
             - image_velocity(CAM, uv[None], Z[None], v[None])[0]
         )
-        eps_bound = (1.0 - K) * (eps_bound + f.max() * DT)  # vsplan.uncertainty's recurrence
+        eps_bound = (1.0 - K) * (eps_bound + f.max() * DT)  # vsplan.planning.uncertainty's recurrence
         uv = uv + image_velocity(real, uv[None], Z[None], v[None])[0] * DT
         lag.append((np.abs(obs.update(uv, Z, v, DT) - uv).max(), eps_bound))
     lag = np.array(lag)

@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 from vsplan.errors import InputError, SolverError
-from vsplan.path_qp import path_qp, smooth_positions, solve_active_set, solve_proxqp
-from vsplan.plan import max_turn_deg, path_min_margin
-from vsplan.plan import summary as plan_summary
-from vsplan.planner import plan
-from vsplan.problem import PlanningProblem
+from vsplan.planning.path_qp import path_qp, smooth_positions, solve_active_set, solve_proxqp
+from vsplan.planning.planner import plan
+from vsplan.planning.problem import PlanningProblem
+from vsplan.planning.result import max_turn_deg, path_min_margin
+from vsplan.planning.result import summary as plan_summary
+from vsplan.planning.uncertainty import plan_scenario
 from vsplan.scenario import load_scenario
-from vsplan.uncertainty import plan_scenario
 from vsplan_sim.episode import run_episode, summary
 
 
@@ -66,7 +66,7 @@ def test_proxqp_solves_an_ill_conditioned_path_qp(paper):
 def test_a_warm_start_that_misleads_proxqp_is_solved_cold(paper, monkeypatch):
     """Where the active-set method stops far off and ProxQP, warm-started there, fails (seen
     with dependent rows on a thin rail), ProxQP solved cold gives the answer."""
-    import vsplan.path_qp as path_module
+    import vsplan.planning.path_qp as path_module
 
     problem, sig, R, t, qp = paper_qp(paper)
     reference, _ = smooth_positions(problem, sig, R, t, 0.05)

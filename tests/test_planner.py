@@ -6,10 +6,10 @@ from reference import exact_projection
 
 from vsplan.constraints import stack_rows
 from vsplan.errors import InfeasibleError
-from vsplan.plan import summary
-from vsplan.planner import plan
+from vsplan.planning.planner import plan
+from vsplan.planning.problem import PlanningProblem
+from vsplan.planning.result import summary
 from vsplan.poses import Pose
-from vsplan.problem import PlanningProblem
 from vsplan.scenario import load_scenario
 
 

@@ -3,8 +3,8 @@
 import numpy as np
 
 from vsplan.hull import hull_vertices
+from vsplan.planning.problem import MarginProfile, PlanningProblem
 from vsplan.poses import Pose
-from vsplan.problem import MarginProfile, PlanningProblem
 from vsplan.scenario import load_scenario
 
 

@@ -86,12 +86,15 @@ def test_a_push_after_the_trajectory_is_waited_for_and_reported():
 def test_plans_whose_margins_did_not_settle_are_counted(monkeypatch):
     """Stopped after one round with margins (`paper` needs three), the episode's first plan and
     its replans end unsettled, and the summary says so; with the default rounds none is."""
-    import vsplan.uncertainty
+    import vsplan.planning.uncertainty
 
     every_2s = {"planner.replan_period_s": 2.0}
     s = summary(run_episode(_paper(**every_2s), "planned"))
-    assert s["replans"]["unsettled"] == 0 and s["uncertainty_excess_px"] <= vsplan.uncertainty.SETTLED_PX
-    monkeypatch.setattr(vsplan.uncertainty, "MAX_ROUNDS", 1)
+    assert (
+        s["replans"]["unsettled"] == 0
+        and s["uncertainty_excess_px"] <= vsplan.planning.uncertainty.SETTLED_PX
+    )
+    monkeypatch.setattr(vsplan.planning.uncertainty, "MAX_ROUNDS", 1)
     s = summary(run_episode(_paper(**every_2s), "planned"))
     assert s["uncertainty_excess_px"] > 0.5
     r = s["replans"]

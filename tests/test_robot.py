@@ -15,10 +15,10 @@ from scipy.optimize import minimize
 from vsplan.constraints import stack_rows
 from vsplan.dense_qp import EPS_ABS
 from vsplan.errors import InputError
-from vsplan.plan import path_min_margin
-from vsplan.planner import plan
+from vsplan.planning.planner import plan
+from vsplan.planning.problem import PlanningProblem
+from vsplan.planning.result import path_min_margin
 from vsplan.poses import Pose
-from vsplan.problem import PlanningProblem
 from vsplan.qp import ProjectionQP
 from vsplan.robot import PANDA, ArmMount
 from vsplan.robot.ik import inverse_kinematics, joint_aware_step, pose_error
@@ -261,7 +261,7 @@ def test_robot_table_resolves_the_initial_configuration():
 
 def test_the_farthest_reaching_failure_counts_waypoint_0_as_reached():
     from vsplan.errors import InfeasibleError, SolverError
-    from vsplan.robot.planning import _reach
+    from vsplan.planning.joints import _reach
 
     at_start = InfeasibleError("at the start", waypoint=0, groups=("visibility",))
     errors = [SolverError("no waypoint"), at_start]

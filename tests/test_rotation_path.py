@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
+from vsplan.planning.straight import StraightPath
 from vsplan.poses import Pose
 from vsplan.rotation_path import KeyedRotation
 from vsplan.rotations import exp_so3, rotation_angle
-from vsplan.straight import StraightPath
 
 
 def _random_rotation(rng) -> np.ndarray:

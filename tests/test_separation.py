@@ -1,4 +1,4 @@
-"""Markers kept apart in the image (vsplan.constraints.separation, vsplan.separation): the gap and
+"""Markers kept apart in the image (vsplan.constraints.separation, vsplan.planning.separation): the gap and
 its gradient, the linearized rows, the rounds of the planner, and the closed loop they mend."""
 
 from dataclasses import replace
@@ -6,16 +6,16 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-import vsplan.planner
+import vsplan.planning.planner
 from vsplan.camera import Camera
 from vsplan.constraints.separation import SeparationConstraint, image_radius, marker_gaps
 from vsplan.generate import random_scenario
-from vsplan.plan import dense_samples, path_poses
-from vsplan.planner import plan
-from vsplan.problem import PlanningProblem
+from vsplan.planning.planner import plan
+from vsplan.planning.problem import PlanningProblem
+from vsplan.planning.result import dense_samples, path_poses
+from vsplan.planning.separation import GAP_TOL_PX, SEPARATION_TOL_PX, least_gaps, pairs, required_gaps
 from vsplan.rotations import exp_so3
 from vsplan.scenario import load_scenario, scenario_from_dict
-from vsplan.separation import GAP_TOL_PX, SEPARATION_TOL_PX, least_gaps, pairs, required_gaps
 from vsplan_sim.episode import run_episode, summary
 
 CAM = Camera(640, 480, 600.0, 560.0, 330.0, 235.0, 1.5)
@@ -97,7 +97,7 @@ def test_random_s22_001_keeps_its_markers_apart_where_the_first_plan_merged_them
     """The first plan brings markers 2 and 4 of ``random_s22_001`` to overlap; the rounds move the
     path until every pair keeps its 4 px (within the tolerance), at the waypoints and between."""
     problem = PlanningProblem.from_scenario(_scenario(22, 1))
-    first = vsplan.planner._plan_rotation(0.0, problem)  # the plan without the rounds
+    first = vsplan.planning.planner._plan_rotation(0.0, problem)  # the plan without the rounds
     a, b = pairs(len(problem.points_w))
     gaps, brute = least_gaps(first), _brute_least_gaps(first)
     assert np.all(gaps >= brute - 1e-12) and np.all(gaps <= brute + GAP_TOL_PX)
@@ -114,7 +114,7 @@ def test_random_s22_001_keeps_its_markers_apart_where_the_first_plan_merged_them
 
 def test_a_plan_whose_markers_keep_apart_is_the_first_plan_to_the_last_bit():
     problem = PlanningProblem.from_scenario(load_scenario("paper"))
-    first = vsplan.planner._plan_rotation(0.0, problem)
+    first = vsplan.planning.planner._plan_rotation(0.0, problem)
     p = plan(problem)
     np.testing.assert_array_equal(p.planned_positions, first.planned_positions)
     assert p.problem.separation == ()
@@ -126,7 +126,7 @@ def test_no_path_on_a_rail_keeps_two_markers_apart_and_the_plan_says_so():
     """``random_rail_s1_007``: on its 1 cm rail two markers' images touch (-0.12 px) and no path
     keeps them 4 px apart: the plan is the first one, with the shortfall."""
     problem = PlanningProblem.from_scenario(_scenario(1, 7, "rail"))
-    first = vsplan.planner._plan_rotation(0.0, problem)
+    first = vsplan.planning.planner._plan_rotation(0.0, problem)
     p = plan(problem)
     np.testing.assert_array_equal(p.planned_positions, first.planned_positions)
     assert not p.problem.separate

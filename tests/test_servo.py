@@ -3,17 +3,16 @@ import pytest
 from reference import random_rotation
 
 from vsplan.camera import Camera
-from vsplan.planner import plan
+from vsplan.planning.planner import plan
+from vsplan.planning.problem import PlanningProblem
+from vsplan.planning.trajectory import FeatureTrajectory, quintic
 from vsplan.poses import Pose, exp_se3
-from vsplan.problem import PlanningProblem
 from vsplan.scenario import load_scenario
 from vsplan.servo import (
-    FeatureTrajectory,
     damped_times,
     ibvs_velocity,
     interaction_matrix,
     point_interaction,
-    quintic,
     saturate,
 )
 

@@ -7,10 +7,10 @@ from dataclasses import fields
 import numpy as np
 import pytest
 
-from vsplan.plan import summary
+from vsplan.planning.result import summary
+from vsplan.planning.uncertainty import plan_scenario
 from vsplan.scenario import TABLE_KEYS, TOP_LEVEL_KEYS, builtin_text, load_scenario
 from vsplan.starter import STARTER_ROBOTS, optional_keys, starter_scenario
-from vsplan.uncertainty import plan_scenario
 from vsplan_cli.main import main
 
 COMMENTED = re.compile(r"^# (\w+) = ")

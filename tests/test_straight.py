@@ -3,9 +3,9 @@ import pytest
 from reference import random_rotation
 
 from vsplan.errors import InputError
+from vsplan.planning.straight import StraightPath, potential_field_steps
 from vsplan.poses import Pose, pose_vector
 from vsplan.rotations import rotation_angle
-from vsplan.straight import StraightPath, potential_field_steps
 
 
 def _path(seed=0):

@@ -7,10 +7,10 @@ import pytest
 
 from vsplan.constraints import stack_residuals
 from vsplan.hull import hull_vertices
-from vsplan.problem import PlanningProblem
+from vsplan.planning.problem import PlanningProblem
+from vsplan.planning.support import SMALL_TARGET, support_points
+from vsplan.planning.uncertainty import TrackingModel, plan_with_uncertainty
 from vsplan.scenario import load_scenario
-from vsplan.support import SMALL_TARGET, support_points
-from vsplan.uncertainty import TrackingModel, plan_with_uncertainty
 
 
 def _many(name: str, n: int, seed: int, planar: bool = False) -> PlanningProblem:

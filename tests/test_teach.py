@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from vsplan.errors import InputError
+from vsplan.planning.uncertainty import plan_scenario
 from vsplan.rotations import rotation_angle
 from vsplan.scenario import load_scenario as library_load_scenario
-from vsplan.uncertainty import plan_scenario
 from vsplan_sim.snapshot import render_view, write_png
 from vsplan_sim.teach import load_scenario
 

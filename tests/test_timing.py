@@ -7,15 +7,14 @@ import numpy as np
 import pytest
 
 from vsplan.errors import InputError
-from vsplan.planner import plan
+from vsplan.planning.planner import plan
+from vsplan.planning.problem import PlanningProblem
+from vsplan.planning.timing import TIME_LAW_SHARE, limits_time_law, quintic, quintic_inverse
+from vsplan.planning.trajectory import SPEED_SHARE, FeatureTrajectory
+from vsplan.planning.uncertainty import plan_scenario
 from vsplan.poses import Pose
-from vsplan.problem import PlanningProblem
 from vsplan.rotations import exp_so3
 from vsplan.scenario import load_scenario
-from vsplan.servo import FeatureTrajectory
-from vsplan.servo.timing import TIME_LAW_SHARE, limits_time_law, quintic, quintic_inverse
-from vsplan.servo.trajectory import SPEED_SHARE
-from vsplan.uncertainty import plan_scenario
 from vsplan_sim.episode import run_episode, summary
 
 

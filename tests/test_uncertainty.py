@@ -1,4 +1,4 @@
-"""Margins from stated uncertainty (vsplan.uncertainty): the bound, the planner, the closed loop."""
+"""Margins from stated uncertainty (vsplan.planning.uncertainty): the bound, the planner, the closed loop."""
 
 import itertools
 from dataclasses import replace
@@ -10,14 +10,11 @@ from reference import random_rotation
 
 from vsplan.camera import Camera
 from vsplan.errors import InfeasibleError, InputError
-from vsplan.plan import dense_samples, path_poses
-from vsplan.planner import plan
-from vsplan.poses import Pose, exp_se3
-from vsplan.problem import MarginProfile, PlanningProblem
-from vsplan.scenario import ServoSettings, load_scenario
-from vsplan.servo import FeatureTrajectory, point_interaction
-from vsplan.servo.interaction import image_velocity
-from vsplan.uncertainty import (
+from vsplan.planning.planner import plan
+from vsplan.planning.problem import MarginProfile, PlanningProblem
+from vsplan.planning.result import dense_samples, path_poses
+from vsplan.planning.trajectory import FeatureTrajectory
+from vsplan.planning.uncertainty import (
     SETTLED_PX,
     TrackingModel,
     _worst_at_vertices,
@@ -28,6 +25,10 @@ from vsplan.uncertainty import (
     tracking_bound,
     worst_velocity_error,
 )
+from vsplan.poses import Pose, exp_se3
+from vsplan.scenario import ServoSettings, load_scenario
+from vsplan.servo import point_interaction
+from vsplan.servo.interaction import image_velocity
 from vsplan_sim.episode import controller_camera, run_episode, summary
 
 CAM = Camera(640, 480, 600.0, 560.0, 330.0, 235.0, 1.5)
@@ -194,7 +195,7 @@ def _own_excess(p, model):
 def test_the_plan_says_how_far_its_own_margins_exceed_those_it_keeps(monkeypatch, capsys):
     """Settled, `paper`'s excess is at most SETTLED_PX; stopped after one round with margins (it
     needs three), the plan says by how much its own margins exceed them, and `vsplan plan` too."""
-    import vsplan.uncertainty
+    import vsplan.planning.uncertainty
     from vsplan_cli.main import main
 
     scenario = load_scenario("paper")
@@ -202,7 +203,7 @@ def test_the_plan_says_how_far_its_own_margins_exceed_those_it_keeps(monkeypatch
     settled = plan_scenario(scenario)
     assert settled.margin_excess_px == pytest.approx(_own_excess(settled, model), abs=1e-12)
     assert settled.margin_excess_px <= SETTLED_PX
-    monkeypatch.setattr(vsplan.uncertainty, "MAX_ROUNDS", 1)
+    monkeypatch.setattr(vsplan.planning.uncertainty, "MAX_ROUNDS", 1)
     early = plan_scenario(scenario)
     assert early.margin_excess_px == pytest.approx(_own_excess(early, model), abs=1e-12)
     assert early.margin_excess_px > 0.5
@@ -222,7 +223,7 @@ def test_when_the_margins_grow_past_a_solution_the_last_plan_that_had_one_is_kep
     before). Where along its rounds the real scenario meets a round without solution depends on
     the fixed point's last bits (the 12th round on one OpenBLAS kernel, none in 30 on another),
     so the test makes the third round's plan the one without solution."""
-    import vsplan.uncertainty
+    import vsplan.planning.uncertainty
     from vsplan.generate import random_scenario
     from vsplan.scenario import scenario_from_dict
 
@@ -236,7 +237,7 @@ def test_when_the_margins_grow_past_a_solution_the_last_plan_that_had_one_is_kep
         planned.append(plan(problem))
         return planned[-1]
 
-    monkeypatch.setattr(vsplan.uncertainty, "plan", recorded)
+    monkeypatch.setattr(vsplan.planning.uncertainty, "plan", recorded)
     p = plan_scenario(scenario)
     assert len(planned) == 3
     assert p.planned_positions is planned[-1].planned_positions
@@ -348,7 +349,7 @@ def test_s_star_itself_keeps_the_planning_margin_with_offsets_from_the_measured_
 
 
 def test_the_blocked_filter_is_the_recurrence():
-    from vsplan.uncertainty import first_order_filter
+    from vsplan.planning.uncertainty import first_order_filter
 
     rng = np.random.default_rng(0)
     for K in (1, 63, 64, 65, 1000):
@@ -384,6 +385,6 @@ def test_the_limits_law_is_slowed_where_the_margins_at_full_speed_have_no_soluti
     half = FeatureTrajectory.timed(slowed, **timed)
     # speeds halved and accelerations quartered: the same path in twice the time
     assert half.duration == pytest.approx(2.0 * full.duration, rel=1e-6)
-    monkeypatch.setattr("vsplan.uncertainty.SLOWER_SCALES", (1.0,))
+    monkeypatch.setattr("vsplan.planning.uncertainty.SLOWER_SCALES", (1.0,))
     with pytest.raises(InfeasibleError, match="for the stated uncertainties"):
         plan_scenario(scenario)

@@ -1,7 +1,7 @@
 """Small dense QPs on ProxSuite, every answer checked by KKT.
 
 ``min_x 1/2 x^T H x + c^T x  s.t.  A x = b,  G x <= h,  lb <= x <= ub`` with ``x`` (n,), for
-the arm's joint-space problems (the planner's per-waypoint steps, :mod:`vsplan.robot.planning`,
+the arm's joint-space problems (the planner's per-waypoint steps, :mod:`vsplan.planning.joints`,
 and the closed loop's differential IK, ``vsplan_sim.rigs.panda``, which builds its QP with mink) and the
 online controllers' QPs (:mod:`vsplan.controllers.cbf`, :mod:`vsplan.controllers.vpc`), which
 pass the previous period's answer as a warm start (``x0``, ``z0``).

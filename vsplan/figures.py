@@ -19,7 +19,7 @@ import numpy as np
 from vsplan.colors import marker_colors
 from vsplan.errors import DependencyError
 from vsplan.io import atomic_write, check_suffix
-from vsplan.plan import Plan
+from vsplan.planning.result import Plan
 
 __all__ = [
     "bench_figure",

@@ -23,7 +23,7 @@ With ``robot="rail"`` the free camera rides a rail: both views on a line paralle
 the target's centre, the initial view rolled by up to 0.3 rad and the desired one by up to 2
 rad; a workspace box keeps the camera centre within 1 cm of the chord, and ``[planner]
 rotation = "adapt"`` lets the planner turn the camera where the paper's geodesic has no
-feasible position (:mod:`vsplan.adapt`).
+feasible position (:mod:`vsplan.planning.adapt`).
 
 With ``robot="varied"`` the free camera's scenarios vary what the others keep fixed: the image
 size (:data:`VARIED_SIZES`, landscape and portrait), a focal length of 800 to 1200 px per 512 px

@@ -1,5 +1,6 @@
 """The vertices of a target's convex hull: the only points where a linear function of the
-points takes its least (or largest) value (:mod:`vsplan.support`, :mod:`vsplan.dense_check`)."""
+points takes its least (or largest) value (:mod:`vsplan.planning.support`,
+:mod:`vsplan.planning.dense_check`)."""
 
 from __future__ import annotations
 

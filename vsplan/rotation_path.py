@@ -1,8 +1,8 @@
 """A camera rotation along a path through key rotations: the geodesic between neighbouring keys.
 
 The paper keeps the straight path's rotation, one geodesic from the initial to the desired
-rotation (:class:`vsplan.straight.StraightPath`). With ``[planner] rotation = "adapt"`` the
-planner may turn the camera at some waypoints (:mod:`vsplan.adapt`); the rotation of the path is
+rotation (:class:`vsplan.planning.straight.StraightPath`). With ``[planner] rotation = "adapt"`` the
+planner may turn the camera at some waypoints (:mod:`vsplan.planning.adapt`); the rotation of the path is
 then :class:`KeyedRotation`: keys ``R_k`` at progress ``sigma_k`` (the two ends and the turned
 waypoints) and, between neighbouring keys, the geodesic ``R_k exp(lam log(R_k^T R_k+1))`` at the
 fraction ``lam`` of the progress between them (spherical linear interpolation of key frames).
@@ -32,7 +32,8 @@ Array = NDArray[np.float64]
 
 
 class RotationPath(Protocol):
-    """What a path's rotation answers (:class:`KeyedRotation`, :class:`vsplan.straight.StraightPath`)."""
+    """What a path's rotation answers (:class:`KeyedRotation`,
+    :class:`vsplan.planning.straight.StraightPath`)."""
 
     def rotation(self, sigma: ArrayLike) -> Array: ...
     def camera_points(self, sigma: Array, t: Array, points_w: Array) -> Array: ...

@@ -17,7 +17,7 @@ in radians, pixels in px; poses are given in the world frame. Schema (optional k
     [servo]                        # optional, see ServoSettings
     [sensor]                       # optional, see SensorSettings
     [robot]                        # optional: an arm carrying the camera, see vsplan.robot.settings
-    [cbf], [vpc]                   # optional: the online controllers, see vsplan.controllers.settings
+    [cbf], [vpc]                   # optional: the online controllers, see vsplan.settings.controllers
 
 An orientation is exactly one of ``rotvec`` (u*theta), ``rpy`` (R = Rz(yaw) Ry(pitch)
 Rx(roll)), ``quat_wxyz`` or, for cameras, ``look_at`` (a world point on the optical axis) with an
@@ -44,14 +44,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vsplan.camera import Camera
-from vsplan.controllers.settings import CBFSettings, VPCSettings
 from vsplan.errors import InputError, check_choice, did_you_mean
 from vsplan.poses import Pose, pose_vector
 from vsplan.robot.ik import POSE_CHECK_TOL, beyond_reach, inverse_kinematics, pose_error, reach_pose
 from vsplan.robot.panda import ROBOT_MODELS
 from vsplan.robot.settings import DEFAULT_JOINT_MARGIN_RAD, FREE_CAMERA, ROBOT_KEYS, RobotSettings
 from vsplan.rotations import exp_so3, from_quat_wxyz, from_rpy, look_at
-from vsplan.straight import check_step_count
+from vsplan.settings.controllers import CBFSettings, VPCSettings
+from vsplan.settings.limits import check_step_count
 from vsplan.target import TAG_FAMILIES, AprilTag
 
 __all__ = [
@@ -78,7 +78,7 @@ PLANNING_MARGIN_OFFSET_PX = 2.0
 DEFAULT_MARGIN_PX = 20.0
 DEFAULT_DEPTH_MIN_M = 0.05
 DEFAULT_STEP = 0.01
-#: ``[servo] timing``: the time law of a planned trajectory (see vsplan.servo.timing).
+#: ``[servo] timing``: the time law of a planned trajectory (see vsplan.planning.timing).
 TIMINGS = ("waypoints", "limits")
 #: The time law of a scenario that sets none: as fast as the servo's limits allow (slowed where
 #: the margins at full speed have no solution). The paper's quintic over the waypoints' time is
@@ -91,14 +91,14 @@ PLANNER_METHODS = ("waypoint", "path")
 #: "waypoint"`` (the ``paper`` built-in states it).
 DEFAULT_METHOD = "path"
 #: ``[planner] rotation``: the straight path's geodesic (the paper), or turned where a waypoint
-#: has no feasible position for it (see vsplan.adapt).
+#: has no feasible position for it (see vsplan.planning.adapt).
 PLANNER_ROTATIONS = ("geodesic", "adapt")
-#: Default ``[planner] smoothing`` of the whole-path QP [progress] (see vsplan.path_qp).
+#: Default ``[planner] smoothing`` of the whole-path QP [progress] (see vsplan.planning.path_qp).
 DEFAULT_SMOOTHING = 0.05
 #: Default relative uncertainties of the controller's calibration and depths, see ConstraintSettings.
 DEFAULT_CALIBRATION_UNCERTAINTY = 0.05
 DEFAULT_DEPTH_UNCERTAINTY = 0.10
-#: The least gap between two markers' images the planner keeps [px] (:mod:`vsplan.separation`).
+#: The least gap between two markers' images the planner keeps [px] (:mod:`vsplan.planning.separation`).
 DEFAULT_SEPARATION_PX = 4.0
 QUAT_NORM_TOL = 1e-3
 
@@ -111,7 +111,7 @@ def depth_error_bound(
     focal length off by ``d`` scales by up to ``d`` (PnP trades focal length for distance):
     ``(1 + depth) (1 + calibration) - 1``. :class:`InputError` (naming ``field``) when it reaches
     1: depths that may be off by 100 % or more can stall or reverse the feedback, and no margin
-    covers that (see :mod:`vsplan.uncertainty`)."""
+    covers that (see :mod:`vsplan.planning.uncertainty`)."""
     bound = (1.0 + depth) * (1.0 + calibration) - 1.0
     if bound >= 1.0:
         raise InputError(
@@ -135,7 +135,7 @@ class ConstraintSettings:
             the closed loop, which tracks the plan with some error, still holds the margin
             (``planning_margin_px`` sets both; default margin + 2 px, to which the planner adds,
             along the path, the tracking error that the uncertainties below can cause: see
-            :mod:`vsplan.uncertainty`).
+            :mod:`vsplan.planning.uncertainty`).
         planning_margin_given: the scenario sets a planning margin: the planner then keeps
             exactly that one and adds nothing for the uncertainties.
         calibration_uncertainty: how far the controller's fx, fy, cx, cy may be from the real
@@ -145,7 +145,7 @@ class ConstraintSettings:
         depth_min_m: least depth of every point [m].
         workspace_min, workspace_max: optional box for the camera centre [m] (3,).
         separation_px: the least gap between the images of two markers along the plan [px]
-            (less where an end view has less; see :mod:`vsplan.separation`).
+            (less where an end view has less; see :mod:`vsplan.planning.separation`).
     """
 
     margin_u_px: float = DEFAULT_MARGIN_PX
@@ -196,12 +196,12 @@ class ServoSettings:
             whole twist is scaled down, keeping its direction.
         waypoint_period_s: time between two waypoints of eq. (11) [s]: with ``timing =
             "waypoints"`` the trajectory lasts ``(||P_0|| / gamma) * waypoint_period_s`` (see
-            :mod:`vsplan.servo.trajectory`).
+            :mod:`vsplan.planning.trajectory`).
         timing: the time law of a planned trajectory: ``waypoints`` (the quintic over the
             duration above, slowed where the camera would pass its speed limits) or ``limits``
             (as fast as the speed limits and the accelerations below allow on the path, from
-            rest to rest; :mod:`vsplan.servo.timing`; slowed down where the margins for the
-            uncertainties at full speed have no solution, :attr:`vsplan.plan.Plan.time_scale`).
+            rest to rest; :mod:`vsplan.planning.timing`; slowed down where the margins for the
+            uncertainties at full speed have no solution, :attr:`vsplan.planning.result.Plan.time_scale`).
         max_linear_acceleration, max_angular_acceleration: the camera's acceleration limits
             [m/s^2], [rad/s^2] of the ``limits`` time law.
         feature_filter_gain: the trajectory-tracking controllers (``planned``, ``straight``)

@@ -14,7 +14,6 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 from typing import Any
 
-from vsplan.controllers.settings import BUFFER_PX, CBFSettings, VPCSettings
 from vsplan.errors import check_choice
 from vsplan.robot.panda import ROBOT_MODELS
 from vsplan.robot.settings import DEFAULT_HAND_EYE, DEFAULT_JOINT_MARGIN_RAD
@@ -37,6 +36,7 @@ from vsplan.scenario import (
     ServoSettings,
     toml_value,
 )
+from vsplan.settings.controllers import BUFFER_PX, CBFSettings, VPCSettings
 
 __all__ = ["STARTER_ROBOTS", "OptionalKey", "optional_keys", "starter_scenario"]
 

@@ -18,13 +18,13 @@ from pathlib import Path
 from vsplan.errors import DependencyError, InputError, VsplanError, check_choice
 from vsplan.generate import ROBOT_FAMILIES, write_random_scenarios
 from vsplan.io import atomic_write, check_output_dir, check_output_path, jsonable, write_json
-from vsplan.plan import Plan, plan_to_dict, summary
+from vsplan.planning.result import Plan, plan_to_dict, summary
+from vsplan.planning.separation import SEPARATION_TOL_PX
+from vsplan.planning.trajectory import SPEED_SHARE
+from vsplan.planning.uncertainty import MAX_ROUNDS, SETTLED_PX, plan_scenario, planned_trajectory
 from vsplan.scenario import SENSOR_TYPES, Scenario, TaughtImage, builtin_scenarios, builtin_text
 from vsplan.scenario import load_scenario as _load_scenario
-from vsplan.separation import SEPARATION_TOL_PX
-from vsplan.servo.trajectory import SPEED_SHARE
 from vsplan.starter import starter_scenario
-from vsplan.uncertainty import MAX_ROUNDS, SETTLED_PX, plan_scenario, planned_trajectory
 from vsplan_cli import EXIT_ERROR, EXIT_OK
 
 __all__ = ["run"]
@@ -145,7 +145,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
 def _trajectory_figures(result: Plan, scenario: Scenario) -> dict:
     """How long the trajectory that ``planned`` tracks along the plan lasts, and its time law:
     ``quintic``, ``slowed quintic`` (where the centre would pass ``SPEED_SHARE`` of the speed
-    limit, :func:`vsplan.servo.timing.slowed_quintic`) or ``limits``."""
+    limit, :func:`vsplan.planning.timing.slowed_quintic`) or ``limits``."""
     trajectory = planned_trajectory(result, scenario.servo)
     if scenario.servo.timing == "limits":
         law = "limits"

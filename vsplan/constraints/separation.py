@@ -11,7 +11,7 @@ the axis). The gap between the images of markers ``a`` and ``b`` is
 (negative: they overlap, and a detector sees one blob). For a fixed rotation ``g`` is not linear
 in the camera centre ``t`` (two depths divide), so the constraint ``g >= gap`` is linearized
 about a position ``t0`` per rotation (a previous plan's centre at the same progress, see
-:mod:`vsplan.separation`): ``g(t0) + grad g(t0) . (t - t0) >= gap``, the row
+:mod:`vsplan.planning.separation`): ``g(t0) + grad g(t0) . (t - t0) >= gap``, the row
 ``-grad g . t <= g(t0) - gap - grad g . t0``, scaled to unit norm as every row. Its
 :meth:`SeparationConstraint.residual` is the exact one, ``(gap - g(t)) / |grad g(t0)|``, equal
 to the row's at ``t0``; the dense check between waypoints then sees the true gap.

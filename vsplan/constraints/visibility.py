@@ -36,7 +36,7 @@ class VisibilityConstraint:
 
     The margins are numbers, or arrays of the batch shape of the rotations given to ``rows``
     (one margin per rotation: margins that vary along a path, see
-    :meth:`vsplan.problem.PlanningProblem.constraints`). Rows are ordered border-major: border b
+    :meth:`vsplan.planning.problem.PlanningProblem.constraints`). Rows are ordered border-major: border b
     (the order of the module docstring), point k at row ``b * N + k``.
     """
 

@@ -9,15 +9,15 @@ period), and their registry by name (:mod:`vsplan.controllers.registry`):
 - ``vpc``: :mod:`vsplan.controllers.vpc` (visual predictive control)
 
 A new controller is one module and one entry in ``CONTROLLERS``. The settings (``[cbf]``,
-``[vpc]``) are in :mod:`vsplan.controllers.settings`, which the scenario reader imports; this
-package loads the controllers themselves only when they are asked for.
+``[vpc]``) are in :mod:`vsplan.settings.controllers`, below the scenario reader and the
+controllers; this package loads the controllers themselves only when they are asked for.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-from vsplan.controllers.settings import CBFSettings, VPCSettings
+from vsplan.settings.controllers import CBFSettings, VPCSettings
 
 __all__ = ["CONTROLLERS", "CBFSettings", "VPCSettings", "controller_spec", "make_controller"]
 

@@ -18,11 +18,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vsplan.camera import Camera
-from vsplan.controllers.settings import BUFFER_PX
 from vsplan.dense_qp import DenseQP, QPData
 from vsplan.errors import SolverError
 from vsplan.poses import Pose
 from vsplan.servo.interaction import image_velocity_t
+from vsplan.settings.controllers import BUFFER_PX
 
 __all__ = [
     "ControlInput",
@@ -110,7 +110,7 @@ def margin_distances(A: Array, b: Array, uv: Array) -> Array:
 
 def online_margins(setup: ControlSetup, margin_px: float | None) -> tuple[float, float]:
     """The margins [px] (u, v) an online controller keeps: ``margin_px`` if set, else the
-    scenario's margins plus :data:`~vsplan.controllers.settings.BUFFER_PX` plus 3 sigma of the
+    scenario's margins plus :data:`~vsplan.settings.controllers.BUFFER_PX` plus 3 sigma of the
     pixel noise."""
     if margin_px is not None:
         return margin_px, margin_px
@@ -133,7 +133,7 @@ def soft_rows(G: Array, h: Array) -> tuple[Array, Array]:
 def model_vertices(setup: ControlSetup) -> tuple[Array, Array]:
     """The models of the image motion the stated uncertainties allow, as the vertices of their
     box: ``scale`` (V, 4), the true ``fx, fy, cx, cy`` over the controller's (each its own
-    factor ``1 / (1 +- calibration_uncertainty)``, as :mod:`vsplan.uncertainty`), and
+    factor ``1 / (1 +- calibration_uncertainty)``, as :mod:`vsplan.planning.uncertainty`), and
     ``depth`` (D,), the true depths over the controller's (``1 / (1 +- depth_uncertainty)``):
     V D models; one, the controller's own, without uncertainty."""
     c = setup.scenario.constraints

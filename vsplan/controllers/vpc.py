@@ -87,9 +87,9 @@ from vsplan.controllers.base import (
     visibility_rows,
 )
 from vsplan.controllers.ibvs import classic_twist
-from vsplan.controllers.settings import BUFFER_PX
 from vsplan.dense_qp import DenseQP, QPData
 from vsplan.servo import point_interaction, saturation_scale
+from vsplan.settings.controllers import BUFFER_PX
 
 __all__ = ["VPC", "Prediction", "adjoint", "exp_twists", "predict"]
 

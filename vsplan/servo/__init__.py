@@ -1,4 +1,6 @@
-"""Visual servoing: interaction matrices, control laws and desired-feature trajectories.
+"""Visual servoing: interaction matrices, control laws and the feature observer.
+
+The desired-feature trajectories a plan gives are :mod:`vsplan.planning.trajectory`.
 
 Conventions (ViSP's and Chaumette & Hutchinson's):
 
@@ -12,18 +14,15 @@ Conventions (ViSP's and Chaumette & Hutchinson's):
 from vsplan.servo.control import damped_times, ibvs_velocity, pbvs_velocity, saturate, saturation_scale
 from vsplan.servo.interaction import image_velocity, interaction_matrix, point_interaction
 from vsplan.servo.observer import FeatureObserver
-from vsplan.servo.trajectory import FeatureTrajectory, quintic
 
 __all__ = [
     "FeatureObserver",
-    "FeatureTrajectory",
     "damped_times",
     "ibvs_velocity",
     "image_velocity",
     "interaction_matrix",
     "pbvs_velocity",
     "point_interaction",
-    "quintic",
     "saturate",
     "saturation_scale",
 ]

@@ -11,7 +11,7 @@ Pixel noise of ``sigma`` then reaches the controller as ``sigma sqrt(K / (2 - K)
 for ``K = 0.1``), and what the camera does with it (its feedback gain times the pseudo-inverse
 of the interaction matrix, which can be large for a small or distant target) shrinks as much.
 The price is a bias where the model is wrong: with a prediction off by ``f`` [px/s] (the true
-image motion minus the model's, see :mod:`vsplan.uncertainty`) the estimate trails the truth by
+image motion minus the model's, see :mod:`vsplan.planning.uncertainty`) the estimate trails the truth by
 up to ``eps_k = (1 - K) (eps_{k-1} + |f| dt)`` (to first order: the model is taken at the
 estimate, not the truth), ``(1 - K) / K |f| dt`` in steady state; the planner's margins account
 for it. ``K = 1`` passes the detections through.

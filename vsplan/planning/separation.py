@@ -23,7 +23,7 @@ in the camera centre, so it enters the QP as rows linearized about a path, in ro
 4. Where a round has no solution, the last plan is kept, its shortfall said
    (``Plan.separation_short_px``; ``vsplan plan`` prints it).
 
-The uncertainty margins' rounds (:mod:`vsplan.uncertainty`) start each plan from the rows of
+The uncertainty margins' rounds (:mod:`vsplan.planning.uncertainty`) start each plan from the rows of
 the last, and do not try again where no path kept the markers apart.
 
 A plan whose markers keep their gaps is the plan of step 1, to the last bit. The rounds apply
@@ -45,8 +45,8 @@ from numpy.typing import NDArray
 from vsplan.camera import camera_points
 from vsplan.constraints.separation import Separation, image_radius
 from vsplan.errors import InfeasibleError, SolverError
-from vsplan.plan import Plan, path_poses, samples_per_segment, segment_samples
-from vsplan.problem import PlanningProblem
+from vsplan.planning.problem import PlanningProblem
+from vsplan.planning.result import Plan, path_poses, samples_per_segment, segment_samples
 
 __all__ = [
     "GAP_TOL_PX",
@@ -91,7 +91,7 @@ def applies(problem: PlanningProblem) -> bool:
 def least_gaps(plan: Plan) -> Array:
     """The least gap (P,) [px] of every pair of :func:`pairs` along ``plan``'s path (the planned
     features, the camera model of its problem), to ``GAP_TOL_PX``: at the waypoints, and at the
-    dense samples (:func:`vsplan.plan.dense_samples`) of the segments where it may be less by
+    dense samples (:func:`vsplan.planning.result.dense_samples`) of the segments where it may be less by
     more. A gap is smooth along a segment: it leaves the chord between its ends' values by about
     an eighth of its second difference there; a segment is sampled where a pair's lesser end,
     less the larger second difference at its ends (eight times that estimate) and

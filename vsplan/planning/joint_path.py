@@ -1,6 +1,6 @@
 """The arm's path planned in joint space, where keeping every waypoint's rotation has no solution.
 
-:mod:`vsplan.robot.planning` gives each waypoint of the visibility plan a configuration, one
+:mod:`vsplan.planning.joints` gives each waypoint of the visibility plan a configuration, one
 after the other, the camera keeping the waypoint's rotation. Two kinds of arm scenarios defeat
 that, and both need the rotation the joints can give instead of the geodesic's:
 
@@ -17,7 +17,7 @@ Here all the configurations ``q_k`` of the waypoints at progress ``sigma_k`` are
     sum_k w_k |p(q_k) - t_hat_k|^2  +  JOINT_SMOOTHING sum_k w_k |q''_k|^2
 
 (``t_hat_k`` the straight path's centre, ``q''`` the second difference in ``sigma``, ``w_k``
-the progress a waypoint stands for, as in :mod:`vsplan.path_qp`), subject at every waypoint to
+the progress a waypoint stands for, as in :mod:`vsplan.planning.path_qp`), subject at every waypoint to
 the rows of the problem's constraints evaluated at the camera pose ``T_wc(q_k)`` (visibility
 with the planning margins at ``sigma_k``, depth, workspace) and the joint range
 ``[q_lower, q_upper]``. Near an end the rows are allowed the straight pose's excess there (an
@@ -53,11 +53,11 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from vsplan.constraints import stack_residuals
-from vsplan.dense_check import segment_violations
 from vsplan.dense_qp import DenseQP, QPData
 from vsplan.errors import InfeasibleError
-from vsplan.path_qp import second_difference
-from vsplan.problem import PlanningProblem
+from vsplan.planning.dense_check import segment_violations
+from vsplan.planning.path_qp import second_difference
+from vsplan.planning.problem import PlanningProblem
 from vsplan.robot.ik import reach_pose
 from vsplan.rotation_path import KeyedRotation
 from vsplan.rotations import log_so3, skew

@@ -1,6 +1,6 @@
 """The whole-path plan (``[planner] method = "path"``): all waypoint positions in one sparse QP.
 
-The paper projects each waypoint on its own (:mod:`vsplan.planner`), so the planned path has
+The paper projects each waypoint on its own (:mod:`vsplan.planning.planner`), so the planned path has
 corners where the active constraints change. Here the interior waypoint centres ``t_i`` (the two
 ends are the given poses) are chosen together, for the waypoints' rotations of the straight
 path, minimizing
@@ -14,7 +14,7 @@ depend on the step), and ``l`` the smoothing length (``[planner] smoothing``, in
 progress: a detour spreads over about ``l`` of the path instead of ending in a corner). Subject
 to every waypoint's binding rows (visibility with the planning margin, depth, workspace: the
 same rows as the paper's projection). The dense check between waypoints
-(:func:`vsplan.dense_check.segment_violations`) runs after each solve; as in the paper's
+(:func:`vsplan.planning.dense_check.segment_violations`) runs after each solve; as in the paper's
 method, the straight pose at the worst sample of each violating segment becomes a new waypoint
 (here a new variable of the QP, smoothed with the others), until no sample violates.
 
@@ -41,7 +41,7 @@ from numpy.typing import NDArray
 from vsplan.constraints import LinearRows, stack_rows
 from vsplan.dense_qp import WARM_MU_IN
 from vsplan.errors import SolverError
-from vsplan.problem import PlanningProblem
+from vsplan.planning.problem import PlanningProblem
 
 __all__ = [
     "ActiveSetAnswer", "PathQP", "path_qp", "second_difference", "smooth_positions", "solve_active_set",

@@ -2,7 +2,7 @@
 
 The paper's formulation "allows the introduction of more constraints, like joint limits of the
 arm": here the per-waypoint projection (eq. 12) gains the arm (:func:`vsplan.robot.ik.
-joint_aware_step`). After the visibility plan (:mod:`vsplan.planner`), the waypoints are taken in
+joint_aware_step`). After the visibility plan (:mod:`vsplan.planning.planner`), the waypoints are taken in
 order of progress, each from the previous one's configuration (the first is the arm's initial
 configuration):
 
@@ -18,11 +18,11 @@ configuration):
    held, the visibility, depth and workspace rows at its progress, the joints in their range.
    The last waypoint (the desired pose) is reached exactly or the plan is infeasible.
 3. Where a position moved, the dense check between waypoints runs on the new path
-   (:func:`vsplan.dense_check.segment_violations`) and inserts waypoints as in the planner.
+   (:func:`vsplan.planning.dense_check.segment_violations`) and inserts waypoints as in the planner.
 4. Where that has no solution (a waypoint whose rotation no configuration in range realizes
    with the features in the margin: the wrist would have to roll the long way, or a joint binds
    near the edge of the workspace), the whole path is planned in joint space instead
-   (:mod:`vsplan.robot.joint_path`), the camera turning as the joints let it.
+   (:mod:`vsplan.planning.joint_path`), the camera turning as the joints let it.
 
 Between two waypoints the arm's joints move by the small difference of their configurations,
 and stay inside the joint range, which is convex (the closed loop's differential IK realizes
@@ -38,14 +38,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vsplan.constraints import stack_rows
-from vsplan.dense_check import segment_violations
 from vsplan.dense_qp import DenseQP
 from vsplan.errors import InfeasibleError, SolverError
-from vsplan.plan import Plan
-from vsplan.problem import PlanningProblem
+from vsplan.planning.dense_check import segment_violations
+from vsplan.planning.joint_path import JointPath, joint_space_path
+from vsplan.planning.problem import PlanningProblem
+from vsplan.planning.result import Plan
 from vsplan.qp import VIOLATION_TOL
 from vsplan.robot.ik import inverse_kinematics, joint_aware_step, reach_pose, reach_pose_in_range
-from vsplan.robot.joint_path import JointPath, joint_space_path
 
 __all__ = ["plan_configurations"]
 
@@ -62,7 +62,7 @@ def plan_configurations(plan: Plan) -> Plan:
     view's configuration reached from the initial one by least joint motion, the nearest to the
     initial one of several IK solutions, the nearest to the arm's neutral configuration, then
     none: least joint motion only); the first that gets through is kept. Where none does, the
-    path is planned in joint space (:mod:`vsplan.robot.joint_path`: the camera's rotation as
+    path is planned in joint space (:mod:`vsplan.planning.joint_path`: the camera's rotation as
     the joints give it), toward each candidate in the same order; if that fails too, the error
     of the waypoint-by-waypoint planning that got farthest is raised. With ``problem.joint_seed``
     (an earlier plan of the same problem, with other margins, was planned in joint space) the

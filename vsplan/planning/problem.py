@@ -17,12 +17,12 @@ from vsplan.constraints import (
 )
 from vsplan.constraints.separation import Separation
 from vsplan.hull import hull_vertices
+from vsplan.planning.straight import StraightPath
 from vsplan.poses import Pose
 from vsplan.robot.ik import within_reach
 from vsplan.robot.mount import ArmMount
 from vsplan.rotation_path import KeyedRotation, RotationPath
 from vsplan.scenario import DEFAULT_SMOOTHING, ConstraintSettings, Scenario
-from vsplan.straight import StraightPath
 
 __all__ = ["MarginProfile", "PlanningProblem"]
 
@@ -33,7 +33,7 @@ Array = NDArray[np.float64]
 class MarginProfile:
     """Extra margins [px] along a path, added to the planning margins: ``extra`` (K, 2) for the
     u borders (left, right) and the v borders (top, bottom) at progress ``sigma`` (K,),
-    increasing; linear in between, constant beyond the ends (see :mod:`vsplan.uncertainty`)."""
+    increasing; linear in between, constant beyond the ends (see :mod:`vsplan.planning.uncertainty`)."""
 
     sigma: Array
     extra: Array
@@ -77,11 +77,11 @@ class PlanningProblem:
 
     ``extra_constraints`` plug further constraints (any :class:`~vsplan.constraints.Constraint`)
     into the QP next to visibility, depth and workspace. ``margin_profile`` adds margins that
-    vary along the path to the planning margins (:mod:`vsplan.uncertainty` derives them).
+    vary along the path to the planning margins (:mod:`vsplan.planning.uncertainty` derives them).
     ``mount``: an arm carrying the camera, starting at the configuration ``q_initial``; with
-    ``plan_joints`` the plan keeps its joints inside their range (:mod:`vsplan.robot.planning`).
+    ``plan_joints`` the plan keeps its joints inside their range (:mod:`vsplan.planning.joints`).
     ``rotation = "adapt"`` lets the planner turn the camera where the geodesic rotation has no
-    feasible position (:mod:`vsplan.adapt`); the plan's problem then holds the turned rotation
+    feasible position (:mod:`vsplan.planning.adapt`); the plan's problem then holds the turned rotation
     (``adapted_rotation``), which :attr:`rotation_path` gives to everything that follows the path.
     """
 
@@ -96,15 +96,17 @@ class PlanningProblem:
     mount: ArmMount | None = None
     q_initial: Array | None = None
     plan_joints: bool = True
-    method: str = "waypoint"  # [planner] method: "waypoint" (the paper) or "path" (vsplan.path_qp)
+    method: str = "waypoint"  # [planner] method: "waypoint" (the paper) or "path" (vsplan.planning.path_qp)
     smoothing: float = DEFAULT_SMOOTHING  # [planner] smoothing: the whole-path QP's length [progress]
-    rotation: str = "geodesic"  # [planner] rotation: "geodesic" (the paper) or "adapt" (vsplan.adapt)
-    adapted_rotation: KeyedRotation | None = None  # the rotation the planner turned (vsplan.adapt)
+    rotation: str = (
+        "geodesic"  # [planner] rotation: "geodesic" (the paper) or "adapt" (vsplan.planning.adapt)
+    )
+    adapted_rotation: KeyedRotation | None = None  # the rotation the planner turned (vsplan.planning.adapt)
     #: The arm's joint-space path of an earlier plan of this problem (its progress (M,) and
-    #: configurations (M, n)): the planner starts there (vsplan.robot.joint_path).
+    #: configurations (M, n)): the planner starts there (vsplan.planning.joint_path).
     joint_seed: tuple[Array, Array] | None = None
     #: The radius of the markers about the points [m] (0: point features); the rows that keep
-    #: pairs of their images apart, linearized about earlier plans (vsplan.separation), and
+    #: pairs of their images apart, linearized about earlier plans (vsplan.planning.separation), and
     #: whether the planner keeps them apart (False once no path did).
     marker_radius_m: float = 0.0
     separation: tuple[Separation, ...] = ()
@@ -170,7 +172,7 @@ class PlanningProblem:
     @cached_property
     def hull_distances(self) -> Array:
         """The distances (H, H) [m] between the hull's vertices (``hull``'s order), for
-        :func:`vsplan.support.support_points`."""
+        :func:`vsplan.planning.support.support_points`."""
         M = self.points_w[self.hull]
         return np.sqrt(sum((M[:, None, i] - M[None, :, i]) ** 2 for i in range(3)))
 

@@ -2,8 +2,8 @@
 
 Between two waypoints ``a`` and ``b`` the camera centre moves on the segment and the rotation
 follows the path's (``problem.rotation_path``: the geodesic, or the turned rotation, see
-:mod:`vsplan.plan`). Each segment is sampled so that no point of the problem moves
-more than ``PX_PER_SAMPLE`` in the image between samples (:func:`vsplan.plan.samples_of_image`);
+:mod:`vsplan.planning.result`). Each segment is sampled so that no point of the problem moves
+more than ``PX_PER_SAMPLE`` in the image between samples (:func:`vsplan.planning.result.samples_of_image`);
 a sample violates a row when its residual exceeds the interpolation of that row's residuals at
 the two ends (clipped at zero: zero between feasible waypoints; the ends of the path may sit
 between the margin and the planning margin) by more than a tolerance of ``SEGMENT_TOL_PX``
@@ -58,9 +58,9 @@ from numpy.typing import NDArray
 from vsplan.camera import camera_points
 from vsplan.constraints import Constraint
 from vsplan.linalg import row_max, row_min, row_norm
-from vsplan.plan import samples_per_segment, segment_samples
-from vsplan.problem import PlanningProblem
-from vsplan.support import margin_change
+from vsplan.planning.problem import PlanningProblem
+from vsplan.planning.result import samples_per_segment, segment_samples
+from vsplan.planning.support import margin_change
 
 __all__ = ["SEGMENT_TOL_PX", "segment_violations"]
 
@@ -84,7 +84,7 @@ def segment_violations(
     (M, 3) [m]; ``check`` (M - 1,): only the segments where it is true (default: all).
 
     ``full``: the problem with all the target's points, when ``problem`` keeps only its support
-    points (:mod:`vsplan.support`). Another point's residual never exceeds the largest of the
+    points (:mod:`vsplan.planning.support`). Another point's residual never exceeds the largest of the
     kept ones, so it can only matter at a sample where that largest residual is more than the
     sample's excess (a row allowed a positive residual by its ends, as at the ends of the path),
     and only on a segment where some point's row can rise above its chord by the tolerance
@@ -172,7 +172,8 @@ class _Samples:
     @classmethod
     def of_segments(cls, sig: Array, t_wp: Array, j: NDArray[np.intp], count: NDArray[np.intp]) -> _Samples:
         """The samples of segments ``j`` (increasing) of the waypoints at progress ``sig`` with
-        centres ``t_wp``, ``count`` (J,) samples per segment (:func:`vsplan.plan.segment_samples`)."""
+        centres ``t_wp``, ``count`` (J,) samples per segment
+        (:func:`vsplan.planning.result.segment_samples`)."""
         return cls.along(sig, t_wp, *segment_samples(count, j))
 
     @classmethod

@@ -26,24 +26,11 @@ from numpy.typing import ArrayLike, NDArray
 from vsplan.errors import InputError
 from vsplan.poses import Pose, pose_vector
 from vsplan.rotations import skew
+from vsplan.settings.limits import check_step_count
 
 __all__ = ["StraightPath", "potential_field_steps"]
 
 Array = NDArray[np.float64]
-
-
-#: Most steps of eq. (11) a path may have (a guard against a step far too small).
-MAX_STEPS = 100_000
-
-
-def check_step_count(length: float, gamma: float) -> None:
-    """:class:`InputError` unless a path of ``||P_0|| = length`` takes at most ``MAX_STEPS`` steps."""
-    if length / gamma > MAX_STEPS:
-        raise InputError(
-            "planner.step",
-            gamma,
-            f"a step >= {length / MAX_STEPS:.3g}: ||P_0|| = {length:.4g} in at most {MAX_STEPS} steps",
-        )
 
 
 def potential_field_steps(P0: ArrayLike, gamma: float) -> Array:

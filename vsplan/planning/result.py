@@ -1,7 +1,7 @@
 """The planner's output: waypoints on the straight and the planned path, and figures of both.
 
 A path is a sequence of waypoints at increasing progress ``sigma`` in [0, 1] (see
-:mod:`vsplan.straight`). Between two waypoints the camera centre moves on the segment joining
+:mod:`vsplan.planning.straight`). Between two waypoints the camera centre moves on the segment joining
 them and the rotation follows the path's rotation ``R(sigma)``: the geodesic of the straight
 path, whose rotations the paper's planner keeps, moving only camera centres (eq. 12), or, with
 ``[planner] rotation = "adapt"``, the rotation the planner turned (``problem.rotation_path``,
@@ -19,8 +19,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from vsplan.constraints import stack_rows
 from vsplan.linalg import interp_columns, row_max, row_norm
+from vsplan.planning.problem import PlanningProblem
 from vsplan.poses import Pose
-from vsplan.problem import PlanningProblem
 from vsplan.rotation_path import RotationPath
 
 __all__ = [
@@ -61,20 +61,20 @@ class Plan:
     (M,) by the QP or ``inserted`` (M,) by the dense check; :attr:`waypoints` gives them as
     :class:`Waypoint` records. With an arm (``problem.mount``) and joint-aware planning,
     ``configurations`` (M, n) holds the arm's joints at each waypoint; ``joint_space``: the
-    path was planned in the joints, its rotation theirs (:mod:`vsplan.robot.joint_path`).
+    path was planned in the joints, its rotation theirs (:mod:`vsplan.planning.joint_path`).
     ``qp_solve_us``: the time of each QP solve [us] (a waypoint projected in a batch counts its
     share of the batch's time; a whole-path QP, its own); ``plan_time_ms``: the whole plan's.
     ``margin_excess_px``: with margins from stated uncertainties
-    (:func:`vsplan.uncertainty.plan_with_uncertainty`), the most by which the margins derived
+    (:func:`vsplan.planning.uncertainty.plan_with_uncertainty`), the most by which the margins derived
     from this plan exceed those it was planned with [px], 0 when they do not; above
-    ``vsplan.uncertainty.SETTLED_PX`` the rounds ended unsettled. ``None`` without such margins.
+    ``vsplan.planning.uncertainty.SETTLED_PX`` the rounds ended unsettled. ``None`` without such margins.
     ``min_separation_px``: the least gap between two markers' images along the path [px], and
     ``separation_short_px`` how far a pair's falls short of what it must keep (0 when every pair
-    keeps it; :mod:`vsplan.separation`); ``None`` where the planner does not keep them apart.
+    keeps it; :mod:`vsplan.planning.separation`); ``None`` where the planner does not keep them apart.
     ``time_scale`` (0, 1]: the ``limits`` time law tracks this plan with its speed limits times
     ``time_scale`` and its acceleration limits times its square (the same path, slower), where
     the margins for the uncertainties at full speed had no solution
-    (:func:`vsplan.uncertainty.plan_with_uncertainty`); 1 elsewhere.
+    (:func:`vsplan.planning.uncertainty.plan_with_uncertainty`); 1 elsewhere.
     """
 
     problem: PlanningProblem
@@ -87,7 +87,7 @@ class Plan:
     qp_solve_us: tuple[float, ...]
     plan_time_ms: float
     configurations: Array | None = None  # (M, n) [rad]: the arm's joints at each waypoint
-    joint_space: bool = False  # planned in the arm's joint space (vsplan.robot.joint_path)
+    joint_space: bool = False  # planned in the arm's joint space (vsplan.planning.joint_path)
     margin_excess_px: float | None = None  # [px]: its own margins over those kept (see above)
     min_separation_px: float | None = None  # [px]: the least gap between two markers' images
     separation_short_px: float | None = None  # [px]: how far a pair's gap falls short (see above)

@@ -1,7 +1,7 @@
 """Time laws of a planned path: when the trajectory is where (``[servo] timing``).
 
 - ``"waypoints"`` (the default): the quintic ``sigma(t) = q(t / T)`` with ``T = (||P_0|| /
-  gamma) waypoint_period_s`` (:mod:`vsplan.servo.trajectory`): each step of eq. (11) is given
+  gamma) waypoint_period_s`` (:mod:`vsplan.planning.trajectory`): each step of eq. (11) is given
   ``waypoint_period_s`` on average, whatever the path; slowed where the camera centre would
   move faster than the speed limit allows (:func:`slowed_quintic`).
 - ``"limits"`` (:func:`limits_time_law`): as fast as the camera's limits allow on this path,
@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vsplan.plan import Plan
+from vsplan.planning.result import Plan
 from vsplan.rotation_path import RotationPath
 
 __all__ = [

@@ -1,7 +1,7 @@
 """Desired features along a planned path, as functions of time: ``s_star(t)``, ``ds_star/dt``.
 
 Timing. The path is parametrized by the progress ``sigma`` in [0, 1] of eq. (11) (see
-:mod:`vsplan.straight`); eq. (11) takes ``||P_0|| / gamma`` steps of size ``gamma``. Each step
+:mod:`vsplan.planning.straight`); eq. (11) takes ``||P_0|| / gamma`` steps of size ``gamma``. Each step
 is given ``waypoint_period_s`` on average, so the trajectory lasts
 ``T = (||P_0|| / gamma) * waypoint_period_s`` and, with the control period ``dt``, each waypoint
 lasts ``waypoint_period_s / dt`` control steps on average. Progress follows the quintic time
@@ -11,11 +11,11 @@ peak speed in ``P`` is ``1.875`` times the mean ``gamma / waypoint_period_s``. T
 kept (``SPEED_SHARE`` of the servo's speed limits): the whole duration is stretched where the
 rotation would turn too fast (a path that turns more than the geodesic), and the quintic is
 slowed locally where the planned centre would move too fast (a corrected path whose centres
-jump; :func:`vsplan.servo.timing.slowed_quintic`).
+jump; :func:`vsplan.planning.timing.slowed_quintic`).
 
 Features. ``uv_star(t)`` is the target model projected at the path's pose at ``sigma(t)``
 (camera centre interpolated between waypoints, rotation on the geodesic, see
-:mod:`vsplan.plan`), plus an offset that fades from the difference between the features
+:mod:`vsplan.planning.result`), plus an offset that fades from the difference between the features
 measured in the initial image and the projection at the start, to the difference between the
 features measured in the desired image and the projection at the end. So ``uv_star(0)`` is
 what the camera sees at the start and ``uv_star(T)`` exactly the features of the desired image,
@@ -31,9 +31,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vsplan.camera import Camera
-from vsplan.plan import Plan
+from vsplan.planning.result import Plan
+from vsplan.planning.timing import TimeLaw, limits_time_law, quintic, slowed_law, slowed_quintic
 from vsplan.scenario import ServoSettings
-from vsplan.servo.timing import TimeLaw, limits_time_law, quintic, slowed_law, slowed_quintic
 
 __all__ = ["FeatureTrajectory", "quintic"]
 
@@ -52,7 +52,7 @@ class FeatureTrajectory:
     A plan made during the episode (replanning) starts at ``start_s`` [s], from the features
     measured then, and keeps the episode's time scaling: its progress is the remaining share of
     the quintic, ``(q(t/T) - q(start/T)) / (1 - q(start/T))`` (or of the episode's time law
-    ``law``, :mod:`vsplan.servo.timing`), so that the path's speed goes on as it was and the
+    ``law``, :mod:`vsplan.planning.timing`), so that the path's speed goes on as it was and the
     trajectory still ends, at rest, at ``T = duration``; :meth:`replanned` slows that share
     where the new path's centre would pass the speed limit (it then ends later).
     """
@@ -77,13 +77,13 @@ class FeatureTrajectory:
         uv_start: Array,
         uv_end: Array,
     ) -> FeatureTrajectory:
-        """The trajectory of ``plan`` with the time law ``servo.timing`` (:mod:`vsplan.servo.timing`).
+        """The trajectory of ``plan`` with the time law ``servo.timing`` (:mod:`vsplan.planning.timing`).
 
         With ``"waypoints"``, the paper's duration, or longer where the quintic's peak angular
         speed along the path would exceed ``SPEED_SHARE`` of the servo's limit (a path that
         turns much more than the geodesic, as the arm's joint-space paths can); and where the
         camera centre would move faster than that share of ``max_linear_speed``, the quintic
-        slowed there (:func:`~vsplan.servo.timing.slowed_quintic`, the trajectory's ``law``).
+        slowed there (:func:`~vsplan.planning.timing.slowed_quintic`, the trajectory's ``law``).
         With ``"limits"``, the fastest law under the servo's limits, speeds scaled by the plan's
         ``time_scale`` and accelerations by its square."""
         if servo.timing == "waypoints":
@@ -94,7 +94,7 @@ class FeatureTrajectory:
             duration = max(out.duration, _speed_floor(plan, planned, servo))
             law = slowed_quintic(plan, duration, SPEED_SHARE * servo.max_linear_speed, planned)
             return replace(out, duration=duration if law is None else law.duration, law=law)
-        k = plan.time_scale  # slowed for the margins (vsplan.uncertainty.plan_with_uncertainty)
+        k = plan.time_scale  # slowed for the margins (vsplan.planning.uncertainty.plan_with_uncertainty)
         law = limits_time_law(
             plan, k * servo.max_linear_speed, k * servo.max_angular_speed,
             k * k * servo.max_linear_acceleration, k * k * servo.max_angular_acceleration, planned,
@@ -118,7 +118,7 @@ class FeatureTrajectory:
         at ``duration`` [s] with the time law ``law`` (``None``: the quintic): the share of that
         law's progress that remains (see the class docstring), slowed where the new plan's
         centre would move faster than ``SPEED_SHARE`` of ``servo.max_linear_speed``
-        (:func:`~vsplan.servo.timing.slowed_quintic`, :func:`~vsplan.servo.timing.slowed_law`),
+        (:func:`~vsplan.planning.timing.slowed_quintic`, :func:`~vsplan.planning.timing.slowed_law`),
         so that it may end later than ``duration``."""
         uv_start, uv_end = np.asarray(uv_start), np.asarray(uv_end)
         cap = SPEED_SHARE * servo.max_linear_speed
@@ -226,7 +226,7 @@ def _speed_floor(plan: Plan, planned: bool, servo: ServoSettings) -> float:
     ``SPEED_SHARE`` of ``servo``'s limit: over a duration ``T`` the camera turns at
     ``rate(q(tau)) q'(tau) / T`` (``rate = d theta / d sigma``, the rotation path's), so ``T`` is
     the peak of the numerator over the limit. (The centre's speed is kept locally instead, by
-    :func:`~vsplan.servo.timing.slowed_quintic`: where it passes the limit, the corrected
+    :func:`~vsplan.planning.timing.slowed_quintic`: where it passes the limit, the corrected
     centres jump over a short stretch, and stretching the whole duration for it would make a
     trajectory many times longer.)"""
     tau = np.linspace(0.0, 1.0, FLOOR_SAMPLES)

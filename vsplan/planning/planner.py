@@ -1,6 +1,6 @@
 """The planner: the straight path of eq. (11), corrected by the visibility QP of eq. (12).
 
-1. Waypoints of eq. (11) at progress ``sigma_i`` (:mod:`vsplan.straight`).
+1. Waypoints of eq. (11) at progress ``sigma_i`` (:mod:`vsplan.planning.straight`).
 2. Every interior waypoint whose straight-line position violates a constraint row (with the
    planning margin) is replaced by the exact projection of that position onto the feasible set
    for the waypoint's rotation (eq. 12-16), on the binding rows (5, plus 6 for a workspace box,
@@ -9,7 +9,7 @@
    ProjectionQP`) where that fails or the waypoint is infeasible. The two end waypoints are the
    given poses and are never moved.
 3. Dense check between waypoints (the rotation changes along a segment): each segment is sampled
-   and checked (:func:`vsplan.dense_check.segment_violations`); where a sample violates a row
+   and checked (:func:`vsplan.planning.dense_check.segment_violations`); where a sample violates a row
    by more than the interpolation of that row's residuals at the two ends allows (zero between
    feasible waypoints; the ends of the path may sit between the margin and the planning
    margin), the straight pose at the worst sample becomes a new waypoint, projected if needed.
@@ -17,31 +17,31 @@
    sample violates.
 
 With many target points the planner works with the support points only
-(:mod:`vsplan.support`): those that can decide a row somewhere on the path, so the QPs and the
+(:mod:`vsplan.planning.support`): those that can decide a row somewhere on the path, so the QPs and the
 checks are the same; the dense samples are counted from the image motion of these points, and
 the dense check looks at the others where a row is allowed a positive residual.
 
 The planning margin may vary along the path (``problem.margin_profile``, see
-:mod:`vsplan.uncertainty`): the constraints of a waypoint or sample are those at its progress.
+:mod:`vsplan.planning.uncertainty`): the constraints of a waypoint or sample are those at its progress.
 
 With an arm carrying the camera (``problem.mount``, ``plan_joints``), the plan then gains a
 configuration per waypoint and moves the waypoints where the joints would leave their range
-(:mod:`vsplan.robot.planning`).
+(:mod:`vsplan.planning.joints`).
 
 With ``problem.method == "path"`` (``[planner] method``), step 2 is the whole-path QP of
-:mod:`vsplan.path_qp` instead (every interior centre at once, smooth), and in step 3 the dense
+:mod:`vsplan.planning.path_qp` instead (every interior centre at once, smooth), and in step 3 the dense
 check's worst samples become new variables of that QP, solved again until none violates.
 
 With ``problem.rotation == "adapt"`` (``[planner] rotation``), where step 2 or 3 finds a
 waypoint with no feasible position for the geodesic rotation, the camera is turned toward the
-target at every waypoint that has none (:mod:`vsplan.adapt`) and the path is planned again
+target at every waypoint that has none (:mod:`vsplan.planning.adapt`) and the path is planned again
 with that rotation (``problem.rotation_path``; the plan's problem holds it), until every
 waypoint, and every waypoint the dense check inserts, has one. A geodesic that is feasible
 costs nothing more.
 
 Where the plan brings the images of two markers closer than ``[constraints] separation_px``,
 it is planned again with rows that keep them apart, linearized about the last plan, until the
-gaps hold (:mod:`vsplan.separation`); a plan that keeps them is unchanged.
+gaps hold (:mod:`vsplan.planning.separation`); a plan that keeps them is unchanged.
 
 A waypoint with no feasible position raises :class:`~vsplan.errors.InfeasibleError` naming the
 waypoint and the constraint groups that cannot hold together.
@@ -55,19 +55,19 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import NDArray
 
-from vsplan.adapt import adapt_rotation
 from vsplan.constraints import LinearRows, stack_rows
-from vsplan.dense_check import segment_violations
 from vsplan.errors import InfeasibleError
-from vsplan.infeasible import GEODESIC_HINT, HINT, infeasible_waypoint
 from vsplan.linalg import row_max
-from vsplan.path_qp import smooth_positions
-from vsplan.plan import Plan
-from vsplan.problem import PlanningProblem
+from vsplan.planning.adapt import adapt_rotation
+from vsplan.planning.dense_check import segment_violations
+from vsplan.planning.infeasible import GEODESIC_HINT, HINT, infeasible_waypoint
+from vsplan.planning.joints import plan_configurations
+from vsplan.planning.path_qp import smooth_positions
+from vsplan.planning.problem import PlanningProblem
+from vsplan.planning.result import Plan
+from vsplan.planning.separation import separated
+from vsplan.planning.support import support_points
 from vsplan.qp import VIOLATION_TOL, ProjectionQP, project_batch
-from vsplan.robot.planning import plan_configurations
-from vsplan.separation import separated
-from vsplan.support import support_points
 
 __all__ = ["plan"]
 
@@ -200,7 +200,7 @@ def _smooth(
     solve_us: list[float],
 ) -> tuple[Array, Array, Array, Array, Array]:
     """The waypoints ``sig``, ``R``, ``t_straight``, their centres of the whole-path QP
-    (:mod:`vsplan.path_qp`) and which were inserted, with the dense check's worst samples
+    (:mod:`vsplan.planning.path_qp`) and which were inserted, with the dense check's worst samples
     inserted as waypoints until none violates. An end of the path may sit inside the planning
     margin (the views need only the margin): a waypoint near an end is allowed the straight
     path's excess over each of its rows there, times a weight falling linearly from 1 at the end

@@ -48,8 +48,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vsplan.constraints import LinearRows, normalized_rows, stack_rows
-from vsplan.infeasible import HINT, infeasible_waypoint
-from vsplan.problem import PlanningProblem
+from vsplan.planning.infeasible import HINT, infeasible_waypoint
+from vsplan.planning.problem import PlanningProblem
 from vsplan.qp import KKT_TOL, VIOLATION_TOL, project_batch
 from vsplan.rotation_path import KeyedRotation
 from vsplan.rotations import exp_so3

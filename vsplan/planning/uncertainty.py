@@ -34,7 +34,7 @@ Two more terms, known when planning: pixel noise of ``sigma`` px (``[sensor] noi
 ``3 sigma / sqrt(F)`` in the taught images (means of ``F = teaching_frames`` frames) and passes
 ``3 sigma sqrt(lambda_ dt / 2)`` into the camera's motion; and ``s_star(t)`` is the projection
 the planner constrains plus an offset that fades from the initial to the desired image
-(:mod:`vsplan.servo.trajectory`), which moves it by ``|offset(sigma)|``.
+(:mod:`vsplan.planning.trajectory`), which moves it by ``|offset(sigma)|``.
 
 The extra planning margin at progress ``sigma``, for the u borders and for the v borders, is
 the largest over the points of ``b + |offset|``, plus the noise term
@@ -62,13 +62,14 @@ from numpy.typing import NDArray
 from vsplan.camera import Camera
 from vsplan.errors import InfeasibleError
 from vsplan.linalg import row_max
-from vsplan.plan import Plan
-from vsplan.planner import plan
-from vsplan.problem import MarginProfile, PlanningProblem
+from vsplan.planning.planner import plan
+from vsplan.planning.problem import MarginProfile, PlanningProblem
+from vsplan.planning.result import Plan
+from vsplan.planning.timing import TimeLaw
+from vsplan.planning.trajectory import FeatureTrajectory
 from vsplan.scenario import Scenario, ServoSettings, depth_error_bound
-from vsplan.servo import FeatureTrajectory, point_interaction
+from vsplan.servo import point_interaction
 from vsplan.servo.interaction import image_velocity_t
-from vsplan.servo.timing import TimeLaw
 
 __all__ = [
     "TrackingBound",
@@ -93,7 +94,7 @@ MAX_ROUNDS = 6
 SETTLED_PX = 0.05
 #: The ``limits`` time law's scales tried in turn where the margins at full speed have no
 #: solution (the tracking bound grows with the features' speed): speeds times the scale,
-#: accelerations times its square (:attr:`vsplan.plan.Plan.time_scale`).
+#: accelerations times its square (:attr:`vsplan.planning.result.Plan.time_scale`).
 SLOWER_SCALES = (1.0, 0.5, 0.25)
 
 
@@ -285,7 +286,7 @@ def plan_with_uncertainty(
     ``uv_start``, ``uv_end`` (N, 2) [px]: the features measured in the initial and desired
     images, when known (their offsets from the projection then count, see the module docstring);
     without them, the projections. ``start_s``, ``duration_s``: the timing of the trajectory
-    that will track the plan (see :class:`~vsplan.servo.FeatureTrajectory`; default: from the
+    that will track the plan (see :class:`~vsplan.planning.trajectory.FeatureTrajectory`; default: from the
     start, over the plan's own duration and time law; ``law``, the episode's time law, with
     ``duration_s``). Plans until the plan keeps the margins derived from itself, each round
     with the larger of all margins derived so far (after ``MAX_ROUNDS`` plans with margins, or
@@ -391,7 +392,7 @@ def planned_trajectory(
     p: Plan, servo: ServoSettings, uv_start: Array | None = None, uv_end: Array | None = None
 ) -> FeatureTrajectory:
     """The trajectory that ``planned`` tracks along ``p`` from the start of an episode, timed by
-    ``servo``'s time law (:meth:`~vsplan.servo.FeatureTrajectory.timed`), from the features
+    ``servo``'s time law (:meth:`~vsplan.planning.trajectory.FeatureTrajectory.timed`), from the features
     ``uv_start`` to ``uv_end`` (N, 2) [px] measured in the two images (default: the
     projections at the path's ends)."""
     ends = _ends(p, uv_start, uv_end)

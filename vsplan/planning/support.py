@@ -17,8 +17,8 @@ are those of a kept point, at every pose of the path, exactly (up to rounding). 
 the vertices of the target's convex hull only (of its plane or line when it is flat): a linear
 function's least value over the points is a vertex's, so the other points never decide a row;
 for 256 random points in a box, about a fifth are vertices. The planner then works with the kept
-points only (:mod:`vsplan.planner`, :mod:`vsplan.dense_check`), whatever the number of points of
-the target: 4 to 256 points cost it about the same.
+points only (:mod:`vsplan.planning.planner`, :mod:`vsplan.planning.dense_check`), whatever the
+number of points of the target: 4 to 256 points cost it about the same.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vsplan.linalg import row_norm
-from vsplan.problem import PlanningProblem
+from vsplan.planning.problem import PlanningProblem
 
 __all__ = ["ARCS", "margin_change", "support_points"]
 
