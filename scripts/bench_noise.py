@@ -1,5 +1,5 @@
 """Convergence under pixel noise: the final pose error and the steps of episodes at several noise
-levels, with the statistical convergence test (``vsplan_sim.episode.convergence_threshold_px``).
+levels, with the statistical convergence test (``vsplan_sim.metrics.convergence_threshold_px``).
 
     python scripts/bench_noise.py [SCENARIO] [--sigmas 0.5,1,2] [--seeds 5] [--sensor render]
 

@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from vsplan_sim.episode import EpisodeResult, summary
+from vsplan_sim.metrics import summary
+from vsplan_sim.records import EpisodeResult
 
 __all__ = ["episode_to_dict"]
 

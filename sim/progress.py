@@ -17,7 +17,7 @@ from typing import TextIO
 
 import numpy as np
 
-from vsplan_sim.episode import EpisodeContext, StepRecord
+from vsplan_sim.records import EpisodeContext, StepRecord
 
 __all__ = ["BenchProgress", "EpisodeProgress", "StatusLine", "expected_steps"]
 

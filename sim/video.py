@@ -28,7 +28,7 @@ from vsplan_sim.video_drawing import VideoFrame, VideoInputs
 from vsplan_sim.video_writer import VIDEO_FORMAT, VIDEO_SUFFIXES, VideoWriter, last_line
 
 if TYPE_CHECKING:
-    from vsplan_sim.episode import EpisodeContext, StepRecord
+    from vsplan_sim.records import EpisodeContext, StepRecord
 
 __all__ = ["VIDEO_FPS", "EpisodeVideo", "VideoWriter"]
 

@@ -29,7 +29,7 @@ from vsplan_sim.scene import build_scene
 
 if TYPE_CHECKING:
     from vsplan.scenario import Scenario
-    from vsplan_sim.episode import EpisodeContext
+    from vsplan_sim.records import EpisodeContext
 
 __all__ = ["FrameDrawer", "VideoFrame", "VideoInputs"]
 

@@ -135,7 +135,7 @@ def test_sweep_levels_of_a_grid_and_the_spec_of_an_older_bench_json():
 
 
 def test_sweep_values_are_toml_lists_and_strings_split_at_top_level_commas():
-    from vsplan_cli.commands import _sweep
+    from vsplan_cli.commands.bench import _sweep
 
     assert _sweep("servo.push_position_m=[0.1,0,0],[0.2, 0, 0]") == (
         "servo.push_position_m", ([0.1, 0, 0], [0.2, 0, 0]),

@@ -73,7 +73,7 @@ def test_a_jump_restarts_the_estimate():
 
 def test_the_loop_gives_the_trackers_an_observer_whose_jumps_are_above_the_noise():
     from vsplan.scenario import load_scenario
-    from vsplan_sim.episode import OBSERVER_RESET_PX, feature_observer
+    from vsplan_sim.loop import OBSERVER_RESET_PX, feature_observer
 
     for sigma in (0.0, 1.0, 2.0):
         scenario = load_scenario("paper", {"sensor.noise_px": sigma})

@@ -169,7 +169,7 @@ def test_bad_planner_settings_are_named(planner, message):
 def test_the_cli_method_option_and_a_sweep_of_methods(capsys):
     import json
 
-    from vsplan_cli.commands import _sweep
+    from vsplan_cli.commands.bench import _sweep
     from vsplan_cli.main import main
 
     assert main(["plan", "paper", "--json", "--method", "path"]) == 0

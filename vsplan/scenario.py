@@ -185,7 +185,7 @@ class ServoSettings:
             feature, averaged over the last ``convergence_window`` frames, is within this distance
             of its final desired position [px]; with sensor noise of sigma px, within
             ``convergence_px + 3 sigma / sqrt(convergence_window)``, 3 standard deviations of that
-            mean (see :func:`vsplan_sim.episode.convergence_threshold_px`).
+            mean (see :func:`vsplan_sim.metrics.convergence_threshold_px`).
         convergence_window: frames averaged by the convergence test.
         interaction: the interaction matrix of the feedback: at the ``current`` features (depth
             from the pose estimate), at the ``desired`` ones (depth from the plan), or their

@@ -14,7 +14,7 @@ Exit codes (the same for every command):
 
 This module imports only the standard library, and the numerical libraries are loaded with
 SIGINT and SIGTERM held, so that an interrupt at any moment ends with that one line; the
-commands live in :mod:`vsplan_cli.commands`.
+commands live in :mod:`vsplan_cli.commands`, one module each.
 """
 
 from __future__ import annotations
@@ -221,7 +221,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             if loaded is not None:
                 raise loaded
-            return commands.run(args)
+            return commands.run_command(args)
         except VsplanError as e:
             print(f"vsplan: error: {e}", file=sys.stderr)
             return EXIT_INPUT
