@@ -7,7 +7,7 @@ from collections import deque
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vsplan.scenario import ServoSettings
+from vsplan.settings.records import ServoSettings
 
 __all__ = ["Actuator"]
 

@@ -62,7 +62,7 @@ from vsplan.planning.problem import PlanningProblem
 from vsplan.planning.trajectory import FeatureTrajectory
 from vsplan.planning.uncertainty import TrackingModel, plan_with_uncertainty
 from vsplan.poses import Pose
-from vsplan.scenario import SENSOR_TYPES, Scenario
+from vsplan.settings.records import SENSOR_TYPES, Scenario
 from vsplan_sim.detect import MIN_AREA_PX, border_loss, ellipse_area_px, sphere_image_bounds
 from vsplan_sim.loop import ControlLoop, feature_observer
 from vsplan_sim.metrics import convergence_threshold_px, summary

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from vsplan.scenario import arm_mount
 from vsplan_sim.metrics import summary
 from vsplan_sim.records import EpisodeResult
 
@@ -20,7 +21,7 @@ def _pairs(uv: np.ndarray) -> list[list[float] | None]:
 
 def _robot(result: EpisodeResult) -> dict | None:
     """The arm of an arm episode: its model, joint names and limits [rad]; ``None`` for the free camera."""
-    mount = result.scenario.robot.mount
+    mount = arm_mount(result.scenario.robot)
     if mount is None:
         return None
     arm = mount.arm

@@ -22,8 +22,8 @@ from vsplan.planning.result import Plan
 from vsplan.planning.trajectory import FeatureTrajectory
 from vsplan.planning.uncertainty import TrackingModel, plan_with_uncertainty
 from vsplan.poses import Pose, log_se3
-from vsplan.scenario import Scenario
 from vsplan.servo import FeatureObserver, saturation_scale
+from vsplan.settings.records import Scenario
 from vsplan_sim.actuation import Actuator
 from vsplan_sim.metrics import convergence_threshold_px, unsettled
 from vsplan_sim.records import TIMED, EpisodeResult, StepRecord

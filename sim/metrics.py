@@ -10,7 +10,8 @@ from numpy.typing import NDArray
 from vsplan.planning.result import Plan
 from vsplan.planning.uncertainty import SETTLED_PX
 from vsplan.rotations import rotation_angle
-from vsplan.scenario import Scenario
+from vsplan.scenario import arm_mount
+from vsplan.settings.records import Scenario
 from vsplan_sim.records import EpisodeResult
 
 __all__ = ["convergence_threshold_px", "summary", "unsettled"]
@@ -74,7 +75,7 @@ def _law_ms(result: EpisodeResult) -> dict | None:
 def _joint_margin(result: EpisodeResult) -> float | None:
     """The least distance of any joint to its limit over the steps [rad] (negative: a joint
     left its range); ``None`` for the free camera or an episode of zero steps."""
-    mount = result.scenario.robot.mount
+    mount = arm_mount(result.scenario.robot)
     if mount is None or not result.steps:
         return None
     return float(mount.arm.limit_margin(np.array([r.q for r in result.steps])).min())

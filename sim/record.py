@@ -11,7 +11,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from vsplan.io import write_json
-from vsplan.scenario import Scenario
+from vsplan.settings.records import Scenario
 from vsplan_sim.episode import EpisodeContext, EpisodeInterrupted, EpisodeResult, StepRecord, run_episode
 from vsplan_sim.log import episode_to_dict
 from vsplan_sim.video import EpisodeVideo

@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 from vsplan.planning.result import Plan
 from vsplan.planning.trajectory import FeatureTrajectory
 from vsplan.poses import Pose
-from vsplan.scenario import Scenario
+from vsplan.settings.records import Scenario
 from vsplan_sim.scene import Scene
 
 __all__ = [

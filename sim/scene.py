@@ -38,7 +38,7 @@ from vsplan.colors import marker_colors
 from vsplan.errors import DependencyError, InputError
 from vsplan.poses import Pose
 from vsplan.rotations import look_at, to_quat_wxyz
-from vsplan.scenario import Scenario
+from vsplan.settings.records import Scenario
 from vsplan.target import AprilTag
 from vsplan_sim.apriltag import tag_image
 

@@ -27,7 +27,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from vsplan.scenario import SensorSettings
+from vsplan.settings.records import SensorSettings
 from vsplan.target import AprilTag
 from vsplan_sim.apriltag import TagDetector
 from vsplan_sim.detect import (

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from vsplan.errors import OutputError, check_choice
 from vsplan.io import atomic_write, check_suffix
-from vsplan.scenario import Scenario
+from vsplan.settings.records import Scenario
 from vsplan_sim.render import SceneRenderer
 from vsplan_sim.rigs import make_rig
 from vsplan_sim.scene import build_scene

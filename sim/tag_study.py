@@ -19,7 +19,8 @@ from numpy.typing import NDArray
 from vsplan.camera import Camera
 from vsplan.poses import Pose
 from vsplan.rotations import exp_so3, look_at
-from vsplan.scenario import Scenario, scenario_from_dict
+from vsplan.scenario import scenario_from_dict
+from vsplan.settings.records import Scenario
 from vsplan.target import AprilTag
 from vsplan_sim.apriltag import TagDetector, quad_area
 from vsplan_sim.render import SceneRenderer

@@ -22,7 +22,7 @@ import cv2
 from vsplan import scenario as _scenario
 from vsplan.errors import InputError, SensingError
 from vsplan.poses import Pose
-from vsplan.scenario import Scenario, TaughtImage
+from vsplan.settings.records import Scenario, TaughtImage
 from vsplan_sim.pose_estimation import estimate_pose
 from vsplan_sim.scene import marker_colors
 from vsplan_sim.sensors import target_detector

@@ -28,7 +28,7 @@ from vsplan_sim.render import SceneRenderer, set_render_state
 from vsplan_sim.scene import build_scene
 
 if TYPE_CHECKING:
-    from vsplan.scenario import Scenario
+    from vsplan.settings.records import Scenario
     from vsplan_sim.records import EpisodeContext
 
 __all__ = ["FrameDrawer", "VideoFrame", "VideoInputs"]

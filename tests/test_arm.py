@@ -15,7 +15,7 @@ from vsplan.dense_qp import DenseQP, QPData
 from vsplan.generate import random_scenario
 from vsplan.poses import exp_se3
 from vsplan.rotations import log_so3
-from vsplan.scenario import load_scenario, scenario_from_dict
+from vsplan.scenario import arm_mount, load_scenario, scenario_from_dict
 from vsplan_sim.episode import run_episode, summary
 from vsplan_sim.log import episode_to_dict
 from vsplan_sim.rigs import ArmRig, make_rig
@@ -39,7 +39,7 @@ def _rig(scenario, scene) -> tuple[ArmRig, mujoco.MjData]:
 def test_the_eye_camera_sits_at_the_hand_eye_transform(tabletop):
     scenario, scene = tabletop
     rig, _ = _rig(scenario, scene)
-    mount = scenario.robot.mount
+    mount = arm_mount(scenario.robot)
     rng = np.random.default_rng(0)
     for _ in range(10):
         q = rng.uniform(mount.q_lower, mount.q_upper)
@@ -71,7 +71,7 @@ def test_the_arm_tracks_a_twist_through_its_dynamics(tabletop):
     assert np.linalg.norm(T.t - expected.t) < 5e-4
     assert np.linalg.norm(log_so3(T.R.T @ expected.R)) < 2e-3
     assert np.isclose(data.time, 100 * dt)
-    mount = scenario.robot.mount
+    mount = arm_mount(scenario.robot)
     assert mount.arm.limit_margin(rig.joints()).min() > 0.0
     assert scene.substeps == 5 and np.isclose(scene.model.opt.timestep, dt / 5)
 
@@ -92,7 +92,7 @@ def test_the_arm_stops_at_its_limits(tabletop, v):
     scenario, scene = tabletop
     rig, _ = _rig(scenario, scene)
     rig.place(scenario.T_wc_initial)
-    arm = scenario.robot.mount.arm
+    arm = arm_mount(scenario.robot).arm
     least = np.inf
     for _ in range(300):
         rig.move(v, scenario.servo.dt)
@@ -124,7 +124,7 @@ def test_arm_episode_converges_with_joints_in_range_and_logs_them(tmp_path):
     s = summary(result)
     assert s["status"] == "converged", s["message"]
     assert s["min_margin_px"]["true"] >= 20.0
-    mount = result.scenario.robot.mount
+    mount = arm_mount(result.scenario.robot)
     q = np.array([r.q for r in result.steps])
     assert s["min_joint_margin_rad"] == pytest.approx(mount.arm.limit_margin(q).min())
     assert s["min_joint_margin_rad"] > 0.0

@@ -10,7 +10,7 @@ import pytest
 
 from vsplan.planning.straight import StraightPath
 from vsplan.poses import Pose
-from vsplan.scenario import load_scenario
+from vsplan.scenario import arm_mount, load_scenario
 from vsplan_cli.main import main
 
 
@@ -406,7 +406,7 @@ def test_scenarios_random_for_the_arm(tmp_path):
     assert [p.name for p in files] == ["random_panda_s3_000.toml", "random_panda_s3_001.toml"]
     for path in files:
         scenario = load_scenario(path)
-        mount = scenario.robot.mount
+        mount = arm_mount(scenario.robot)
         assert scenario.robot.model == "panda" and mount is not None
         q = scenario.robot.q_initial
         assert np.all(q >= mount.q_lower) and np.all(q <= mount.q_upper)

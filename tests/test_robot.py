@@ -23,7 +23,7 @@ from vsplan.qp import ProjectionQP
 from vsplan.robot import PANDA, ArmMount
 from vsplan.robot.ik import inverse_kinematics, joint_aware_step, pose_error
 from vsplan.rotations import exp_so3, log_so3
-from vsplan.scenario import load_scenario, scenario_from_dict
+from vsplan.scenario import arm_mount, load_scenario, scenario_from_dict
 
 MODEL = "models/panda.xml"
 HAND_EYE = Pose(exp_so3([0.1, -0.2, 0.3]), np.array([0.02, -0.01, 0.06]))
@@ -245,12 +245,12 @@ def test_a_view_beyond_reach_says_how_far_and_a_base_position_that_reaches_both(
     moved = scenario_from_dict(
         _with("robot", base_position=json.loads(base.group(1))), name="arm", source="t"
     )
-    assert max(pose_error(moved.robot.mount, moved.robot.q_initial, moved.T_wc_initial)) < 1e-9
+    assert max(pose_error(arm_mount(moved.robot), moved.robot.q_initial, moved.T_wc_initial)) < 1e-9
 
 
 def test_robot_table_resolves_the_initial_configuration():
     s = scenario_from_dict(ARM, name="arm", source="test")
-    mount = s.robot.mount
+    mount = arm_mount(s.robot)
     assert max(pose_error(mount, s.robot.q_initial, s.T_wc_initial)) < 1e-9
     again = scenario_from_dict(
         _with("robot", q_initial=(s.robot.q_initial + 1e-5).tolist()), name="a", source="t"
@@ -289,7 +289,7 @@ def test_an_arm_problem_from_estimated_poses_starts_where_the_arm_stands():
     the arm's configuration (the scenario's, or the joints where it is now) puts the camera
     at the initial estimate; a problem from the scenario's own poses keeps its base."""
     s = scenario_from_dict(ARM, name="arm", source="test")
-    assert PlanningProblem.from_scenario(s).mount.T_wb.t.tolist() == s.robot.mount.T_wb.t.tolist()
+    assert PlanningProblem.from_scenario(s).mount.T_wb.t.tolist() == arm_mount(s.robot).T_wb.t.tolist()
     T_est = Pose(exp_so3([0.0, 0.01, -0.02]), s.T_wc_initial.t + np.array([0.01, -0.005, 0.02]))
     problem = PlanningProblem.from_scenario(s, T_wc_initial=T_est)
     assert max(pose_error(problem.mount, problem.q_initial, T_est)) < 1e-12

@@ -12,7 +12,8 @@ from vsplan.errors import InfeasibleError, InputError, SolverError, VsplanError
 from vsplan.planning.problem import PlanningProblem
 from vsplan.planning.result import Plan, Waypoint
 from vsplan.poses import Pose
-from vsplan.scenario import Scenario, load_scenario
+from vsplan.scenario import load_scenario
+from vsplan.settings.records import Scenario
 
 __all__ = [
     "Camera",

@@ -48,7 +48,8 @@ from vsplan.errors import InputError, VsplanError, check_choice
 from vsplan.io import atomic_write
 from vsplan.robot import ROBOT_MODELS
 from vsplan.rotations import exp_so3, log_so3, look_at
-from vsplan.scenario import Scenario, scenario_from_dict, scenario_to_toml
+from vsplan.scenario import scenario_from_dict, scenario_to_toml
+from vsplan.settings.records import Scenario
 
 __all__ = ["CATEGORIES", "ROBOT_FAMILIES", "VARIED_SIZES", "random_scenario", "write_random_scenarios"]
 

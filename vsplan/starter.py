@@ -16,8 +16,9 @@ from typing import Any
 
 from vsplan.errors import check_choice
 from vsplan.robot.panda import ROBOT_MODELS
-from vsplan.robot.settings import DEFAULT_HAND_EYE, DEFAULT_JOINT_MARGIN_RAD
-from vsplan.scenario import (
+from vsplan.scenario import toml_value
+from vsplan.settings.controllers import BUFFER_PX, CBFSettings, VPCSettings
+from vsplan.settings.records import (
     DEFAULT_CALIBRATION_UNCERTAINTY,
     DEFAULT_DEPTH_MIN_M,
     DEFAULT_DEPTH_UNCERTAINTY,
@@ -34,9 +35,8 @@ from vsplan.scenario import (
     TIMINGS,
     SensorSettings,
     ServoSettings,
-    toml_value,
 )
-from vsplan.settings.controllers import BUFFER_PX, CBFSettings, VPCSettings
+from vsplan.settings.robot import DEFAULT_HAND_EYE, DEFAULT_JOINT_MARGIN_RAD
 
 __all__ = ["STARTER_ROBOTS", "OptionalKey", "optional_keys", "starter_scenario"]
 

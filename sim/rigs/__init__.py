@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vsplan.poses import Pose
-from vsplan.scenario import Scenario
+from vsplan.settings.records import Scenario
 from vsplan_sim.rigs.free import FreeCameraRig
 from vsplan_sim.rigs.panda import ArmRig
 from vsplan_sim.scene import Scene

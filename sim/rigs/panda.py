@@ -40,7 +40,8 @@ from vsplan.dense_qp import DenseQP, QPData
 from vsplan.errors import InfeasibleError, InputError, SolverError
 from vsplan.poses import Pose, exp_se3
 from vsplan.robot.ik import inverse_kinematics, reach_pose
-from vsplan.robot.settings import RobotSettings
+from vsplan.scenario import arm_mount
+from vsplan.settings.robot import RobotSettings
 from vsplan_sim.scene import ARM_PREFIX, EYE, EYE_SITE, FLIP, Scene
 
 __all__ = ["IK_LIMIT_MARGIN_RAD", "ArmRig"]
@@ -84,7 +85,7 @@ class ArmRig:
 
     def __init__(self, scene: Scene, data: mujoco.MjData, robot: RobotSettings) -> None:
         self.model, self.data, self.robot = scene.model, data, robot
-        self.mount = robot.mount
+        self.mount = arm_mount(robot)
         self.substeps = scene.substeps
         arm = self.mount.arm
         names = [ARM_PREFIX + name for name in arm.joint_names]

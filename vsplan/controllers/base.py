@@ -41,7 +41,7 @@ __all__ = [
 ]
 
 if TYPE_CHECKING:  # the scenario module reads the controllers' settings
-    from vsplan.scenario import Scenario
+    from vsplan.settings.records import Scenario
 
 Array = NDArray[np.float64]
 

@@ -29,7 +29,7 @@ __all__ = [
 ]
 
 if TYPE_CHECKING:  # the scenario module reads the controllers' settings
-    from vsplan.scenario import Scenario, ServoSettings
+    from vsplan.settings.records import Scenario, ServoSettings
 
 Array = NDArray[np.float64]
 

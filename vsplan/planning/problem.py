@@ -22,7 +22,8 @@ from vsplan.poses import Pose
 from vsplan.robot.ik import within_reach
 from vsplan.robot.mount import ArmMount
 from vsplan.rotation_path import KeyedRotation, RotationPath
-from vsplan.scenario import DEFAULT_SMOOTHING, ConstraintSettings, Scenario
+from vsplan.scenario import arm_mount
+from vsplan.settings.records import DEFAULT_SMOOTHING, ConstraintSettings, Scenario
 
 __all__ = ["MarginProfile", "PlanningProblem"]
 
@@ -132,7 +133,7 @@ class PlanningProblem:
         reach, where the true pose is not) becomes the nearest pose it reaches
         (:func:`vsplan.robot.ik.within_reach`): the closed loop servoes to the desired image,
         not to the estimate."""
-        mount, q0 = scenario.robot.mount, scenario.robot.q_initial if q_initial is None else q_initial
+        mount, q0 = arm_mount(scenario.robot), scenario.robot.q_initial if q_initial is None else q_initial
         if mount is not None and T_wc_initial is not None:
             mount = mount.anchored(q0, T_wc_initial)
         if mount is not None and T_wc_desired is not None and scenario.robot.plan_joints:

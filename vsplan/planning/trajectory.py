@@ -33,7 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 from vsplan.camera import Camera
 from vsplan.planning.result import Plan
 from vsplan.planning.timing import TimeLaw, limits_time_law, quintic, slowed_law, slowed_quintic
-from vsplan.scenario import ServoSettings
+from vsplan.settings.records import ServoSettings
 
 __all__ = ["FeatureTrajectory", "quintic"]
 

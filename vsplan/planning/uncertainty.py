@@ -67,9 +67,9 @@ from vsplan.planning.problem import MarginProfile, PlanningProblem
 from vsplan.planning.result import Plan
 from vsplan.planning.timing import TimeLaw
 from vsplan.planning.trajectory import FeatureTrajectory
-from vsplan.scenario import Scenario, ServoSettings, depth_error_bound
 from vsplan.servo import point_interaction
 from vsplan.servo.interaction import image_velocity_t
+from vsplan.settings.records import Scenario, ServoSettings, depth_error_bound
 
 __all__ = [
     "TrackingBound",

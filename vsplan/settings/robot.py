@@ -16,6 +16,8 @@ Schema (all keys optional)::
 ``[initial]`` and ``[desired]`` stay camera poses; a view the arm cannot reach with every joint
 ``joint_margin_rad`` inside its limits (or a ``q_initial`` that does not put the camera at the
 initial pose to 1 mm and 1 mrad) is an :class:`~vsplan.errors.InputError` naming the view.
+The arm itself (its chain, joint limits, reach) is checked after the tables are read
+(:mod:`vsplan.scenario`), and :func:`vsplan.scenario.arm_mount` gives its kinematics.
 """
 
 from __future__ import annotations
@@ -26,8 +28,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vsplan.poses import Pose
-from vsplan.robot.mount import ArmMount
-from vsplan.robot.panda import ROBOT_MODELS
 
 __all__ = [
     "BASE_AT_ORIGIN",
@@ -66,13 +66,6 @@ class RobotSettings:
     @property
     def is_arm(self) -> bool:
         return self.model != "free"
-
-    @property
-    def mount(self) -> ArmMount | None:
-        """The arm and where it carries the camera, ``None`` for the free camera."""
-        if not self.is_arm:
-            return None
-        return ArmMount(ROBOT_MODELS[self.model], self.T_wb, self.T_fc, self.joint_margin_rad)
 
 
 #: The default rig: the free-flying camera.
