@@ -1,10 +1,15 @@
+from dataclasses import dataclass
+
 import numpy as np
 import pytest
 from reference import random_rotation
 
 from vsplan.camera import Camera
 from vsplan.constraints import (
+    Constraint,
     DepthConstraint,
+    LinearRows,
+    PointConstraint,
     VisibilityConstraint,
     WorkspaceConstraint,
     stack_residuals,
@@ -118,3 +123,43 @@ def test_binding_rows_have_the_same_feasible_set_in_five_rows():
             borders = r[:, : 4 * n].reshape(6, 4, n).max(axis=-1)
             per_border = np.concatenate([borders, r[:, 4 * n :].max(axis=-1)[:, None]], axis=1)
             np.testing.assert_allclose(binding.residual(t), per_border, atol=1e-12)
+
+
+@dataclass(frozen=True, eq=False)
+class _Plane(Constraint):
+    """A constraint of one kind the library does not have: the camera centre below a plane
+    ``n . t <= d`` tilted with the camera (its normal the optical axis), written with ``rows`` alone."""
+
+    d: float
+    group: str = "plane"
+
+    def rows(self, R_wc):
+        n = np.asarray(R_wc)[..., None, :, 2]
+        return LinearRows(n, np.full(n.shape[:-1], self.d))
+
+
+def test_a_constraint_with_rows_alone_gets_residuals_binding_rows_and_batches_from_the_base():
+    rng = np.random.default_rng(4)
+    R = np.stack([random_rotation(rng) for _ in range(5)])
+    t = rng.normal(size=(5, 3))
+    plane = _Plane(0.3)
+    expected = np.einsum("ki,ki->k", R[:, :, 2], t)[:, None] - 0.3  # n . t - d, by hand
+    np.testing.assert_allclose(plane.residual(R, t), expected, atol=1e-14)
+    np.testing.assert_allclose(stack_residuals([plane], R, t), expected, atol=1e-14)
+    assert plane.binding_rows(R[0]).G.shape == (1, 3) and plane.at(np.arange(2)) is plane
+    assert not plane.rotation_free and not isinstance(plane, PointConstraint)
+    with pytest.raises(TypeError):  # rows is the one method a constraint must write
+        type("NoRows", (Constraint,), {"group": "none"})()
+
+
+def test_visibility_at_progress_indices_takes_those_margins_and_point_constraints_say_so():
+    points = np.array([[0.0, 0.0, 2.0], [0.1, 0.05, 2.2]])
+    margins = np.array([10.0, 20.0, 30.0])
+    c = VisibilityConstraint(CAM, points, margins, margins + 1.0)
+    picked = c.at(np.array([2, 0]))
+    assert picked.margin_u.tolist() == [30.0, 10.0] and picked.margin_v.tolist() == [31.0, 11.0]
+    fixed = VisibilityConstraint(CAM, points, M_U, M_V)
+    assert fixed.at(np.array([1])) is fixed
+    assert isinstance(c, PointConstraint) and c.rows_per_point == 4
+    assert isinstance(DepthConstraint(points, 0.1), PointConstraint) and DepthConstraint.rows_per_point == 1
+    assert WorkspaceConstraint(np.zeros(3), np.ones(3)).rotation_free

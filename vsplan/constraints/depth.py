@@ -7,11 +7,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
-from vsplan.constraints.base import LinearRows
+from vsplan.constraints.base import LinearRows, PointConstraint
 from vsplan.linalg import row_min
 
 __all__ = ["DepthConstraint"]
@@ -20,7 +21,7 @@ Array = NDArray[np.float64]
 
 
 @dataclass(frozen=True, eq=False)
-class DepthConstraint:
+class DepthConstraint(PointConstraint):
     """Each of ``points_w`` (N, 3) [m] at depth ``>= depth_min`` [m]."""
 
     points_w: Array
@@ -35,7 +36,7 @@ class DepthConstraint:
         return LinearRows(G, h)
 
     #: Rows per point: row k is that of point k.
-    rows_per_point = 1
+    rows_per_point: ClassVar[int] = 1
 
     def residual(self, R_wc: Array, t: Array) -> Array:
         """``G t - h`` (..., N) of :meth:`rows`, for positions ``t`` (..., 3) [m]."""

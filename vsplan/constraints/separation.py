@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vsplan.camera import Camera
-from vsplan.constraints.base import LinearRows
+from vsplan.constraints.base import Constraint, LinearRows
 from vsplan.linalg import interp_columns
 
 __all__ = ["Separation", "SeparationConstraint", "image_radius", "marker_gaps"]
@@ -80,7 +80,7 @@ def _image(camera: Camera, X: Array, radius_m: float, gradient: bool) -> tuple[A
 
 
 @dataclass(frozen=True, eq=False)
-class SeparationConstraint:
+class SeparationConstraint(Constraint):
     """The images of the markers at ``M_a[p]`` and ``M_b[p]`` (P, 3) [m] (radius ``radius_m``)
     at least ``gap_px[p]`` (P,) apart, linearized about the centres ``t0`` (..., 3) [m], one per
     rotation given to :meth:`rows` (see the module docstring)."""

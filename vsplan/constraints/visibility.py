@@ -16,13 +16,14 @@ The multiplication by ``Z`` is exact only for ``Z > 0``; :class:`DepthConstraint
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import ClassVar
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from vsplan.camera import Camera
-from vsplan.constraints.base import LinearRows
+from vsplan.constraints.base import LinearRows, PointConstraint
 from vsplan.linalg import row_min, row_norm
 
 __all__ = ["VisibilityConstraint"]
@@ -31,7 +32,7 @@ Array = NDArray[np.float64]
 
 
 @dataclass(frozen=True, eq=False)
-class VisibilityConstraint:
+class VisibilityConstraint(PointConstraint):
     """Each of ``points_w`` (N, 3) [m] inside the image with margins ``margin_u``, ``margin_v`` [px].
 
     The margins are numbers, or arrays of the batch shape of the rotations given to ``rows``
@@ -63,7 +64,7 @@ class VisibilityConstraint:
         return out
 
     #: Rows per point (the four borders); row ``b * N + k`` is border b of point k.
-    rows_per_point = 4
+    rows_per_point: ClassVar[int] = 4
 
     def point_normals(self, R_wc: Array) -> tuple[Array, Array]:
         """The unit normals ``g_b = R_wc alpha_b / |alpha_b|`` (..., 4, 3) and constants ``c_b``
@@ -111,6 +112,12 @@ class VisibilityConstraint:
             axis=-2,
         )  # (..., 4, n)
         return r.reshape(*r.shape[:-2], 4 * r.shape[-1])
+
+    def at(self, i: ArrayLike) -> VisibilityConstraint:
+        """The constraint at progresses of index ``i`` of the batch its margins were given for."""
+        if np.ndim(self.margin_u) == 0 and np.ndim(self.margin_v) == 0:
+            return self
+        return replace(self, margin_u=np.asarray(self.margin_u)[i], margin_v=np.asarray(self.margin_v)[i])
 
     def binding_rows(self, R_wc: Array) -> LinearRows:
         """The rows that can bind (..., 4, 3): per border, that of the point nearest to it (all

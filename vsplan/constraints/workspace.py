@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
-from vsplan.constraints.base import LinearRows
+from vsplan.constraints.base import Constraint, LinearRows
 
 __all__ = ["WorkspaceConstraint"]
 
@@ -15,14 +16,14 @@ Array = NDArray[np.float64]
 
 
 @dataclass(frozen=True, eq=False)
-class WorkspaceConstraint:
+class WorkspaceConstraint(Constraint):
     """Box ``lower <= t <= upper`` [m] (3,) for the camera centre; independent of the rotation."""
 
     lower: Array
     upper: Array
     group: str = "workspace"
     #: The rows do not depend on the rotation: along a straight segment a residual is linear.
-    rotation_free = True
+    rotation_free: ClassVar[bool] = True
 
     def rows(self, R_wc: Array) -> LinearRows:
         G = np.vstack([np.eye(3), -np.eye(3)])

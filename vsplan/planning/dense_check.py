@@ -49,14 +49,14 @@ check against the plain one (every row at every sample).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
 
 from vsplan.camera import camera_points
-from vsplan.constraints import Constraint
+from vsplan.constraints import Constraint, PointConstraint
 from vsplan.linalg import row_max, row_min, row_norm
 from vsplan.planning.problem import PlanningProblem
 from vsplan.planning.result import samples_per_segment, segment_samples
@@ -103,18 +103,18 @@ def segment_violations(
     need = np.zeros(len(sig) - 1, dtype=bool)  # the segments whose samples are needed
     top = np.full(len(sig) - 1, -np.inf)  # per segment, a bound of the cleared pairs' residuals
     for index, c_wp in enumerate(problem.constraints(sig)):
-        if getattr(c_wp, "rotation_free", False):
+        if c_wp.rotation_free:
             continue
-        if hasattr(c_wp, "residual_camera"):
+        if isinstance(c_wp, PointConstraint):
             own = c_wp.points_w is problem.points_w
-            r_wp = c_wp.residual_camera(X_wp) if own else _residual(c_wp, R_wp, t_wp)  # (M, m)
+            r_wp = c_wp.residual_camera(X_wp) if own else c_wp.residual(R_wp, t_wp)  # (M, m)
             bounds = (reach, rise) if own else segments.bounds(_farthest(t_wp, c_wp.points_w))
             per_point = _of_points(r_wp, c_wp.rows_per_point)  # (M, n): each point's largest row
             pairs, seg_top = _open_pairs(per_point[:-1], per_point[1:], bounds, lower)
             need |= pairs.any(axis=1)
             np.maximum(top, seg_top, out=top)
         else:  # every row at every sample
-            r_wp, pairs = _residual(c_wp, R_wp, t_wp), None
+            r_wp, pairs = c_wp.residual(R_wp, t_wp), None
             need[:] = True
         checks.append((index, r_wp, pairs))
     if full is not None:
@@ -138,7 +138,7 @@ def segment_violations(
             np.maximum.at(largest, i, res_top)
         else:
             i = np.arange(len(seg))
-            res = _residual(c_s, problem.rotation_path.rotation(samples.s), samples.t)
+            res = c_s.residual(problem.rotation_path.rotation(samples.s), samples.t)
             e = (res - samples.allowed(i, r_wp[seg], r_wp[seg + 1])).max(axis=1, initial=-np.inf)
         np.maximum.at(excess, i, e)
     lower_seg, lower = lower, lower[seg]
@@ -330,7 +330,7 @@ def _point_rows(
     q, n = c_s.rows_per_point, len(c_s.points_w)
     i, k = _pairs(np.bincount(samples.seg, minlength=len(r_a)), pairs)
     X_c = problem.rotation_path.camera_points(samples.s[i], samples.t[i], c_s.points_w[k])
-    res = _at(c_s, i).residual_camera(X_c[:, None, :])  # (P, q)
+    res = c_s.at(i).residual_camera(X_c[:, None, :])  # (P, q)
     cols = np.arange(q) * n + k[:, None]  # the rows of point k
     j = samples.seg[i][:, None]
     excess = (res - samples.allowed(i, r_a[j, cols], r_b[j, cols])).max(axis=1, initial=-np.inf)
@@ -404,12 +404,12 @@ def _excess(
     out = np.full(len(samples.s), -np.inf)
     R_s = problem.rotation_path.rotation(samples.s) if bound else None
     for c_wp, c_s in zip(problem.constraints(sig[w]), problem.constraints(samples.s), strict=True):
-        if not hasattr(c_wp, "residual_camera"):
+        if not isinstance(c_wp, PointConstraint):
             continue  # rows of the reduced problem already
         if bound:
             np.maximum(out, _vertex_bound(problem, c_wp, c_s, R_wp[w], t_wp[w], R_s, samples), out=out)
             continue
-        r = _residual(c_wp, R_wp[w], t_wp[w])
+        r = c_wp.residual(R_wp[w], t_wp[w])
         bounds = segments.take(ends).bounds(_farthest(t_wp[w], c_wp.points_w, J))
         per_point = _of_points(r, c_wp.rows_per_point)
         pairs, _ = _open_pairs(per_point[:J], per_point[J:], bounds, lower[ends])
@@ -467,18 +467,6 @@ def _farthest(t: Array, points_w: Array, J: int | None = None) -> Array:
     d = points_w.T[:, None, :] - t.T[:, :, None]  # (3, len(t), N): each coordinate contiguous
     dist = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])  # the sum and bits of numpy.linalg.norm
     return np.maximum(dist[:-1], dist[1:]) if J is None else np.maximum(dist[:J], dist[J:])
-
-
-def _at(c: Constraint, i: Array) -> Constraint:
-    """``c``, built for a batch of progresses, at those of index ``i`` (its margins there)."""
-    if hasattr(c, "margin_u") and np.ndim(c.margin_u):
-        return replace(c, margin_u=np.asarray(c.margin_u)[i], margin_v=np.asarray(c.margin_v)[i])
-    return c
-
-
-def _residual(c: Constraint, R: Array, t: Array) -> Array:
-    """``G t - h`` of ``c`` for poses ``R``, ``t`` (its ``residual`` where it has one)."""
-    return c.residual(R, t) if hasattr(c, "residual") else c.rows(R).residual(t)
 
 
 def _tolerance_bound(problem: PlanningProblem, Z: Array, reach: Array, drop: Array) -> Array:

@@ -52,7 +52,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from vsplan.constraints import stack_residuals
+from vsplan.constraints import PointConstraint, stack_residuals
 from vsplan.dense_qp import DenseQP, QPData
 from vsplan.errors import InfeasibleError
 from vsplan.planning.dense_check import segment_violations
@@ -196,7 +196,7 @@ def _linearized(problem: PlanningProblem, sig: Array, q: Array, allowed: Array) 
     dX = -Jc[:, None, :3] + skew(X) @ Jc[:, None, 3:]  # (M, N, 3, n)
     rs, drs = [], []
     for c in problem.constraints(sig):
-        if hasattr(c, "residual_camera"):
+        if isinstance(c, PointConstraint):
             r = c.residual_camera(X)
             grad = np.stack([c.residual_camera(X + e) - r for e in np.eye(3)], axis=-1)  # (M, m, 3)
             point = np.arange(r.shape[1]) % len(points)
