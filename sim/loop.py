@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vsplan.camera import Camera
-from vsplan.controllers import controller_spec
+from vsplan.controllers import controller_settings, controller_spec
 from vsplan.controllers.base import ControlInput, ControlSetup
 from vsplan.errors import InfeasibleError, SolverError
 from vsplan.linalg import interp_columns
@@ -90,7 +90,8 @@ class ControlLoop:
         self.trajectory, self.uv_star, self.T_co_star = trajectory, uv_star, T_co_star
         self.eye, self.rig = eye, rig
         self.spec = controller_spec(controller)
-        self.law = self.spec.make(ControlSetup(scenario, cam, uv_star, T_co_star))
+        settings = controller_settings(controller, scenario)
+        self.law = self.spec.make(ControlSetup(scenario, cam, uv_star, T_co_star, settings))
         self.law_ms: list[float] = []  # the controller's own time per step [ms]
         self.saturated_steps = 0
         self.tracker = FeatureTracker(

@@ -41,10 +41,17 @@ def _daqp(qp: QPData) -> np.ndarray:
     return qpsolvers.solve_qp(qp.H, qp.c, qp.G, qp.h, None, None, qp.lb, qp.ub, solver="daqp")
 
 
-def test_the_command_line_knows_every_controller():
-    from vsplan_cli import CONTROLLER_NAMES
+def test_the_built_ins_register_through_entry_points_in_their_order():
+    from vsplan.controllers.names import (
+        BUILTIN_DIST,
+        BUILTIN_ORDER,
+        controller_entry_points,
+        controller_names,
+    )
 
-    assert tuple(CONTROLLERS) == CONTROLLER_NAMES
+    builtin = [ep.name for ep in controller_entry_points() if ep.dist.name == BUILTIN_DIST]
+    assert builtin == list(BUILTIN_ORDER)  # every built-in has its place in the listing
+    assert tuple(CONTROLLERS) == controller_names()  # the names the command line shows, unloaded
 
 
 def test_every_controller_is_built_and_gives_a_finite_twist():

@@ -5,15 +5,15 @@ The planning library, pure numpy + ProxSuite (no MuJoCo): camera model and poses
 (:mod:`vsplan.scenario`), constraints (:mod:`vsplan.constraints`), the QP
 (:mod:`vsplan.qp`), and the planning package (:mod:`vsplan.planning`: the straight-line path of
 eq. (9)-(11), the corrected plan, the margins from the stated uncertainties).
+
+The names below are loaded on first use (PEP 562): ``import vsplan`` itself imports only the
+standard library, so the command line and the plug-in registry can read it before the numerical
+libraries load.
 """
 
-from vsplan.camera import Camera
-from vsplan.errors import InfeasibleError, InputError, SolverError, VsplanError
-from vsplan.planning.problem import PlanningProblem
-from vsplan.planning.result import Plan, Waypoint
-from vsplan.poses import Pose
-from vsplan.scenario import load_scenario
-from vsplan.settings.records import Scenario
+from __future__ import annotations
+
+import importlib
 
 __all__ = [
     "Camera",
@@ -28,18 +28,38 @@ __all__ = [
     "Waypoint",
     "load_scenario",
     "plan",
+    "plan_scenario",
 ]
+
+#: Where each public name is defined.
+_HOMES = {
+    "Camera": "vsplan.camera",
+    "InfeasibleError": "vsplan.errors",
+    "InputError": "vsplan.errors",
+    "SolverError": "vsplan.errors",
+    "VsplanError": "vsplan.errors",
+    "Plan": "vsplan.planning.result",
+    "Waypoint": "vsplan.planning.result",
+    "PlanningProblem": "vsplan.planning.problem",
+    "Pose": "vsplan.poses",
+    "Scenario": "vsplan.settings.records",
+    "load_scenario": "vsplan.scenario",
+    "plan": "vsplan.planning.planner",
+    "plan_scenario": "vsplan.planning.uncertainty",
+}
 
 
 def __getattr__(name: str) -> object:
-    """``plan`` (:func:`vsplan.planning.planner.plan`) on first use (PEP 562): the planner loads ProxSuite
-    and SciPy (0.2 s), which a program that only reads scenarios or draws videos does not need."""
-    if name != "plan":
+    """A public name on first use, from the module that defines it."""
+    if name not in _HOMES:
         raise AttributeError(f"module 'vsplan' has no attribute {name!r}")
-    from vsplan.planning.planner import plan
+    value = getattr(importlib.import_module(_HOMES[name]), name)
+    globals()[name] = value
+    return value
 
-    globals()["plan"] = plan
-    return plan
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *__all__])
 
 
 __version__ = "0.2.0"

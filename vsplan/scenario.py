@@ -37,7 +37,7 @@ from __future__ import annotations
 import json
 import tomllib
 from collections.abc import Mapping
-from dataclasses import replace
+from dataclasses import fields, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -45,12 +45,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from vsplan.controllers.registry import plugin_settings
 from vsplan.errors import InputError, check_choice, did_you_mean
 from vsplan.poses import Pose
 from vsplan.robot.ik import POSE_CHECK_TOL, beyond_reach, inverse_kinematics, pose_error, reach_pose
 from vsplan.robot.mount import ArmMount
 from vsplan.robot.panda import ROBOT_MODELS
-from vsplan.settings.fields import Table
+from vsplan.settings.fields import Table, read_settings
 from vsplan.settings.reader import parse_scenario
 from vsplan.settings.records import (
     SENSOR_TYPES,
@@ -176,12 +177,30 @@ def _beyond_reach(s: Scenario, view: str, prefer: Array) -> InputError:
 def scenario_from_dict(data: Any, *, name: str, source: str, teach: Teacher | None = None) -> Scenario:
     """Parse and validate a scenario from a mapping (a parsed TOML or JSON document): its tables
     (:func:`vsplan.settings.reader.parse_scenario`; a view given as an image is taught by
-    ``teach``, see :class:`TaughtImage`), then an arm's joints and reach. Every error is an
-    :class:`InputError` naming ``source``, the field, the value and what was expected."""
+    ``teach``, see :class:`TaughtImage`), the tables of plug-in controllers
+    (:func:`vsplan.controllers.plugin_settings`), then an arm's joints and reach. Every error is
+    an :class:`InputError` naming ``source``, the field, the value and what was expected."""
     try:
-        return _with_arm(parse_scenario(data, name=name, source=source, teach=teach), data)
+        own, plugins = _plugin_tables(data)
+        scenario = parse_scenario(own, name=name, source=source, teach=teach)
+        return _with_arm(replace(scenario, controller_settings=plugins), data)
     except InputError as e:
         raise e.with_source(source) from None
+
+
+def _plugin_tables(data: Any) -> tuple[Any, dict[str, Any]]:
+    """``data`` without the tables of plug-in controllers, and those tables read into their
+    settings (a table of a controller not installed stays, and is refused as unknown)."""
+    tables = plugin_settings() if isinstance(data, Mapping) else {}
+    given = [name for name in tables if name in data]
+    if not given:
+        return data, {}
+    read = {name: read_settings(Table(data[name], name, _keys(tables[name])), tables[name]) for name in given}
+    return {k: v for k, v in data.items() if k not in read}, read
+
+
+def _keys(cls: type) -> tuple[str, ...]:
+    return tuple(f.name for f in fields(cls))
 
 
 # --------------------------------------------------------------------------- files

@@ -10,6 +10,3 @@ EXIT_INTERRUPTED = 130  # Ctrl-C or SIGTERM
 EXIT_PIPE = 141  # the output's reader went away (128 + SIGPIPE, as a shell reports a Unix tool's)
 #: How long ``bench --scheduler`` waits for the Dask scheduler to answer [s].
 SCHEDULER_TIMEOUT_S = 10.0
-#: The controllers' names, for the help texts (the CLI parses its arguments before it imports
-#: the library; a test keeps this equal to ``vsplan.controllers.CONTROLLERS``).
-CONTROLLER_NAMES = ("planned", "straight", "ibvs", "pbvs", "cbf", "vpc")

@@ -12,7 +12,8 @@ Exit codes (the same for every command):
   complete is written (see ``vsplan run --help``);
 - 141: the output's reader went away (``vsplan plan paper | head -2``): nothing more is printed.
 
-This module imports only the standard library, and the numerical libraries are loaded with
+This module imports only the standard library (and vsplan's registry of controller names, which
+reads the entry points with it), and the numerical libraries are loaded with
 SIGINT and SIGTERM held, so that an interrupt at any moment ends with that one line; the
 commands live in :mod:`vsplan_cli.commands`, one module each.
 """
@@ -26,7 +27,8 @@ import signal
 import sys
 from collections.abc import Iterator, Sequence
 
-from vsplan_cli import CONTROLLER_NAMES, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_PIPE, SCHEDULER_TIMEOUT_S
+from vsplan.controllers.names import controller_names
+from vsplan_cli import EXIT_INPUT, EXIT_INTERRUPTED, EXIT_PIPE, SCHEDULER_TIMEOUT_S
 
 __all__ = ["build_parser", "main"]
 
@@ -119,7 +121,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("scenario", metavar="SCENARIO", help="a built-in scenario name or a .toml/.json file")
     p.add_argument(
-        "--controller", default="planned", help=f"one of {', '.join(CONTROLLER_NAMES)} (default planned)"
+        "--controller", default="planned", help=f"one of {', '.join(controller_names())} (default planned)"
     )
     p.add_argument(
         "--sensor", help="render (rendered image + OpenCV, the default) or projection (analytic + noise)"

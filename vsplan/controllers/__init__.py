@@ -8,23 +8,49 @@ period), and their registry by name (:mod:`vsplan.controllers.registry`):
 - ``cbf``: :mod:`vsplan.controllers.cbf` (IBVS with a field-of-view safety filter)
 - ``vpc``: :mod:`vsplan.controllers.vpc` (visual predictive control)
 
-A new controller is one module and one entry in ``CONTROLLERS``. The settings (``[cbf]``,
-``[vpc]``) are in :mod:`vsplan.settings.controllers`, below the scenario reader and the
-controllers; this package loads the controllers themselves only when they are asked for.
+Every controller registers a :class:`~vsplan.controllers.base.ControllerSpec` under the entry
+points ``vsplan.controllers`` (the built-ins in vsplan's ``pyproject.toml``), so a new one, with
+a settings table of its own, is one module and one entry point, in vsplan or in a package of
+its own (``examples/plugin_controller/``). The settings of ``[cbf]`` and ``[vpc]`` are in
+:mod:`vsplan.settings.controllers`. This package loads the controllers only when they are
+asked for.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-from vsplan.settings.controllers import CBFSettings, VPCSettings
+__all__ = [
+    "CONTROLLERS",
+    "ControlInput",
+    "ControlSetup",
+    "Controller",
+    "ControllerSpec",
+    "controller_names",
+    "controller_settings",
+    "controller_spec",
+    "make_controller",
+    "plugin_settings",
+]
 
-__all__ = ["CONTROLLERS", "CBFSettings", "VPCSettings", "controller_spec", "make_controller"]
+_REGISTRY = (
+    "CONTROLLERS",
+    "controller_names",
+    "controller_settings",
+    "controller_spec",
+    "make_controller",
+    "plugin_settings",
+)
+_BASE = ("ControlInput", "ControlSetup", "Controller", "ControllerSpec")
 
 
 def __getattr__(name: str) -> Any:
-    if name in ("CONTROLLERS", "controller_spec", "make_controller"):
+    if name in _REGISTRY:
         from vsplan.controllers import registry
 
         return getattr(registry, name)
+    if name in _BASE:
+        from vsplan.controllers import base
+
+        return getattr(base, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -12,7 +12,7 @@ from __future__ import annotations
 import itertools
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,6 +28,7 @@ __all__ = [
     "ControlInput",
     "ControlSetup",
     "Controller",
+    "ControllerSpec",
     "border_rate_rows",
     "margin_distances",
     "model_vertices",
@@ -54,6 +55,7 @@ class ControlSetup:
     camera: Camera  # the controller's model (the scenario's, or off by servo.calibration_error)
     uv_star: Array  # (N, 2) [px]: the features detected in the desired image
     T_co_star: Pose  # the target's pose estimated in the desired image
+    settings: Any = None  # the controller's own table (a plug-in's settings dataclass), if it has one
 
 
 @dataclass(frozen=True, eq=False)
@@ -85,6 +87,27 @@ class Controller(Protocol):
     def stats(self) -> dict[str, float | int]:
         """Figures of the episode for its summary (empty when there are none)."""
         ...
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """A controller's description, registered under the entry points ``vsplan.controllers``
+    (:mod:`vsplan.controllers.registry`): its class and what the episode prepares for it.
+
+    ``plan``: the trajectory it tracks (``"visibility"``: the paper's plan with the margins of
+    the stated uncertainties, replanned in the loop with ``[planner] replan_period_s``;
+    ``"straight"``: the uncorrected straight line; ``None``: it servoes to the taught features).
+    ``observer``: it sees the features through :class:`vsplan.servo.FeatureObserver`.
+    ``settings``: the frozen dataclass of its scenario table, named after the controller (every
+    field with a default; read by :func:`vsplan.settings.fields.read_settings`), given to it as
+    :attr:`ControlSetup.settings`; ``None`` for none (the built-ins' ``[cbf]`` and ``[vpc]`` are
+    tables of the scenario's own)."""
+
+    make: Callable[[ControlSetup], Controller]
+    plan: str | None
+    observer: bool
+    description: str
+    settings: type | None = None
 
 
 def visibility_rows(camera: Camera, margin_u_px: float, margin_v_px: float) -> tuple[Array, Array]:

@@ -46,6 +46,7 @@ from numpy.typing import NDArray
 
 from vsplan.controllers.base import (
     ControlInput,
+    ControllerSpec,
     ControlSetup,
     model_vertices,
     online_margins,
@@ -59,7 +60,7 @@ from vsplan.controllers.ibvs import ibvs_twist
 from vsplan.dense_qp import DenseQP, QPData
 from vsplan.servo import saturate
 
-__all__ = ["CBF"]
+__all__ = ["CBF", "SPEC"]
 
 Array = NDArray[np.float64]
 
@@ -126,3 +127,7 @@ class CBF:
             "slack_steps": self.slack_steps,
             "max_violation_px_s": self.max_violation,
         }
+
+
+#: ``cbf`` (registered in vsplan's pyproject.toml).
+SPEC = ControllerSpec(CBF, None, False, "IBVS behind a field-of-view barrier filter")

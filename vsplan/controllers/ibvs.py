@@ -14,13 +14,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vsplan.camera import Camera
-from vsplan.controllers.base import ControlInput, ControlSetup
+from vsplan.controllers.base import ControlInput, ControllerSpec, ControlSetup
 from vsplan.servo import ibvs_velocity, interaction_matrix, point_interaction
 
 __all__ = [
+    "CLASSIC",
     "CLASSIC_INTERACTION",
     "DAMPING_PER_PX",
     "IBVS",
+    "PLANNED",
+    "STRAIGHT",
     "TRACKING_INTERACTION",
     "classic_twist",
     "ibvs_twist",
@@ -118,3 +121,9 @@ class IBVS:
 
     def stats(self) -> dict[str, float | int]:
         return {}
+
+
+#: ``planned``, ``straight`` and ``ibvs`` (registered in vsplan's pyproject.toml).
+PLANNED = ControllerSpec(IBVS, "visibility", True, "IBVS tracking the visibility plan (the paper)")
+STRAIGHT = ControllerSpec(IBVS, "straight", True, "IBVS tracking the uncorrected straight line")
+CLASSIC = ControllerSpec(IBVS, None, False, "classic IBVS to the desired features")

@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from vsplan.controllers.base import ControlInput, ControlSetup
+from vsplan.controllers.base import ControlInput, ControllerSpec, ControlSetup
 from vsplan.servo import pbvs_velocity
 
-__all__ = ["PBVS"]
+__all__ = ["PBVS", "SPEC"]
 
 
 class PBVS:
@@ -23,3 +23,7 @@ class PBVS:
 
     def stats(self) -> dict[str, float | int]:
         return {}
+
+
+#: ``pbvs`` (registered in vsplan's pyproject.toml).
+SPEC = ControllerSpec(PBVS, None, False, "classic PBVS: the straight line to the desired pose")

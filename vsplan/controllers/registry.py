@@ -1,50 +1,106 @@
-"""The controllers by name: what each needs from the episode, and how it is built."""
+"""The controllers by name, registered through entry points: what each needs from the episode,
+and how it is built.
+
+A controller describes itself with a :class:`ControllerSpec` and registers it under the entry
+point group ``vsplan.controllers`` (the name is the controller's, as ``--controller`` takes it).
+The built-ins register the same way, in vsplan's own ``pyproject.toml``; a third party's package
+adds one line to its own (``examples/plugin_controller/``)::
+
+    [project.entry-points."vsplan.controllers"]
+    adaptive_ibvs = "vsplan_adaptive_gain:SPEC"
+
+A controller with ``settings`` (a frozen dataclass whose every field has a default) reads them
+from the scenario table named after it; it gets them as ``ControlSetup.settings``.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
+import functools
+from dataclasses import is_dataclass
+from importlib.metadata import EntryPoint
+from typing import Any
 
-from vsplan.controllers.base import Controller, ControlSetup
-from vsplan.controllers.cbf import CBF
-from vsplan.controllers.ibvs import IBVS
-from vsplan.controllers.pbvs import PBVS
-from vsplan.controllers.vpc import VPC
-from vsplan.errors import check_choice
+from vsplan.controllers.base import Controller, ControllerSpec, ControlSetup
+from vsplan.controllers.names import BUILTIN_DIST, CONTROLLER_GROUP, controller_entry_points, controller_names
+from vsplan.errors import DependencyError, check_choice
+from vsplan.settings.fields import setting_type_error
+from vsplan.settings.records import TOP_LEVEL_KEYS, Scenario
 
-__all__ = ["CONTROLLERS", "ControllerSpec", "controller_spec", "make_controller"]
-
-
-@dataclass(frozen=True)
-class ControllerSpec:
-    """A controller: its class and what the episode prepares for it.
-
-    ``plan``: the trajectory it tracks (``"visibility"``: the paper's plan with the margins of
-    the stated uncertainties, replanned in the loop with ``[planner] replan_period_s``;
-    ``"straight"``: the uncorrected straight line; ``None``: it servoes to the taught features).
-    ``observer``: it sees the features through :class:`vsplan.servo.FeatureObserver`."""
-
-    make: Callable[[ControlSetup], Controller]
-    plan: str | None
-    observer: bool
-    description: str
+__all__ = [
+    "CONTROLLER_GROUP",
+    "ControllerSpec",
+    "controller_names",
+    "controller_settings",
+    "controller_spec",
+    "controllers",
+    "make_controller",
+    "plugin_settings",
+]
 
 
-CONTROLLERS: dict[str, ControllerSpec] = {
-    "planned": ControllerSpec(IBVS, "visibility", True, "IBVS tracking the visibility plan (the paper)"),
-    "straight": ControllerSpec(IBVS, "straight", True, "IBVS tracking the uncorrected straight line"),
-    "ibvs": ControllerSpec(IBVS, None, False, "classic IBVS to the desired features"),
-    "pbvs": ControllerSpec(PBVS, None, False, "classic PBVS: the straight line to the desired pose"),
-    "cbf": ControllerSpec(CBF, None, False, "IBVS behind a field-of-view barrier filter"),
-    "vpc": ControllerSpec(VPC, None, False, "visual predictive control, field of view constrained"),
-}
+def _load(ep: EntryPoint) -> ControllerSpec:
+    where = f"the controller {ep.name!r} ({ep.value}, entry point of {CONTROLLER_GROUP})"
+    try:
+        spec = ep.load()
+    except Exception as e:  # a broken plug-in: its own error, named
+        raise DependencyError(f"{where} failed to load: {type(e).__name__}: {e}") from None
+    if not isinstance(spec, ControllerSpec):
+        raise DependencyError(f"{where} is a {type(spec).__name__}, expected a vsplan ControllerSpec")
+    if spec.settings is not None:
+        why = "it is no dataclass" if not is_dataclass(spec.settings) else setting_type_error(spec.settings)
+        if why:
+            raise DependencyError(f"{where}: its settings cannot be a scenario table: {why}")
+        if ep.name in TOP_LEVEL_KEYS:
+            raise DependencyError(f"{where}: its settings table would be the scenario's own [{ep.name}]")
+    return spec
+
+
+@functools.cache
+def controllers() -> dict[str, ControllerSpec]:
+    """Every registered controller by name (each loaded once)."""
+    out: dict[str, ControllerSpec] = {}
+    for ep in controller_entry_points():
+        if ep.name in out:
+            raise DependencyError(f"two controllers are registered as {ep.name!r} ({CONTROLLER_GROUP})")
+        out[ep.name] = _load(ep)
+    return out
+
+
+@functools.cache
+def plugin_settings() -> dict[str, type]:
+    """The settings dataclasses of the plug-in controllers that have them, by table name: only
+    plug-ins are loaded (the built-ins' tables are the scenario's own)."""
+    out = {}
+    for ep in controller_entry_points():
+        if ep.dist is None or ep.dist.name != BUILTIN_DIST:
+            spec = _load(ep)
+            if spec.settings is not None:
+                out[ep.name] = spec.settings
+    return out
+
+
+def controller_settings(name: str, scenario: Scenario) -> Any:
+    """The settings ``name`` is given (:attr:`ControlSetup.settings`): its table in ``scenario``,
+    or its settings' defaults where the scenario has none; ``None`` for a controller without."""
+    spec = controller_spec(name)
+    if spec.settings is None:
+        return None
+    return scenario.controller_settings.get(name) or spec.settings()
 
 
 def controller_spec(name: str, field: str = "--controller") -> ControllerSpec:
     """The controller ``name``; :class:`~vsplan.errors.InputError` naming ``field`` otherwise."""
-    return CONTROLLERS[check_choice(field, name, tuple(CONTROLLERS))]
+    specs = controllers()
+    return specs[check_choice(field, name, tuple(specs))]
 
 
 def make_controller(name: str, setup: ControlSetup) -> Controller:
     """A new controller ``name`` for an episode of ``setup``."""
     return controller_spec(name).make(setup)
+
+
+def __getattr__(name: str) -> object:
+    """``CONTROLLERS``: :func:`controllers`, loaded on first use."""
+    if name == "CONTROLLERS":
+        return controllers()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

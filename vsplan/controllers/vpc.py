@@ -76,6 +76,7 @@ from numpy.typing import NDArray
 from vsplan.constraints.separation import image_radius
 from vsplan.controllers.base import (
     ControlInput,
+    ControllerSpec,
     ControlSetup,
     margin_distances,
     model_vertices,
@@ -91,7 +92,7 @@ from vsplan.dense_qp import DenseQP, QPData
 from vsplan.servo import point_interaction, saturation_scale
 from vsplan.settings.controllers import BUFFER_PX
 
-__all__ = ["VPC", "Prediction", "adjoint", "exp_twists", "predict"]
+__all__ = ["SPEC", "VPC", "Prediction", "adjoint", "exp_twists", "predict"]
 
 Array = NDArray[np.float64]
 
@@ -321,3 +322,7 @@ class VPC:
 
     def stats(self) -> dict[str, float | int]:
         return {"slack_steps": self.slack_steps, "max_violation_px": self.max_slack}
+
+
+#: ``vpc`` (registered in vsplan's pyproject.toml).
+SPEC = ControllerSpec(VPC, None, False, "visual predictive control, field of view constrained")

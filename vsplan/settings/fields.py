@@ -5,6 +5,7 @@ strings and orientations with the checks every table shares.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -21,6 +22,7 @@ __all__ = [
     "BOUNDED",
     "MAX_MAGNITUDE",
     "QUAT_NORM_TOL",
+    "SETTING_TYPES",
     "Table",
     "as_triple",
     "is_bounded",
@@ -31,6 +33,8 @@ __all__ = [
     "read_orientation",
     "read_pose",
     "read_positive",
+    "read_settings",
+    "setting_type_error",
 ]
 
 Array = NDArray[np.float64]
@@ -229,3 +233,50 @@ def read_count(table: Table, key: str, default: int) -> int:
     if not table.has(key):
         return default
     return table.integer(key, expected="an integer >= 0", minimum=0)
+
+
+#: The field types a plug-in's settings may have, by the type of the field's default.
+SETTING_TYPES = (bool, int, float, str)
+
+
+def setting_type_error(cls: type) -> str | None:
+    """Why the dataclass ``cls`` cannot be read as a settings table, or ``None`` when it can:
+    every field has a default of one of :data:`SETTING_TYPES`."""
+    for f in dataclasses.fields(cls):
+        if f.default is dataclasses.MISSING or not isinstance(f.default, SETTING_TYPES):
+            return f"its field {f.name} needs a default of type bool, int, float or str"
+    return None
+
+
+def read_settings(table: Table, cls: type) -> Any:
+    """The settings dataclass ``cls`` from ``table``: every key a field of ``cls`` (an unknown one
+    is an :class:`InputError` naming the closest), each read by its default's type (a number of
+    magnitude <= 1e6 for a float, an integer, true or false, a string) and, where the field's
+    metadata has them, checked by ``check`` (a predicate) and described by ``expected`` or
+    ``unit`` in the error; a key not given keeps its default."""
+    values = {}
+    for f in dataclasses.fields(cls):
+        if not table.has(f.name):
+            continue
+        meta, default = f.metadata, f.default
+        unit = f" [{meta['unit']}]" if "unit" in meta else ""
+        check = meta.get("check")
+        if isinstance(default, bool):
+            expected = meta.get("expected", "true or false")
+            value = table.raw(f.name, expected)
+            if not isinstance(value, bool):
+                raise InputError(table.field(f.name), value, expected)
+        elif isinstance(default, int):
+            expected = meta.get("expected", f"an integer{unit}")
+            value = table.integer(f.name, expected=expected, minimum=-int(MAX_MAGNITUDE))
+        elif isinstance(default, float):
+            expected = meta.get("expected", f"a finite number{unit}")
+            value = table.number(f.name, default, check=check, expected=expected)
+            check = None  # checked by number
+        else:
+            expected = meta.get("expected", "a string")
+            value = table.string(f.name, default)
+        if check is not None and not check(value):
+            raise InputError(table.field(f.name), value, expected)
+        values[f.name] = value
+    return cls(**values)

@@ -6,9 +6,10 @@ frame. Read from files by :mod:`vsplan.settings.reader`; loaded by :mod:`vsplan.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -298,6 +299,9 @@ class Scenario:
     cbf: CBFSettings = dataclasses.field(default_factory=CBFSettings)  # [cbf]: the barrier filter
     vpc: VPCSettings = dataclasses.field(default_factory=VPCSettings)  # [vpc]: the predictive controller
     apriltag: AprilTag | None = None  # [target] apriltag: the target is a tag, its corners the points
+    #: The tables of plug-in controllers, by controller name: each its settings dataclass
+    #: (:attr:`vsplan.controllers.ControllerSpec.settings`); a table not given is not here.
+    controller_settings: Mapping[str, Any] = dataclasses.field(default_factory=dict)
 
     @property
     def target_points_world(self) -> Array:
