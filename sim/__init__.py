@@ -17,3 +17,26 @@ except Exception as e:
     setting = f" with MUJOCO_GL={gl}" if gl else ""
     hint = " (osmesa also needs PYOPENGL_PLATFORM=osmesa)" if gl == "osmesa" else ""
     raise DependencyError(f"MuJoCo could not be loaded{setting}{hint}: {type(e).__name__}: {e}") from None
+
+__all__ = ["EpisodeResult", "StepRecord", "load_scenario", "record_episode", "run_episode", "summary"]
+
+#: Where each public name is defined (loaded on first use, PEP 562).
+_HOMES = {
+    "EpisodeResult": "vsplan_sim.records",
+    "StepRecord": "vsplan_sim.records",
+    "load_scenario": "vsplan_sim.teach",  # vsplan.load_scenario, teaching views given as images
+    "record_episode": "vsplan_sim.record",
+    "run_episode": "vsplan_sim.episode",
+    "summary": "vsplan_sim.metrics",
+}
+
+
+def __getattr__(name: str) -> object:
+    """A public name on first use, from the module that defines it."""
+    if name not in _HOMES:
+        raise AttributeError(f"module 'vsplan_sim' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(_HOMES[name]), name)
+    globals()[name] = value
+    return value

@@ -18,6 +18,7 @@ def test_the_from_python_blocks_run(tmp_path):
     """The first block as a user's script, in a folder that also holds a ``models.py``, a ``sim.py``
     and a ``models/`` of their own (first on ``sys.path``): vsplan imports none of them."""
     calls, tests = _blocks()
+    assert re.findall(r"^(?:import|from) (\S+)", calls, re.M) == ["vsplan", "vsplan_sim"]  # the two tops
     (tmp_path / "example.py").write_text(calls)
     (tmp_path / "models.py").write_text("raise ImportError('a user models.py was imported')\n")
     (tmp_path / "sim.py").write_text("raise ImportError('a user sim.py was imported')\n")
@@ -32,3 +33,12 @@ def test_the_from_python_blocks_run(tmp_path):
     namespace: dict = {}
     exec(compile(tests, "README.md (From Python, 2)", "exec"), namespace)
     namespace["test_planned_keeps_every_feature_20_px_inside"]("paper")  # one of its three cases
+
+
+def test_the_tops_of_both_packages_give_every_name_they_list():
+    import vsplan
+    import vsplan_sim
+
+    for package in (vsplan, vsplan_sim):
+        for name in package.__all__:
+            assert getattr(package, name) is not None, (package.__name__, name)
