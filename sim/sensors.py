@@ -14,19 +14,27 @@
   corners (:mod:`vsplan_sim.apriltag`) are lost all together when one is lost by that rule.
 - :class:`FaultySensor` adds seeded faults to either: Gaussian pixel noise and lost frames.
 
+Sensors register under the entry points ``vsplan.sensors`` (the built-ins in vsplan's
+``pyproject.toml``) as a factory ``(scene, renderer, data, rig) -> Sensor``; a plug-in's is
+``[sensor] type`` and ``--sensor`` by its name, with the faults added as to the built-ins.
+
 A sensor returns a :class:`~vsplan_sim.detect.Detection` in pixels; pose estimation and tracking are the
 controller's side (:mod:`vsplan_sim.tracking`), done with the controller's camera model.
 """
 
 from __future__ import annotations
 
+import functools
 import time
+from collections.abc import Callable
 from typing import Protocol
 
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from vsplan.errors import DependencyError, check_choice
+from vsplan.plugins import SENSOR_GROUP, names_of, registered
 from vsplan.settings.records import SensorSettings
 from vsplan.target import AprilTag
 from vsplan_sim.apriltag import TagDetector
@@ -42,7 +50,18 @@ from vsplan_sim.render import SceneRenderer
 from vsplan_sim.rigs import Rig
 from vsplan_sim.scene import Scene
 
-__all__ = ["FaultySensor", "ProjectionSensor", "RenderSensor", "Sensor", "make_sensor", "target_detector"]
+__all__ = [
+    "FaultySensor",
+    "ProjectionSensor",
+    "RenderSensor",
+    "Sensor",
+    "SensorFactory",
+    "make_sensor",
+    "projection_sensor",
+    "render_sensor",
+    "sensor_factory",
+    "target_detector",
+]
 
 Array = NDArray[np.float64]
 
@@ -153,6 +172,37 @@ class FaultySensor:
         return Detection(d.uv + noise, d.area_px, d.missing)
 
 
+#: What a sensor's factory is given: the scene, its renderer, MuJoCo's data and the rig; a
+#: sensor registered under the entry points ``vsplan.sensors`` is such a factory.
+SensorFactory = Callable[[Scene, SceneRenderer, mujoco.MjData, Rig], Sensor]
+
+
+def render_sensor(scene: Scene, renderer: SceneRenderer, data: mujoco.MjData, rig: Rig) -> Sensor:
+    """``render``: :class:`RenderSensor`."""
+    return RenderSensor(scene, renderer, data)
+
+
+def projection_sensor(scene: Scene, renderer: SceneRenderer, data: mujoco.MjData, rig: Rig) -> Sensor:
+    """``projection``: :class:`ProjectionSensor`."""
+    return ProjectionSensor(scene, rig)
+
+
+@functools.cache
+def sensor_factory(kind: str) -> SensorFactory:
+    """The factory registered as ``kind`` under the entry points ``vsplan.sensors``."""
+    eps = [ep for ep in registered(SENSOR_GROUP) if ep.name == kind]
+    if not eps:
+        check_choice("--sensor", kind, names_of(SENSOR_GROUP))  # the one-line error, closest name
+    where = f"the sensor {kind!r} ({eps[0].value}, entry point of {SENSOR_GROUP})"
+    try:
+        factory = eps[0].load()
+    except Exception as e:  # a broken plug-in: its own error, named
+        raise DependencyError(f"{where} failed to load: {type(e).__name__}: {e}") from None
+    if not callable(factory):
+        raise DependencyError(f"{where} is a {type(factory).__name__}, expected a factory of sensors")
+    return factory
+
+
 def make_sensor(
     kind: str,
     settings: SensorSettings,
@@ -161,10 +211,9 @@ def make_sensor(
     data: mujoco.MjData,
     rig: Rig,
 ) -> Sensor:
-    """The sensor of ``kind`` (``render`` or ``projection``) with the faults of ``settings``."""
-    base: Sensor = (
-        ProjectionSensor(scene, rig) if kind == "projection" else RenderSensor(scene, renderer, data)
-    )
+    """The sensor registered as ``kind`` (``render``, ``projection`` or a plug-in's, see
+    :data:`SensorFactory`) with the faults of ``settings``."""
+    base = sensor_factory(kind)(scene, renderer, data, rig)
     if settings.noise_px > 0.0 or settings.drop_rate > 0.0:
         return FaultySensor(base, settings.noise_px, settings.drop_rate, settings.seed)
     return base

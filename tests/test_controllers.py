@@ -42,16 +42,13 @@ def _daqp(qp: QPData) -> np.ndarray:
 
 
 def test_the_built_ins_register_through_entry_points_in_their_order():
-    from vsplan.controllers.names import (
-        BUILTIN_DIST,
-        BUILTIN_ORDER,
-        controller_entry_points,
-        controller_names,
-    )
+    from vsplan.plugins import BUILTIN_ORDER, CONTROLLER_GROUP, SENSOR_GROUP, is_builtin, names_of, registered
+    from vsplan.settings.records import SENSOR_TYPES
 
-    builtin = [ep.name for ep in controller_entry_points() if ep.dist.name == BUILTIN_DIST]
-    assert builtin == list(BUILTIN_ORDER)  # every built-in has its place in the listing
-    assert tuple(CONTROLLERS) == controller_names()  # the names the command line shows, unloaded
+    for group in (CONTROLLER_GROUP, SENSOR_GROUP):  # every built-in has its place in the listing
+        assert [ep.name for ep in registered(group) if is_builtin(ep)] == list(BUILTIN_ORDER[group])
+    assert tuple(CONTROLLERS) == names_of(CONTROLLER_GROUP)  # the names the command line shows, unloaded
+    assert SENSOR_TYPES == names_of(SENSOR_GROUP)
 
 
 def test_every_controller_is_built_and_gives_a_finite_twist():

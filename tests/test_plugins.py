@@ -125,3 +125,38 @@ def test_a_broken_plugin_is_one_line_naming_it(tmp_path):
     out = _vsplan(["run", "paper", "--controller", "ibvs", "--sensor", "projection"], env, tmp_path)
     assert out.returncode == 2 and out.stderr.count("\n") == 1, out.stderr
     assert "'broken'" in out.stderr and "expected a vsplan ControllerSpec" in out.stderr
+
+
+SENSOR_MODULE = '''
+from vsplan_sim.sensors import ProjectionSensor
+
+
+def make(scene, renderer, data, rig):
+    """The analytic projection under another name: a third party's sensor."""
+    return ProjectionSensor(scene, rig)
+'''
+
+
+def test_a_plugin_sensor_is_a_scenario_sensor_type_and_a_command_line_choice(tmp_path):
+    (tmp_path / "my_sensor.py").write_text(SENSOR_MODULE)
+    env = _installed(tmp_path, "[vsplan.sensors]\nmirror = my_sensor:make\n", "my_sensor")
+    env["PYTHONPATH"] = os.pathsep.join([str(tmp_path), env["PYTHONPATH"]])
+    run = _vsplan(["run", "paper", "--controller", "ibvs", "--sensor", "mirror", "--json"], env, tmp_path)
+    assert run.returncode == 0, run.stderr
+    figures = json.loads(run.stdout)
+    assert figures["sensor"] == "mirror" and figures["converged"]
+    scenario = tmp_path / "mirror.toml"
+    text = (ROOT / "vsplan" / "scenarios" / "paper.toml").read_text()
+    scenario.write_text(text + '\n[sensor]\ntype = "mirror"\n')
+    from_file = _vsplan(["run", str(scenario), "--controller", "ibvs", "--json"], env, tmp_path)
+    assert from_file.returncode == 0, from_file.stderr
+    assert json.loads(from_file.stdout)["sensor"] == "mirror"
+    wrong = _vsplan(["run", "paper", "--sensor", "mirorr"], env, tmp_path)
+    assert wrong.returncode == 2 and "did you mean mirror?" in wrong.stderr, wrong.stderr
+
+
+def test_a_broken_plugin_sensor_is_one_line_naming_it(tmp_path):
+    env = _installed(tmp_path, "[vsplan.sensors]\nbroken = vsplan_adaptive_gain:SPEC\n", "broken_sensor")
+    out = _vsplan(["run", "paper", "--controller", "ibvs", "--sensor", "broken"], env, tmp_path)
+    assert out.returncode == 2 and out.stderr.count("\n") == 1, out.stderr
+    assert "'broken'" in out.stderr and "expected a factory of sensors" in out.stderr

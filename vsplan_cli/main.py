@@ -27,7 +27,7 @@ import signal
 import sys
 from collections.abc import Iterator, Sequence
 
-from vsplan.controllers.names import controller_names
+from vsplan.plugins import CONTROLLER_GROUP, SENSOR_GROUP, names_of
 from vsplan_cli import EXIT_INPUT, EXIT_INTERRUPTED, EXIT_PIPE, SCHEDULER_TIMEOUT_S
 
 __all__ = ["build_parser", "main"]
@@ -121,10 +121,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("scenario", metavar="SCENARIO", help="a built-in scenario name or a .toml/.json file")
     p.add_argument(
-        "--controller", default="planned", help=f"one of {', '.join(controller_names())} (default planned)"
+        "--controller",
+        default="planned",
+        help=f"one of {', '.join(names_of(CONTROLLER_GROUP))} (default planned)",
     )
     p.add_argument(
-        "--sensor", help="render (rendered image + OpenCV, the default) or projection (analytic + noise)"
+        "--sensor",
+        help="render (rendered image + OpenCV, the default), projection (analytic + noise), or a "
+        f"registered one: {', '.join(names_of(SENSOR_GROUP))}",
     )
     p.add_argument(
         "--video", metavar="OUT.mp4", help="write an MP4 video in real time (25 frames per second)"
@@ -150,7 +154,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--scheduler-timeout", type=float, default=SCHEDULER_TIMEOUT_S, metavar="S",
         help=f"how long to wait for the scheduler to answer (default {SCHEDULER_TIMEOUT_S:g} s)",
     )  # fmt: skip
-    p.add_argument("--sensor", help="render (default) or projection")
+    p.add_argument("--sensor", help=f"one of {', '.join(names_of(SENSOR_GROUP))} (default render)")
     p.add_argument(
         "--out", metavar="DIR", help="output directory (default ./bench_results); one holding an earlier "
         "benchmark is refused (see --resume, --overwrite)",

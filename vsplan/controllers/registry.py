@@ -21,8 +21,8 @@ from importlib.metadata import EntryPoint
 from typing import Any
 
 from vsplan.controllers.base import Controller, ControllerSpec, ControlSetup
-from vsplan.controllers.names import BUILTIN_DIST, CONTROLLER_GROUP, controller_entry_points, controller_names
 from vsplan.errors import DependencyError, check_choice
+from vsplan.plugins import CONTROLLER_GROUP, is_builtin, names_of, registered
 from vsplan.settings.fields import setting_type_error
 from vsplan.settings.records import TOP_LEVEL_KEYS, Scenario
 
@@ -36,6 +36,11 @@ __all__ = [
     "make_controller",
     "plugin_settings",
 ]
+
+
+def controller_names() -> tuple[str, ...]:
+    """The registered controllers' names, without importing any of them."""
+    return names_of(CONTROLLER_GROUP)
 
 
 def _load(ep: EntryPoint) -> ControllerSpec:
@@ -59,7 +64,7 @@ def _load(ep: EntryPoint) -> ControllerSpec:
 def controllers() -> dict[str, ControllerSpec]:
     """Every registered controller by name (each loaded once)."""
     out: dict[str, ControllerSpec] = {}
-    for ep in controller_entry_points():
+    for ep in registered(CONTROLLER_GROUP):
         if ep.name in out:
             raise DependencyError(f"two controllers are registered as {ep.name!r} ({CONTROLLER_GROUP})")
         out[ep.name] = _load(ep)
@@ -71,8 +76,8 @@ def plugin_settings() -> dict[str, type]:
     """The settings dataclasses of the plug-in controllers that have them, by table name: only
     plug-ins are loaded (the built-ins' tables are the scenario's own)."""
     out = {}
-    for ep in controller_entry_points():
-        if ep.dist is None or ep.dist.name != BUILTIN_DIST:
+    for ep in registered(CONTROLLER_GROUP):
+        if not is_builtin(ep):
             spec = _load(ep)
             if spec.settings is not None:
                 out[ep.name] = spec.settings

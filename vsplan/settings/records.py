@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 
 from vsplan.camera import Camera
 from vsplan.errors import InputError
+from vsplan.plugins import SENSOR_GROUP, names_of
 from vsplan.poses import Pose
 from vsplan.settings.controllers import CBFSettings, VPCSettings
 from vsplan.settings.robot import FREE_CAMERA, ROBOT_KEYS, RobotSettings
@@ -243,7 +244,8 @@ class ServoSettings:
             object.__setattr__(self, "calibration_error", (float(e),) * 4)
 
 
-SENSOR_TYPES = ("render", "projection")
+#: The registered sensors (``[sensor] type``, ``--sensor``), built-ins first: render, projection.
+SENSOR_TYPES = names_of(SENSOR_GROUP)
 
 
 @dataclass(frozen=True)
