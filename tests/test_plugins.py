@@ -11,6 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -160,3 +161,94 @@ def test_a_broken_plugin_sensor_is_one_line_naming_it(tmp_path):
     out = _vsplan(["run", "paper", "--controller", "ibvs", "--sensor", "broken"], env, tmp_path)
     assert out.returncode == 2 and out.stderr.count("\n") == 1, out.stderr
     assert "'broken'" in out.stderr and "expected a factory of sensors" in out.stderr
+
+
+CEILING_MODULE = '''
+"""A third party's constraint kind: the camera centre at most ``z_max_m`` high, ``t_z <= z_max_m``."""
+
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+import numpy as np
+
+from vsplan.constraints import Constraint, LinearRows
+from vsplan.constraints.kinds import ConstraintRequest, ConstraintSpec
+
+
+@dataclass(frozen=True)
+class CeilingSettings:
+    z_max_m: float = field(default=1.0, metadata={"unit": "m"})
+
+
+@dataclass(frozen=True, eq=False)
+class Ceiling(Constraint):
+    z_max: float
+    group: str = "ceiling"
+    rotation_free: ClassVar[bool] = True
+
+    def rows(self, R_wc):
+        batch = np.shape(R_wc)[:-2]
+        G = np.broadcast_to(np.array([[0.0, 0.0, 1.0]]), (*batch, 1, 3))
+        return LinearRows(G, np.full((*batch, 1), self.z_max))
+
+
+def build(request: ConstraintRequest) -> Ceiling:
+    return Ceiling(request.settings.z_max_m)
+
+
+KIND = ConstraintSpec(build, "the camera centre at most z_max_m high", CeilingSettings)
+'''
+
+CEILING_PLANS = """
+import json, sys
+import numpy as np
+import vsplan
+out = {}
+for method in ("waypoint", "path"):
+    for z_max in (None, 0.05, 0.0):
+        changes = {"planner.method": method} | ({} if z_max is None else {"ceiling.z_max_m": z_max})
+        plan = vsplan.plan_scenario(vsplan.load_scenario("paper", changes))
+        sigma = np.linspace(0.0, 1.0, 4001)  # between the waypoints too
+        R, t = plan.poses(sigma)
+        margins = plan.problem.camera.margins_batch(plan.problem.points_w, R, t)
+        out[f"{method} {z_max}"] = {"highest": float(t[:, 2].max()), "margin": float(margins.min()),
+                                    "positions": plan.planned_positions.tolist()}
+json.dump(out, sys.stdout)
+"""
+
+
+def test_a_plugin_constraint_kind_is_planned_with_where_its_table_is_given(tmp_path):
+    (tmp_path / "my_ceiling.py").write_text(CEILING_MODULE)
+    env = _installed(tmp_path, "[vsplan.constraints]\nceiling = my_ceiling:KIND\n", "ceiling")
+    env["PYTHONPATH"] = os.pathsep.join([str(tmp_path), env["PYTHONPATH"]])
+    run = subprocess.run([sys.executable, "-c", CEILING_PLANS], env=env, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    plans = json.loads(run.stdout)
+    import vsplan
+
+    for method in ("waypoint", "path"):
+        alone = vsplan.plan_scenario(vsplan.load_scenario("paper", {"planner.method": method}))
+        # installed but not in the scenario: the plan of a vsplan without it (the same
+        # computation in another process: equal to rounding, 1e-12 m of paths of metres)
+        without = np.array(plans[f"{method} None"]["positions"])
+        assert without.shape == alone.planned_positions.shape
+        assert np.abs(without - alone.planned_positions).max() <= 1e-12
+        assert plans[f"{method} None"]["highest"] > 0.09  # the paper's plan climbs to 0.10 m
+        for z_max in (0.05, 0.0):
+            plan = plans[f"{method} {z_max}"]
+            assert plan["highest"] <= z_max + 1e-9  # the planner's row tolerance [m]
+            assert plan["highest"] >= z_max - 1e-9  # and the ceiling binds: it made a detour
+            assert plan["margin"] >= 20.0 - 1e-6  # the visibility margin, sampled along the path
+    scenario = tmp_path / "typo.toml"
+    text = (ROOT / "vsplan" / "scenarios" / "paper.toml").read_text()
+    scenario.write_text(text + "\n[ceiling]\nz_max = 0.05\n")
+    out = _vsplan(["plan", str(scenario)], env, tmp_path)
+    assert out.returncode == 2 and out.stderr.count("\n") == 1, out.stderr
+    assert "ceiling.z_max" in out.stderr and "z_max_m" in out.stderr  # the closest key
+
+
+def test_a_broken_constraint_kind_is_one_line_naming_it(tmp_path):
+    env = _installed(tmp_path, "[vsplan.constraints]\nbroken = vsplan_adaptive_gain:SPEC\n", "broken_kind")
+    out = _vsplan(["plan", "paper"], env, tmp_path)
+    assert out.returncode == 2 and out.stderr.count("\n") == 1, out.stderr
+    assert "'broken'" in out.stderr and "expected a vsplan ConstraintSpec" in out.stderr

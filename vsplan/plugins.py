@@ -1,20 +1,26 @@
-"""The registries' names: the entry point groups through which controllers and sensors register,
-and the names registered, read without importing any of them (standard library only: the
-command line and the scenario reader list them before the numerical libraries load).
+"""The registries' names: the entry point groups through which controllers, sensors and
+constraint kinds register, and the names registered, read without importing any of them
+(standard library only: the command line and the scenario reader list them before the
+numerical libraries load).
 
 A registered object is loaded by its registry: controllers by :mod:`vsplan.controllers.registry`,
-sensors by :func:`vsplan_sim.sensors.make_sensor`.
+sensors by :func:`vsplan_sim.sensors.make_sensor`, constraint kinds by
+:mod:`vsplan.constraints.registry`.
 """
 
 from __future__ import annotations
 
 from importlib.metadata import EntryPoint, entry_points
 
-__all__ = ["BUILTIN_DIST", "BUILTIN_ORDER", "CONTROLLER_GROUP", "SENSOR_GROUP", "names_of", "registered"]
+__all__ = [
+    "BUILTIN_DIST", "BUILTIN_ORDER", "CONSTRAINT_GROUP", "CONTROLLER_GROUP", "SENSOR_GROUP", "is_builtin",
+    "names_of", "registered",
+]  # fmt: skip
 
 #: The entry point groups.
 CONTROLLER_GROUP = "vsplan.controllers"
 SENSOR_GROUP = "vsplan.sensors"
+CONSTRAINT_GROUP = "vsplan.constraints"
 #: The distribution whose entry points are the built-ins.
 BUILTIN_DIST = "vsplan"
 #: The built-ins' order in each group (setuptools writes entry points sorted by name); plug-ins
@@ -22,6 +28,7 @@ BUILTIN_DIST = "vsplan"
 BUILTIN_ORDER: dict[str, tuple[str, ...]] = {
     CONTROLLER_GROUP: ("planned", "straight", "ibvs", "pbvs", "cbf", "vpc"),
     SENSOR_GROUP: ("render", "projection"),
+    CONSTRAINT_GROUP: ("visibility", "depth", "workspace"),
 }
 
 

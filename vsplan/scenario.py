@@ -45,8 +45,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from vsplan.constraints.registry import constraint_settings
 from vsplan.controllers.registry import plugin_settings
-from vsplan.errors import InputError, check_choice, did_you_mean
+from vsplan.errors import DependencyError, InputError, check_choice, did_you_mean
 from vsplan.poses import Pose
 from vsplan.robot.ik import POSE_CHECK_TOL, beyond_reach, inverse_kinematics, pose_error, reach_pose
 from vsplan.robot.mount import ArmMount
@@ -177,30 +178,41 @@ def _beyond_reach(s: Scenario, view: str, prefer: Array) -> InputError:
 def scenario_from_dict(data: Any, *, name: str, source: str, teach: Teacher | None = None) -> Scenario:
     """Parse and validate a scenario from a mapping (a parsed TOML or JSON document): its tables
     (:func:`vsplan.settings.reader.parse_scenario`; a view given as an image is taught by
-    ``teach``, see :class:`TaughtImage`), the tables of plug-in controllers
-    (:func:`vsplan.controllers.plugin_settings`), then an arm's joints and reach. Every error is
-    an :class:`InputError` naming ``source``, the field, the value and what was expected."""
+    ``teach``, see :class:`TaughtImage`), the tables of plug-in controllers and constraint kinds
+    (:func:`vsplan.controllers.plugin_settings`,
+    :func:`vsplan.constraints.registry.constraint_settings`), then an arm's joints and reach.
+    Every error is an :class:`InputError` naming ``source``, the field, the value and what was
+    expected."""
     try:
-        own, plugins = _plugin_tables(data)
+        own, controllers, constraints = _plugin_tables(data)
         scenario = parse_scenario(own, name=name, source=source, teach=teach)
-        return _with_arm(replace(scenario, controller_settings=plugins), data)
+        plugins = replace(scenario, controller_settings=controllers, constraint_settings=constraints)
+        return _with_arm(plugins, data)
     except InputError as e:
         raise e.with_source(source) from None
 
 
-def _plugin_tables(data: Any) -> tuple[Any, dict[str, Any]]:
-    """``data`` without the tables of plug-in controllers, and those tables read into their
-    settings (a table of a controller not installed stays, and is refused as unknown)."""
-    tables = plugin_settings() if isinstance(data, Mapping) else {}
-    given = [name for name in tables if name in data]
-    if not given:
-        return data, {}
-    read = {name: read_settings(Table(data[name], name, _keys(tables[name])), tables[name]) for name in given}
-    return {k: v for k, v in data.items() if k not in read}, read
+def _plugin_tables(data: Any) -> tuple[Any, dict[str, Any], dict[str, Any]]:
+    """``data`` without the tables of plug-ins, and those tables read into their settings: the
+    controllers', the constraint kinds' (a table of a plug-in not installed stays, and is refused
+    as unknown)."""
+    if not isinstance(data, Mapping):
+        return data, {}, {}
+    controllers, constraints = plugin_settings(), constraint_settings()
+    if clash := sorted(controllers.keys() & constraints.keys()):
+        raise DependencyError(f"a controller and a constraint kind are both registered as {clash[0]!r}")
+    laws, kinds = _read_tables(data, controllers), _read_tables(data, constraints)
+    own = {k: v for k, v in data.items() if k not in laws and k not in kinds}
+    return own, laws, kinds
 
 
-def _keys(cls: type) -> tuple[str, ...]:
-    return tuple(f.name for f in fields(cls))
+def _read_tables(data: Mapping[str, Any], tables: Mapping[str, type]) -> dict[str, Any]:
+    """The tables of ``tables`` (name -> settings dataclass) that ``data`` gives, read."""
+    out = {}
+    for name, cls in tables.items():
+        if name in data:
+            out[name] = read_settings(Table(data[name], name, tuple(f.name for f in fields(cls))), cls)
+    return out
 
 
 # --------------------------------------------------------------------------- files

@@ -13,9 +13,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vsplan.constraints.base import LinearRows, PointConstraint
+from vsplan.constraints.kinds import ConstraintRequest, ConstraintSpec
 from vsplan.linalg import row_min
 
-__all__ = ["DepthConstraint"]
+__all__ = ["KIND", "DepthConstraint"]
 
 Array = NDArray[np.float64]
 
@@ -59,3 +60,11 @@ class DepthConstraint(PointConstraint):
         r3 = np.asarray(R_wc)[..., :, 2]
         h = row_min(r3 @ self.points_w.T) - self.depth_min
         return LinearRows(r3[..., None, :], h[..., None])
+
+
+def _depth(request: ConstraintRequest) -> DepthConstraint:
+    return DepthConstraint(request.points_w, request.constraints.depth_min_m)
+
+
+#: The built-in kind ``depth``: ``[constraints] depth_min_m``.
+KIND = ConstraintSpec(_depth, "every target point at least depth_min_m in front of the camera")

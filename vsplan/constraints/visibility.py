@@ -24,9 +24,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from vsplan.camera import Camera
 from vsplan.constraints.base import LinearRows, PointConstraint
+from vsplan.constraints.kinds import ConstraintRequest, ConstraintSpec
 from vsplan.linalg import row_min, row_norm
 
-__all__ = ["VisibilityConstraint"]
+__all__ = ["KIND", "VisibilityConstraint"]
 
 Array = NDArray[np.float64]
 
@@ -124,3 +125,11 @@ class VisibilityConstraint(PointConstraint):
         rows of one border share the normal ``R_wc alpha_b``, so the least offset binds)."""
         g, h = self._normals(R_wc)
         return LinearRows(g, row_min(h))
+
+
+def _visibility(request: ConstraintRequest) -> VisibilityConstraint:
+    return VisibilityConstraint(request.camera, request.points_w, request.margin_u_px, request.margin_v_px)
+
+
+#: The built-in kind ``visibility``: eq. (13)-(16) with the margins asked for.
+KIND = ConstraintSpec(_visibility, "every target point the margins inside the image, eq. (13)-(16)")

@@ -9,8 +9,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vsplan.constraints.base import Constraint, LinearRows
+from vsplan.constraints.kinds import ConstraintRequest, ConstraintSpec
 
-__all__ = ["WorkspaceConstraint"]
+__all__ = ["KIND", "WorkspaceConstraint"]
 
 Array = NDArray[np.float64]
 
@@ -30,3 +31,12 @@ class WorkspaceConstraint(Constraint):
         h = np.concatenate([np.asarray(self.upper, float), -np.asarray(self.lower, float)])
         batch = np.shape(R_wc)[:-2]
         return LinearRows(np.broadcast_to(G, (*batch, 6, 3)), np.broadcast_to(h, (*batch, 6)))
+
+
+def _workspace(request: ConstraintRequest) -> WorkspaceConstraint | None:
+    s = request.constraints
+    return None if s.workspace_min is None else WorkspaceConstraint(s.workspace_min, s.workspace_max)
+
+
+#: The built-in kind ``workspace``: ``[constraints] workspace_min``/``workspace_max``, where given.
+KIND = ConstraintSpec(_workspace, "the camera centre inside the workspace box, where one is given")

@@ -16,15 +16,14 @@ from the scenario table named after it; it gets them as ``ControlSetup.settings`
 from __future__ import annotations
 
 import functools
-from dataclasses import is_dataclass
 from importlib.metadata import EntryPoint
 from typing import Any
 
 from vsplan.controllers.base import Controller, ControllerSpec, ControlSetup
 from vsplan.errors import DependencyError, check_choice
 from vsplan.plugins import CONTROLLER_GROUP, is_builtin, names_of, registered
-from vsplan.settings.fields import setting_type_error
-from vsplan.settings.records import TOP_LEVEL_KEYS, Scenario
+from vsplan.settings.records import Scenario
+from vsplan.settings.tables import load_spec
 
 __all__ = [
     "CONTROLLER_GROUP",
@@ -44,20 +43,7 @@ def controller_names() -> tuple[str, ...]:
 
 
 def _load(ep: EntryPoint) -> ControllerSpec:
-    where = f"the controller {ep.name!r} ({ep.value}, entry point of {CONTROLLER_GROUP})"
-    try:
-        spec = ep.load()
-    except Exception as e:  # a broken plug-in: its own error, named
-        raise DependencyError(f"{where} failed to load: {type(e).__name__}: {e}") from None
-    if not isinstance(spec, ControllerSpec):
-        raise DependencyError(f"{where} is a {type(spec).__name__}, expected a vsplan ControllerSpec")
-    if spec.settings is not None:
-        why = "it is no dataclass" if not is_dataclass(spec.settings) else setting_type_error(spec.settings)
-        if why:
-            raise DependencyError(f"{where}: its settings cannot be a scenario table: {why}")
-        if ep.name in TOP_LEVEL_KEYS:
-            raise DependencyError(f"{where}: its settings table would be the scenario's own [{ep.name}]")
-    return spec
+    return load_spec(ep, "controller", ControllerSpec)
 
 
 @functools.cache

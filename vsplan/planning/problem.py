@@ -2,19 +2,18 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vsplan.camera import Camera
-from vsplan.constraints import (
-    Constraint,
-    DepthConstraint,
-    VisibilityConstraint,
-    WorkspaceConstraint,
-)
+from vsplan.constraints import Constraint
+from vsplan.constraints.kinds import ConstraintRequest
+from vsplan.constraints.registry import active_kinds
 from vsplan.constraints.separation import Separation
 from vsplan.hull import hull_vertices
 from vsplan.planning.straight import StraightPath
@@ -112,6 +111,9 @@ class PlanningProblem:
     marker_radius_m: float = 0.0
     separation: tuple[Separation, ...] = ()
     separate: bool = True
+    #: The plug-in constraint kinds' scenario tables (name -> settings): each such kind is part
+    #: of the problem (vsplan.constraints.kinds).
+    constraint_tables: Mapping[str, Any] = field(default_factory=dict)
 
     @classmethod
     def from_scenario(
@@ -152,6 +154,7 @@ class PlanningProblem:
             smoothing=scenario.smoothing,
             rotation=scenario.planner_rotation,
             marker_radius_m=scenario.marker_radius_m,
+            constraint_tables=scenario.constraint_settings,
         )
 
     def replaced(self, **changes: object) -> PlanningProblem:
@@ -196,16 +199,15 @@ class PlanningProblem:
         m_u, m_v = (
             (s.planning_margin_u_px, s.planning_margin_v_px) if planning else (s.margin_u_px, s.margin_v_px)
         )
-        if planning and sigma is not None and self.margin_profile is not None:
-            extra = self.margin_profile.at(sigma)
+        sig = None if sigma is None else np.asarray(sigma, dtype=float)
+        if planning and sig is not None and self.margin_profile is not None:
+            extra = self.margin_profile.at(sig)
             m_u, m_v = m_u + extra[..., 0], m_v + extra[..., 1]
-        out: list[Constraint] = [
-            VisibilityConstraint(self.camera, self.points_w, m_u, m_v),
-            DepthConstraint(self.points_w, s.depth_min_m),
-        ]
-        if s.workspace_min is not None:
-            out.append(WorkspaceConstraint(s.workspace_min, s.workspace_max))
-        if sigma is not None:  # the markers' separation, linearized about earlier plans
-            sig = np.asarray(sigma, dtype=float)
+        out = []
+        for kind, own in active_kinds(self.constraint_tables):
+            request = ConstraintRequest(self.camera, self.points_w, s, m_u, m_v, sig, planning, own)
+            if (constraint := kind.build(request)) is not None:
+                out.append(constraint)
+        if sig is not None:  # the markers' separation, linearized about earlier plans
             out.extend(sep.constraint(self.camera, self.marker_radius_m, sig) for sep in self.separation)
         return (*out, *self.extra_constraints)

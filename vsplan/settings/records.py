@@ -304,6 +304,9 @@ class Scenario:
     #: The tables of plug-in controllers, by controller name: each its settings dataclass
     #: (:attr:`vsplan.controllers.ControllerSpec.settings`); a table not given is not here.
     controller_settings: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    #: The tables of plug-in constraint kinds, by kind name, likewise
+    #: (:attr:`vsplan.constraints.kinds.ConstraintSpec.settings`): each given kind is planned with.
+    constraint_settings: Mapping[str, Any] = dataclasses.field(default_factory=dict)
 
     @property
     def target_points_world(self) -> Array:
