@@ -91,7 +91,7 @@ class ControlLoop:
         self.eye, self.rig = eye, rig
         self.spec = controller_spec(controller)
         settings = controller_settings(controller, scenario)
-        self.law = self.spec.make(ControlSetup(scenario, cam, uv_star, T_co_star, settings))
+        self.law = self.spec.make(ControlSetup.from_scenario(scenario, cam, uv_star, T_co_star, settings))
         self.law_ms: list[float] = []  # the controller's own time per step [ms]
         self.saturated_steps = 0
         self.tracker = FeatureTracker(

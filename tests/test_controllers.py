@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import qpsolvers
 
-from vsplan.controllers import CONTROLLERS, make_controller
+from vsplan.controllers import CONTROLLERS, controller_settings, make_controller
 from vsplan.controllers.base import ControlInput, ControlSetup
 from vsplan.controllers.cbf import CBF
 from vsplan.controllers.vpc import VPC, exp_twists, predict
@@ -24,14 +24,15 @@ from vsplan.servo import point_interaction
 PAPER = load_scenario("paper")
 
 
-def _setup(scenario=PAPER) -> ControlSetup:
+def _setup(scenario=PAPER, controller: str | None = None) -> ControlSetup:
+    """The setup of ``controller`` (its settings from ``scenario``) at the exact desired view."""
     T_co_star = scenario.T_wc_desired.inverse() @ scenario.T_wo
     uv_star, _ = scenario.camera.project(scenario.target_points_world, scenario.T_wc_desired)
-    return ControlSetup(scenario, scenario.camera, uv_star, T_co_star)
+    settings = None if controller is None else controller_settings(controller, scenario)
+    return ControlSetup.from_scenario(scenario, scenario.camera, uv_star, T_co_star, settings)
 
 
-def _input(setup: ControlSetup, T_wc: Pose) -> ControlInput:
-    s = setup.scenario
+def _input(setup: ControlSetup, T_wc: Pose, s=PAPER) -> ControlInput:
     uv, Z = s.camera.project(s.target_points_world, T_wc)
     Z_s = setup.T_co_star.transform(s.target_points)[:, 2]
     return ControlInput(0.0, uv, Z, T_wc.inverse() @ s.T_wo, setup.uv_star, None, Z_s)
@@ -52,8 +53,8 @@ def test_the_built_ins_register_through_entry_points_in_their_order():
 
 
 def test_every_controller_is_built_and_gives_a_finite_twist():
-    setup = _setup()
     for name in CONTROLLERS:
+        setup = _setup(controller=name)
         v = make_controller(name, setup).velocity(_input(setup, PAPER.T_wc_initial))
         assert v.shape == (6,) and np.isfinite(v).all() and np.abs(v).max() > 1e-3, name
 
@@ -65,7 +66,7 @@ EXACT = load_scenario(
 
 def _near_left_border(setup: ControlSetup) -> ControlInput:
     """Features in a row across the image, point 0 18 px from the 22 px margin on the left."""
-    inp = _input(setup, setup.scenario.T_wc_initial)
+    inp = _input(setup, PAPER.T_wc_initial)
     uv = inp.uv.copy()
     uv[:, 0] = np.linspace(200.0, 400.0, len(uv))
     uv[:, 1] = 256.0
@@ -77,7 +78,7 @@ def test_cbf_equals_the_analytic_projection_onto_its_one_active_barrier():
     """One point near the left border, the reference twist pushing it out, an exact model: the
     filter's answer is the projection of ``v_ref`` onto that barrier's half-space, ``v_ref -
     (a.v_ref - alpha h) a / |a|^2``, and the exact penalty leaves the slack at 0."""
-    setup, rng = _setup(EXACT), np.random.default_rng(0)
+    setup, rng = _setup(EXACT, "cbf"), np.random.default_rng(0)
     cbf = CBF(setup)
     inp = _near_left_border(setup)
     rows, rhs, _ = cbf.barrier(inp)
@@ -98,7 +99,7 @@ def test_cbf_barrier_holds_for_every_sampled_model_within_the_stated_uncertainty
     """The filtered twist keeps ``dh/dt >= -alpha h`` for the true image motion of cameras whose
     K and depths differ from the controller's by up to the stated 5 % and 10 %: the rate
     computed with each sampled truth (pixels are measured, so ``h`` is exact), not the model's."""
-    setup, rng = _setup(), np.random.default_rng(4)
+    setup, rng = _setup(controller="cbf"), np.random.default_rng(4)
     cbf, inp = CBF(setup), _near_left_border(setup)
     rows, rhs, _ = cbf.barrier(inp)
     assert rows.shape == (32 * 4 * len(inp.uv), 6)  # 32 vertex models
@@ -124,7 +125,7 @@ def test_cbf_barrier_holds_for_every_sampled_model_within_the_stated_uncertainty
 
 
 def test_cbf_filter_equals_daqp_and_keeps_every_barrier():
-    setup, rng = _setup(), np.random.default_rng(1)
+    setup, rng = _setup(controller="cbf"), np.random.default_rng(1)
     cbf = CBF(setup)
     checked = 0
     for _ in range(30):
@@ -176,7 +177,7 @@ def test_vpc_prediction_equals_composed_poses_and_its_jacobian_finite_difference
 
 
 def test_vpc_qp_equals_daqp():
-    setup = _setup()
+    setup = _setup(controller="vpc")
     vpc = VPC(setup)
     inp = _input(setup, PAPER.T_wc_initial)
     P0 = inp.T_co.transform(PAPER.target_points)
@@ -201,7 +202,7 @@ def test_vpc_rows_keep_a_marker_wider_than_the_margin_whole_inside():
     T_wc = PAPER.T_wc_desired
     rows = {}
     for name, s in (("near", near), ("point", point)):
-        vpc = VPC(_setup(s))
+        vpc = VPC(_setup(s, "vpc"))
         inp = _input(vpc.setup, T_wc)
         P0 = inp.T_co.transform(s.target_points)
         U = np.zeros((vpc.settings.horizon, 6))
@@ -225,7 +226,7 @@ def test_vpc_reference_is_the_ibvs_rollout_and_its_answer_ibvs_twist_where_no_ro
     s = dataclasses.replace(
         EXACT, vpc=dataclasses.replace(EXACT.vpc, iterations=10, smoothness_weight=0.0, effort_weight=1e-12)
     )
-    setup = _setup(s)
+    setup = _setup(s, "vpc")
     vpc = VPC(setup)
     T_wc = s.T_wc_desired @ exp_se3([0.05, -0.03, 0.04, 0.1, -0.05, 0.2])  # near the goal: inside
     inp = _input(setup, T_wc)

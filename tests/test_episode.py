@@ -302,7 +302,7 @@ def test_feedback_damping_removes_the_noise_jitter_where_the_image_barely_sees_a
     for mu in (0.0, None):
         scenario = load_scenario(str(path), {"sensor.noise_px": 1.0})
         scenario = replace(scenario, servo=replace(scenario.servo, feedback_damping=mu))
-        assert tracking_damping(scenario) == (0.0 if mu == 0.0 else 0.1)
+        assert tracking_damping(scenario.servo, scenario.sensor.noise_px) == (0.0 if mu == 0.0 else 0.1)
         result = run_episode(scenario, "planned")
         positions = np.array([r.T_wc.t for r in result.steps])
         length = np.linalg.norm(np.diff(positions, axis=0), axis=1).sum()

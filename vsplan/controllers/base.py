@@ -12,7 +12,7 @@ from __future__ import annotations
 import itertools
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -22,7 +22,8 @@ from vsplan.dense_qp import DenseQP, QPData
 from vsplan.errors import SolverError
 from vsplan.poses import Pose
 from vsplan.servo.interaction import image_velocity_t
-from vsplan.settings.controllers import BUFFER_PX
+from vsplan.settings.margins import Margins
+from vsplan.settings.records import Scenario, ServoSettings
 
 __all__ = [
     "ControlInput",
@@ -41,21 +42,49 @@ __all__ = [
     "visibility_rows",
 ]
 
-if TYPE_CHECKING:  # the scenario module reads the controllers' settings
-    from vsplan.settings.records import Scenario
 
 Array = NDArray[np.float64]
 
 
 @dataclass(frozen=True, eq=False)
 class ControlSetup:
-    """What a controller knows before the loop starts."""
+    """What a controller knows before the loop starts: its models, the taught view and the
+    settings it needs (not the whole scenario; :meth:`from_scenario` makes it from one).
 
-    scenario: Scenario
-    camera: Camera  # the controller's model (the scenario's, or off by servo.calibration_error)
-    uv_star: Array  # (N, 2) [px]: the features detected in the desired image
-    T_co_star: Pose  # the target's pose estimated in the desired image
-    settings: Any = None  # the controller's own table (a plug-in's settings dataclass), if it has one
+    ``camera``: the controller's model (the scenario's, or off by ``servo.calibration_error``);
+    ``uv_star`` (N, 2) [px]: the features detected in the desired image; ``T_co_star``: the
+    target's pose estimated there; ``servo``: the ``[servo]`` table (gain, period, speed limits);
+    ``margins``: the image margins (:mod:`vsplan.settings.margins`; ``cbf`` and ``vpc`` keep the
+    online ones); ``points_o`` (N, 3) [m]: the target's points in its own frame;
+    ``marker_radius_m`` [m]: the markers' radius about them (0 for points);
+    ``calibration_uncertainty``, ``depth_uncertainty``: the stated relative uncertainties of the
+    intrinsics and the depths; ``noise_px`` [px]: the detector's pixel noise (one standard
+    deviation); ``settings``: the controller's own table (its ``ControllerSpec.settings``), if it
+    has one."""
+
+    camera: Camera
+    uv_star: Array
+    T_co_star: Pose
+    servo: ServoSettings
+    margins: Margins
+    points_o: Array
+    marker_radius_m: float = 0.0
+    calibration_uncertainty: float = 0.0
+    depth_uncertainty: float = 0.0
+    noise_px: float = 0.0
+    settings: Any = None
+
+    @classmethod
+    def from_scenario(
+        cls, scenario: Scenario, camera: Camera, uv_star: Array, T_co_star: Pose, settings: Any = None
+    ) -> ControlSetup:
+        """The setup of an episode of ``scenario`` (the controller's ``camera`` model, the taught
+        ``uv_star`` and ``T_co_star``, the controller's own ``settings``)."""
+        c, noise_px = scenario.constraints, scenario.sensor.noise_px
+        return cls(
+            camera, uv_star, T_co_star, scenario.servo, Margins.of(c, noise_px), scenario.target_points,
+            scenario.marker_radius_m, c.calibration_uncertainty, c.depth_uncertainty, noise_px, settings,
+        )  # fmt: skip
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,7 +130,7 @@ class ControllerSpec:
     ``settings``: the frozen dataclass of its scenario table, named after the controller (every
     field with a default; read by :func:`vsplan.settings.fields.read_settings`), given to it as
     :attr:`ControlSetup.settings`; ``None`` for none (the built-ins' ``[cbf]`` and ``[vpc]`` are
-    tables of the scenario's own)."""
+    the scenario's own tables, read with the others)."""
 
     make: Callable[[ControlSetup], Controller]
     plan: str | None
@@ -121,7 +150,7 @@ def visibility_rows(camera: Camera, margin_u_px: float, margin_v_px: float) -> t
 def speed_limits(setup: ControlSetup) -> Array:
     """The speed box (6,): ``max_linear_speed`` on each of ``v`` [m/s], ``max_angular_speed``
     on each of ``w`` [rad/s]."""
-    servo = setup.scenario.servo
+    servo = setup.servo
     return np.array([servo.max_linear_speed] * 3 + [servo.max_angular_speed] * 3)
 
 
@@ -132,14 +161,9 @@ def margin_distances(A: Array, b: Array, uv: Array) -> Array:
 
 
 def online_margins(setup: ControlSetup, margin_px: float | None) -> tuple[float, float]:
-    """The margins [px] (u, v) an online controller keeps: ``margin_px`` if set, else the
-    scenario's margins plus :data:`~vsplan.settings.controllers.BUFFER_PX` plus 3 sigma of the
-    pixel noise."""
-    if margin_px is not None:
-        return margin_px, margin_px
-    s = setup.scenario
-    extra = BUFFER_PX + 3.0 * s.sensor.noise_px
-    return s.constraints.margin_u_px + extra, s.constraints.margin_v_px + extra
+    """The margins [px] (u, v) an online controller keeps: ``margin_px`` if its table sets one,
+    else the online margins (:class:`vsplan.settings.margins.Margins`)."""
+    return setup.margins.online_or(margin_px)
 
 
 def soft_rows(G: Array, h: Array) -> tuple[Array, Array]:
@@ -159,13 +183,11 @@ def model_vertices(setup: ControlSetup) -> tuple[Array, Array]:
     factor ``1 / (1 +- calibration_uncertainty)``, as :mod:`vsplan.planning.uncertainty`), and
     ``depth`` (D,), the true depths over the controller's (``1 / (1 +- depth_uncertainty)``):
     V D models; one, the controller's own, without uncertainty."""
-    c = setup.scenario.constraints
-    if c.calibration_uncertainty == 0.0 and c.depth_uncertainty == 0.0:
+    calibration, depth = setup.calibration_uncertainty, setup.depth_uncertainty
+    if calibration == 0.0 and depth == 0.0:
         return np.ones((1, 4)), np.ones(1)
     k = np.array(list(itertools.product((-1.0, 1.0), repeat=4)))
-    return 1.0 / (1.0 + c.calibration_uncertainty * k), 1.0 / (
-        1.0 + c.depth_uncertainty * np.array([-1.0, 1.0])
-    )
+    return 1.0 / (1.0 + calibration * k), 1.0 / (1.0 + depth * np.array([-1.0, 1.0]))
 
 
 def border_rate_rows(camera: Camera, models: tuple[Array, Array], A: Array, uv: Array, Z: Array) -> Array:

@@ -59,6 +59,7 @@ from vsplan.controllers.base import (
 from vsplan.controllers.ibvs import ibvs_twist
 from vsplan.dense_qp import DenseQP, QPData
 from vsplan.servo import saturate
+from vsplan.settings.controllers import CBFSettings
 
 __all__ = ["CBF", "SPEC"]
 
@@ -72,7 +73,7 @@ class CBF:
     """The IBVS twist through the visibility safety filter (see the module docstring)."""
 
     def __init__(self, setup: ControlSetup) -> None:
-        self.setup, self.settings = setup, setup.scenario.cbf
+        self.setup, self.settings = setup, setup.settings
         self.A, self.b = visibility_rows(setup.camera, *online_margins(setup, self.settings.margin_px))
         limits = speed_limits(setup)
         self.lb, self.ub = np.append(-limits, 0.0), np.append(limits, np.inf)
@@ -83,7 +84,7 @@ class CBF:
         self.max_violation = 0.0
 
     def velocity(self, inp: ControlInput) -> Array:
-        servo = self.setup.scenario.servo
+        servo = self.setup.servo
         v_ibvs = ibvs_twist(servo, self.setup.camera, inp)
         v_ref = saturate(v_ibvs, servo.max_linear_speed, servo.max_angular_speed)
         rows, rhs, group = self.barrier(inp)
@@ -130,4 +131,4 @@ class CBF:
 
 
 #: ``cbf`` (registered in vsplan's pyproject.toml).
-SPEC = ControllerSpec(CBF, None, False, "IBVS behind a field-of-view barrier filter")
+SPEC = ControllerSpec(CBF, None, False, "IBVS behind a field-of-view barrier filter", CBFSettings)

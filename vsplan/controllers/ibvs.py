@@ -31,8 +31,8 @@ __all__ = [
     "tracking_damping",
 ]
 
-if TYPE_CHECKING:  # the scenario module reads the controllers' settings
-    from vsplan.settings.records import Scenario, ServoSettings
+if TYPE_CHECKING:
+    from vsplan.settings.records import ServoSettings
 
 Array = NDArray[np.float64]
 
@@ -67,17 +67,17 @@ def interaction_kind(servo: ServoSettings, tracking: bool) -> str:
     return TRACKING_INTERACTION if tracking else CLASSIC_INTERACTION
 
 
-def tracking_damping(scenario: Scenario) -> float:
+def tracking_damping(servo: ServoSettings, noise_px: float) -> float:
     """``mu`` of the trajectory-tracking law's damped feedback (``[servo] feedback_damping``):
-    as set, or :data:`DAMPING_PER_PX` times the stated pixel noise ``[sensor] noise_px`` (none
-    without noise). The damped least squares ``(L^T L + mu^2 I)^-1 L^T e`` is the ridge estimate
+    as set, or :data:`DAMPING_PER_PX` times the stated pixel noise ``[sensor] noise_px`` ``noise_px``
+    [px] (none without noise). The damped least squares ``(L^T L + mu^2 I)^-1 L^T e`` is the ridge estimate
     of the correction from a noisy error: ``mu`` is the ratio of the error's noise (the observer
     leaves ``sigma sqrt(K / (2 - K))`` px, 0.23 px per px of noise at ``K = 0.1``, 2.3e-4 in
     normalized units at ``f = 1000`` px) to the correction's expected size (2.3e-3 for 0.1 per
     px): it grows with the noise, and the weak directions of ``L``, where the pseudo-inverse turns
     the noise into large twists, are corrected more slowly instead (README, "Under pixel noise")."""
-    mu = scenario.servo.feedback_damping
-    return DAMPING_PER_PX * scenario.sensor.noise_px if mu is None else mu
+    mu = servo.feedback_damping
+    return DAMPING_PER_PX * noise_px if mu is None else mu
 
 
 def ibvs_twist(servo: ServoSettings, cam: Camera, inp: ControlInput, damping: float = 0.0) -> Array:
@@ -113,8 +113,8 @@ class IBVS:
     """IBVS toward the desired features of each period (see the module docstring)."""
 
     def __init__(self, setup: ControlSetup) -> None:
-        self.servo, self.camera = setup.scenario.servo, setup.camera
-        self.damping = tracking_damping(setup.scenario)
+        self.servo, self.camera = setup.servo, setup.camera
+        self.damping = tracking_damping(setup.servo, setup.noise_px)
 
     def velocity(self, inp: ControlInput) -> Array:
         return ibvs_twist(self.servo, self.camera, inp, self.damping)

@@ -16,7 +16,7 @@ class PBVS:
     """``v = -lambda_ [R^T t, u theta]`` of the current camera in the desired camera's frame."""
 
     def __init__(self, setup: ControlSetup) -> None:
-        self.gain, self.T_co_star = setup.scenario.servo.gain, setup.T_co_star
+        self.gain, self.T_co_star = setup.servo.gain, setup.T_co_star
 
     def velocity(self, inp: ControlInput) -> NDArray[np.float64]:
         return pbvs_velocity(self.T_co_star @ inp.T_co.inverse(), self.gain)

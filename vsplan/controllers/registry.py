@@ -22,7 +22,7 @@ from typing import Any
 from vsplan.controllers.base import Controller, ControllerSpec, ControlSetup
 from vsplan.errors import DependencyError, check_choice
 from vsplan.plugins import CONTROLLER_GROUP, is_builtin, names_of, registered
-from vsplan.settings.records import Scenario
+from vsplan.settings.records import TABLE_KEYS, Scenario
 from vsplan.settings.tables import load_spec
 
 __all__ = [
@@ -76,6 +76,8 @@ def controller_settings(name: str, scenario: Scenario) -> Any:
     spec = controller_spec(name)
     if spec.settings is None:
         return None
+    if name in TABLE_KEYS:  # a built-in's table is the scenario's own ([cbf], [vpc])
+        return getattr(scenario, name)
     return scenario.controller_settings.get(name) or spec.settings()
 
 

@@ -90,7 +90,7 @@ from vsplan.controllers.base import (
 from vsplan.controllers.ibvs import classic_twist
 from vsplan.dense_qp import DenseQP, QPData
 from vsplan.servo import point_interaction, saturation_scale
-from vsplan.settings.controllers import BUFFER_PX
+from vsplan.settings.controllers import BUFFER_PX, VPCSettings
 
 __all__ = ["SPEC", "VPC", "Prediction", "adjoint", "exp_twists", "predict"]
 
@@ -210,13 +210,13 @@ class VPC:
     """Visual predictive control (see the module docstring)."""
 
     def __init__(self, setup: ControlSetup) -> None:
-        self.setup, self.settings = setup, setup.scenario.vpc
-        servo, N = setup.scenario.servo, setup.scenario.vpc.horizon
+        self.setup, self.settings = setup, setup.settings
+        servo, N = setup.servo, setup.settings.horizon
         self.tau = self.settings.step_periods * servo.dt
         self.margins = online_margins(setup, self.settings.margin_px)
         self.A, self.b = visibility_rows(setup.camera, *self.margins)
         self.xy_star = setup.camera.xy_from_uv(setup.uv_star)
-        P_star = (1.0 + servo.depth_error) * setup.T_co_star.transform(setup.scenario.target_points)
+        P_star = (1.0 + servo.depth_error) * setup.T_co_star.transform(setup.points_o)
         self.Z_star = P_star[:, 2]
         self.L_star = point_interaction(self.xy_star, self.Z_star)
         limits = np.tile(speed_limits(setup), N)
@@ -233,8 +233,7 @@ class VPC:
         self.slack_steps, self.max_slack = 0, 0.0
 
     def velocity(self, inp: ControlInput) -> Array:
-        s = self.setup.scenario
-        P0 = (1.0 + s.servo.depth_error) * inp.T_co.transform(s.target_points)
+        P0 = (1.0 + self.setup.servo.depth_error) * inp.T_co.transform(self.setup.points_o)
         d = self.setup.camera.xy_from_uv(inp.uv) - P0[:, :2] / P0[:, 2:3]
         U, delta = self._shifted(), 0.0
         xy_ref = self.reference(P0, d)
@@ -253,7 +252,7 @@ class VPC:
         """``xy_ref`` (N, n, 2): the features classic IBVS would give over the horizon from the
         points ``P0`` (n, 3) [m] (camera frame, the model's) with the model's present error ``d``
         (n, 2), its twist saturated as the loop saturates it and held over each predicted step."""
-        servo = self.setup.scenario.servo
+        servo = self.setup.servo
         P, out = P0, np.empty((self.settings.horizon, len(P0), 2))
         for k in range(len(out)):
             xy = P[:, :2] / P[:, 2:3] + d
@@ -316,7 +315,7 @@ class VPC:
         G = np.einsum("ra,knam->knrm", self.A, Ju).reshape(-1, 6 * steps)
         h = margin_distances(self.A, self.b, uv).reshape(steps, n, 4)
         m_u, m_v = self.margins  # a marker's image wider than the margin kept whole inside
-        rho = image_radius(self.setup.camera, p.P, self.setup.scenario.marker_radius_m)
+        rho = image_radius(self.setup.camera, p.P, self.setup.marker_radius_m)
         h = h - np.maximum(0.0, rho[..., None] + BUFFER_PX - np.array([m_u, m_u, m_v, m_v]))
         return G, h.ravel() + G @ U.ravel()
 
@@ -325,4 +324,4 @@ class VPC:
 
 
 #: ``vpc`` (registered in vsplan's pyproject.toml).
-SPEC = ControllerSpec(VPC, None, False, "visual predictive control, field of view constrained")
+SPEC = ControllerSpec(VPC, None, False, "visual predictive control, field of view constrained", VPCSettings)

@@ -22,6 +22,7 @@ from vsplan.robot.ik import within_reach
 from vsplan.robot.mount import ArmMount
 from vsplan.rotation_path import KeyedRotation, RotationPath
 from vsplan.scenario import arm_mount
+from vsplan.settings.margins import MarginProfile, Margins
 from vsplan.settings.records import DEFAULT_SMOOTHING, ConstraintSettings, Scenario
 
 __all__ = ["MarginProfile", "PlanningProblem"]
@@ -29,45 +30,12 @@ __all__ = ["MarginProfile", "PlanningProblem"]
 Array = NDArray[np.float64]
 
 
-@dataclass(frozen=True, eq=False)
-class MarginProfile:
-    """Extra margins [px] along a path, added to the planning margins: ``extra`` (K, 2) for the
-    u borders (left, right) and the v borders (top, bottom) at progress ``sigma`` (K,),
-    increasing; linear in between, constant beyond the ends (see :mod:`vsplan.planning.uncertainty`)."""
-
-    sigma: Array
-    extra: Array
-
-    def at(self, sigma: ArrayLike) -> Array:
-        """The extra margins (..., 2) [px] at progress ``sigma`` (...)."""
-        s = np.asarray(sigma, dtype=float)
-        out = np.empty((*s.shape, 2))
-        for k, column in enumerate(self._columns):
-            out[..., k] = np.interp(s, self.sigma, column)
-        return out
-
-    @cached_property
-    def _columns(self) -> tuple[Array, Array]:
-        """The two columns of ``extra``, each contiguous (``interp`` would copy a strided one)."""
-        return np.ascontiguousarray(self.extra[:, 0]), np.ascontiguousarray(self.extra[:, 1])
-
-    @cached_property
-    def variation(self) -> MarginProfile:
-        """The total variation (K, 2) [px] of each column from the start, as a profile."""
-        steps = np.abs(np.diff(self.extra, axis=0))
-        return MarginProfile(self.sigma, np.concatenate([np.zeros((1, 2)), np.cumsum(steps, axis=0)]))
-
-    @property
-    def largest(self) -> Array:
-        """The largest extra margin (2,) [px] of the u and the v borders."""
-        return self.extra.max(axis=0)
-
-
 #: The cached properties of :class:`PlanningProblem` and the fields they are computed from.
 _DERIVED_FROM = {
     "hull": ("points_w",),
     "hull_distances": ("points_w",),
     "straight": ("T_wc_initial", "T_wc_desired"),
+    "margins": ("settings", "margin_profile"),
 }
 
 
@@ -184,6 +152,12 @@ class PlanningProblem:
     def straight(self) -> StraightPath:
         return StraightPath(self.T_wc_initial, self.T_wc_desired)
 
+    @cached_property
+    def margins(self) -> Margins:
+        """The image margins the planner keeps (:mod:`vsplan.settings.margins`): the settings'
+        hard and planning margins, with ``margin_profile`` along the path."""
+        return Margins.of(self.settings).with_profile(self.margin_profile)
+
     @property
     def rotation_path(self) -> RotationPath:
         """The camera's rotation along the planned path: the straight path's geodesic, or the
@@ -195,17 +169,13 @@ class PlanningProblem:
 
         With ``sigma`` (...), the constraints at those progresses of the path: the planning
         margins plus ``margin_profile`` there, to be given rotations of batch shape (...)."""
-        s = self.settings
-        m_u, m_v = (
-            (s.planning_margin_u_px, s.planning_margin_v_px) if planning else (s.margin_u_px, s.margin_v_px)
-        )
         sig = None if sigma is None else np.asarray(sigma, dtype=float)
-        if planning and sig is not None and self.margin_profile is not None:
-            extra = self.margin_profile.at(sig)
-            m_u, m_v = m_u + extra[..., 0], m_v + extra[..., 1]
+        m_u, m_v = self.margins.at(sig, planning=planning)
         out = []
         for kind, own in active_kinds(self.constraint_tables):
-            request = ConstraintRequest(self.camera, self.points_w, s, m_u, m_v, sig, planning, own)
+            request = ConstraintRequest(
+                self.camera, self.points_w, self.settings, m_u, m_v, sig, planning, own
+            )
             if (constraint := kind.build(request)) is not None:
                 out.append(constraint)
         if sig is not None:  # the markers' separation, linearized about earlier plans

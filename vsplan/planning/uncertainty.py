@@ -63,12 +63,13 @@ from vsplan.camera import Camera
 from vsplan.errors import InfeasibleError
 from vsplan.linalg import row_max
 from vsplan.planning.planner import plan
-from vsplan.planning.problem import MarginProfile, PlanningProblem
+from vsplan.planning.problem import PlanningProblem
 from vsplan.planning.result import Plan
 from vsplan.planning.timing import TimeLaw
 from vsplan.planning.trajectory import FeatureTrajectory
 from vsplan.servo import point_interaction
 from vsplan.servo.interaction import image_velocity_t
+from vsplan.settings.margins import MarginProfile, Margins
 from vsplan.settings.records import Scenario, ServoSettings, depth_error_bound
 
 __all__ = [
@@ -114,7 +115,7 @@ class TrackingModel:
     def from_scenario(cls, scenario: Scenario) -> TrackingModel | None:
         """The scenario's model; ``None`` when it sets a planning margin itself (kept as given)."""
         c, sensor = scenario.constraints, scenario.sensor
-        if c.planning_margin_given:
+        if Margins.of(c).stated:
             return None
         return cls(
             scenario.servo, c.calibration_uncertainty, c.depth_uncertainty, sensor.noise_px,

@@ -30,6 +30,7 @@ from vsplan.settings.fields import (
     read_positive,
 )
 from vsplan.settings.limits import check_step_count
+from vsplan.settings.margins import default_planning_margin
 from vsplan.settings.records import (
     CONSTRAINT_KEYS,
     DEFAULT_CALIBRATION_UNCERTAINTY,
@@ -45,7 +46,6 @@ from vsplan.settings.records import (
     PLANNER_KEYS,
     PLANNER_METHODS,
     PLANNER_ROTATIONS,
-    PLANNING_MARGIN_OFFSET_PX,
     SENSOR_TYPES,
     TIMINGS,
     TOP_LEVEL_KEYS,
@@ -116,12 +116,12 @@ def _constraints(table: Table | None, camera: Camera) -> ConstraintSettings:
     planning = table.number("planning_margin_px", None, **nonneg) if table.has("planning_margin_px") else None
     p_u = table.number(
         "planning_margin_u_px",
-        m_u + PLANNING_MARGIN_OFFSET_PX if planning is None else planning,
+        default_planning_margin(m_u) if planning is None else planning,
         **nonneg,
     )
     p_v = table.number(
         "planning_margin_v_px",
-        m_v + PLANNING_MARGIN_OFFSET_PX if planning is None else planning,
+        default_planning_margin(m_v) if planning is None else planning,
         **nonneg,
     )
     for key, value, size, axis in (

@@ -16,6 +16,7 @@ from importlib.metadata import EntryPoint
 from typing import TypeVar
 
 from vsplan.errors import DependencyError
+from vsplan.plugins import is_builtin
 from vsplan.settings.fields import setting_type_error
 from vsplan.settings.records import TOP_LEVEL_KEYS
 
@@ -35,7 +36,7 @@ def load_spec(ep: EntryPoint, what: str, expected: type[S]) -> S:
     if not isinstance(spec, expected):
         raise DependencyError(f"{where} is a {type(spec).__name__}, expected a vsplan {expected.__name__}")
     settings = getattr(spec, "settings", None)
-    if settings is not None:
+    if settings is not None and not is_builtin(ep):  # (the built-ins' are read with the scenario's)
         why = "it is no dataclass" if not is_dataclass(settings) else setting_type_error(settings)
         if why:
             raise DependencyError(f"{where}: its settings cannot be a scenario table: {why}")

@@ -52,7 +52,7 @@ class AdaptiveIBVS:
     """Classic IBVS to the taught features with the gain :func:`adaptive_gain`."""
 
     def __init__(self, setup: ControlSetup) -> None:
-        self.servo, self.camera, self.gain = setup.scenario.servo, setup.camera, setup.settings
+        self.servo, self.camera, self.gain = setup.servo, setup.camera, setup.settings
 
     def velocity(self, inp: ControlInput) -> Array:
         xy, xy_star = self.camera.xy_from_uv(inp.uv), self.camera.xy_from_uv(inp.uv_s)
