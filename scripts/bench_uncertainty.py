@@ -10,8 +10,8 @@ principal points and planar targets (:mod:`vsplan.generate`).
 Conditions (what is wrong with the controller's model):
 
 - ``none``: nothing;
-- ``calibration``: its fx, fy, cx, cy 5 % too large (``servo.calibration_error = 0.05``);
-- ``depth``: its depths 10 % too large (``servo.depth_error = 0.1``);
+- ``calibration``: its fx, fy, cx, cy 5 % too large (``faults.calibration_error = 0.05``);
+- ``depth``: its depths 10 % too large (``faults.depth_error = 0.1``);
 - ``all``: both, and 1 px of pixel noise (``sensor.noise_px = 1``).
 
 Prints, per condition and controller: success (converged with every true feature >= the
@@ -38,9 +38,9 @@ from vsplan_sim.bench.tasks import EpisodeTask
 
 CONDITIONS: dict[str, tuple[tuple[str, object], ...]] = {
     "none": (),
-    "calibration": (("servo.calibration_error", 0.05),),
-    "depth": (("servo.depth_error", 0.1),),
-    "all": (("servo.calibration_error", 0.05), ("servo.depth_error", 0.1), ("sensor.noise_px", 1.0)),
+    "calibration": (("faults.calibration_error", 0.05),),
+    "depth": (("faults.depth_error", 0.1),),
+    "all": (("faults.calibration_error", 0.05), ("faults.depth_error", 0.1), ("sensor.noise_px", 1.0)),
 }
 
 

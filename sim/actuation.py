@@ -7,7 +7,7 @@ from collections import deque
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vsplan.settings.records import ServoSettings
+from vsplan.settings.records import FaultSettings
 
 __all__ = ["Actuator"]
 
@@ -16,12 +16,13 @@ Array = NDArray[np.float64]
 
 class Actuator:
     """Turns commanded twists into applied ones: ``actuation_delay_steps`` steps late (zero
-    before the first command arrives), plus seeded noise (``actuation_noise_*``)."""
+    before the first command arrives), plus seeded noise (``actuation_noise_*``): the
+    ``[faults]`` table's."""
 
-    def __init__(self, servo: ServoSettings) -> None:
-        self._queue: deque[Array] = deque([np.zeros(6)] * servo.actuation_delay_steps)
-        self._sigma = np.array([servo.actuation_noise_linear] * 3 + [servo.actuation_noise_angular] * 3)
-        self._rng = np.random.default_rng(servo.seed)
+    def __init__(self, faults: FaultSettings) -> None:
+        self._queue: deque[Array] = deque([np.zeros(6)] * faults.actuation_delay_steps)
+        self._sigma = np.array([faults.actuation_noise_linear] * 3 + [faults.actuation_noise_angular] * 3)
+        self._rng = np.random.default_rng(faults.seed)
 
     def apply(self, command: ArrayLike) -> tuple[Array, Array]:
         """``(sent, applied)``: the command that leaves the queue now (what the controller knows

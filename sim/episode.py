@@ -38,7 +38,7 @@ Rooms: the setup (scene, rig, renderer, sensor, teaching, plan) is here, the loo
 ``summary``, the records).
 
 The controller works with its own camera model (the scenario's, or one off by
-``servo.calibration_error``). The ground-truth projection of the target (``uv_true``) is computed
+``faults.calibration_error``). The ground-truth projection of the target (``uv_true``) is computed
 for the log and the checks only; the controller never sees it.
 """
 
@@ -96,8 +96,8 @@ SETTLE_TIME_S = 15.0
 
 
 def controller_camera(scenario: Scenario) -> Camera:
-    """The camera model the controller uses: the scenario's, with ``servo.calibration_error``."""
-    e = scenario.servo.calibration_error  # fx, fy, cx, cy
+    """The camera model the controller uses: the scenario's, with ``faults.calibration_error``."""
+    e = scenario.faults.calibration_error  # fx, fy, cx, cy
     c = scenario.camera
     if not any(e):
         return c
@@ -215,7 +215,7 @@ def run_episode(
                 uv_end=uv_star,
             )  # fmt: skip
         duration = trajectory.duration if trajectory else 0.0
-        settle_from = max(duration, servo.push_at_s or 0.0)  # a push after the trajectory is waited for
+        settle_from = max(duration, scenario.faults.push_at_s or 0.0)  # a push after the end is waited for
         max_steps = servo.max_steps or math.ceil((settle_from + SETTLE_TIME_S) / servo.dt)
         context = EpisodeContext(
             scene, scenario, controller, kind, plan, trajectory, uv_star, max_steps,

@@ -97,7 +97,7 @@ class ControlLoop:
         self.tracker = FeatureTracker(
             cam, scene.points_o, eye.marker_radius, T_co_0, scenario.sensor.max_lost_frames
         )
-        self.actuator = Actuator(scenario.servo)
+        self.actuator = Actuator(scenario.faults)
         self.observer = feature_observer(scenario, controller, cam)
         self.sensed = rig.sensed_pose()  # the pose the rig's own sensors give at the last frame
         self.Z_star = T_co_star.transform(scene.points_o)[:, 2]
@@ -117,6 +117,7 @@ class ControlLoop:
         self, max_steps: int, duration: float, on_step: Callable[[StepRecord, bool], None]
     ) -> tuple[str, str]:
         servo, clock = self.scenario.servo, _Stopwatch(self.timings)
+        push_at_s = self.scenario.faults.push_at_s
         sent, error_0 = np.zeros(6), None
         for k in range(max_steps + 1):
             t = self.rig.time  # MuJoCo's clock: k dt
@@ -136,7 +137,7 @@ class ControlLoop:
             else:
                 error = float(np.linalg.norm(tracked.uv - uv_s, axis=1).max())
                 error_0 = error if error_0 is None else error_0
-                finished = t >= duration and (servo.push_at_s is None or self.pushed_at is not None)
+                finished = t >= duration and (push_at_s is None or self.pushed_at is not None)
                 status, message = self._status(tracked.uv, error, error_0, finished, tracked.T_co)
                 Z = self._depths(tracked)
                 if self.observer is not None:  # the features filtered with the camera's motion
@@ -206,11 +207,11 @@ class ControlLoop:
         self.rig.set_posture(interp_columns(sigma, plan.sigmas, plan.configurations), at_rest)
 
     def _push(self, t: float) -> None:
-        """The ``[servo] push`` fault: at ``push_at_s``, displace the camera at once (camera frame)."""
-        servo = self.scenario.servo
-        if servo.push_at_s is not None and self.pushed_at is None and t >= servo.push_at_s:
+        """The ``[faults] push``: at ``push_at_s``, displace the camera at once (camera frame)."""
+        faults = self.scenario.faults
+        if faults.push_at_s is not None and self.pushed_at is None and t >= faults.push_at_s:
             self.pushed_at = t
-            self.rig.place(self.rig.commanded_pose() @ Pose(np.eye(3), np.array(servo.push_position_m)))
+            self.rig.place(self.rig.commanded_pose() @ Pose(np.eye(3), np.array(faults.push_position_m)))
 
     def _replan(self, t: float, tracked: TrackedFeatures) -> None:
         """Plan again from the current pose estimate and image to the desired pose, over the
@@ -243,18 +244,18 @@ class ControlLoop:
 
     def _command(self, inp: ControlInput) -> Array:
         """The controller's saturated twist for ``inp`` (the desired depths with
-        ``servo.depth_error``, as the measured ones); its own time is logged."""
+        ``faults.depth_error``, as the measured ones); its own time is logged."""
         servo = self.scenario.servo
         start = time.perf_counter()
-        raw = self.law.velocity(replace(inp, Z_s=inp.Z_s * (1.0 + servo.depth_error)))
+        raw = self.law.velocity(replace(inp, Z_s=inp.Z_s * (1.0 + self.scenario.faults.depth_error)))
         self.law_ms.append((time.perf_counter() - start) * 1e3)
         scale = saturation_scale(raw, servo.max_linear_speed, servo.max_angular_speed)
         self.saturated_steps += scale > 1.0
         return raw / scale
 
     def _depths(self, tracked: TrackedFeatures) -> Array:
-        """The controller's depths [m] (N,): from its pose estimate, with ``servo.depth_error``."""
-        return tracked.T_co.transform(self.scene.points_o)[:, 2] * (1.0 + self.scenario.servo.depth_error)
+        """The controller's depths [m] (N,): from its pose estimate, with ``faults.depth_error``."""
+        return tracked.T_co.transform(self.scene.points_o)[:, 2] * (1.0 + self.scenario.faults.depth_error)
 
     def _status(self, uv: Array, error: float, error_0: float, finished: bool, T_co: Pose) -> tuple[str, str]:
         """``running``, ``converged`` or ``diverged`` after measuring ``uv`` (tracking error ``error``)."""

@@ -100,14 +100,14 @@ def _workspace_excess(s: Scenario, positions: Array) -> float | None:
 
 
 def _push_summary(result: EpisodeResult) -> dict | None:
-    """The ``[servo] push`` fault: when it was set and when it displaced the camera (``None``: it
-    did not, the episode having ended first), or ``None`` without one."""
-    servo = result.scenario.servo
-    if servo.push_at_s is None:
+    """The ``[faults] push`` fault: when it was set and when it displaced the camera (``None``:
+    it did not, the episode having ended first), or ``None`` without one."""
+    faults = result.scenario.faults
+    if faults.push_at_s is None:
         return None
     return {
-        "at_s": servo.push_at_s,
-        "position_m": list(servo.push_position_m),
+        "at_s": faults.push_at_s,
+        "position_m": list(faults.push_position_m),
         "applied_at_s": result.pushed_at_s,
     }
 

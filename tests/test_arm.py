@@ -165,7 +165,7 @@ def test_an_arm_episode_converges_under_calibration_error_with_the_plan_posture(
     last one: after the path's end the posture weighs as the hold posture (with the plan's
     weight there, 1e-2, this episode stopped at the step limit 0.48 px from its goal)."""
     d = random_scenario(1, 0, "panda")
-    d.setdefault("servo", {})["calibration_error"] = 0.05
+    d.setdefault("faults", {})["calibration_error"] = 0.05
     result = run_episode(scenario_from_dict(d, name=d["name"], source=d["name"]), "planned")
     s = summary(result)
     assert s["status"] == "converged", s["message"]
@@ -180,7 +180,7 @@ def test_an_arm_plans_from_the_estimated_initial_pose_where_its_joints_stand():
     outside its rows, every other way ended out of reach, and the episode raised
     ``InfeasibleError``."""
     d = random_scenario(5, 3, "panda")
-    d.setdefault("servo", {})["calibration_error"] = 0.05
+    d.setdefault("faults", {})["calibration_error"] = 0.05
     scenario = scenario_from_dict(d, name=d["name"], source=d["name"])
     result = run_episode(scenario, "planned", sensor="projection")
     s = summary(result)

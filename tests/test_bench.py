@@ -117,13 +117,13 @@ def test_bench_random_writes_three_consistent_files(tmp_path):
 
 
 def test_sweep_levels_of_a_grid_and_the_spec_of_an_older_bench_json():
-    grid = (("servo.calibration_error", (0, 0.05)), ("sensor.noise_px", (0, 1, 2)))
+    grid = (("faults.calibration_error", (0, 0.05)), ("sensor.noise_px", (0, 1, 2)))
     levels = sweep_levels(grid)
     assert [label for label, _ in levels][:4] == [
-        "servo.calibration_error=0 sensor.noise_px=0", "servo.calibration_error=0 sensor.noise_px=1",
-        "servo.calibration_error=0 sensor.noise_px=2", "servo.calibration_error=0.05 sensor.noise_px=0",
+        "faults.calibration_error=0 sensor.noise_px=0", "faults.calibration_error=0 sensor.noise_px=1",
+        "faults.calibration_error=0 sensor.noise_px=2", "faults.calibration_error=0.05 sensor.noise_px=0",
     ]  # fmt: skip
-    assert len(levels) == 6 and levels[5][1] == (("servo.calibration_error", 0.05), ("sensor.noise_px", 2))
+    assert len(levels) == 6 and levels[5][1] == (("faults.calibration_error", 0.05), ("sensor.noise_px", 2))
     assert sweep_levels(()) == [("", ())] and sweep_levels(grid[1:])[1][0] == "sensor.noise_px=1"
     spec = BenchSpec(("paper",), ("planned",), "render", grid)
     assert BenchSpec.from_dict(json.loads(json.dumps(spec.to_dict()))) == spec
@@ -137,16 +137,16 @@ def test_sweep_levels_of_a_grid_and_the_spec_of_an_older_bench_json():
 def test_sweep_values_are_toml_lists_and_strings_split_at_top_level_commas():
     from vsplan_cli.commands.bench import _sweep
 
-    assert _sweep("servo.push_position_m=[0.1,0,0],[0.2, 0, 0]") == (
-        "servo.push_position_m", ([0.1, 0, 0], [0.2, 0, 0]),
+    assert _sweep("faults.push_position_m=[0.1,0,0],[0.2, 0, 0]") == (
+        "faults.push_position_m", ([0.1, 0, 0], [0.2, 0, 0]),
     )  # fmt: skip
     assert _sweep('planner.method="waypoint,path",path') == ("planner.method", ("waypoint,path", "path"))
     assert _sweep("sensor.noise_px=0, 0.5") == ("sensor.noise_px", (0, 0.5))
-    levels = sweep_levels((_sweep("servo.push_position_m=[0.1,0,0],[0.2,0,0]"),))
+    levels = sweep_levels((_sweep("faults.push_position_m=[0.1,0,0],[0.2,0,0]"),))
     assert [label for label, _ in levels] == [
-        "servo.push_position_m=[0.1, 0, 0]", "servo.push_position_m=[0.2, 0, 0]",
+        "faults.push_position_m=[0.1, 0, 0]", "faults.push_position_m=[0.2, 0, 0]",
     ]  # fmt: skip
-    assert load_scenario("paper", {**dict(levels[1][1]), "servo.push_at_s": 3.0}).servo.push_position_m == (
+    assert load_scenario("paper", {**dict(levels[1][1]), "faults.push_at_s": 3.0}).faults.push_position_m == (
         0.2, 0.0, 0.0,
     )  # fmt: skip
 
@@ -156,23 +156,23 @@ def test_a_grid_of_two_fields_runs_every_combination_as_run_alone(tmp_path):
     calibration 5 % off and no depth error is the episode run with those overrides by itself."""
     out, summary = _bench(
         tmp_path, "g", "paper", "--controllers", "planned", "--sensor", "projection", "--workers", "1",
-        "--sweep", "servo.calibration_error=0,0.05", "--sweep", "servo.depth_error=0,0.1",
+        "--sweep", "faults.calibration_error=0,0.05", "--sweep", "faults.depth_error=0,0.1",
     )  # fmt: skip
     rows = {r["sweep"]: r for r in _episodes(out)}
     assert len(rows) == 4 and list(summary["levels"]) == sorted(rows)
     alone = run_episode(
-        load_scenario("paper", {"servo.calibration_error": 0.05, "servo.depth_error": 0}), "planned",
+        load_scenario("paper", {"faults.calibration_error": 0.05, "faults.depth_error": 0}), "planned",
         sensor="projection",
     )  # fmt: skip
-    row = rows["servo.calibration_error=0.05 servo.depth_error=0"]
+    row = rows["faults.calibration_error=0.05 faults.depth_error=0"]
     assert float(row["min_margin_px"]) == pytest.approx(
         episode_summary(alone)["min_margin_px"]["true"], abs=1e-9
     )
     assert int(row["steps"]) == len(alone.steps)
-    assert row["min_margin_px"] != rows["servo.calibration_error=0 servo.depth_error=0"]["min_margin_px"]
+    assert row["min_margin_px"] != rows["faults.calibration_error=0 faults.depth_error=0"]["min_margin_px"]
     ok = "100 %" if row["success"] == "True" else "0 %"  # one episode per level
     line = (
-        f"| servo.calibration_error=0.05 servo.depth_error=0 | {ok}, {float(row['min_margin_px']):.1f} px |"
+        f"| faults.calibration_error=0.05 faults.depth_error=0 | {ok}, {float(row['min_margin_px']):.1f} px |"
     )
     assert line in (out / "summary.md").read_text()
 

@@ -40,7 +40,7 @@ CASES = [
     ("gain", changed(["servo"], {"gain": -1.0}), "{path}: servo.gain = -1.0: expected a positive number [1/s]"),
     ("max_steps", changed(["servo"], {"max_steps": 0}), "{path}: servo.max_steps = 0: expected an integer number of steps >= 1"),
     ("drop rate", changed(["sensor"], {"drop_rate": 1.0}), "{path}: sensor.drop_rate = 1.0: expected a probability in [0, 1)"),
-    ("calibration", changed(["servo"], {"calibration_error": 0.9}), "{path}: servo.calibration_error = 0.9: expected a fraction in (-0.5, 0.5)"),
+    ("calibration", changed(["faults"], {"calibration_error": 0.9}), "{path}: faults.calibration_error = 0.9: expected a fraction in (-0.5, 0.5)"),
     ("rotation", changed(["planner"], {"rotation": "free"}), "{path}: planner.rotation = 'free': expected one of geodesic, adapt"),
 ]  # fmt: skip
 

@@ -343,7 +343,7 @@ def test_planned_tracks_a_nearly_singular_planar_target_under_calibration_error(
     from vsplan_sim.episode import run_episode, summary
 
     d = random_scenario(1, 15, "varied")
-    d["servo"] = {"calibration_error": 0.05}
+    d["faults"] = {"calibration_error": 0.05}
     s = scenario_from_dict(d, name="random_varied_s1_015", source="test")
     out = summary(run_episode(s, "planned"))
     assert out["status"] == "converged", out["message"]

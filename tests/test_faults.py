@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from vsplan.errors import InputError
-from vsplan.scenario import ServoSettings, load_scenario
+from vsplan.scenario import FaultSettings, load_scenario
 from vsplan_sim.actuation import Actuator
 from vsplan_sim.detect import Detection
 from vsplan_sim.episode import controller_camera, convergence_threshold_px, run_episode, summary
@@ -35,54 +35,54 @@ def test_lost_frames_have_the_requested_rate():
 
 
 def test_actuation_delay_and_noise():
-    delayed = Actuator(ServoSettings(actuation_delay_steps=2))
+    delayed = Actuator(FaultSettings(actuation_delay_steps=2))
     commands = [np.full(6, k + 1.0) for k in range(4)]
     sent = [delayed.apply(c)[0] for c in commands]
     np.testing.assert_array_equal(sent[0], 0.0)
     np.testing.assert_array_equal(sent[1], 0.0)
     np.testing.assert_array_equal(sent[2], commands[0])
-    noisy = Actuator(ServoSettings(actuation_noise_linear=0.01, actuation_noise_angular=0.0))
+    noisy = Actuator(FaultSettings(actuation_noise_linear=0.01, actuation_noise_angular=0.0))
     applied = np.array([noisy.apply(np.ones(6))[1] for _ in range(4000)])
     assert applied[:, :3].std() == pytest.approx(0.01, rel=0.05)
     np.testing.assert_array_equal(applied[:, 3:], 1.0)
 
 
 def test_calibration_error_scales_the_controllers_intrinsics():
-    s = load_scenario("paper", {"servo.calibration_error": 0.05})
+    s = load_scenario("paper", {"faults.calibration_error": 0.05})
     cam = controller_camera(s)
     assert (cam.fx, cam.fy, cam.cx, cam.cy) == pytest.approx((1050.0, 1050.0, 268.8, 268.8))
     plain = load_scenario("paper")
     assert controller_camera(plain) == plain.camera
-    assert ServoSettings(calibration_error=0.05).calibration_error == (0.05, 0.05, 0.05, 0.05)
-    each = controller_camera(load_scenario("paper", {"servo.calibration_error": [0.05, -0.05, 0.03, -0.02]}))
+    assert FaultSettings(calibration_error=0.05).calibration_error == (0.05, 0.05, 0.05, 0.05)
+    each = controller_camera(load_scenario("paper", {"faults.calibration_error": [0.05, -0.05, 0.03, -0.02]}))
     assert (each.fx, each.fy, each.cx, each.cy) == pytest.approx((1050.0, 950.0, 263.68, 250.88))
 
 
 @pytest.mark.parametrize(
     ("value", "message"),
     [
-        ([0.05, -0.05, 0.05], "servo.calibration_error = [0.05, -0.05, 0.05]: expected a fraction"),
-        ([0.05, -0.05, 0.6, 0.0], "servo.calibration_error[2] = 0.6: expected a fraction in (-0.5, 0.5)"),
-        ("x", "servo.calibration_error = 'x': expected a fraction in (-0.5, 0.5), e.g. 0.05, or a list of 4"),
+        ([0.05, -0.05, 0.05], "faults.calibration_error = [0.05, -0.05, 0.05]: expected a fraction"),
+        ([0.05, -0.05, 0.6, 0.0], "faults.calibration_error[2] = 0.6: expected a fraction in (-0.5, 0.5)"),
+        ("x", "calibration_error = 'x': expected a fraction in (-0.5, 0.5), e.g. 0.05, or a list of 4"),
     ],
 )
 def test_a_calibration_error_is_one_fraction_or_four(value, message):
     with pytest.raises(InputError) as e:
-        load_scenario("paper", {"servo.calibration_error": value})
+        load_scenario("paper", {"faults.calibration_error": value})
     assert message in str(e.value)
 
 
 @pytest.mark.parametrize(
     "override",
     [
-        {"servo.calibration_error": 0.05},
-        {"servo.calibration_error": -0.05},
-        {"servo.actuation_delay_steps": 1},
+        {"faults.calibration_error": 0.05},
+        {"faults.calibration_error": -0.05},
+        {"faults.actuation_delay_steps": 1},
         {"sensor.noise_px": 0.5},
         # a 10 % depth error biases the tracking by about 2.7 px toward the border on paper: the
         # margins derived from the default uncertainties (vsplan.planning.uncertainty) keep it
-        {"servo.depth_error": 0.1},
-        {"servo.depth_error": -0.1},
+        {"faults.depth_error": 0.1},
+        {"faults.depth_error": -0.1},
     ],
     ids=["calibration+5%", "calibration-5%", "delay", "noise", "depth+10%", "depth-10%"],
 )
@@ -137,8 +137,8 @@ def test_planned_paper_keeps_the_margin_at_every_sign_corner_of_the_calibration_
     worst = np.inf
     for signs in itertools.product((-0.05, 0.05), repeat=4):
         override = {
-            "servo.calibration_error": list(signs),
-            "servo.depth_error": -0.1,
+            "faults.calibration_error": list(signs),
+            "faults.depth_error": -0.1,
             "sensor.type": "projection",
         }
         f = summary(run_episode(load_scenario("paper", override), "planned"))
@@ -156,8 +156,32 @@ def test_at_rest_the_damped_feedback_gives_way_to_the_classic_law():
     from vsplan.scenario import scenario_from_dict
 
     d = random_scenario(0, 13, "varied")
-    d["servo"] = d.get("servo", {}) | {"calibration_error": [-0.05, 0.05, -0.05, 0.05], "depth_error": -0.1}
+    d["faults"] = {"calibration_error": [-0.05, 0.05, -0.05, 0.05], "depth_error": -0.1}
     d["sensor"] = d.get("sensor", {}) | {"noise_px": 1.0, "type": "projection"}
     f = summary(run_episode(scenario_from_dict(d, name=d["name"], source=d["name"]), "planned"))
     assert f["status"] == "converged", f["message"]
     assert f["final_position_error_m"] < 0.1 and f["min_margin_px"]["true"] >= 20.0
+
+
+@pytest.mark.parametrize(
+    "key", ["calibration_error", "depth_error", "actuation_noise_linear", "push_at_s", "seed"]
+)
+def test_a_fault_key_in_servo_says_where_it_moved(key):
+    with pytest.raises(InputError) as e:
+        load_scenario("paper", {f"servo.{key}": 0.05 if key != "seed" else 3})
+    assert str(e.value).startswith(f"builtin:paper: servo.{key} = ")
+    assert f"expected no {key} in [servo]: it moved to [faults] (write faults.{key})" in str(e.value)
+
+
+def test_the_faults_table_reaches_the_loop():
+    faults = {"calibration_error": [0.05, 0.0, 0.0, -0.02], "depth_error": 0.1, "actuation_delay_steps": 2}
+    s = load_scenario("paper", {f"faults.{k}": v for k, v in faults.items()} | {"faults.seed": 7})
+    assert s.faults.calibration_error == (0.05, 0.0, 0.0, -0.02) and s.faults.depth_error == 0.1
+    assert (s.faults.actuation_delay_steps, s.faults.seed) == (2, 7)
+    cam = controller_camera(s)
+    assert cam.fx == pytest.approx(s.camera.fx * 1.05, rel=1e-12)  # (1 + 0.05) rounds once
+    assert cam.cy == pytest.approx(s.camera.cy * 0.98, rel=1e-12) and (cam.fy, cam.cx) == (
+        s.camera.fy,
+        s.camera.cx,
+    )
+    assert load_scenario("paper").faults == FaultSettings()  # all off by default

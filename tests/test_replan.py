@@ -1,4 +1,4 @@
-"""Online replanning (``[planner] replan_period_s``) and the push fault (``[servo] push_*``)."""
+"""Online replanning (``[planner] replan_period_s``) and the push fault (``[faults] push_*``)."""
 
 import numpy as np
 import pytest
@@ -6,7 +6,7 @@ import pytest
 from vsplan.scenario import load_scenario
 from vsplan_sim.episode import run_episode, summary
 
-PUSH = {"servo.push_at_s": 3.0, "servo.push_position_m": [0.2, 0.0, 0.0]}
+PUSH = {"faults.push_at_s": 3.0, "faults.push_position_m": [0.2, 0.0, 0.0]}
 
 
 def _paper(**overrides):
@@ -29,7 +29,7 @@ def _after_push(result) -> float:
     is the disturbance: no controller acts on it)."""
     camera = result.scenario.camera
     t = np.array([r.t for r in result.steps])
-    k = int(np.flatnonzero(t >= PUSH["servo.push_at_s"] - 1e-9)[0])
+    k = int(np.flatnonzero(t >= PUSH["faults.push_at_s"] - 1e-9)[0])
     moved = [np.linalg.norm(result.steps[i].T_wc.t - result.steps[i - 1].T_wc.t) for i in (k, k + 1)]
     k += int(np.argmax(moved))  # the step at which the camera jumped
     return min(float(camera.margin(r.uv_true).min()) for r in result.steps[k + 1 :])
@@ -67,7 +67,7 @@ def test_a_push_after_the_trajectory_is_waited_for_and_reported():
     """A push at the goal (13 s, after `paper`'s 10.08 s trajectory): the episode does not end
     converged before it, comes back after it, and says when it was applied; with a step limit
     that ends the episode first, it says that the push was not applied."""
-    at_goal = {"servo.push_at_s": 13.0, "servo.push_position_m": [0.05, 0.0, 0.0]}
+    at_goal = {"faults.push_at_s": 13.0, "faults.push_position_m": [0.05, 0.0, 0.0]}
     result = run_episode(_paper(**at_goal), "planned")
     assert result.converged and result.pushed_at_s == pytest.approx(13.0, abs=0.011)
     k = next(i for i, r in enumerate(result.steps) if r.t >= result.pushed_at_s)

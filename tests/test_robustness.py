@@ -28,7 +28,8 @@ def _without_timings(log: dict) -> dict:
 
 def test_same_scenario_options_and_seed_give_identical_logs(tmp_path):
     text = (resources.files("vsplan.scenarios") / "paper.toml").read_text()
-    text = text.replace("[servo]\n", "[servo]\nmax_steps = 150\nactuation_noise_linear = 0.002\nseed = 4\n")
+    faults = "[faults]\nactuation_noise_linear = 0.002\nseed = 4\n\n"
+    text = text.replace("[servo]\n", f"{faults}[servo]\nmax_steps = 150\n")
     text += "\n[sensor]\nnoise_px = 0.5\ndrop_rate = 0.05\nseed = 3\n"
     path = tmp_path / "noisy.toml"
     path.write_text(text)

@@ -279,14 +279,14 @@ def test_nan_in_toml(tmp_path):
             "planner.replan_period_s = 0.0: expected a positive number [s]",
         ),
         (
-            ["servo"],
+            ["faults"],
             {"push_at_s": 2.0},
-            "servo.push_position_m is missing: expected push_at_s and push_position_m together",
+            "faults.push_position_m is missing: expected push_at_s and push_position_m together",
         ),
         (
-            ["servo"],
+            ["faults"],
             {"push_at_s": 2.0, "push_position_m": [0.1, 0.0]},
-            "servo.push_position_m = [0.1, 0.0]: expected a list of 3 finite numbers",
+            "faults.push_position_m = [0.1, 0.0]: expected a list of 3 finite numbers",
         ),
     ],
 )
@@ -458,7 +458,7 @@ def test_a_misspelled_table_is_named_with_the_closest_known_one(tmp_path):
     for wrong, right in (("sevro", "servo"), ("snesor", "sensor"), ("contraints", "constraints")):
         e = error_of(tmp_path, BASE | {wrong: {"gain": 1.0}})
         assert f"{wrong} = {{'gain': 1.0}}: expected a known table or key (did you mean {right}?)" in str(e)
-        assert "servo, sensor" in str(e)  # every table is listed
+        assert "servo, faults, sensor" in str(e)  # every table is listed
 
 
 @pytest.mark.parametrize(

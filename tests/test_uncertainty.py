@@ -291,7 +291,11 @@ def test_the_bound_covers_the_closed_loop_tracking_error(calibration, depth):
     for name in ("paper", "oblique"):
         scenario = load_scenario(
             name,
-            {"servo.calibration_error": calibration, "servo.depth_error": depth, "sensor.type": "projection"},
+            {
+                "faults.calibration_error": calibration,
+                "faults.depth_error": depth,
+                "sensor.type": "projection",
+            },
         )
         result = run_episode(scenario, "planned")
         assert result.status == "converged"

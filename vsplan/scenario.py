@@ -15,6 +15,7 @@ in radians, pixels in px; poses are given in the world frame. Schema (optional k
     [planner]                      # step (optional): gamma of eq. (11); method, smoothing,
                                    # rotation, replan_period_s (optional)
     [servo]                        # optional, see ServoSettings
+    [faults]                       # optional, all off by default, see FaultSettings
     [sensor]                       # optional, see SensorSettings
     [robot]                        # optional: an arm carrying the camera, see vsplan.settings.robot
     [cbf], [vpc]                   # optional: the online controllers, see vsplan.settings.controllers
@@ -59,6 +60,7 @@ from vsplan.settings.records import (
     TABLE_KEYS,
     TOP_LEVEL_KEYS,
     ConstraintSettings,
+    FaultSettings,
     Scenario,
     SensorSettings,
     ServoSettings,
@@ -73,6 +75,7 @@ __all__ = [
     "TABLE_KEYS",
     "TOP_LEVEL_KEYS",
     "ConstraintSettings",
+    "FaultSettings",
     "RobotSettings",
     "Scenario",
     "SensorSettings",

@@ -33,6 +33,7 @@ from vsplan.settings.records import (
     PLANNING_MARGIN_OFFSET_PX,
     SENSOR_TYPES,
     TIMINGS,
+    FaultSettings,
     SensorSettings,
     ServoSettings,
 )
@@ -62,8 +63,8 @@ def _defaults(settings: type) -> dict[str, Any]:
 
 def optional_keys(robot: str = "free") -> list[OptionalKey]:
     """Every optional key of a scenario, table by table, as the starter writes them."""
-    servo, sensor, cbf, vpc = (
-        _defaults(c) for c in (ServoSettings, SensorSettings, CBFSettings, VPCSettings)
+    servo, faults, sensor, cbf, vpc = (
+        _defaults(c) for c in (ServoSettings, FaultSettings, SensorSettings, CBFSettings, VPCSettings)
     )
     planning = DEFAULT_MARGIN_PX + PLANNING_MARGIN_OFFSET_PX
 
@@ -133,14 +134,14 @@ def optional_keys(robot: str = "free") -> list[OptionalKey]:
             "servo", "feedback_damping", 0.0,
             "mu of the damped feedback; unset: 0.1 per px of sensor noise (0: the pseudo-inverse)",
         ),
-        OptionalKey("servo", "calibration_error", 0.0, "fault: fx, fy, cx, cy off by this fraction (or a list of 4)"),
-        OptionalKey("servo", "depth_error", servo["depth_error"], "fault: the depths in L off by this fraction"),
-        OptionalKey("servo", "actuation_noise_linear", servo["actuation_noise_linear"], "fault: twist noise [m/s]"),
-        OptionalKey("servo", "actuation_noise_angular", servo["actuation_noise_angular"], "fault: twist noise [rad/s]"),
-        OptionalKey("servo", "actuation_delay_steps", servo["actuation_delay_steps"], "fault: twist applied late [steps]"),
-        unset("servo", "push_at_s", 2.0, "fault: the camera displaced at this time [s]"),
-        unset("servo", "push_position_m", [0.05, 0.0, 0.0], "by this much, camera frame [m]; unset: no push"),
-        OptionalKey("servo", "seed", servo["seed"], "seed of the actuation noise"),
+        OptionalKey("faults", "calibration_error", 0.0, "fx, fy, cx, cy off by this fraction (or a list of 4)"),
+        OptionalKey("faults", "depth_error", faults["depth_error"], "the depths in L off by this fraction"),
+        OptionalKey("faults", "actuation_noise_linear", faults["actuation_noise_linear"], "twist noise [m/s]"),
+        OptionalKey("faults", "actuation_noise_angular", faults["actuation_noise_angular"], "twist noise [rad/s]"),
+        OptionalKey("faults", "actuation_delay_steps", faults["actuation_delay_steps"], "twist applied late [steps]"),
+        unset("faults", "push_at_s", 2.0, "the camera displaced at this time [s]"),
+        unset("faults", "push_position_m", [0.05, 0.0, 0.0], "by this much, camera frame [m]; unset: no push"),
+        OptionalKey("faults", "seed", faults["seed"], "seed of the actuation noise"),
         OptionalKey("sensor", "type", sensor["type"], f"{' | '.join(SENSOR_TYPES)}: OpenCV on the image, or analytic"),
         unset("sensor", "marker_radius_m", 0.01, "the markers' radius [m]; unset: 2 % of the target's size"),
         OptionalKey("sensor", "noise_px", sensor["noise_px"], "Gaussian pixel noise on every feature [px]"),

@@ -51,7 +51,7 @@ class ControlSetup:
     """What a controller knows before the loop starts: its models, the taught view and the
     settings it needs (not the whole scenario; :meth:`from_scenario` makes it from one).
 
-    ``camera``: the controller's model (the scenario's, or off by ``servo.calibration_error``);
+    ``camera``: the controller's model (the scenario's, or off by ``faults.calibration_error``);
     ``uv_star`` (N, 2) [px]: the features detected in the desired image; ``T_co_star``: the
     target's pose estimated there; ``servo``: the ``[servo]`` table (gain, period, speed limits);
     ``margins``: the image margins (:mod:`vsplan.settings.margins`; ``cbf`` and ``vpc`` keep the
@@ -59,7 +59,8 @@ class ControlSetup:
     ``marker_radius_m`` [m]: the markers' radius about them (0 for points);
     ``calibration_uncertainty``, ``depth_uncertainty``: the stated relative uncertainties of the
     intrinsics and the depths; ``noise_px`` [px]: the detector's pixel noise (one standard
-    deviation); ``settings``: the controller's own table (its ``ControllerSpec.settings``), if it
+    deviation); ``depth_error``: the fault ``faults.depth_error`` (the controller's depths off
+    by this fraction); ``settings``: the controller's own table (its ``ControllerSpec.settings``), if it
     has one."""
 
     camera: Camera
@@ -72,6 +73,7 @@ class ControlSetup:
     calibration_uncertainty: float = 0.0
     depth_uncertainty: float = 0.0
     noise_px: float = 0.0
+    depth_error: float = 0.0
     settings: Any = None
 
     @classmethod
@@ -83,7 +85,8 @@ class ControlSetup:
         c, noise_px = scenario.constraints, scenario.sensor.noise_px
         return cls(
             camera, uv_star, T_co_star, scenario.servo, Margins.of(c, noise_px), scenario.target_points,
-            scenario.marker_radius_m, c.calibration_uncertainty, c.depth_uncertainty, noise_px, settings,
+            scenario.marker_radius_m, c.calibration_uncertainty, c.depth_uncertainty, noise_px,
+            scenario.faults.depth_error, settings,
         )  # fmt: skip
 
 
@@ -93,7 +96,7 @@ class ControlInput:
 
     ``uv`` (N, 2) [px] are the measured features (filtered by the observer for the controllers
     that use one), ``Z`` (N,) [m] their depths from the pose estimate ``T_co`` (with
-    ``servo.depth_error``); ``uv_s``, ``duv_s`` [px/s] (``None``: at rest) and ``Z_s`` are the
+    ``faults.depth_error``); ``uv_s``, ``duv_s`` [px/s] (``None``: at rest) and ``Z_s`` are the
     desired features now: the trajectory's for the plan-tracking controllers, ``uv_star`` for the
     others."""
 

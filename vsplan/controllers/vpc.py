@@ -2,7 +2,7 @@
 view as a constraint at every predicted step.
 
 Prediction model: the exact pose propagation ("global model" of Allibert et al.). The target's
-points, in the camera frame from the pose estimate (depths with ``servo.depth_error``), are
+points, in the camera frame from the pose estimate (depths with ``faults.depth_error``), are
 carried through ``N`` steps (``[vpc] horizon``) of ``tau = step_periods * servo.dt`` seconds in
 each of which the camera holds the twist ``u_m``: camera ``m+1`` is camera ``m`` moved by
 ``exp(tau u_m)`` (as the loop moves it). Predicted features ``xy_k(U)`` (normalized) are corrected
@@ -216,7 +216,7 @@ class VPC:
         self.margins = online_margins(setup, self.settings.margin_px)
         self.A, self.b = visibility_rows(setup.camera, *self.margins)
         self.xy_star = setup.camera.xy_from_uv(setup.uv_star)
-        P_star = (1.0 + servo.depth_error) * setup.T_co_star.transform(setup.points_o)
+        P_star = (1.0 + setup.depth_error) * setup.T_co_star.transform(setup.points_o)
         self.Z_star = P_star[:, 2]
         self.L_star = point_interaction(self.xy_star, self.Z_star)
         limits = np.tile(speed_limits(setup), N)
@@ -233,7 +233,7 @@ class VPC:
         self.slack_steps, self.max_slack = 0, 0.0
 
     def velocity(self, inp: ControlInput) -> Array:
-        P0 = (1.0 + self.setup.servo.depth_error) * inp.T_co.transform(self.setup.points_o)
+        P0 = (1.0 + self.setup.depth_error) * inp.T_co.transform(self.setup.points_o)
         d = self.setup.camera.xy_from_uv(inp.uv) - P0[:, :2] / P0[:, 2:3]
         U, delta = self._shifted(), 0.0
         xy_ref = self.reference(P0, d)

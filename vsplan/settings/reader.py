@@ -7,7 +7,7 @@ An arm's joints and reach are checked after parsing (:mod:`vsplan.scenario`).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +42,7 @@ from vsplan.settings.records import (
     DEFAULT_SMOOTHING,
     DEFAULT_STEP,
     INTERACTION_TYPES,
+    MOVED_KEYS,
     ORIENTATIONS,
     PLANNER_KEYS,
     PLANNER_METHODS,
@@ -50,6 +51,7 @@ from vsplan.settings.records import (
     TIMINGS,
     TOP_LEVEL_KEYS,
     ConstraintSettings,
+    FaultSettings,
     Scenario,
     SensorSettings,
     ServoSettings,
@@ -167,12 +169,12 @@ def _constraints(table: Table | None, camera: Camera) -> ConstraintSettings:
     )  # fmt: skip
 
 
-#: The intrinsics ``servo.calibration_error`` puts off, in the order of its list.
+#: The intrinsics ``faults.calibration_error`` puts off, in the order of its list.
 INTRINSICS = ("fx", "fy", "cx", "cy")
 
 
 def _calibration_error(table: Table) -> tuple[float, float, float, float]:
-    """``[servo] calibration_error``: one fraction for fx, fy, cx, cy, or a list of 4, each in
+    """``[faults] calibration_error``: one fraction for fx, fy, cx, cy, or a list of 4, each in
     (-0.5, 0.5)."""
     key, expected = (
         "calibration_error",
@@ -232,6 +234,14 @@ def _servo(table: Table | None) -> ServoSettings:
             if table.has("feedback_damping")
             else None
         ),
+    )
+    return out
+
+
+def _faults(table: Table | None) -> FaultSettings:
+    if table is None:
+        return FaultSettings()
+    out = FaultSettings(
         calibration_error=_calibration_error(table),
         depth_error=read_fraction(table, "depth_error"),
         actuation_noise_linear=read_nonnegative(table, "actuation_noise_linear", "m/s"),
@@ -245,6 +255,21 @@ def _servo(table: Table | None) -> ServoSettings:
         missing = "push_position_m" if out.push_position_m is None else "push_at_s"
         raise InputError(table.field(missing), None, "push_at_s and push_position_m together", missing=True)
     return out
+
+
+def _check_moved(data: Mapping[str, Any]) -> None:
+    """A key of :data:`MOVED_KEYS` where it was: an error naming where it is now."""
+    for table, keys in MOVED_KEYS.items():
+        given = data.get(table)
+        if not isinstance(given, Mapping):
+            continue
+        for key, now in keys.items():
+            if key in given:
+                raise InputError(
+                    f"{table}.{key}",
+                    given[key],
+                    f"no {key} in [{table}]: it moved to [{now}] (write {now}.{key})",
+                )
 
 
 def _optional_margin(table: Table) -> float | None:
@@ -425,6 +450,8 @@ def parse_scenario(data: Any, *, name: str, source: str, teach: Teacher | None =
     it); a view given as an image is taught by ``teach`` (see :class:`TaughtImage`). An arm's
     ``q_initial`` is left ``None``: its joints are read and checked with its chain, after parsing
     (:func:`vsplan.scenario.scenario_from_dict`)."""
+    if isinstance(data, Mapping):
+        _check_moved(data)
     top = Table(data, "", TOP_LEVEL_KEYS)
     camera = _camera(top.subtable("camera", required=True))
     target = top.subtable("target", required=True)
@@ -459,6 +486,7 @@ def parse_scenario(data: Any, *, name: str, source: str, teach: Teacher | None =
         planner.field("rotation"), planner.string("rotation", "geodesic"), PLANNER_ROTATIONS
     )
     servo = _servo(top.subtable("servo", required=False))
+    faults = _faults(top.subtable("faults", required=False))
     robot = _robot(top.subtable("robot", required=False))
     cbf = _cbf(top.subtable("cbf", required=False))
     vpc = _vpc(top.subtable("vpc", required=False))
@@ -475,6 +503,7 @@ def parse_scenario(data: Any, *, name: str, source: str, teach: Teacher | None =
         source=source,
         servo=servo,
         sensor=sensor,
+        faults=faults,
         replan_period_s=replan,
         planner_method=method,
         smoothing=smoothing,

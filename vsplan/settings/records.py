@@ -34,6 +34,7 @@ __all__ = [
     "DEFAULT_STEP",
     "DEFAULT_TIMING",
     "INTERACTION_TYPES",
+    "MOVED_KEYS",
     "ORIENTATIONS",
     "PLANNER_KEYS",
     "PLANNER_METHODS",
@@ -44,6 +45,7 @@ __all__ = [
     "TIMINGS",
     "TOP_LEVEL_KEYS",
     "ConstraintSettings",
+    "FaultSettings",
     "Scenario",
     "SensorSettings",
     "ServoSettings",
@@ -199,20 +201,6 @@ class ServoSettings:
             large twists. ``None`` (unset): 0.1 per px of ``[sensor] noise_px``
             (:func:`vsplan.controllers.ibvs.tracking_damping`); 0: the pseudo-inverse. ``ibvs``,
             ``pbvs`` and ``cbf`` are never damped (the classic laws).
-
-    Faults (all off by default):
-        calibration_error: the controller's K has fx, fy, cx, cy off by these fractions (4,)
-            (0.05: 5 % too large; one number in the file sets all four, a list of 4 each); it
-            plans, estimates poses and computes features with it.
-        depth_error: the depths in the interaction matrix are off by this fraction.
-        actuation_noise_linear, actuation_noise_angular: standard deviation of Gaussian noise
-            added to each component of the applied twist [m/s], [rad/s].
-        actuation_delay_steps: the twist applied at a step is the one computed this many steps
-            before (zero before the first).
-        push_at_s, push_position_m: a disturbance: at this time [s] the camera is displaced at
-            once by ``push_position_m`` (3,) [m], in the camera frame (both or neither); the
-            episode runs until then (a push at the goal tests how the camera comes back).
-        seed: seed of the actuation noise.
     """
 
     gain: float = 4.0
@@ -229,6 +217,27 @@ class ServoSettings:
     max_angular_acceleration: float = 2.0
     feature_filter_gain: float = 0.1
     feedback_damping: float | None = None
+
+
+@dataclass(frozen=True)
+class FaultSettings:
+    """The ``[faults]`` table: what goes wrong in the closed loop, all off by default.
+
+    Attributes:
+        calibration_error: the controller's K has fx, fy, cx, cy off by these fractions (4,)
+            (0.05: 5 % too large; one number in the file sets all four, a list of 4 each); it
+            plans, estimates poses and computes features with it.
+        depth_error: the depths in the interaction matrix are off by this fraction.
+        actuation_noise_linear, actuation_noise_angular: standard deviation of Gaussian noise
+            added to each component of the applied twist [m/s], [rad/s].
+        actuation_delay_steps: the twist applied at a step is the one computed this many steps
+            before (zero before the first).
+        push_at_s, push_position_m: a disturbance: at this time [s] the camera is displaced at
+            once by ``push_position_m`` (3,) [m], in the camera frame (both or neither); the
+            episode runs until then (a push at the goal tests how the camera comes back).
+        seed: seed of the actuation noise.
+    """
+
     calibration_error: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     depth_error: float = 0.0
     actuation_noise_linear: float = 0.0
@@ -293,6 +302,7 @@ class Scenario:
     source: str  # the file, or "builtin:NAME"
     servo: ServoSettings = ServoSettings()
     sensor: SensorSettings = SensorSettings()
+    faults: FaultSettings = FaultSettings()  # [faults]: what goes wrong in the loop
     replan_period_s: float | None = None  # [planner]: replan every so often in the loop; None: never
     planner_method: str = DEFAULT_METHOD  # [planner] method: "waypoint" (the paper) or "path" (one QP)
     smoothing: float = DEFAULT_SMOOTHING  # [planner] smoothing: the whole-path QP's length [progress]
@@ -361,10 +371,13 @@ TABLE_KEYS: dict[str, tuple[str, ...]] = {
     ),
     "planner": ("step", "replan_period_s", "method", "smoothing", "rotation"),
     "servo": tuple(f.name for f in fields(ServoSettings)),
+    "faults": tuple(f.name for f in fields(FaultSettings)),
     "sensor": tuple(f.name for f in fields(SensorSettings)),
     "robot": ROBOT_KEYS,
     "cbf": tuple(f.name for f in fields(CBFSettings)),
     "vpc": tuple(f.name for f in fields(VPCSettings)),
 }  # fmt: skip
 TOP_LEVEL_KEYS = ("name", "description", *TABLE_KEYS)
+#: Keys that moved to another table (version 0.3.0): each an error naming where it is now.
+MOVED_KEYS: dict[str, dict[str, str]] = {"servo": dict.fromkeys(TABLE_KEYS["faults"], "faults")}
 CONSTRAINT_KEYS, PLANNER_KEYS = TABLE_KEYS["constraints"], TABLE_KEYS["planner"]

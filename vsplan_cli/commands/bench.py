@@ -152,7 +152,7 @@ def _split_values(text: str) -> list[str]:
 
 def _sweep(text: str) -> tuple[str, tuple]:
     """``sensor.noise_px=0,0.5,1`` -> ``("sensor.noise_px", (0, 0.5, 1))``; ``planner.method=waypoint,path``
-    -> ``("planner.method", ("waypoint", "path"))``; ``servo.push_position_m=[0.1,0,0],[0.2,0,0]``
+    -> ``("planner.method", ("waypoint", "path"))``; ``faults.push_position_m=[0.1,0,0],[0.2,0,0]``
     -> two lists (values read as TOML, bare words as strings)."""
     field, _, values = text.partition("=")
     parsed = tuple(_sweep_value(v.strip()) for v in _split_values(values))
