@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 import qpsolvers
 
-from vsplan.dense_qp import DenseQP, QPData
 from vsplan.generate import random_scenario
 from vsplan.poses import exp_se3
+from vsplan.qp.dense import DenseQP, QPData
 from vsplan.rotations import log_so3
 from vsplan.scenario import arm_mount, load_scenario, scenario_from_dict
 from vsplan_sim.episode import run_episode, summary

@@ -14,10 +14,10 @@ from vsplan.controllers import CONTROLLERS, controller_settings, make_controller
 from vsplan.controllers.base import ControlInput, ControlSetup
 from vsplan.controllers.cbf import CBF
 from vsplan.controllers.vpc import VPC, exp_twists, predict
-from vsplan.dense_qp import DenseQP, QPData
 from vsplan.errors import InputError
 from vsplan.generate import random_scenario
 from vsplan.poses import Pose, exp_se3
+from vsplan.qp.dense import DenseQP, QPData
 from vsplan.scenario import load_scenario, scenario_from_dict
 from vsplan.servo import point_interaction
 

@@ -1,4 +1,4 @@
-"""The small dense QP wrapper (vsplan.dense_qp): answers equal an independent solver's (DAQP),
+"""The small dense QP wrapper (vsplan.qp.dense): answers equal an independent solver's (DAQP),
 cold and warm-started, and infeasibility is reported as such."""
 
 from __future__ import annotations
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import qpsolvers
 
-from vsplan.dense_qp import DenseQP, QPData
 from vsplan.errors import InfeasibleError
+from vsplan.qp.dense import DenseQP, QPData
 
 
 def _random_qp(rng: np.random.Generator) -> QPData:
@@ -68,7 +68,7 @@ def test_a_qp_met_only_to_within_roundoff_is_solved_to_that(short):
     the box's corner to within that."""
     from proxsuite import proxqp
 
-    from vsplan.dense_qp import EPS_ABS, FEASIBILITY_TOL, NEAR_INFEASIBLE_EPS, least_violation
+    from vsplan.qp.dense import EPS_ABS, FEASIBILITY_TOL, NEAR_INFEASIBLE_EPS, least_violation
 
     qp = QPData.make(
         np.eye(2), np.array([0.3, -0.2]), A=np.array([[1.0, 1.0]]), b=np.array([2.0 + short]),

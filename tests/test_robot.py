@@ -13,13 +13,13 @@ import pytest
 from scipy.optimize import minimize
 
 from vsplan.constraints import stack_rows
-from vsplan.dense_qp import EPS_ABS
 from vsplan.errors import InputError
 from vsplan.planning.planner import plan
 from vsplan.planning.problem import PlanningProblem
 from vsplan.planning.result import path_min_margin
 from vsplan.poses import Pose
 from vsplan.qp import ProjectionQP
+from vsplan.qp.dense import EPS_ABS
 from vsplan.robot import PANDA, ArmMount
 from vsplan.robot.ik import inverse_kinematics, joint_aware_step, pose_error
 from vsplan.rotations import exp_so3, log_so3
@@ -335,7 +335,7 @@ def test_descents_that_stall_stop_early_with_the_verdict_and_nearly_the_error_of
     of all ``MAX_ITERATIONS`` steps and the least error they meet (to 1e-6 of it: a descent that
     cycles stops after three rounds); most that fail stop early."""
     import vsplan.robot.ik as ik
-    from vsplan.dense_qp import DenseQP
+    from vsplan.qp.dense import DenseQP
 
     runs = []
     descend = ik._descend

@@ -16,7 +16,7 @@ Control period (``dt``), for a camera twist ``v`` (camera frame, OpenCV axes, [m
    at ``IK_LIMIT_GAIN``) and
    :class:`mink.VelocityLimit` (the arm's speed limits).
    The QP is solved by vsplan's ProxSuite wrapper with verified settings and a KKT check
-   (:class:`vsplan.dense_qp.DenseQP`) rather than through qpsolvers with ProxQP's
+   (:class:`vsplan.qp.dense.DenseQP`) rather than through qpsolvers with ProxQP's
    defaults, which reported a false ``PRIMAL_INFEASIBLE`` on feasible IK steps (see
    :mod:`vsplan.qp`); ``tests/test_arm.py`` compares its steps with DAQP's.
 2. The joint reference integrates the step, ``q_ref <- q_ref + dq``, ``dq_ref = dq / dt``; the
@@ -36,9 +36,9 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vsplan.dense_qp import DenseQP, QPData
 from vsplan.errors import InfeasibleError, InputError, SolverError
 from vsplan.poses import Pose, exp_se3
+from vsplan.qp.dense import DenseQP, QPData
 from vsplan.robot.ik import inverse_kinematics, reach_pose
 from vsplan.scenario import arm_mount
 from vsplan.settings.robot import RobotSettings
@@ -76,7 +76,7 @@ POSITION_COST, ORIENTATION_COST, POSTURE_COST, HOLD_COST = 1.0, 0.3, 1e-2, 1e-3
 POSTURE_GAIN = 0.2
 #: Levenberg-Marquardt damping of the differential IK.
 IK_DAMPING = 1e-8
-#: KKT tolerance of the differential-IK step (relative; see :mod:`vsplan.dense_qp`).
+#: KKT tolerance of the differential-IK step (relative; see :mod:`vsplan.qp.dense`).
 IK_KKT_TOL = 1e-6
 
 

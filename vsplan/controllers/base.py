@@ -18,9 +18,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vsplan.camera import Camera
-from vsplan.dense_qp import DenseQP, QPData
 from vsplan.errors import SolverError
 from vsplan.poses import Pose
+from vsplan.qp.dense import DenseQP, QPData
 from vsplan.servo.interaction import image_velocity_t
 from vsplan.settings.margins import Margins
 from vsplan.settings.records import Scenario, ServoSettings

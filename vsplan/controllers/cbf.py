@@ -32,7 +32,7 @@ on the components keeps the twist within the limits per axis; the loop's saturat
 it down as a whole, which keeps every barrier condition met (``c rows v <= c alpha h <= alpha h``
 for ``0 < c <= 1`` and ``h >= 0``).
 
-One ProxSuite QP of 7 variables per period (:class:`vsplan.dense_qp.DenseQP`) on at most
+One ProxSuite QP of 7 variables per period (:class:`vsplan.qp.dense.DenseQP`) on at most
 ``128 N`` rows, those that a twist in the box can violate. When ``v_ibvs`` meets every barrier
 it is the optimum and is returned without a solve; otherwise the rows go in as cuts, those
 that bind first (:func:`vsplan.controllers.base.solve_with_cuts`), each QP warm-started from
@@ -57,7 +57,7 @@ from vsplan.controllers.base import (
     visibility_rows,
 )
 from vsplan.controllers.ibvs import ibvs_twist
-from vsplan.dense_qp import DenseQP, QPData
+from vsplan.qp.dense import DenseQP, QPData
 from vsplan.servo import saturate
 from vsplan.settings.controllers import CBFSettings
 

@@ -61,7 +61,7 @@ period, with the exact Jacobian of the propagation::
 (``C_k`` the predicted camera ``k`` in camera 0's frame, ``L_k`` the interaction matrix there, ``Ad``
 the adjoint of SE(3) on twists ``[v, w]``, ``J_r`` SE(3)'s right Jacobian, its series to fifth
 order). The first twist ``u_0`` is applied. One ProxSuite QP
-(:class:`vsplan.dense_qp.DenseQP`) of ``6 N + 1`` variables and ``4 N`` rows per point per
+(:class:`vsplan.qp.dense.DenseQP`) of ``6 N + 1`` variables and ``4 N`` rows per point per
 iteration and the first step's 52 speed rows, plus those of its model rows that bind (added as cuts,
 :func:`vsplan.controllers.base.solve_with_cuts`), warm-started from the shifted solution.
 """
@@ -88,7 +88,7 @@ from vsplan.controllers.base import (
     visibility_rows,
 )
 from vsplan.controllers.ibvs import classic_twist
-from vsplan.dense_qp import DenseQP, QPData
+from vsplan.qp.dense import DenseQP, QPData
 from vsplan.servo import point_interaction, saturation_scale
 from vsplan.settings.controllers import BUFFER_PX, VPCSettings
 

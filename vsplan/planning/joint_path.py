@@ -23,7 +23,7 @@ with the planning margins at ``sigma_k``, depth, workspace) and the joint range
 ``[q_lower, q_upper]``. Near an end the rows are allowed the straight pose's excess there (an
 end view may sit inside the planning margin), falling to zero at ``problem.smoothing`` from it.
 
-Sequential QP (ProxSuite, :class:`vsplan.dense_qp.DenseQP`): each iteration linearizes the rows
+Sequential QP (ProxSuite, :class:`vsplan.qp.dense.DenseQP`): each iteration linearizes the rows
 in the joints (a
 point's camera coordinates ``X_c = R^T (M - t)`` move as ``dX_c = -v_c + [X_c]x w_c`` for the
 camera twist ``[v_c; w_c] = J_c dq``, and the visibility and depth residuals are linear in
@@ -53,11 +53,11 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from vsplan.constraints import PointConstraint, stack_residuals
-from vsplan.dense_qp import DenseQP, QPData
 from vsplan.errors import InfeasibleError
 from vsplan.planning.dense_check import segment_violations
 from vsplan.planning.path_qp import second_difference
 from vsplan.planning.problem import PlanningProblem
+from vsplan.qp.dense import DenseQP, QPData
 from vsplan.robot.ik import reach_pose
 from vsplan.rotation_path import KeyedRotation
 from vsplan.rotations import log_so3, skew

@@ -38,13 +38,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vsplan.constraints import stack_rows
-from vsplan.dense_qp import DenseQP
 from vsplan.errors import InfeasibleError, SolverError
 from vsplan.planning.dense_check import segment_violations
 from vsplan.planning.joint_path import JointPath, joint_space_path
 from vsplan.planning.problem import PlanningProblem
 from vsplan.planning.result import Plan
 from vsplan.qp import VIOLATION_TOL
+from vsplan.qp.dense import DenseQP
 from vsplan.robot.ik import inverse_kinematics, joint_aware_step, reach_pose, reach_pose_in_range
 
 __all__ = ["plan_configurations"]

@@ -30,18 +30,19 @@ that can conflict).
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
-import proxsuite
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
 from vsplan.constraints import LinearRows, stack_rows
-from vsplan.dense_qp import WARM_MU_IN
 from vsplan.errors import SolverError
 from vsplan.planning.problem import PlanningProblem
+from vsplan.qp.dense import WARM_MU_IN
+from vsplan.qp.settings import ProxSettings
+from vsplan.qp.sparse import solve_sparse
 
 __all__ = [
     "ActiveSetAnswer", "PathQP", "path_qp", "second_difference", "smooth_positions", "solve_active_set",
@@ -62,6 +63,11 @@ EPS_REL = 1e-13
 #: false ``PRIMAL_INFEASIBLE`` verdicts at its first iteration.
 EPS_INFEASIBLE = 1e-12
 MAX_ITER = 10_000
+#: ProxQP's settings for the whole-path QP, cold and warm-started (from the active-set
+#: method's last iterate, with the small proximal parameter of warm starts).
+INFEASIBLE = {"eps_primal_inf": EPS_INFEASIBLE, "eps_dual_inf": EPS_INFEASIBLE}
+PROXQP = ProxSettings(eps_abs=EPS_ABS, eps_rel=EPS_REL, max_iter=MAX_ITER, **INFEASIBLE)
+PROXQP_WARM = replace(PROXQP, guess="given", mu_in=WARM_MU_IN)
 #: Rows are met to this [m] by the answer, else it is refused; multipliers are >= -ROW_TOL.
 ROW_TOL = 1e-9
 #: A row within this [m] of its bound counts as active in ProxQP's answer (the next guess).
@@ -257,28 +263,13 @@ def _worst_per_group(r: Array, group: NDArray[np.int64], tol: float) -> NDArray[
 
 
 def solve_proxqp(path: PathQP, start: ActiveSetAnswer | None = None) -> Array:
-    """ProxSuite's sparse ProxQP on ``path``, warm-started from ``start`` (its iterate and
-    multipliers) when given."""
-    H, g, C, u = path.H, path.g, path.C.tocsc(), path.u
-    n, offset = H.shape[0], C.shape[0]
-    qp = proxsuite.proxqp.sparse.QP(n, 0, offset)
-    qp.settings.eps_abs = EPS_ABS
-    qp.settings.eps_rel = EPS_REL
-    qp.settings.eps_primal_inf = qp.settings.eps_dual_inf = EPS_INFEASIBLE
-    qp.settings.max_iter = MAX_ITER
-    qp.settings.verbose = False
-    if start is not None:
-        qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START
-        qp.settings.default_mu_in = WARM_MU_IN
-    qp.init(H, g, None, None, C, np.full(offset, -1e20), u)
-    if start is not None:
-        qp.solve(start.x, np.zeros(0), start.lam)
-    else:
-        qp.solve()
-    status = qp.results.info.status
-    x = np.asarray(qp.results.x)
-    worst = float((C @ x - u).max(initial=-np.inf))
-    solved = status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED and np.all(np.isfinite(x))
-    if not solved or worst > ROW_TOL:
-        raise SolverError(f"ProxQP did not solve the whole-path QP ({status.name}, worst row {worst:.3g} m)")
-    return x
+    """ProxSuite's sparse ProxQP on ``path`` (:data:`PROXQP`), warm-started from ``start`` (its
+    iterate and multipliers) when given (:data:`PROXQP_WARM`)."""
+    settings, guess = (PROXQP, None) if start is None else (PROXQP_WARM, (start.x, start.lam))
+    answer = solve_sparse(path.H, path.g, path.C, path.u, settings, guess)
+    worst = float((path.C @ answer.x - path.u).max(initial=-np.inf))
+    if not answer.solved or worst > ROW_TOL:
+        raise SolverError(
+            f"ProxQP did not solve the whole-path QP ({answer.status}, worst row {worst:.3g} m)"
+        )
+    return answer.x

@@ -15,7 +15,7 @@ toward a target ``R*`` is ``e_R = log(R* R(q)^T)`` (world frame), the position e
 - :func:`joint_aware_step`: the paper's projection (eq. 12) with the arm: the camera keeps the
   waypoint's rotation, its centre is as close as possible to the straight-line position ``t_hat``
   subject to the visibility, depth and workspace rows ``G t <= h``, and the joints stay in
-  ``[q_lower, q_upper]``. Sequential QP on ``dq`` (ProxSuite, :class:`vsplan.dense_qp.
+  ``[q_lower, q_upper]``. Sequential QP on ``dq`` (ProxSuite, :class:`vsplan.qp.dense.
   DenseQP`)::
 
       min  1/2 |p + J_p dq - t_hat|^2 + 1/2 mu |dq|^2
@@ -42,9 +42,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vsplan.constraints import LinearRows
-from vsplan.dense_qp import DenseQP, QPData
 from vsplan.errors import InfeasibleError, SolverError
 from vsplan.poses import Pose
+from vsplan.qp.dense import DenseQP, QPData
 from vsplan.robot.mount import ArmMount
 from vsplan.rotations import log_so3
 

@@ -49,10 +49,12 @@ from proxsuite import proxqp
 from vsplan.constraints.base import LinearRows
 from vsplan.errors import InfeasibleError, SolverError
 from vsplan.linalg import row_max
+from vsplan.qp.dense import QPData, least_violation
+from vsplan.qp.settings import NO_LOWER, ProxSettings, configure, solved
 
 __all__ = [
     "KKT_TOL", "VIOLATION_TOL", "Projection", "ProjectionQP", "closest_violation", "kkt_residuals",
-    "least_violating", "project_batch",
+    "project_batch",
 ]  # fmt: skip
 
 Array = NDArray[np.float64]
@@ -61,9 +63,6 @@ Array = NDArray[np.float64]
 KKT_TOL = 1e-8
 #: A position violates a row when its residual exceeds this [m] (the planners' test).
 VIOLATION_TOL = 1e-9
-_NO_LOWER = -1e20
-_SOLVED = proxqp.QPSolverOutput.PROXQP_SOLVED
-_CLOSEST = proxqp.QPSolverOutput.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE
 
 
 @dataclass(frozen=True, eq=False)
@@ -93,12 +92,15 @@ def kkt_residuals(t_hat: Array, rows: LinearRows, t: Array, z: Array) -> dict[st
 
 @dataclass(frozen=True)
 class _Attempt:
-    """ProxQP settings of one attempt (see the module docstring)."""
+    """One attempt (see the module docstring): ProxQP's settings, and the proximal parameter
+    ``mu_in`` given to ``init`` and ``update`` (``None``: ProxQP's default)."""
 
-    warm: bool
+    settings: ProxSettings
     mu_in: float | None
-    eps_primal_inf: float
-    max_iter: int
+
+    @property
+    def warm(self) -> bool:
+        return self.settings.guess == "previous"
 
 
 #: The fast attempt (warm start, small mu) and the careful one (cold, default mu, no early
@@ -106,27 +108,16 @@ class _Attempt:
 #: at the 99th percentile and 574 at most (1500 random instances), while on an infeasible one
 #: ProxQP may iterate for tens of seconds (41 s with 10000) before a verdict; the independent
 #: infeasibility test then decides in under 1 ms.
-FAST = _Attempt(warm=True, mu_in=1e-4, eps_primal_inf=1e-14, max_iter=1_000)
-CAREFUL = _Attempt(warm=False, mu_in=None, eps_primal_inf=1e-20, max_iter=20_000)
+_ACCURATE = {"eps_abs": 1e-9, "eps_dual_inf": 1e-14, "duality_gap": True, "refinement": 3}
+FAST = _Attempt(ProxSettings(**_ACCURATE, eps_primal_inf=1e-14, max_iter=1_000, guess="previous"), 1e-4)
+CAREFUL = _Attempt(ProxSettings(**_ACCURATE, eps_primal_inf=1e-20, max_iter=20_000, guess="none"), None)
 
 
 def _make_qp(n_in: int, attempt: _Attempt) -> proxqp.dense.QP:
     qp = proxqp.dense.QP(
         3, 0, n_in, False, proxqp.dense.HessianType.Dense, proxqp.dense.DenseBackend.PrimalLDLT
     )
-    s = qp.settings
-    s.eps_abs, s.eps_rel = 1e-9, 0.0
-    s.eps_primal_inf, s.eps_dual_inf = attempt.eps_primal_inf, 1e-14
-    s.check_duality_gap = True
-    s.eps_duality_gap_abs, s.eps_duality_gap_rel = 1e-9, 0.0
-    s.nb_iterative_refinement = 3
-    s.max_iter = attempt.max_iter
-    # Must be set before init(): changing it afterwards crashes the next solve().
-    s.initial_guess = (
-        proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
-        if attempt.warm
-        else proxqp.InitialGuess.NO_INITIAL_GUESS
-    )
+    configure(qp, attempt.settings)
     return qp
 
 
@@ -191,7 +182,7 @@ class ProjectionQP:
     @staticmethod
     def _init(qp: proxqp.dense.QP, t_hat: Array, G: Array, h: Array, attempt: _Attempt) -> proxqp.dense.QP:
         qp.init(
-            np.eye(3), -t_hat, None, None, G, np.full(len(h), _NO_LOWER), h,
+            np.eye(3), -t_hat, None, None, G, np.full(len(h), NO_LOWER), h,
             compute_preconditioner=False, mu_in=attempt.mu_in,
         )  # fmt: skip
         return qp
@@ -202,7 +193,7 @@ class ProjectionQP:
     ) -> Projection | None:
         """The answer if ProxQP solved and the KKT conditions hold, else ``None``."""
         solve_us = (time.perf_counter() - start) * 1e6
-        if qp.results.info.status != _SOLVED:
+        if not solved(qp):
             return None
         t, z = qp.results.x.copy(), qp.results.z.copy()
         res = kkt_residuals(t_hat, rows, t, z)
@@ -214,36 +205,11 @@ class ProjectionQP:
 
 
 def closest_violation(rows: LinearRows) -> float:
-    """``max(G t - h)`` [m] at the point that least violates the rows; > 0 iff infeasible
-    (:func:`least_violating`)."""
-    return least_violating(rows)[1]
-
-
-def least_violating(rows: LinearRows) -> tuple[Array, float]:
-    """The point ``t`` (3,) [m] that least violates the rows, and ``max(G t - h)`` [m] there.
-
-    The point minimizes ``||(G t - h)_+||^2``, found as the always feasible QP
-    ``min ||w||^2  s.t.  G t - h <= w`` in ``(t, w)``; a point with no violation exists iff
-    ``G t <= h`` has a solution. (ProxQP's own ``primal_infeasibility_solving`` mode was seen to
-    run for minutes on infeasible instances of ``tests/test_qp.py``; this QP takes under 1 ms.)
-    """
-    G, h = np.ascontiguousarray(rows.G, dtype=float), np.ascontiguousarray(rows.h, dtype=float)
-    m = len(h)
-    H = np.zeros((3 + m, 3 + m))
-    H[3:, 3:] = np.eye(m)
-    qp = proxqp.dense.QP(3 + m, 0, m)
-    s = qp.settings
-    s.eps_abs, s.eps_rel = 1e-10, 0.0
-    s.max_iter = 10_000
-    qp.init(
-        H, np.zeros(3 + m), None, None, np.hstack([G, -np.eye(m)]), np.full(m, _NO_LOWER), h,
-        compute_preconditioner=False,
-    )  # fmt: skip
-    qp.solve()
-    if qp.results.info.status != _SOLVED:
-        raise SolverError(f"ProxQP returned {qp.results.info.status.name} on the least-violation problem")
-    t = qp.results.x[:3].copy()
-    return t, float(rows.residual(t).max())
+    """``max(G t - h)`` [m] at the point that least violates the rows; > 0 iff infeasible: the
+    infeasibility test every QP here shares (:func:`vsplan.qp.dense.least_violation`, the elastic
+    problem, always feasible: ProxQP's own verdicts can be false)."""
+    G, h = np.asarray(rows.G, dtype=float), np.asarray(rows.h, dtype=float)
+    return least_violation(QPData.make(np.zeros((3, 3)), np.zeros(3), G=G, h=h))
 
 
 @cache

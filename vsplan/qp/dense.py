@@ -29,13 +29,12 @@ from numpy.typing import NDArray
 from proxsuite import proxqp
 
 from vsplan.errors import InfeasibleError, SolverError
+from vsplan.qp.settings import NO_LOWER, ProxSettings, configure, solved
 
 __all__ = ["DenseQP", "QPData", "kkt_error", "least_violation"]
 
 Array = NDArray[np.float64]
 
-_SOLVED = proxqp.QPSolverOutput.PROXQP_SOLVED
-_NO_LOWER = -1e20
 #: Accepted KKT residual, relative to ``1 + |c| + |b| + |h|``.
 KKT_REL_TOL = 1e-7
 #: A QP whose constraints cannot be met to within this is infeasible.
@@ -181,7 +180,7 @@ class DenseQP:
         else:
             solver.solve()
         res = solver.results
-        if res.info.status != _SOLVED:
+        if not solved(solver):
             return None, res.info.status
         x = res.x.copy()
         z, z_box = _multipliers(qp, res.z, warm)
@@ -203,22 +202,18 @@ class DenseQP:
         solver = proxqp.dense.QP(
             n, m, k, not warm, proxqp.dense.HessianType.Dense, proxqp.dense.DenseBackend.PrimalDualLDLT
         )
-        s = solver.settings
-        if warm:  # set before init (see vsplan.qp)
-            s.initial_guess = proxqp.InitialGuess.WARM_START
-            s.default_mu_in = WARM_MU_IN
-        eps = max(eps, EPS_ABS)
-        s.eps_abs, s.eps_rel = eps, 0.0
-        s.eps_primal_inf, s.eps_dual_inf = (1e-20 if careful else 1e-14), 1e-14
-        s.check_duality_gap = True
-        s.eps_duality_gap_abs, s.eps_duality_gap_rel = eps, 0.0
-        s.max_iter, s.max_iter_in = (MAX_ITER, MAX_ITER_IN) if first else (RETRY_MAX_ITER, RETRY_MAX_ITER_IN)
-        s.nb_iterative_refinement = 3
+        budget = (MAX_ITER, MAX_ITER_IN) if first else (RETRY_MAX_ITER, RETRY_MAX_ITER_IN)
+        settings = ProxSettings(
+            eps_abs=max(eps, EPS_ABS), eps_primal_inf=1e-20 if careful else 1e-14, eps_dual_inf=1e-14,
+            duality_gap=True, max_iter=budget[0], max_iter_in=budget[1], refinement=3,
+            guess="given" if warm else None, mu_in=WARM_MU_IN,
+        )  # fmt: skip
+        configure(solver, settings)
         big = 1e20
         box = () if warm else (np.maximum(qp.lb, -big), np.minimum(qp.ub, big))
         solver.init(
             qp.H, qp.c, qp.A if m else None, qp.b if m else None, qp.G if k else None,
-            np.full(k, _NO_LOWER) if k else None, qp.h if k else None, *box,
+            np.full(k, NO_LOWER) if k else None, qp.h if k else None, *box,
             compute_preconditioner=careful,
         )  # fmt: skip
         return solver
