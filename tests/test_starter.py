@@ -35,7 +35,7 @@ def settings(s):
     constraints = {k: None if v is None else np.asarray(v).tolist() for k, v in constraints.items()}
     planner = (s.step, s.planner_method, s.smoothing, s.planner_rotation, s.replan_period_s)
     robot = (s.robot.model, s.robot.T_wb.t.tolist(), s.robot.T_fc.t.tolist(), s.robot.joint_margin_rad)
-    return constraints, planner, s.servo, s.sensor, s.cbf, s.vpc, robot
+    return constraints, planner, s.servo, s.faults, s.sensor, s.cbf, s.vpc, robot
 
 
 @pytest.mark.parametrize("robot", STARTER_ROBOTS)

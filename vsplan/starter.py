@@ -27,12 +27,9 @@ from vsplan.settings.records import (
     DEFAULT_SEPARATION_PX,
     DEFAULT_SMOOTHING,
     DEFAULT_STEP,
-    DEFAULT_TIMING,
     PLANNER_METHODS,
     PLANNER_ROTATIONS,
     PLANNING_MARGIN_OFFSET_PX,
-    SENSOR_TYPES,
-    TIMINGS,
     FaultSettings,
     SensorSettings,
     ServoSettings,
@@ -61,11 +58,23 @@ def _defaults(settings: type) -> dict[str, Any]:
     return {f.name: f.default for f in fields(settings)}
 
 
+def described(table: str, settings: type) -> list[OptionalKey]:
+    """The keys of a table whose fields describe themselves (:func:`vsplan.settings.schema.setting`):
+    each with its default, or its example where it is unset by default, and its doc and unit."""
+    out = []
+    for f in fields(settings):
+        meta, unit = f.metadata, f.metadata.get("unit")
+        doc = f"{meta['doc']} [{unit}]" if unit else meta["doc"]
+        unset = f.default is None
+        out.append(
+            OptionalKey(table, f.name, meta["example"] if unset else f.default, doc, has_default=not unset)
+        )
+    return out
+
+
 def optional_keys(robot: str = "free") -> list[OptionalKey]:
     """Every optional key of a scenario, table by table, as the starter writes them."""
-    servo, faults, sensor, cbf, vpc = (
-        _defaults(c) for c in (ServoSettings, FaultSettings, SensorSettings, CBFSettings, VPCSettings)
-    )
+    cbf, vpc = _defaults(CBFSettings), _defaults(VPCSettings)
     planning = DEFAULT_MARGIN_PX + PLANNING_MARGIN_OFFSET_PX
 
     def unset(table: str, key: str, example: Any, doc: str) -> OptionalKey:
@@ -106,49 +115,9 @@ def optional_keys(robot: str = "free") -> list[OptionalKey]:
             f"{' | '.join(PLANNER_ROTATIONS)}: the geodesic, or turned toward the target where needed",
         ),
         unset("planner", "replan_period_s", 0.1, "replan in the loop this often [s]; unset: never"),
-        OptionalKey("servo", "gain", servo["gain"], "lambda_ of the control law [1/s]"),
-        OptionalKey("servo", "dt", servo["dt"], "control period and simulation step [s]"),
-        unset("servo", "max_steps", 3000, "step budget; unset: the trajectory's duration plus 15 s"),
-        OptionalKey("servo", "convergence_px", servo["convergence_px"], "converged within this of s_star [px]"),
-        OptionalKey("servo", "convergence_window", servo["convergence_window"], "frames averaged by that test"),
-        unset(
-            "servo", "interaction", "desired",
-            "current | desired | mean: where L is evaluated; unset: desired (planned, straight), mean (ibvs, cbf)",
-        ),
-        OptionalKey("servo", "max_linear_speed", servo["max_linear_speed"], "twist saturation [m/s]"),
-        OptionalKey("servo", "max_angular_speed", servo["max_angular_speed"], "twist saturation [rad/s]"),
-        OptionalKey(
-            "servo", "waypoint_period_s", servo["waypoint_period_s"], "time between waypoints, timing = waypoints [s]"
-        ),
-        OptionalKey(
-            "servo", "timing", DEFAULT_TIMING,
-            f"{' | '.join(TIMINGS)}: a quintic over the waypoints' time (the paper), or as fast as the limits allow",
-        ),
-        OptionalKey("servo", "max_linear_acceleration", servo["max_linear_acceleration"], "limits [m/s^2]"),
-        OptionalKey("servo", "max_angular_acceleration", servo["max_angular_acceleration"], "limits [rad/s^2]"),
-        OptionalKey(
-            "servo", "feature_filter_gain", servo["feature_filter_gain"],
-            "planned, straight: share of each detection in the filtered features (1: no filter)",
-        ),
-        unset(
-            "servo", "feedback_damping", 0.0,
-            "mu of the damped feedback; unset: 0.1 per px of sensor noise (0: the pseudo-inverse)",
-        ),
-        OptionalKey("faults", "calibration_error", 0.0, "fx, fy, cx, cy off by this fraction (or a list of 4)"),
-        OptionalKey("faults", "depth_error", faults["depth_error"], "the depths in L off by this fraction"),
-        OptionalKey("faults", "actuation_noise_linear", faults["actuation_noise_linear"], "twist noise [m/s]"),
-        OptionalKey("faults", "actuation_noise_angular", faults["actuation_noise_angular"], "twist noise [rad/s]"),
-        OptionalKey("faults", "actuation_delay_steps", faults["actuation_delay_steps"], "twist applied late [steps]"),
-        unset("faults", "push_at_s", 2.0, "the camera displaced at this time [s]"),
-        unset("faults", "push_position_m", [0.05, 0.0, 0.0], "by this much, camera frame [m]; unset: no push"),
-        OptionalKey("faults", "seed", faults["seed"], "seed of the actuation noise"),
-        OptionalKey("sensor", "type", sensor["type"], f"{' | '.join(SENSOR_TYPES)}: OpenCV on the image, or analytic"),
-        unset("sensor", "marker_radius_m", 0.01, "the markers' radius [m]; unset: 2 % of the target's size"),
-        OptionalKey("sensor", "noise_px", sensor["noise_px"], "Gaussian pixel noise on every feature [px]"),
-        OptionalKey("sensor", "drop_rate", sensor["drop_rate"], "probability that a frame is lost"),
-        OptionalKey("sensor", "max_lost_frames", sensor["max_lost_frames"], "frames a loss is bridged before stopping"),
-        OptionalKey("sensor", "teaching_frames", sensor["teaching_frames"], "frames averaged at each taught view"),
-        OptionalKey("sensor", "seed", sensor["seed"], "seed of the noise and the drops"),
+        *described("servo", ServoSettings),
+        *described("faults", FaultSettings),
+        *described("sensor", SensorSettings),
         OptionalKey("cbf", "alpha", cbf["alpha"], "barrier rate: dh/dt >= -alpha h [1/s]"),
         unset("cbf", "margin_px", DEFAULT_MARGIN_PX + BUFFER_PX, f"margin kept [px]; unset: margin + {BUFFER_PX:g} px + 3 noise_px"),
         OptionalKey("cbf", "slack_weight", cbf["slack_weight"], "exact penalty on the barrier rows' slack"),

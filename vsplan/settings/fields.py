@@ -17,6 +17,7 @@ from vsplan.errors import InputError, did_you_mean
 from vsplan.poses import Pose
 from vsplan.rotations import exp_so3, from_quat_wxyz, from_rpy, look_at
 from vsplan.settings.records import ORIENTATIONS, TABLE_KEYS
+from vsplan.settings.schema import MAX_MAGNITUDE, is_bounded, is_number
 
 __all__ = [
     "BOUNDED",
@@ -40,18 +41,6 @@ __all__ = [
 Array = NDArray[np.float64]
 
 QUAT_NORM_TOL = 1e-3
-#: Largest magnitude of any number of a scenario (lengths [m], angles [rad], pixels, gains): far
-#: beyond any real setup, and small enough that no product or square of two overflows.
-MAX_MAGNITUDE = 1e6
-
-
-def is_number(x: Any) -> bool:
-    return isinstance(x, int | float) and not isinstance(x, bool)
-
-
-def is_bounded(x: Any) -> bool:
-    """A number, finite and of magnitude at most ``MAX_MAGNITUDE``."""
-    return is_number(x) and math.isfinite(x) and abs(x) <= MAX_MAGNITUDE
 
 
 BOUNDED = "finite, of magnitude <= 1e6"
@@ -243,6 +232,8 @@ def setting_type_error(cls: type) -> str | None:
     """Why the dataclass ``cls`` cannot be read as a settings table, or ``None`` when it can:
     every field has a default of one of :data:`SETTING_TYPES`."""
     for f in dataclasses.fields(cls):
+        if f.default is not dataclasses.MISSING and "read" in f.metadata:
+            continue  # its own reader (vsplan.settings.schema)
         if f.default is dataclasses.MISSING or not isinstance(f.default, SETTING_TYPES):
             return f"its field {f.name} needs a default of type bool, int, float or str"
     return None
@@ -250,10 +241,11 @@ def setting_type_error(cls: type) -> str | None:
 
 def read_settings(table: Table, cls: type) -> Any:
     """The settings dataclass ``cls`` from ``table``: every key a field of ``cls`` (an unknown one
-    is an :class:`InputError` naming the closest), each read by its default's type (a number of
-    magnitude <= 1e6 for a float, an integer, true or false, a string) and, where the field's
-    metadata has them, checked by ``check`` (a predicate) and described by ``expected`` or
-    ``unit`` in the error; a key not given keeps its default."""
+    is an :class:`InputError` naming the closest), each read by the ``read`` of its metadata
+    (:func:`vsplan.settings.schema.setting`) or else by its default's type (a number of magnitude
+    <= 1e6 for a float, an integer, true or false, a string) and, where the field's metadata has
+    them, checked by ``check`` (a predicate) and described by ``expected`` or ``unit`` in the
+    error; a key not given keeps its default."""
     values = {}
     for f in dataclasses.fields(cls):
         if not table.has(f.name):
@@ -261,7 +253,9 @@ def read_settings(table: Table, cls: type) -> Any:
         meta, default = f.metadata, f.default
         unit = f" [{meta['unit']}]" if "unit" in meta else ""
         check = meta.get("check")
-        if isinstance(default, bool):
+        if "read" in meta:  # its own reader: it checks the value (vsplan.settings.schema)
+            value, check = meta["read"](table, f.name, default), None
+        elif isinstance(default, bool):
             expected = meta.get("expected", "true or false")
             value = table.raw(f.name, expected)
             if not isinstance(value, bool):

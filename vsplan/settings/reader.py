@@ -6,7 +6,6 @@ An arm's joints and reach are checked after parsing (:mod:`vsplan.scenario`).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
@@ -20,14 +19,11 @@ from vsplan.poses import Pose, pose_vector
 from vsplan.settings.controllers import CBFSettings, VPCSettings
 from vsplan.settings.fields import (
     Table,
-    as_triple,
-    is_number,
-    read_count,
-    read_fraction,
     read_nonnegative,
     read_orientation,
     read_pose,
     read_positive,
+    read_settings,
 )
 from vsplan.settings.limits import check_step_count
 from vsplan.settings.margins import default_planning_margin
@@ -41,14 +37,11 @@ from vsplan.settings.records import (
     DEFAULT_SEPARATION_PX,
     DEFAULT_SMOOTHING,
     DEFAULT_STEP,
-    INTERACTION_TYPES,
     MOVED_KEYS,
     ORIENTATIONS,
     PLANNER_KEYS,
     PLANNER_METHODS,
     PLANNER_ROTATIONS,
-    SENSOR_TYPES,
-    TIMINGS,
     TOP_LEVEL_KEYS,
     ConstraintSettings,
     FaultSettings,
@@ -169,88 +162,14 @@ def _constraints(table: Table | None, camera: Camera) -> ConstraintSettings:
     )  # fmt: skip
 
 
-#: The intrinsics ``faults.calibration_error`` puts off, in the order of its list.
-INTRINSICS = ("fx", "fy", "cx", "cy")
-
-
-def _calibration_error(table: Table) -> tuple[float, float, float, float]:
-    """``[faults] calibration_error``: one fraction for fx, fy, cx, cy, or a list of 4, each in
-    (-0.5, 0.5)."""
-    key, expected = (
-        "calibration_error",
-        "a fraction in (-0.5, 0.5), e.g. 0.05, or a list of 4 (fx, fy, cx, cy)",
-    )
-    value = table.raw(key, expected, 0.0)
-    listed = isinstance(value, list | tuple)
-    if listed and len(value) != len(INTRINSICS):
-        raise InputError(table.field(key), value, expected)
-    for k, e in enumerate(value if listed else [value]):
-        if not is_number(e) or not math.isfinite(e) or not -0.5 < e < 0.5:
-            raise InputError(f"{table.field(key)}[{k}]" if listed else table.field(key), e, expected)
-    return tuple(float(e) for e in value) if listed else (float(value),) * 4  # type: ignore[return-value]
-
-
 def _servo(table: Table | None) -> ServoSettings:
-    if table is None:
-        return ServoSettings()
-    d = ServoSettings()
-    max_steps = None
-    if table.has("max_steps"):
-        max_steps = table.integer("max_steps", expected="an integer number of steps >= 1")
-    interaction = None
-    if table.has("interaction"):
-        interaction = check_choice(
-            table.field("interaction"), table.string("interaction", ""), INTERACTION_TYPES
-        )
-    out = ServoSettings(
-        gain=read_positive(table, "gain", d.gain, "1/s"),
-        dt=read_positive(table, "dt", d.dt, "s"),
-        max_steps=max_steps,
-        convergence_px=read_positive(table, "convergence_px", d.convergence_px, "px"),
-        convergence_window=(
-            table.integer("convergence_window", expected="an integer number of frames >= 1")
-            if table.has("convergence_window")
-            else d.convergence_window
-        ),
-        interaction=interaction,
-        max_linear_speed=read_positive(table, "max_linear_speed", d.max_linear_speed, "m/s"),
-        max_angular_speed=read_positive(table, "max_angular_speed", d.max_angular_speed, "rad/s"),
-        waypoint_period_s=read_positive(table, "waypoint_period_s", d.waypoint_period_s, "s"),
-        timing=check_choice(table.field("timing"), table.string("timing", d.timing), TIMINGS),
-        max_linear_acceleration=read_positive(
-            table, "max_linear_acceleration", d.max_linear_acceleration, "m/s^2"
-        ),
-        max_angular_acceleration=read_positive(
-            table, "max_angular_acceleration", d.max_angular_acceleration, "rad/s^2"
-        ),
-        feature_filter_gain=table.number(
-            "feature_filter_gain",
-            d.feature_filter_gain,
-            check=lambda x: 0.0 < x <= 1.0,
-            expected="a fraction in (0, 1] (1: no filter)",
-        ),
-        feedback_damping=(
-            read_nonnegative(table, "feedback_damping", "normalized units")
-            if table.has("feedback_damping")
-            else None
-        ),
-    )
-    return out
+    return ServoSettings() if table is None else read_settings(table, ServoSettings)
 
 
 def _faults(table: Table | None) -> FaultSettings:
     if table is None:
         return FaultSettings()
-    out = FaultSettings(
-        calibration_error=_calibration_error(table),
-        depth_error=read_fraction(table, "depth_error"),
-        actuation_noise_linear=read_nonnegative(table, "actuation_noise_linear", "m/s"),
-        actuation_noise_angular=read_nonnegative(table, "actuation_noise_angular", "rad/s"),
-        actuation_delay_steps=read_count(table, "actuation_delay_steps", 0),
-        push_at_s=read_nonnegative(table, "push_at_s", "s") if table.has("push_at_s") else None,
-        push_position_m=as_triple(table.vector("push_position_m", 3, None)),
-        seed=read_count(table, "seed", 0),
-    )
+    out = read_settings(table, FaultSettings)
     if (out.push_at_s is None) != (out.push_position_m is None):
         missing = "push_position_m" if out.push_position_m is None else "push_at_s"
         raise InputError(table.field(missing), None, "push_at_s and push_position_m together", missing=True)
@@ -309,25 +228,7 @@ def _vpc(table: Table | None) -> VPCSettings:
 
 
 def _sensor(table: Table | None) -> SensorSettings:
-    if table is None:
-        return SensorSettings()
-    radius = read_positive(table, "marker_radius_m", None, "m") if table.has("marker_radius_m") else None
-    kind = check_choice(table.field("type"), table.string("type", "render"), SENSOR_TYPES)
-    drop_rate = table.number(
-        "drop_rate", 0.0, check=lambda x: 0.0 <= x < 1.0, expected="a probability in [0, 1)"
-    )
-    out = SensorSettings(
-        type=kind,
-        marker_radius_m=radius,
-        noise_px=read_nonnegative(table, "noise_px", "px"),
-        drop_rate=drop_rate,
-        max_lost_frames=read_count(table, "max_lost_frames", SensorSettings.max_lost_frames),
-        teaching_frames=table.integer("teaching_frames", expected="an integer number of frames >= 1")
-        if table.has("teaching_frames")
-        else SensorSettings.teaching_frames,
-        seed=read_count(table, "seed", 0),
-    )
-    return out
+    return SensorSettings() if table is None else read_settings(table, SensorSettings)
 
 
 def _check_views(s: Scenario) -> None:

@@ -20,6 +20,18 @@ from vsplan.plugins import SENSOR_GROUP, names_of
 from vsplan.poses import Pose
 from vsplan.settings.controllers import CBFSettings, VPCSettings
 from vsplan.settings.robot import FREE_CAMERA, ROBOT_KEYS, RobotSettings
+from vsplan.settings.schema import (
+    choice,
+    count,
+    fraction,
+    how_many,
+    intrinsic_fractions,
+    nonnegative,
+    number_in,
+    positive,
+    setting,
+    triple,
+)
 from vsplan.target import AprilTag
 
 __all__ = [
@@ -154,6 +166,8 @@ class ConstraintSettings:
 
 
 INTERACTION_TYPES = ("current", "desired", "mean")
+#: The intrinsics ``faults.calibration_error`` puts off, in the order of its list.
+INTRINSICS = ("fx", "fy", "cx", "cy")
 
 
 @dataclass(frozen=True)
@@ -203,20 +217,47 @@ class ServoSettings:
             ``pbvs`` and ``cbf`` are never damped (the classic laws).
     """
 
-    gain: float = 4.0
-    dt: float = 0.01
-    max_steps: int | None = None
-    convergence_px: float = 0.2
-    convergence_window: int = 25
-    interaction: str | None = None
-    max_linear_speed: float = 0.5
-    max_angular_speed: float = 1.0
-    waypoint_period_s: float = 0.04
-    timing: str = DEFAULT_TIMING
-    max_linear_acceleration: float = 1.0
-    max_angular_acceleration: float = 2.0
-    feature_filter_gain: float = 0.1
-    feedback_damping: float | None = None
+    gain: float = setting(4.0, "lambda_ of the control law", unit="1/s", read=positive("1/s"))
+    dt: float = setting(0.01, "control period and simulation time step", unit="s", read=positive("s"))
+    max_steps: int | None = setting(
+        None,
+        "step budget; unset: the trajectory's duration plus 15 s",
+        read=how_many("steps"),
+        example=3000,
+    )
+    convergence_px: float = setting(
+        0.2,
+        "converged within this of s_star",
+        unit="px",
+        read=positive("px"),
+    )
+    convergence_window: int = setting(25, "frames averaged by the convergence test", read=how_many("frames"))
+    interaction: str | None = setting(
+        None, "the feedback's L: current | desired | mean; unset: by controller",
+        read=choice(INTERACTION_TYPES), example="desired",
+    )  # fmt: skip
+    max_linear_speed: float = setting(0.5, "twist saturation", unit="m/s", read=positive("m/s"))
+    max_angular_speed: float = setting(1.0, "twist saturation", unit="rad/s", read=positive("rad/s"))
+    waypoint_period_s: float = setting(
+        0.04, "time between two waypoints of eq. (11), timing = waypoints", unit="s", read=positive("s")
+    )
+    timing: str = setting(
+        DEFAULT_TIMING, "the planned trajectory's time law: limits | waypoints", read=choice(TIMINGS)
+    )
+    max_linear_acceleration: float = setting(
+        1.0, "the camera's acceleration limit, timing = limits", unit="m/s^2", read=positive("m/s^2")
+    )
+    max_angular_acceleration: float = setting(
+        2.0, "the camera's acceleration limit, timing = limits", unit="rad/s^2", read=positive("rad/s^2")
+    )
+    feature_filter_gain: float = setting(
+        0.1, "planned, straight: share of a detection in the filtered features",
+        read=number_in(lambda x: 0.0 < x <= 1.0, "a fraction in (0, 1] (1: no filter)"),
+    )  # fmt: skip
+    feedback_damping: float | None = setting(
+        None, "planned, straight: damping mu; unset: 0.1 per px of noise",
+        unit="normalized units", read=nonnegative("normalized units"), example=0.0,
+    )  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -238,14 +279,36 @@ class FaultSettings:
         seed: seed of the actuation noise.
     """
 
-    calibration_error: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
-    depth_error: float = 0.0
-    actuation_noise_linear: float = 0.0
-    actuation_noise_angular: float = 0.0
-    actuation_delay_steps: int = 0
-    push_at_s: float | None = None
-    push_position_m: tuple[float, float, float] | None = None
-    seed: int = 0
+    calibration_error: tuple[float, float, float, float] = setting(
+        (0.0, 0.0, 0.0, 0.0), "fx, fy, cx, cy off by this fraction (or a list of 4)",
+        read=intrinsic_fractions(INTRINSICS),
+    )  # fmt: skip
+    depth_error: float = setting(
+        0.0, "the depths of the interaction matrix off by this fraction", read=fraction()
+    )
+    actuation_noise_linear: float = setting(
+        0.0, "std of Gaussian noise on the applied twist", unit="m/s", read=nonnegative("m/s")
+    )
+    actuation_noise_angular: float = setting(
+        0.0, "std of Gaussian noise on the applied twist", unit="rad/s", read=nonnegative("rad/s")
+    )
+    actuation_delay_steps: int = setting(0, "the twist applied is the one computed this many steps before",
+                                         read=count())  # fmt: skip
+    push_at_s: float | None = setting(
+        None,
+        "a push: the camera displaced at this time",
+        unit="s",
+        read=nonnegative("s"),
+        example=2.0,
+    )
+    push_position_m: tuple[float, float, float] | None = setting(
+        None,
+        "by this much, in the camera frame (with push_at_s)",
+        unit="m",
+        read=triple(),
+        example=[0.05, 0.0, 0.0],
+    )
+    seed: int = setting(0, "seed of the actuation noise", read=count())
 
     def __post_init__(self) -> None:
         e = self.calibration_error  # one number from Python means all four, as in a file
@@ -277,13 +340,29 @@ class SensorSettings:
         seed: seed of the sensor's random numbers (noise, drops), so that episodes are reproducible.
     """
 
-    type: str = "render"
-    marker_radius_m: float | None = None
-    noise_px: float = 0.0
-    drop_rate: float = 0.0
-    max_lost_frames: int = 5
-    teaching_frames: int = 25
-    seed: int = 0
+    type: str = setting(
+        "render",
+        "render (the image and OpenCV) | projection | a plug-in's",
+        read=choice(lambda: SENSOR_TYPES),
+    )
+    marker_radius_m: float | None = setting(
+        None,
+        "the markers' radius; unset: 2 % of the target's size",
+        unit="m",
+        read=positive("m"),
+        example=0.01,
+    )
+    noise_px: float = setting(
+        0.0, "std of Gaussian pixel noise on every feature", unit="px", read=nonnegative("px")
+    )
+    drop_rate: float = setting(
+        0.0,
+        "probability that a frame is lost",
+        read=number_in(lambda x: 0.0 <= x < 1.0, "a probability in [0, 1)"),
+    )
+    max_lost_frames: int = setting(5, "frames a loss is bridged before the episode stops", read=count())
+    teaching_frames: int = setting(25, "frames averaged at each taught view", read=how_many("frames"))
+    seed: int = setting(0, "seed of the noise and the drops", read=count())
 
 
 @dataclass(frozen=True, eq=False)
