@@ -17,7 +17,7 @@ from typing import Any
 from vsplan.errors import check_choice
 from vsplan.robot.panda import ROBOT_MODELS
 from vsplan.scenario import toml_value
-from vsplan.settings.controllers import BUFFER_PX, CBFSettings, VPCSettings
+from vsplan.settings.controllers import CBFSettings, VPCSettings
 from vsplan.settings.records import (
     DEFAULT_CALIBRATION_UNCERTAINTY,
     DEFAULT_DEPTH_MIN_M,
@@ -74,7 +74,6 @@ def described(table: str, settings: type) -> list[OptionalKey]:
 
 def optional_keys(robot: str = "free") -> list[OptionalKey]:
     """Every optional key of a scenario, table by table, as the starter writes them."""
-    cbf, vpc = _defaults(CBFSettings), _defaults(VPCSettings)
     planning = DEFAULT_MARGIN_PX + PLANNING_MARGIN_OFFSET_PX
 
     def unset(table: str, key: str, example: Any, doc: str) -> OptionalKey:
@@ -118,16 +117,8 @@ def optional_keys(robot: str = "free") -> list[OptionalKey]:
         *described("servo", ServoSettings),
         *described("faults", FaultSettings),
         *described("sensor", SensorSettings),
-        OptionalKey("cbf", "alpha", cbf["alpha"], "barrier rate: dh/dt >= -alpha h [1/s]"),
-        unset("cbf", "margin_px", DEFAULT_MARGIN_PX + BUFFER_PX, f"margin kept [px]; unset: margin + {BUFFER_PX:g} px + 3 noise_px"),
-        OptionalKey("cbf", "slack_weight", cbf["slack_weight"], "exact penalty on the barrier rows' slack"),
-        OptionalKey("vpc", "horizon", vpc["horizon"], "predicted steps"),
-        OptionalKey("vpc", "step_periods", vpc["step_periods"], "control periods per predicted step"),
-        OptionalKey("vpc", "effort_weight", vpc["effort_weight"], "cost of the twist [per (m/s)^2]"),
-        OptionalKey("vpc", "smoothness_weight", vpc["smoothness_weight"], "cost of its change [per (m/s)^2]"),
-        OptionalKey("vpc", "iterations", vpc["iterations"], "sequential-QP iterations per period"),
-        unset("vpc", "margin_px", DEFAULT_MARGIN_PX + BUFFER_PX, f"margin kept [px]; unset: margin + {BUFFER_PX:g} px + 3 noise_px"),
-        OptionalKey("vpc", "slack_weight", vpc["slack_weight"], "exact penalty on the image rows' slack"),
+        *described("cbf", CBFSettings),
+        *described("vpc", VPCSettings),
     ]  # fmt: skip
     return keys + _robot_keys(robot)
 

@@ -12,10 +12,20 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from vsplan.settings.schema import nonnegative, positive, positive_integer, setting
+
 __all__ = ["BUFFER_PX", "CBFSettings", "VPCSettings"]
 
 #: Extra margin [px] over ``constraints.margin_px`` kept by ``cbf`` and ``vpc`` by default.
 BUFFER_PX = 2.0
+#: The hard margin's default [px] (``constraints.margin_px``).
+DEFAULT_MARGIN_PX = 20.0
+
+
+def _online_margin() -> float | None:
+    """The ``margin_px`` field of both tables: unset by default (see the module docstring)."""
+    doc = f"margin kept; unset: margin + {BUFFER_PX:g} px + 3 noise_px"
+    return setting(None, doc, unit="px", read=nonnegative("px"), example=DEFAULT_MARGIN_PX + BUFFER_PX)
 
 
 @dataclass(frozen=True)
@@ -33,9 +43,12 @@ class CBFSettings:
             at most about the largest twist change, the slack is 0 whenever it can be.
     """
 
-    alpha: float = 3.0
-    margin_px: float | None = None
-    slack_weight: float = 1e3
+    alpha: float = setting(3.0, "barrier rate: dh/dt >= -alpha h", unit="1/s", read=positive("1/s"))
+    margin_px: float | None = _online_margin()
+    slack_weight: float = setting(
+        1e3, "exact penalty on the barrier rows' slack", unit="(m/s)^2 per (px/s)^2",
+        read=positive("(m/s)^2 per (px/s)^2"),
+    )  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -57,10 +70,16 @@ class VPCSettings:
             multipliers scale with the cost, whose gradient is at most about 1 here).
     """
 
-    horizon: int = 10
-    step_periods: int = 5
-    effort_weight: float = 1e-8
-    smoothness_weight: float = 1e-3
-    iterations: int = 1
-    margin_px: float | None = None
-    slack_weight: float = 1e2
+    horizon: int = setting(10, "predicted steps", read=positive_integer())
+    step_periods: int = setting(5, "control periods per predicted step", read=positive_integer())
+    effort_weight: float = setting(
+        1e-8, "cost of the twist", unit="per (m/s)^2", read=positive("per (m/s)^2")
+    )
+    smoothness_weight: float = setting(
+        1e-3, "cost of its change", unit="per (m/s)^2", read=nonnegative("per (m/s)^2")
+    )
+    iterations: int = setting(1, "sequential-QP iterations per period", read=positive_integer())
+    margin_px: float | None = _online_margin()
+    slack_weight: float = setting(
+        1e2, "exact penalty on the image rows' slack", unit="per px^2", read=positive("per px^2")
+    )

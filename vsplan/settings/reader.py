@@ -19,7 +19,6 @@ from vsplan.poses import Pose, pose_vector
 from vsplan.settings.controllers import CBFSettings, VPCSettings
 from vsplan.settings.fields import (
     Table,
-    read_nonnegative,
     read_orientation,
     read_pose,
     read_positive,
@@ -191,40 +190,12 @@ def _check_moved(data: Mapping[str, Any]) -> None:
                 )
 
 
-def _optional_margin(table: Table) -> float | None:
-    return read_nonnegative(table, "margin_px", "px") if table.has("margin_px") else None
-
-
 def _cbf(table: Table | None) -> CBFSettings:
-    if table is None:
-        return CBFSettings()
-    d = CBFSettings()
-    return CBFSettings(
-        alpha=read_positive(table, "alpha", d.alpha, "1/s"),
-        margin_px=_optional_margin(table),
-        slack_weight=read_positive(table, "slack_weight", d.slack_weight, "(m/s)^2 per (px/s)^2"),
-    )
+    return CBFSettings() if table is None else read_settings(table, CBFSettings)
 
 
 def _vpc(table: Table | None) -> VPCSettings:
-    if table is None:
-        return VPCSettings()
-    d = VPCSettings()
-
-    def steps(key: str, default: int) -> int:
-        if not table.has(key):
-            return default
-        return table.integer(key, expected="an integer >= 1")
-
-    return VPCSettings(
-        horizon=steps("horizon", d.horizon),
-        step_periods=steps("step_periods", d.step_periods),
-        effort_weight=read_positive(table, "effort_weight", d.effort_weight, "per (m/s)^2"),
-        smoothness_weight=read_nonnegative(table, "smoothness_weight", "per (m/s)^2", d.smoothness_weight),
-        iterations=steps("iterations", d.iterations),
-        margin_px=_optional_margin(table),
-        slack_weight=read_positive(table, "slack_weight", d.slack_weight, "per px^2"),
-    )
+    return VPCSettings() if table is None else read_settings(table, VPCSettings)
 
 
 def _sensor(table: Table | None) -> SensorSettings:

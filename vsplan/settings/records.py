@@ -18,7 +18,7 @@ from vsplan.camera import Camera
 from vsplan.errors import InputError
 from vsplan.plugins import SENSOR_GROUP, names_of
 from vsplan.poses import Pose
-from vsplan.settings.controllers import CBFSettings, VPCSettings
+from vsplan.settings.controllers import DEFAULT_MARGIN_PX, CBFSettings, VPCSettings
 from vsplan.settings.robot import FREE_CAMERA, ROBOT_KEYS, RobotSettings
 from vsplan.settings.schema import (
     choice,
@@ -71,7 +71,6 @@ Array = NDArray[np.float64]
 
 #: Default planning margin above the hard margin [px], see ConstraintSettings.
 PLANNING_MARGIN_OFFSET_PX = 2.0
-DEFAULT_MARGIN_PX = 20.0
 DEFAULT_DEPTH_MIN_M = 0.05
 DEFAULT_STEP = 0.01
 #: ``[servo] timing``: the time law of a planned trajectory (see vsplan.planning.timing).

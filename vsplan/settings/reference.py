@@ -10,6 +10,7 @@ import json
 from dataclasses import fields
 from typing import Any
 
+from vsplan.settings.controllers import CBFSettings, VPCSettings
 from vsplan.settings.records import FaultSettings, SensorSettings, ServoSettings
 
 __all__ = ["DESCRIBED_TABLES", "scenario_reference", "table_reference"]
@@ -23,6 +24,8 @@ DESCRIBED_TABLES: tuple[tuple[str, type, str], ...] = (
     ),
     ("faults", FaultSettings, "what goes wrong in the loop, all off by default"),
     ("sensor", SensorSettings, "how the features are measured"),
+    ("cbf", CBFSettings, "the barrier filter of the cbf controller"),
+    ("vpc", VPCSettings, "the predictive controller vpc"),
 )
 
 

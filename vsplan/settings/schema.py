@@ -20,7 +20,7 @@ from vsplan.errors import InputError, check_choice
 
 __all__ = [
     "MAX_MAGNITUDE", "Reader", "choice", "count", "fraction", "how_many", "intrinsic_fractions", "is_bounded",
-    "is_number", "nonnegative", "number_in", "positive", "setting", "triple",
+    "is_number", "nonnegative", "number_in", "positive", "positive_integer", "setting", "triple",
 ]  # fmt: skip
 
 #: Numbers are refused above this magnitude (a typo's extra digits, an overflow).
@@ -71,6 +71,11 @@ def fraction() -> Reader:
 def count() -> Reader:
     """An integer >= 0."""
     return lambda table, key, default: table.integer(key, expected="an integer >= 0", minimum=0)
+
+
+def positive_integer() -> Reader:
+    """An integer >= 1."""
+    return lambda table, key, default: table.integer(key, expected="an integer >= 1")
 
 
 def how_many(what: str) -> Reader:
