@@ -23,14 +23,10 @@ from vsplan.settings.records import (
     DEFAULT_DEPTH_MIN_M,
     DEFAULT_DEPTH_UNCERTAINTY,
     DEFAULT_MARGIN_PX,
-    DEFAULT_METHOD,
     DEFAULT_SEPARATION_PX,
-    DEFAULT_SMOOTHING,
-    DEFAULT_STEP,
-    PLANNER_METHODS,
-    PLANNER_ROTATIONS,
     PLANNING_MARGIN_OFFSET_PX,
     FaultSettings,
+    PlannerSettings,
     SensorSettings,
     ServoSettings,
 )
@@ -103,17 +99,7 @@ def optional_keys(robot: str = "free") -> list[OptionalKey]:
         OptionalKey(
             "constraints", "separation_px", DEFAULT_SEPARATION_PX, "least gap between two markers' images [px]"
         ),
-        OptionalKey("planner", "step", DEFAULT_STEP, "gamma of eq. (11): the straight path's step"),
-        OptionalKey(
-            "planner", "method", DEFAULT_METHOD,
-            f"{' | '.join(PLANNER_METHODS)}: each waypoint projected (the paper), or one smooth QP",
-        ),
-        OptionalKey("planner", "smoothing", DEFAULT_SMOOTHING, "path method: progress over which it smooths"),
-        OptionalKey(
-            "planner", "rotation", PLANNER_ROTATIONS[0],
-            f"{' | '.join(PLANNER_ROTATIONS)}: the geodesic, or turned toward the target where needed",
-        ),
-        unset("planner", "replan_period_s", 0.1, "replan in the loop this often [s]; unset: never"),
+        *described("planner", PlannerSettings),
         *described("servo", ServoSettings),
         *described("faults", FaultSettings),
         *described("sensor", SensorSettings),

@@ -32,18 +32,13 @@ from vsplan.settings.records import (
     DEFAULT_DEPTH_MIN_M,
     DEFAULT_DEPTH_UNCERTAINTY,
     DEFAULT_MARGIN_PX,
-    DEFAULT_METHOD,
     DEFAULT_SEPARATION_PX,
-    DEFAULT_SMOOTHING,
-    DEFAULT_STEP,
     MOVED_KEYS,
     ORIENTATIONS,
-    PLANNER_KEYS,
-    PLANNER_METHODS,
-    PLANNER_ROTATIONS,
     TOP_LEVEL_KEYS,
     ConstraintSettings,
     FaultSettings,
+    PlannerSettings,
     Scenario,
     SensorSettings,
     ServoSettings,
@@ -345,18 +340,10 @@ def parse_scenario(data: Any, *, name: str, source: str, teach: Teacher | None =
         views[view] = _view(table, source, teach, taught)
     T_wc_initial, T_wc_desired = views["initial"], views["desired"]
     constraints = _constraints(top.subtable("constraints", required=False), camera)
-    planner = top.subtable("planner", required=False) or Table({}, "planner", PLANNER_KEYS)
-    step = planner.number("step", DEFAULT_STEP, check=lambda x: x > 0.0, expected="a positive step gamma")
-    replan = None
-    if planner.has("replan_period_s"):
-        replan = read_positive(planner, "replan_period_s", 1.0, "s")
-    method = check_choice(planner.field("method"), planner.string("method", DEFAULT_METHOD), PLANNER_METHODS)
-    smoothing = planner.number(
-        "smoothing", DEFAULT_SMOOTHING, check=lambda x: 0.0 < x <= 1.0, expected="a progress in (0, 1]"
-    )
-    rotation = check_choice(
-        planner.field("rotation"), planner.string("rotation", "geodesic"), PLANNER_ROTATIONS
-    )
+    table = top.subtable("planner", required=False)
+    planner = PlannerSettings() if table is None else read_settings(table, PlannerSettings)
+    step, replan, method = planner.step, planner.replan_period_s, planner.method
+    smoothing, rotation = planner.smoothing, planner.rotation
     servo = _servo(top.subtable("servo", required=False))
     faults = _faults(top.subtable("faults", required=False))
     robot = _robot(top.subtable("robot", required=False))

@@ -58,6 +58,7 @@ __all__ = [
     "TOP_LEVEL_KEYS",
     "ConstraintSettings",
     "FaultSettings",
+    "PlannerSettings",
     "Scenario",
     "SensorSettings",
     "ServoSettings",
@@ -116,6 +117,33 @@ def depth_error_bound(
             "feedback; lower either",
         )
     return bound
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """The ``[planner]`` table, as read (:class:`Scenario` holds its values as ``step``,
+    ``replan_period_s``, ``planner_method``, ``smoothing`` and ``planner_rotation``)."""
+
+    step: float = setting(
+        DEFAULT_STEP,
+        "gamma of eq. (11): the straight path's step",
+        read=number_in(lambda x: x > 0.0, "a positive step gamma"),
+    )
+    replan_period_s: float | None = setting(
+        None, "replan in the loop this often; unset: never", unit="s", read=positive("s"), example=0.1
+    )
+    method: str = setting(
+        DEFAULT_METHOD, "waypoint (the paper: each waypoint on its own) | path (one QP, smooth)",
+        read=choice(PLANNER_METHODS),
+    )  # fmt: skip
+    smoothing: float = setting(
+        DEFAULT_SMOOTHING, "method = path: the length a detour spreads over", unit="progress",
+        read=number_in(lambda x: 0.0 < x <= 1.0, "a progress in (0, 1]"),
+    )  # fmt: skip
+    rotation: str = setting(
+        PLANNER_ROTATIONS[0], "geodesic (the paper) | adapt: turned toward the target where needed",
+        read=choice(PLANNER_ROTATIONS),
+    )  # fmt: skip
 
 
 @dataclass(frozen=True, eq=False)
@@ -447,7 +475,7 @@ TABLE_KEYS: dict[str, tuple[str, ...]] = {
         "planning_margin_v_px", "calibration_uncertainty", "depth_uncertainty", "depth_min_m",
         "workspace_min", "workspace_max", "separation_px",
     ),
-    "planner": ("step", "replan_period_s", "method", "smoothing", "rotation"),
+    "planner": tuple(f.name for f in fields(PlannerSettings)),
     "servo": tuple(f.name for f in fields(ServoSettings)),
     "faults": tuple(f.name for f in fields(FaultSettings)),
     "sensor": tuple(f.name for f in fields(SensorSettings)),

@@ -11,12 +11,13 @@ from dataclasses import fields
 from typing import Any
 
 from vsplan.settings.controllers import CBFSettings, VPCSettings
-from vsplan.settings.records import FaultSettings, SensorSettings, ServoSettings
+from vsplan.settings.records import FaultSettings, PlannerSettings, SensorSettings, ServoSettings
 
 __all__ = ["DESCRIBED_TABLES", "scenario_reference", "table_reference"]
 
 #: The tables whose fields describe themselves, with one line on each.
 DESCRIBED_TABLES: tuple[tuple[str, type, str], ...] = (
+    ("planner", PlannerSettings, "how the path is planned"),
     (
         "servo",
         ServoSettings,
