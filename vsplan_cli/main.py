@@ -127,8 +127,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--sensor",
-        help="render (rendered image + OpenCV, the default), projection (analytic + noise), or a "
-        f"registered one: {', '.join(names_of(SENSOR_GROUP))}",
+        help=f"one of {', '.join(names_of(SENSOR_GROUP))} (default render: the rendered image and "
+        "OpenCV; projection: the analytic projection plus noise)",
     )
     p.add_argument(
         "--video", metavar="OUT.mp4", help="write an MP4 video in real time (25 frames per second)"
