@@ -392,3 +392,17 @@ def test_the_limits_law_is_slowed_where_the_margins_at_full_speed_have_no_soluti
     monkeypatch.setattr("vsplan.planning.uncertainty.SLOWER_SCALES", (1.0,))
     with pytest.raises(InfeasibleError, match="for the stated uncertainties"):
         plan_scenario(scenario)
+
+
+def test_the_plan_counts_its_rounds_and_times_their_stages(monkeypatch):
+    import vsplan.planning.uncertainty as uncertainty
+
+    calls = []
+    planner = uncertainty.plan
+    monkeypatch.setattr(uncertainty, "plan", lambda problem: calls.append(problem) or planner(problem))
+    p = uncertainty.plan_scenario(load_scenario("paper"))
+    assert p.plans == len(calls) >= 2  # the first plan, then at least one round with margins
+    assert set(p.stage_ms) == {"plans", "bounds"} and min(p.stage_ms.values()) > 0.0
+    assert sum(p.stage_ms.values()) <= p.plan_time_ms  # the stages are parts of the whole
+    stated = uncertainty.plan_scenario(load_scenario("paper", {"constraints.planning_margin_px": 30.0}))
+    assert stated.plans == 1 and stated.stage_ms == {}  # a stated margin: one plan, no rounds

@@ -11,7 +11,8 @@ interpolation serves the dense visibility check, the figures below and the close
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
@@ -92,6 +93,11 @@ class Plan:
     min_separation_px: float | None = None  # [px]: the least gap between two markers' images
     separation_short_px: float | None = None  # [px]: how far a pair's gap falls short (see above)
     time_scale: float = 1.0  # the "limits" time law slowed by this (see above)
+    #: Plans made for it (1 without stated uncertainties; with them, the first and each round
+    #: with margins, vsplan.planning.uncertainty) and the time [ms] of each stage of those rounds:
+    #: "plans" (the planner), "bounds" (the tracking bound that makes each round's margins).
+    plans: int = 1
+    stage_ms: Mapping[str, float] = field(default_factory=dict)
 
     @cached_property
     def straight_rotations(self) -> Array:
@@ -242,6 +248,8 @@ def summary(plan: Plan) -> dict:
         "joint_space": plan.joint_space,
         "time_scale": plan.time_scale,
         "plan_time_ms": plan.plan_time_ms,
+        "plans": plan.plans,
+        "stage_ms": dict(plan.stage_ms),
     }
 
 

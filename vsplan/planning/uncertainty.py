@@ -306,14 +306,37 @@ def plan_with_uncertainty(
     base = problem.replaced(margin_profile=None)  # its rounds share what it derives (hull, straight path)
     slower = model.servo.timing == "limits" and duration_s is None  # a replan keeps its duration
     scales = SLOWER_SCALES if slower else (1.0,)
+    clock = _Stages()
     for k, scale in enumerate(scales):
         try:
-            current = _rounds(base, model, scale, uv_start, uv_end, start_s, duration_s, law)
+            current = _rounds(base, model, scale, uv_start, uv_end, start_s, duration_s, law, clock)
             break
         except _NoMarginsError as e:
             if k == len(scales) - 1:
                 raise _with_margins(e.error, e.profile, model, scales[1:]) from None
-    return replace(current, plan_time_ms=(time.perf_counter() - start) * 1e3)
+    total_ms = (time.perf_counter() - start) * 1e3
+    return replace(current, plan_time_ms=total_ms, plans=clock.plans, stage_ms=dict(clock.ms))
+
+
+class _Stages:
+    """The plans made by the rounds, and the time [ms] of their stages (:attr:`Plan.stage_ms`)."""
+
+    def __init__(self) -> None:
+        self.plans, self.ms = 0, {"plans": 0.0, "bounds": 0.0}
+
+    def plan(self, problem: PlanningProblem) -> Plan:
+        start = time.perf_counter()
+        try:
+            return plan(problem)
+        finally:
+            self.plans += 1
+            self.ms["plans"] += (time.perf_counter() - start) * 1e3
+
+    def bound(self, trajectory: FeatureTrajectory, model: TrackingModel) -> MarginProfile:
+        start = time.perf_counter()
+        out = margin_profile(trajectory, model)
+        self.ms["bounds"] += (time.perf_counter() - start) * 1e3
+        return out
 
 
 class _NoMarginsError(Exception):
@@ -333,9 +356,11 @@ def _rounds(
     start_s: float,
     duration_s: float | None,
     law: TimeLaw | None,
+    clock: _Stages,
 ) -> Plan:
-    """The rounds of :func:`plan_with_uncertainty` for a trajectory with ``time_scale`` ``scale``;
-    :class:`_NoMarginsError` where the first round's margins have no solution."""
+    """The rounds of :func:`plan_with_uncertainty` for a trajectory with ``time_scale`` ``scale``,
+    each plan and bound made and timed by ``clock``; :class:`_NoMarginsError` where the first
+    round's margins have no solution."""
 
     def trajectory(p: Plan) -> FeatureTrajectory:  # the one that will track p
         if duration_s is None:
@@ -346,21 +371,21 @@ def _rounds(
             uv_end=ends[1], start_s=start_s, law=law,
         )  # fmt: skip
 
-    current = replace(plan(base), time_scale=scale)
-    derived = margin_profile(trajectory(current), model)
+    current = replace(clock.plan(base), time_scale=scale)
+    derived = clock.bound(trajectory(current), model)
     profile = derived
     for round_ in range(MAX_ROUNDS):
         seed = (current.sigmas, current.configurations) if current.joint_space else None
         sep = {"separation": current.problem.separation, "separate": current.problem.separate}
         try:
             current = replace(
-                plan(base.replaced(margin_profile=profile, joint_seed=seed, **sep)), time_scale=scale
+                clock.plan(base.replaced(margin_profile=profile, joint_seed=seed, **sep)), time_scale=scale
             )
         except InfeasibleError as error:
             if round_ == 0:
                 raise _NoMarginsError(error, profile) from None
             break  # the margins grew past what has a solution: the last plan that had one
-        derived = margin_profile(trajectory(current), model)
+        derived = clock.bound(trajectory(current), model)
         kept = profile.at(derived.sigma)
         excess = max(float((derived.extra - kept).max()), 0.0)
         if np.all(derived.extra <= kept + SETTLED_PX):

@@ -117,5 +117,11 @@ def _print_plan_summary(f: dict) -> None:
             f"  {f['qp_solves']} QP solves, median {us['median']:.1f} us, max {us['max']:.1f} us (one solved "
             f"in a batch counts its share of the batch's time); plan {f['plan_time_ms']:.1f} ms"
         )
+    if f["plans"] > 1:
+        ms = f["stage_ms"]
+        print(
+            f"  {f['plans']} plans for the stated uncertainties' margins: planner {ms['plans']:.1f} ms, "
+            f"tracking bounds {ms['bounds']:.1f} ms"
+        )
     if "out" in f:
         print(f"  plan written to {f['out']}")
