@@ -9,6 +9,7 @@ is one :class:`~vsplan.errors.DependencyError`, not a traceback from deep inside
 import os
 
 from vsplan.errors import DependencyError
+from vsplan.lazy import lazy_names
 
 try:
     import mujoco  # noqa: F401
@@ -31,12 +32,4 @@ _HOMES = {
 }
 
 
-def __getattr__(name: str) -> object:
-    """A public name on first use, from the module that defines it."""
-    if name not in _HOMES:
-        raise AttributeError(f"module 'vsplan_sim' has no attribute {name!r}")
-    import importlib
-
-    value = getattr(importlib.import_module(_HOMES[name]), name)
-    globals()[name] = value
-    return value
+__getattr__, __dir__ = lazy_names("vsplan_sim", _HOMES, globals(), __all__)

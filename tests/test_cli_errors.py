@@ -5,7 +5,11 @@ import json
 import pytest
 from test_scenario import BASE, changed
 
+from vsplan.plugins import CONTROLLER_GROUP, names_of
 from vsplan_cli.main import main
+
+#: The registered controllers, as the error lists them (a user's installed plug-ins too).
+CONTROLLERS = ", ".join(names_of(CONTROLLER_GROUP))
 
 CASES = [
     # files
@@ -62,7 +66,7 @@ def test_bad_scenario_gives_one_line_and_exit_2(tmp_path, capsys, name, data, me
     [
         (["run", "paper", "--sensor", "camera"], "--sensor = 'camera': expected one of render, projection"),
         # a misspelled name gets the closest one
-        (["run", "paper", "--controller", "ibvss"], "--controller = 'ibvss': expected one of planned, straight, ibvs, pbvs, cbf, vpc (did you mean ibvs?)"),
+        (["run", "paper", "--controller", "ibvss"], f"--controller = 'ibvss': expected one of {CONTROLLERS} (did you mean ibvs?)"),
         (["bench", "paper", "--controllers", "planed", "--out", "{dir}/b"], "(did you mean planned?)"),
         (["plan", "papr"], "SCENARIO = 'papr': expected a scenario file or a built-in scenario name (did you mean paper?)"),
         (["bench", "paper", "--controllers", "planned,mpc", "--out", "{dir}/b"], "--controllers = 'mpc': expected one of planned, straight, ibvs, pbvs"),

@@ -112,11 +112,16 @@ def test_a_mistyped_key_in_a_plugin_table_is_one_line_and_exit_2(plugin_env, tmp
 
 
 def test_without_the_plugin_its_table_is_an_unknown_table(tmp_path):
+    # registered under a name of its own, so that the test holds where the example is installed
+    env = _installed(
+        tmp_path, "[vsplan.controllers]\nmy_gain_law = vsplan_adaptive_gain:SPEC\n", "my_gain_law"
+    )
     scenario = tmp_path / "gain.toml"
     text = (ROOT / "vsplan" / "scenarios" / "paper.toml").read_text()
-    scenario.write_text(text + "\n[adaptive_ibvs]\ngain_at_zero = 2.5\n")
+    scenario.write_text(text + "\n[my_gain_law]\ngain_at_zero = 2.5\n")
+    assert _vsplan(["plan", str(scenario)], env, tmp_path).returncode == 0  # with it: its table
     out = _vsplan(["plan", str(scenario)], dict(os.environ), tmp_path)
-    assert out.returncode == 2 and "adaptive_ibvs" in out.stderr and "a known table or key" in out.stderr
+    assert out.returncode == 2 and "my_gain_law" in out.stderr and "a known table or key" in out.stderr
 
 
 def test_a_broken_plugin_is_one_line_naming_it(tmp_path):

@@ -13,7 +13,7 @@ libraries load.
 
 from __future__ import annotations
 
-import importlib
+from vsplan.lazy import lazy_names
 
 __all__ = [
     "Camera",
@@ -49,17 +49,7 @@ _HOMES = {
 }
 
 
-def __getattr__(name: str) -> object:
-    """A public name on first use, from the module that defines it."""
-    if name not in _HOMES:
-        raise AttributeError(f"module 'vsplan' has no attribute {name!r}")
-    value = getattr(importlib.import_module(_HOMES[name]), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted([*globals(), *__all__])
+__getattr__, __dir__ = lazy_names("vsplan", _HOMES, globals(), __all__)
 
 
 __version__ = "0.2.0"
